@@ -1,0 +1,95 @@
+"""Taichi initialisation: explicit, once per process (arch, threads, float64). Never at import time."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from dataclasses import dataclass
+
+ARCHS = ("cpu", "cuda")
+
+
+class BackendError(RuntimeError):
+    """The requested arch cannot be used (e.g. cuda without a GPU)."""
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    arch: str = "cpu"
+    threads: int | None = None
+
+
+_current: BackendConfig | None = None
+_ti = None
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Taichi prints its banner with plain print: keep stdout clean for --json output."""
+    saved = sys.stdout
+    sys.stdout = sys.stderr
+    try:
+        yield
+    finally:
+        sys.stdout = saved
+
+
+def taichi():
+    """Import taichi (banner to stderr, no network version check) and return the module."""
+    global _ti
+    if _ti is None:
+        os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+        os.environ.setdefault("TI_ENABLE_TORCH", "0")
+        with _quiet_stdout():
+            import taichi as ti
+        _ti = ti
+    return _ti
+
+
+def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
+    """Initialise Taichi once; a later call with another config re-initialises (dropping compiled engines)."""
+    global _current
+    if arch not in ARCHS:
+        raise BackendError(f"--arch {arch!r}: choose one of {', '.join(ARCHS)}")
+    if threads is not None and threads < 1:
+        raise BackendError("--threads must be >= 1")
+    cfg = BackendConfig(arch, threads)
+    if _current == cfg:
+        return cfg
+    ti = taichi()
+    if _current is not None:
+        ti.reset()
+        from . import kernels
+
+        kernels.drop_engines()
+    kwargs = dict(default_fp=ti.f64, default_ip=ti.i32, fast_math=False, log_level=ti.WARN,
+                  offline_cache=True)
+    if arch == "cpu":
+        # one task per instance: Taichi otherwise hands a thread blocks of >= 512 loop iterations, so a
+        # batch of fewer than 512 x threads instances would run on one thread
+        kwargs.update(cpu_max_num_threads=threads or os.cpu_count() or 1, make_cpu_multithreading_loop=False,
+                      cpu_block_dim_adaptive=False)
+        target = ti.cpu
+    else:
+        target = ti.cuda
+        kwargs.update(enable_fallback=False)
+    try:
+        with _quiet_stdout():
+            ti.init(arch=target, **kwargs)
+    except Exception as exc:  # Taichi raises RuntimeError and others when CUDA is missing
+        _current = None
+        raise BackendError(f"--arch {arch} is not available here ({str(exc).splitlines()[0][:120]}); "
+                           "use --arch cpu") from None
+    _current = cfg
+    return cfg
+
+
+def current() -> BackendConfig | None:
+    return _current
+
+
+def threads_in_use() -> int:
+    if _current is None:
+        return 0
+    return _current.threads or os.cpu_count() or 1

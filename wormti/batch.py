@@ -1,0 +1,185 @@
+"""Many discretised cases -> one struct-of-arrays with an instance axis (NumPy only).
+
+Static choices shared by the batch: node count N, time step, step count, output interval, friction
+law. Everything else is per instance: arrays of shape (B,), (B, N) or (B, S).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .case import Case
+from .discretise import Grid, ShakerTable, discretise, shaker_table
+from .statics import StaticState, solve_statics
+from .tools import PULSE_SHAPES, Tools
+
+LAWS = {"stick_slip": 0, "seed_literal": 1}
+STICK_TOLERANCE = 1e-9
+"""Relative tolerance of the stick test |Q| <= mu_s N (1 + tol): the initial state sits exactly on the limit."""
+
+
+@dataclass
+class Batch:
+    """Inputs of one engine launch. B instances, N nodes, S shaker slots."""
+
+    cases: list[Case]
+    is_baseline: np.ndarray         # (B,) bool
+    n_nodes: int
+    time_step_s: float
+    n_steps: int
+    output_every: int
+    law: str
+    # (B, N) per node
+    inv_d: np.ndarray               # 1 / (m/tau + C/2)
+    c_minus: np.ndarray             # m/tau - C/2
+    r0_n: np.ndarray                # constant force part: T0_e - T0_{e-1} + g^p (- F_top at node 0)
+    ea_h: np.ndarray                # (B, N): element p's EA/h in column p (last column unused, 0)
+    tn0_n: np.ndarray               # initial node tension
+    ka: np.ndarray
+    kp: np.ndarray
+    lat: np.ndarray
+    mass_kg: np.ndarray
+    # (B,) per instance
+    mu_s: np.ndarray
+    mu_d: np.ndarray
+    sign: np.ndarray                # +1 physical, -1 seed reading of the contact force
+    dirichlet: np.ndarray           # int32: 1 = bit forced to ROP t
+    rop_m_s: np.ndarray
+    k_on: np.ndarray                # int32: first step of the [t_on, t_end] window
+    k_eval: np.ndarray              # int32: first step of the evaluation window
+    freq_hz: np.ndarray
+    shape: np.ndarray               # int32 index into PULSE_SHAPES
+    u0_top_m: np.ndarray            # initial top displacement
+    hook_load_n: np.ndarray         # static hook load (the default top force)
+    top_force_n: np.ndarray         # the top force actually applied
+    initial_wob_n: np.ndarray
+    # (B, S) per shaker slot (amplitude 0 = unused)
+    sh_ju: np.ndarray
+    sh_fu: np.ndarray
+    sh_jl: np.ndarray
+    sh_fl: np.ndarray
+    sh_amp_n: np.ndarray
+    sh_delay_s: np.ndarray
+    grids: list[Grid] = field(default_factory=list)
+    statics: list[StaticState] = field(default_factory=list)
+
+    @property
+    def n_instances(self) -> int:
+        return len(self.cases)
+
+    @property
+    def n_shakers(self) -> int:
+        return self.sh_amp_n.shape[1]
+
+    @property
+    def n_samples(self) -> int:
+        """Output samples including t = 0."""
+        return self.n_steps // self.output_every + 1
+
+    def select(self, idx) -> "Batch":
+        """A sub-batch of the instances `idx` (same static choices)."""
+        idx = np.asarray(idx)
+        kw = {}
+        for name, val in self.__dict__.items():
+            if isinstance(val, np.ndarray):
+                kw[name] = val[idx]
+            elif name in ("cases", "grids", "statics"):
+                kw[name] = [val[int(i)] for i in idx] if val else []
+            else:
+                kw[name] = val
+        return Batch(**kw)
+
+
+def tools_off(case: Case) -> Case:
+    """The same case with the tools switched off (the delta_wob baseline); windows unchanged."""
+    return replace(case, tools=Tools(arrangement="none", shaker_length_m=case.tools.shaker_length_m,
+                                     start_s=case.tools.start_s, frequency_hz=case.tools.frequency_hz))
+
+
+def _static_key(case: Case):
+    n = case.numerics
+    return (n.time_step_s, n.n_steps, n.output_every, case.friction.law)
+
+
+def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
+    """Discretise `cases` (all sharing node count, time step, duration, output interval and law)."""
+    if not cases:
+        raise ValueError("a batch needs at least one case")
+    baseline = baseline or [False] * len(cases)
+    grids, tables, stats = [], [], []
+    cache: dict[int, tuple[Grid, StaticState]] = {}
+    for c in cases:
+        key = hash((c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s))
+        skey = (key, c.friction.static, c.drilling.initial_wob_n, c.friction.normal_force_sign)
+        if skey not in cache:
+            g = discretise(c)
+            st = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, _sign(c))
+            cache[skey] = (g, st)
+        g, st = cache[skey]
+        grids.append(g)
+        stats.append(st)
+        tables.append(shaker_table(c, g))
+    n_nodes = {g.n_nodes for g in grids}
+    keys = {_static_key(c) for c in cases}
+    if len(n_nodes) != 1 or len(keys) != 1:
+        raise ValueError("instances of one batch must share node count, time step, duration, output interval "
+                         "and friction law; split them into separate batches")
+    N = n_nodes.pop()
+    B = len(cases)
+    S = max([len(t.force_amplitude_n) for t in tables] + [1])
+    tau = cases[0].numerics.time_step_s
+
+    def arr(fn, dtype=float):
+        return np.ascontiguousarray(np.stack([fn(i) for i in range(B)]).astype(dtype))
+
+    mass = arr(lambda i: grids[i].mass_kg)
+    damp = arr(lambda i: cases[i].fluid.drag_n_s_m2 * grids[i].cell_m)
+    top = np.array([st.hook_load_n if isinstance(c.drilling.top_force_n, str) else c.drilling.top_force_n
+                    for c, st in zip(cases, stats)])
+
+    def r0(i):
+        te = stats[i].element_tension_n
+        r = grids[i].gravity_n.copy()
+        r[:-1] += te
+        r[1:] -= te
+        r[0] -= top[i]
+        return r
+
+    def ea(i):
+        out = np.zeros(N)
+        out[:-1] = grids[i].ea_per_h_n_m
+        return out
+
+    sh = np.zeros((6, B, S))
+    for i, t in enumerate(tables):
+        n = len(t.force_amplitude_n)
+        sh[:, i, :n] = [t.upper_node, t.upper_frac, t.lower_node, t.lower_frac, t.force_amplitude_n, t.delay_s]
+    steps = lambda t_s: math.ceil(t_s / tau - 1e-9)  # noqa: E731
+    return Batch(
+        cases=list(cases), is_baseline=np.array(baseline, dtype=bool), n_nodes=N, time_step_s=tau,
+        n_steps=cases[0].numerics.n_steps, output_every=cases[0].numerics.output_every,
+        law=cases[0].friction.law,
+        inv_d=1.0 / (mass / tau + damp / 2), c_minus=mass / tau - damp / 2, r0_n=arr(r0), ea_h=arr(ea),
+        tn0_n=arr(lambda i: stats[i].node_tension_n), ka=arr(lambda i: grids[i].ka_cell),
+        kp=arr(lambda i: grids[i].kp_cell), lat=arr(lambda i: grids[i].lateral_weight_n), mass_kg=mass,
+        mu_s=np.array([c.friction.static for c in cases]), mu_d=np.array([c.friction.dynamic for c in cases]),
+        sign=np.array([_sign(c) for c in cases]),
+        dirichlet=np.array([c.drilling.bit_bc == "dirichlet" for c in cases], dtype=np.int32),
+        rop_m_s=np.array([c.drilling.rop_m_s for c in cases]),
+        k_on=np.array([steps(c.tools.start_s) for c in cases], dtype=np.int32),
+        k_eval=np.array([steps(c.eval_start_s) for c in cases], dtype=np.int32),
+        freq_hz=np.array([c.tools.frequency_hz for c in cases]),
+        shape=np.array([PULSE_SHAPES.index(c.tools.pulse_shape) for c in cases], dtype=np.int32),
+        u0_top_m=np.array([st.top_displacement_m for st in stats]),
+        hook_load_n=np.array([st.hook_load_n for st in stats]), top_force_n=top,
+        initial_wob_n=np.array([c.drilling.initial_wob_n for c in cases]),
+        sh_ju=sh[0].astype(np.int32), sh_fu=sh[1], sh_jl=sh[2].astype(np.int32), sh_fl=sh[3],
+        sh_amp_n=sh[4], sh_delay_s=sh[5], grids=grids, statics=stats,
+    )
+
+
+def _sign(case: Case) -> float:
+    return 1.0 if case.friction.normal_force_sign == "physical" else -1.0

@@ -1,0 +1,85 @@
+"""What an engine run returns (raw accumulators) and the per-instance reduction of spec §8. NumPy only."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+BIG = 1e300
+"""Sentinel for running min/max (finite: the kernels compile with no-infs assumptions)."""
+
+
+@dataclass
+class RawOutputs:
+    """Accumulators of one batch run. Shapes: (B, S) time series, (B, N) along the string, (B,) scalars."""
+
+    wob_n: np.ndarray
+    top_velocity_m_s: np.ndarray
+    top_displacement_m: np.ndarray
+    stuck_fraction: np.ndarray
+    max_velocity_m_s: np.ndarray
+    sum_v2: np.ndarray
+    max_acceleration_m_s2: np.ndarray
+    sum_a2: np.ndarray
+    max_tension_n: np.ndarray
+    min_tension_n: np.ndarray
+    max_tension_eval_n: np.ndarray
+    min_tension_eval_n: np.ndarray
+    wob_sum: np.ndarray
+    wob_sum2: np.ndarray
+    wob_min: np.ndarray
+    wob_max: np.ndarray
+    n_on: np.ndarray
+    n_eval: np.ndarray
+    final_w: np.ndarray
+    final_v: np.ndarray
+
+    @classmethod
+    def empty(cls, B: int, N: int, S: int) -> "RawOutputs":
+        z = lambda *s: np.zeros(s)  # noqa: E731
+        return cls(
+            wob_n=z(B, S), top_velocity_m_s=z(B, S), top_displacement_m=z(B, S), stuck_fraction=z(B, S),
+            max_velocity_m_s=z(B, N), sum_v2=z(B, N), max_acceleration_m_s2=z(B, N), sum_a2=z(B, N),
+            max_tension_n=np.full((B, N), -BIG), min_tension_n=np.full((B, N), BIG),
+            max_tension_eval_n=np.full((B, N), -BIG), min_tension_eval_n=np.full((B, N), BIG),
+            wob_sum=z(B), wob_sum2=z(B), wob_min=np.full(B, BIG), wob_max=np.full(B, -BIG),
+            n_on=np.zeros(B, dtype=np.int64), n_eval=np.zeros(B, dtype=np.int64), final_w=z(B, N), final_v=z(B, N),
+        )
+
+    def select(self, idx) -> "RawOutputs":
+        return RawOutputs(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+
+def _div(a, n):
+    n = np.asarray(n, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, a / np.where(n > 0, n, 1.0), np.nan)
+
+
+def reduce_outputs(raw: RawOutputs, baseline_index: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-instance and per-node statistics of spec §8. `baseline_index[i]`: the tools-off instance of i."""
+    n_eval = raw.n_eval.astype(float)
+    mean = _div(raw.wob_sum, n_eval)
+    var = np.maximum(_div(raw.wob_sum2, n_eval) - mean**2, 0.0)
+    n_on = raw.n_on[:, None]
+    out = {
+        "wob_mean_n": mean,
+        "wob_std_n": np.sqrt(var),
+        "wob_min_n": np.where(n_eval > 0, raw.wob_min, np.nan),
+        "wob_max_n": np.where(n_eval > 0, raw.wob_max, np.nan),
+        "max_velocity_m_s": raw.max_velocity_m_s,
+        "rms_velocity_m_s": np.sqrt(_div(raw.sum_v2, n_on)),
+        "max_acceleration_m_s2": raw.max_acceleration_m_s2,
+        "rms_acceleration_m_s2": np.sqrt(_div(raw.sum_a2, n_on)),
+        "max_tension_n": np.where(n_on > 0, raw.max_tension_n, np.nan),
+        "min_tension_n": np.where(n_on > 0, raw.min_tension_n, np.nan),
+        "tension_fluctuation_n": np.where(n_eval[:, None] > 0, raw.max_tension_eval_n - raw.min_tension_eval_n,
+                                          np.nan),
+    }
+    out["baseline_wob_mean_n"] = mean[baseline_index]
+    out["delta_wob_n"] = mean - mean[baseline_index]
+    out["max_tension_string_n"] = out["max_tension_n"].max(axis=1)
+    out["max_tension_fluctuation_n"] = out["tension_fluctuation_n"].max(axis=1)
+    out["max_acceleration_string_m_s2"] = out["max_acceleration_m_s2"].max(axis=1)
+    return out

@@ -1,0 +1,238 @@
+"""Results of a batch and their HDF5 form (dimension scales, `units` on every dataset, provenance).
+
+`write_results` / `open_results` are symmetric; the file opens as it is with
+`xarray.open_dataset(path, engine="h5netcdf")`. Files are written to a temporary name and renamed into
+place, so a failed or interrupted write never leaves a damaged results file.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+FORMAT = "wormti-results"
+FORMAT_VERSION = 1
+
+# dataset -> (dims, units, long name)
+SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
+    "wob_n": (("instance", "time_s"), "N", "weight on bit"),
+    "top_velocity_m_s": (("instance", "time_s"), "m/s", "velocity of the top of the string (positive downhole)"),
+    "top_displacement_m": (("instance", "time_s"), "m", "displacement of the top of the string (positive downhole)"),
+    "stuck_fraction": (("instance", "time_s"), "1", "fraction of nodes stuck (v = 0)"),
+    "max_velocity_m_s": (("instance", "md_m"), "m/s", "max |v| over [t_on, t_end]"),
+    "rms_velocity_m_s": (("instance", "md_m"), "m/s", "RMS velocity over [t_on, t_end]"),
+    "max_acceleration_m_s2": (("instance", "md_m"), "m/s2", "max |a| over [t_on, t_end]"),
+    "rms_acceleration_m_s2": (("instance", "md_m"), "m/s2", "RMS acceleration over [t_on, t_end]"),
+    "max_tension_n": (("instance", "md_m"), "N", "max node tension over [t_on, t_end]"),
+    "min_tension_n": (("instance", "md_m"), "N", "min node tension over [t_on, t_end]"),
+    "tension_fluctuation_n": (("instance", "md_m"), "N", "max T - min T over the evaluation window"),
+    "static_tension_n": (("instance", "md_m"), "N", "initial static node tension"),
+    "static_normal_force_n_per_m": (("instance", "md_m"), "N/m", "initial static contact force per length"),
+    "wob_mean_n": (("instance",), "N", "mean WOB over the evaluation window"),
+    "wob_std_n": (("instance",), "N", "standard deviation of WOB over the evaluation window"),
+    "wob_min_n": (("instance",), "N", "min WOB over the evaluation window"),
+    "wob_max_n": (("instance",), "N", "max WOB over the evaluation window"),
+    "delta_wob_n": (("instance",), "N", "mean WOB gain against the instance's tools-off baseline"),
+    "baseline_wob_mean_n": (("instance",), "N", "mean WOB of the instance's tools-off baseline"),
+    "max_tension_string_n": (("instance",), "N", "max tension anywhere along the string"),
+    "max_tension_fluctuation_n": (("instance",), "N", "largest tension fluctuation along the string"),
+    "max_acceleration_string_m_s2": (("instance",), "m/s2", "largest |a| along the string"),
+    "hook_load_n": (("instance",), "N", "static hook load of the initial state (negative = a push)"),
+    "top_force_n": (("instance",), "N", "top force applied (positive pulls)"),
+    "top_displacement_initial_m": (("instance",), "m", "initial static top displacement"),
+    "is_baseline": (("instance",), "1", "1 for a tools-off baseline instance"),
+    "baseline_index": (("instance",), "1", "instance index of this instance's tools-off baseline"),
+    "friction_static": (("instance",), "1", "static friction coefficient"),
+    "friction_dynamic": (("instance",), "1", "dynamic friction coefficient"),
+    "pressure_amplitude_pa": (("instance",), "Pa", "pulse pressure amplitude P0"),
+    "frequency_hz": (("instance",), "Hz", "pulse frequency"),
+    "drag_n_s_m2": (("instance",), "N s/m2", "viscous mud drag c"),
+    "pulse_speed_m_s": (("instance",), "m/s", "pressure-wave speed in the pipe"),
+    "start_s": (("instance",), "s", "pulse generator start t_on"),
+    "eval_start_s": (("instance",), "s", "start of the evaluation window (t_on + settle)"),
+    "n_shakers": (("instance",), "1", "number of shakers"),
+    "shaker_positions_m": (("instance", "shaker"), "m", "shaker centre measured depths (NaN = none)"),
+}
+STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
+               "case_name": "case name"}
+SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n")
+
+
+class ResultsError(ValueError):
+    """A results file that cannot be read; the message says what is wrong."""
+
+
+@dataclass
+class Results:
+    """Coordinates `instance` (B,), `time_s` (S,), `md_m` (N,); `data` maps names of SCHEMA to arrays."""
+
+    time_s: np.ndarray
+    md_m: np.ndarray
+    data: dict[str, np.ndarray]
+    strings: dict[str, list[str]]
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_instances(self) -> int:
+        return int(self.data["wob_n"].shape[0])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    @classmethod
+    def from_raw(cls, batch, raw, baseline_index, elapsed_s: float = float("nan"), arch: str = "cpu") -> "Results":
+        from .outputs import reduce_outputs
+
+        red = reduce_outputs(raw, np.asarray(baseline_index))
+        cases = batch.cases
+        B = len(cases)
+        S = max([len(c.tools.shaker_positions_m) for c in cases] + [1])
+        pos = np.full((B, S), np.nan)
+        for i, c in enumerate(cases):
+            pos[i, : len(c.tools.shaker_positions_m)] = c.tools.shaker_positions_m
+        cells = np.stack([g.cell_m for g in batch.grids])
+        data = {
+            "wob_n": raw.wob_n, "top_velocity_m_s": raw.top_velocity_m_s,
+            "top_displacement_m": raw.top_displacement_m, "stuck_fraction": raw.stuck_fraction,
+            **{k: v for k, v in red.items()},
+            "static_tension_n": np.stack([s.node_tension_n for s in batch.statics]),
+            "static_normal_force_n_per_m": np.stack([s.normal_force_n for s in batch.statics]) / cells,
+            "hook_load_n": batch.hook_load_n, "top_force_n": batch.top_force_n,
+            "top_displacement_initial_m": batch.u0_top_m,
+            "is_baseline": batch.is_baseline.astype(np.int8), "baseline_index": np.asarray(baseline_index),
+            "friction_static": batch.mu_s, "friction_dynamic": batch.mu_d,
+            "pressure_amplitude_pa": np.array([c.tools.pressure_amplitude_pa if c.tools.active else 0.0 for c in cases]),
+            "frequency_hz": np.array([c.tools.frequency_hz for c in cases]),
+            "drag_n_s_m2": np.array([c.fluid.drag_n_s_m2 for c in cases]),
+            "pulse_speed_m_s": np.array([c.fluid.pulse_speed_m_s for c in cases]),
+            "start_s": np.array([c.tools.start_s for c in cases]),
+            "eval_start_s": np.array([c.eval_start_s for c in cases]),
+            "n_shakers": np.array([len(c.tools.shaker_positions_m) for c in cases], dtype=np.int32),
+            "shaker_positions_m": pos,
+        }
+        strings = {
+            "arrangement": [c.tools.arrangement for c in cases],
+            "normal_force_sign": [c.friction.normal_force_sign for c in cases],
+            "case_name": [c.name for c in cases],
+        }
+        time_s = np.arange(batch.n_samples) * batch.output_every * batch.time_step_s
+        attrs = {"arch": arch, "elapsed_s": float(elapsed_s), "time_step_s": batch.time_step_s,
+                 "friction_law": batch.law}
+        return cls(time_s=time_s, md_m=batch.grids[0].s_m.copy(), data=data, strings=strings, attrs=attrs)
+
+    def summary(self, instance: int = 0) -> dict[str, float]:
+        """Scalars of one instance (N), plus the hook load."""
+        out = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
+        out["hook_load_n"] = float(self.data["hook_load_n"][instance])
+        return out
+
+    def to_xarray(self):
+        import xarray as xr
+
+        coords = {"instance": np.arange(self.n_instances), "time_s": self.time_s, "md_m": self.md_m,
+                  "shaker": np.arange(self.data["shaker_positions_m"].shape[1])}
+        dv = {k: (SCHEMA[k][0], v, {"units": SCHEMA[k][1]}) for k, v in self.data.items() if k in SCHEMA}
+        dv.update({k: (("instance",), np.array(v, dtype=object)) for k, v in self.strings.items()})
+        return xr.Dataset(dv, coords=coords, attrs=self.attrs)
+
+
+def check_writable(path: str | Path) -> Path:
+    """Fail early (before any simulation) when `path` cannot be written."""
+    path = Path(path)
+    parent = path.resolve().parent
+    if path.is_dir():
+        raise ResultsError(f"output {str(path)!r} is a directory; give a file name such as {str(path / 'run.h5')!r}")
+    if not parent.is_dir():
+        raise ResultsError(f"output directory {str(parent)!r} does not exist; create it or choose another -o path")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=".wormti-check-")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise ResultsError(f"cannot write to {str(parent)!r} ({exc.strerror}); choose another -o path") from None
+    return path
+
+
+def _write_coord(f: h5py.File, name: str, values: np.ndarray, units: str, long_name: str) -> h5py.Dataset:
+    ds = f.create_dataset(name, data=values)
+    ds.attrs["units"] = units
+    ds.attrs["long_name"] = long_name
+    ds.make_scale(name)
+    return ds
+
+
+def write_results(path: str | Path, results: Results, extra_attrs: dict[str, Any] | None = None) -> Path:
+    """Write `results` to HDF5 at `path` atomically (temporary name, then rename)."""
+    path = check_writable(path)
+    attrs = {**results.attrs, **(extra_attrs or {})}
+    fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            write_group(f, results, attrs)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any]) -> None:
+    """Write the datasets and attributes of `results` into an open HDF5 file or group."""
+    scales = {
+        "instance": _write_coord(f, "instance", np.arange(results.n_instances), "1", "instance index"),
+        "time_s": _write_coord(f, "time_s", results.time_s, "s", "time"),
+        "md_m": _write_coord(f, "md_m", results.md_m, "m", "measured depth of the node"),
+        "shaker": _write_coord(f, "shaker", np.arange(results.data["shaker_positions_m"].shape[1]), "1",
+                               "shaker slot"),
+    }
+    for name, arr in results.data.items():
+        dims, units, long_name = SCHEMA[name]
+        ds = f.create_dataset(name, data=arr, compression="gzip" if np.ndim(arr) == 2 and arr.size > 4096 else None)
+        ds.attrs["units"] = units
+        ds.attrs["long_name"] = long_name
+        for axis, dim in enumerate(dims):
+            ds.dims[axis].attach_scale(scales[dim])
+    for name, vals in results.strings.items():
+        ds = f.create_dataset(name, data=np.array(vals, dtype=object), dtype=h5py.string_dtype())
+        ds.attrs["units"] = "1"
+        ds.attrs["long_name"] = STRING_VARS[name]
+        ds.dims[0].attach_scale(scales["instance"])
+    f.attrs["format"] = FORMAT
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    for k, v in attrs.items():
+        f.attrs[k] = v
+
+
+def open_results(path: str | Path) -> Results:
+    """Read a results file written by `write_results`. Raises ResultsError with a clear message."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"results file {str(path)!r} does not exist")
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != FORMAT:
+                raise ResultsError(f"{str(path)!r} is not a wormti results file (no format = {FORMAT!r} attribute)")
+            return read_group(f)
+    except ResultsError:
+        raise
+    except (OSError, KeyError) as exc:
+        raise ResultsError(f"{str(path)!r} is not a readable wormti results file ({exc}); rerun to recreate it") from None
+
+
+def read_group(f: h5py.Group) -> Results:
+    data = {k: f[k][()] for k in SCHEMA if k in f}
+    strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
+    attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    for k in ("format", "format_version", "created"):
+        attrs.pop(k, None)
+    return Results(time_s=f["time_s"][()], md_m=f["md_m"][()], data=data, strings=strings, attrs=attrs)

@@ -1,0 +1,69 @@
+"""Run cases: build the batch (each case with its tools-off baseline), advance it, reduce to Results."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from . import backend
+from .batch import Batch, build_batch, tools_off
+from .case import Case
+from .outputs import RawOutputs, reduce_outputs
+from .results import Results
+
+ProgressFn = Callable[[int, int], None]
+"""progress(steps_done, steps_total)."""
+
+
+def with_baselines(cases: Sequence[Case]) -> tuple[list[Case], list[bool], np.ndarray]:
+    """Append one tools-off baseline per distinct tools-off configuration.
+
+    Returns (all cases, is_baseline flags, baseline index of every instance).
+    """
+    allc = list(cases)
+    flags = [False] * len(allc)
+    index = np.zeros(len(allc), dtype=np.int64)
+    seen: dict[Case, int] = {}
+    for i, c in enumerate(cases):
+        off = tools_off(c)
+        if off not in seen:
+            seen[off] = len(allc)
+            allc.append(off)
+            flags.append(True)
+        index[i] = seen[off]
+    index = np.concatenate([index, np.arange(len(cases), len(allc))])
+    return allc, flags, index
+
+
+def run_raw(batch: Batch, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+            progress: ProgressFn | None = None) -> RawOutputs:
+    """Advance a batch on the Taichi engine or the NumPy reference."""
+    cb = None if progress is None else (lambda k: progress(k, batch.n_steps))
+    if engine == "reference":
+        from .reference import Reference
+
+        return Reference(batch).run(cb)
+    if engine != "taichi":
+        raise ValueError(f"engine {engine!r}: choose taichi or reference")
+    backend.init(arch, threads)
+    from . import kernels
+
+    return kernels.run_batch(batch, cb)
+
+
+def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+             progress: ProgressFn | None = None, baselines: bool = True) -> Results:
+    """Simulate one or many cases in one batch (plus baselines) -> Results with an `instance` axis."""
+    cases = [cases] if isinstance(cases, Case) else list(cases)
+    if baselines:
+        allc, flags, index = with_baselines(cases)
+    else:
+        allc, flags, index = cases, [False] * len(cases), np.arange(len(cases))
+    batch = build_batch(allc, flags)
+    t0 = time.perf_counter()
+    raw = run_raw(batch, engine, arch, threads, progress)
+    elapsed = time.perf_counter() - t0
+    return Results.from_raw(batch, raw, index, elapsed_s=elapsed,
+                            arch=arch if engine == "taichi" else "numpy-reference")

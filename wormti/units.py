@@ -1,0 +1,24 @@
+"""Named unit conversions, used only at the edges (case files, survey import, plot labels)."""
+
+from __future__ import annotations
+
+import math
+
+FT_TO_M = 0.3048
+DEG_TO_RAD = math.pi / 180.0
+RAD_TO_DEG = 180.0 / math.pi
+LBF_TO_N = 4.4482216152605
+PPG_TO_KG_M3 = 119.826427
+N_TO_KN = 1e-3
+PA_TO_MPA = 1e-6
+G_M_S2 = 9.81
+"""Gravity used throughout the model (spec §2)."""
+
+# survey CSV header suffixes -> factor to SI (m or rad)
+LENGTH_SUFFIXES = {"m": 1.0, "ft": FT_TO_M}
+ANGLE_SUFFIXES = {"deg": DEG_TO_RAD, "rad": 1.0}
+
+
+def deg_per_30m_to_rad_per_m(rate_deg_per_30m: float) -> float:
+    """Build rate in deg/30 m (oilfield habit) -> rad/m."""
+    return rate_deg_per_30m * DEG_TO_RAD / 30.0
