@@ -1,0 +1,1 @@
+"""The `wormti` command line: a thin click skin over the library (installed as `wormti_cli`)."""

@@ -5,14 +5,14 @@ Data flow: case file -> Case -> discretise/statics -> Batch -> engine (Taichi or
 """
 
 from .case import Case, Drilling, Fluid, Friction, Numerics
-from .casefile import CaseError, load_case, resolved_toml, case_hash
+from .casefile import CaseError, case_hash, load_case, resolved_toml
 from .discretise import discretise, max_stable_time_step_s
+from .drillstring import DrillString, Section
 from .results import Results, open_results, write_results
 from .simulate import simulate
 from .statics import solve_statics
 from .tools import Tools
 from .well import Well
-from .drillstring import DrillString, Section
 
 __version__ = "0.1.0"
 

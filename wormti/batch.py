@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .case import Case
-from .discretise import Grid, ShakerTable, discretise, shaker_table
+from .discretise import Grid, discretise, shaker_table
 from .statics import StaticState, solve_statics
 from .tools import PULSE_SHAPES, Tools
 
@@ -79,7 +79,7 @@ class Batch:
         """Output samples including t = 0."""
         return self.n_steps // self.output_every + 1
 
-    def select(self, idx) -> "Batch":
+    def select(self, idx) -> Batch:
         """A sub-batch of the instances `idx` (same static choices)."""
         idx = np.asarray(idx)
         kw = {}

@@ -126,6 +126,11 @@ class Case:
                 f"numerics.node_spacing_m ({self.numerics.node_spacing_m:g} m) exceeds the string length "
                 f"({self.well.td_m:g} m); make it smaller"
             )
+        if self.numerics.duration_s <= self.eval_start_s:
+            raise ValueError(
+                f"numerics.duration_s ({self.numerics.duration_s:g} s) leaves no evaluation window: it must exceed "
+                f"tools.start_s + numerics.settle_s = {self.eval_start_s:g} s; lengthen it or shorten settle_s"
+            )
 
     @property
     def length_m(self) -> float:

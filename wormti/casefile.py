@@ -9,14 +9,15 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import tomli_w
+import tomllib
 
 from . import units
 from .case import Case, Drilling, Fluid, Friction, Numerics
+from .discretise import check_numerics
 from .drillstring import DrillString, Section
 from .tools import Tools
 from .well import Well, read_survey_csv
@@ -295,6 +296,10 @@ def load_case(path: str | Path | None = None, sets: list[str] | tuple[str, ...] 
     res = resolve(raw)
     base = None if path is None else Path(path).resolve().parent
     case = build_case(res, base_dir=base)
+    try:
+        check_numerics(case)  # refuse an unstable time step before any work starts
+    except ValueError as exc:
+        raise CaseError(str(exc)) from None
     if res["well"]["survey_csv"] and base is not None and not Path(res["well"]["survey_csv"]).is_absolute():
         res["well"]["survey_csv"] = str(base / res["well"]["survey_csv"])
     return case, res

@@ -127,7 +127,7 @@ def discretise(case: Case) -> Grid:
     compliance = np.zeros(n_el)
     bore = np.zeros(n_el)
     idm = np.zeros(n_el)
-    for sec, lo, hi, ln in _overlaps(bounds, a_el, b_el):
+    for sec, _lo, _hi, ln in _overlaps(bounds, a_el, b_el):
         compliance += ln / (sec.youngs_modulus_pa * sec.area_m2)
         bore += sec.bore_area_m2 * ln / h
         idm += sec.id_m * ln / h

@@ -18,9 +18,11 @@ class Section:
 
     def __post_init__(self) -> None:
         if self.length_m is not None and not (self.length_m > 0):
-            raise ValueError(f"string.sections.length_m must be > 0 m (got {self.length_m:g}); or omit it on the last section")
+            raise ValueError(
+                f"string.sections.length_m must be > 0 m (got {self.length_m:g}); or omit it on the last section"
+            )
         if not (self.od_m > 0):
-            raise ValueError(f"string.sections.od_m must be > 0 m (got {self.od_m:g}); give the outer diameter in metres")
+            raise ValueError(f"string.sections.od_m must be > 0 m (got {self.od_m:g}); give the OD in metres")
         if not (0 <= self.id_m < self.od_m):
             raise ValueError(
                 f"string.sections.id_m must satisfy 0 <= id_m < od_m (got id {self.id_m:g} m, od {self.od_m:g} m)"

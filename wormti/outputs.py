@@ -36,7 +36,7 @@ class RawOutputs:
     final_v: np.ndarray
 
     @classmethod
-    def empty(cls, B: int, N: int, S: int) -> "RawOutputs":
+    def empty(cls, B: int, N: int, S: int) -> RawOutputs:
         z = lambda *s: np.zeros(s)  # noqa: E731
         return cls(
             wob_n=z(B, S), top_velocity_m_s=z(B, S), top_displacement_m=z(B, S), stuck_fraction=z(B, S),
@@ -47,7 +47,7 @@ class RawOutputs:
             n_on=np.zeros(B, dtype=np.int64), n_eval=np.zeros(B, dtype=np.int64), final_w=z(B, N), final_v=z(B, N),
         )
 
-    def select(self, idx) -> "RawOutputs":
+    def select(self, idx) -> RawOutputs:
         return RawOutputs(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
 
 

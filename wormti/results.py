@@ -87,7 +87,7 @@ class Results:
         return self.data[name]
 
     @classmethod
-    def from_raw(cls, batch, raw, baseline_index, elapsed_s: float = float("nan"), arch: str = "cpu") -> "Results":
+    def from_raw(cls, batch, raw, baseline_index, elapsed_s: float = float("nan"), arch: str = "cpu") -> Results:
         from .outputs import reduce_outputs
 
         red = reduce_outputs(raw, np.asarray(baseline_index))
@@ -108,7 +108,8 @@ class Results:
             "top_displacement_initial_m": batch.u0_top_m,
             "is_baseline": batch.is_baseline.astype(np.int8), "baseline_index": np.asarray(baseline_index),
             "friction_static": batch.mu_s, "friction_dynamic": batch.mu_d,
-            "pressure_amplitude_pa": np.array([c.tools.pressure_amplitude_pa if c.tools.active else 0.0 for c in cases]),
+            "pressure_amplitude_pa": np.array([c.tools.pressure_amplitude_pa if c.tools.active else 0.0
+                                               for c in cases]),
             "frequency_hz": np.array([c.tools.frequency_hz for c in cases]),
             "drag_n_s_m2": np.array([c.fluid.drag_n_s_m2 for c in cases]),
             "pulse_speed_m_s": np.array([c.fluid.pulse_speed_m_s for c in cases]),
@@ -226,7 +227,9 @@ def open_results(path: str | Path) -> Results:
     except ResultsError:
         raise
     except (OSError, KeyError) as exc:
-        raise ResultsError(f"{str(path)!r} is not a readable wormti results file ({exc}); rerun to recreate it") from None
+        raise ResultsError(
+            f"{str(path)!r} is not a readable wormti results file ({exc}); rerun to recreate it"
+        ) from None
 
 
 def read_group(f: h5py.Group) -> Results:

@@ -10,7 +10,7 @@ import numpy as np
 from . import backend
 from .batch import Batch, build_batch, tools_off
 from .case import Case
-from .outputs import RawOutputs, reduce_outputs
+from .outputs import RawOutputs
 from .results import Results
 
 ProgressFn = Callable[[int, int], None]

@@ -42,7 +42,9 @@ class Tools:
             raise ValueError("tools.start_s must be >= 0 s")
         n = len(self.shaker_positions_m)
         if self.arrangement == "none" and n:
-            raise ValueError('tools.shaker_positions_m given but tools.arrangement = "none"; choose single, multi or earthworm')
+            raise ValueError(
+                'tools.shaker_positions_m given but tools.arrangement = "none"; choose single, multi or earthworm'
+            )
         if self.arrangement == "single" and n != 1:
             raise ValueError(f'tools.arrangement = "single" takes exactly one shaker position (got {n})')
         if self.arrangement in ("multi", "earthworm") and n < 1:

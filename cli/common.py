@@ -1,0 +1,105 @@
+"""Shared option decorators, error handling and output helpers of the command line."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+import warnings
+
+import click
+
+
+class UsageProblem(click.ClickException):
+    """Bad input: one line on stderr, exit code 2."""
+
+    exit_code = 2
+
+    def show(self, file=None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+def fail(message: str) -> None:
+    raise UsageProblem(message)
+
+
+def handles_errors(fn):
+    """Turn the library's input errors into one-line messages with exit code 2 (no traceback)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from wormti.backend import BackendError
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                return fn(*args, **kwargs)
+            except (ValueError, BackendError) as exc:
+                raise UsageProblem(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+            except KeyboardInterrupt:
+                click.echo("interrupted: nothing was written", err=True)
+                sys.exit(130)
+            finally:
+                for w in caught:
+                    if not issubclass(w.category, DeprecationWarning):
+                        click.echo(f"warning: {w.message}", err=True)
+
+    return wrapper
+
+
+def case_options(fn):
+    fn = click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
+                      help="Override a case key, e.g. --set friction.static=0.3 (repeatable).")(fn)
+    return fn
+
+
+def engine_options(fn):
+    fn = click.option("--threads", type=click.IntRange(min=1), default=None,
+                      help="CPU threads (default: all cores).")(fn)
+    fn = click.option("--arch", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True,
+                      help="Taichi backend; cuda refuses (no silent fallback) when no GPU is present.")(fn)
+    return fn
+
+
+def json_option(fn):
+    return click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout, nothing else.")(fn)
+
+
+def emit_json(obj) -> None:
+    """One JSON object on stdout; NaN (an empty window) becomes null so the output stays valid JSON."""
+    click.echo(json.dumps(_clean(obj), default=_jsonable, allow_nan=False))
+
+
+def _clean(x):
+    import math
+
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _jsonable(x):
+    import numpy as np
+
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(type(x))
+
+
+def progress_bar(total: int, desc: str, enabled: bool = True):
+    """A tqdm bar on stderr; returns (callback(done, total), close())."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="step", unit_scale=True, file=sys.stderr, disable=not enabled,
+               leave=False, dynamic_ncols=True)
+
+    def update(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
+
+    return update, bar.close

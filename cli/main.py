@@ -1,0 +1,31 @@
+"""Entry point: `wormti COMMAND ...`."""
+
+from __future__ import annotations
+
+import click
+
+from wormti import __version__
+
+from .run import bench, run, statics
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="wormti")
+def cli() -> None:
+    """wormti: friction-reduction vibration drilling, simulated in batches (Taichi engine).
+
+    Start with `wormti run` (the built-in default case), then `wormti run CASE.toml`.
+    """
+
+
+cli.add_command(run)
+cli.add_command(statics)
+cli.add_command(bench)
+
+
+def main() -> None:
+    cli()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,158 @@
+"""`wormti run`, `wormti statics`, `wormti bench`."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from .common import case_options, emit_json, engine_options, handles_errors, json_option, progress_bar
+
+DEFAULT_OUT_DIR = Path("wormti-results")
+
+
+def _load(case_path, sets):
+    from wormti.casefile import load_case
+
+    return load_case(case_path, list(sets))
+
+
+def provenance(res: dict, arch: str) -> dict:
+    """Attributes stored with every results file: the resolved case, its hash, versions, arch."""
+    import wormti
+    from wormti import backend
+    from wormti.casefile import case_hash, resolved_toml
+
+    ti = backend.taichi()
+    return {
+        "case_toml": resolved_toml(res),
+        "case_hash": case_hash(res),
+        "case_name": res["name"],
+        "wormti_version": wormti.__version__,
+        "taichi_version": ".".join(map(str, ti.__version__)),
+        "arch": arch,
+        "threads": backend.threads_in_use(),
+    }
+
+
+@click.command()
+@click.argument("case_file", required=False, type=click.Path(dir_okay=False))
+@case_options
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="Results file (HDF5). Default: wormti-results/<case name>.h5")
+@engine_options
+@click.option("--plot/--no-plot", default=True, show_default=True,
+              help="Also draw WOB against time next to the results (.png).")
+@json_option
+@handles_errors
+def run(case_file, sets, output, arch, threads, plot, as_json):
+    """Simulate CASE_FILE (TOML; default: the built-in 3000 m horizontal earthworm case) and write HDF5 results.
+
+    The case runs with its tools-off baseline in the same batch; `delta_wob` is the mean WOB gain
+    against it over the evaluation window [start_s + settle_s, duration_s].
+    """
+    from wormti.results import check_writable, write_results
+    from wormti.simulate import simulate
+
+    case, res = _load(case_file, sets)
+    if output is None:
+        DEFAULT_OUT_DIR.mkdir(exist_ok=True)
+        output = DEFAULT_OUT_DIR / f"{case.name}.h5"
+    out = check_writable(output)
+    update, close = progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json)
+    t0 = time.perf_counter()
+    try:
+        results = simulate(case, arch=arch, threads=threads, progress=update)
+    finally:
+        close()
+    elapsed = time.perf_counter() - t0
+    write_results(out, results, provenance(res, arch))
+    fig_path = None
+    if plot:
+        from wormti.plots import save_figure, wob_figure
+
+        results.attrs.update(provenance(res, arch))
+        fig_path = save_figure(wob_figure(results), out.with_suffix(".png"))
+    s = results.summary(0)
+    summary = {
+        **s,
+        "elapsed_s": elapsed,
+        "engine_s": results.attrs["elapsed_s"],
+        "arch": arch,
+        "output": str(out),
+        "figure": str(fig_path) if fig_path else None,
+        "case_hash": provenance(res, arch)["case_hash"],
+    }
+    if as_json:
+        emit_json(summary)
+        return
+    kn = 1e-3
+    click.echo(f"case        {case.name}  ({res['tools']['arrangement']}, "
+               f"{len(case.tools.shaker_positions_m)} shaker(s))")
+    click.echo(f"hook load   {s['hook_load_n'] * kn:10.1f} kN   (static, negative = push at the top)")
+    window = f"{case.eval_start_s:g}-{case.numerics.duration_s:g} s"
+    click.echo(f"WOB mean    {s['wob_mean_n'] * kn:10.1f} kN   over {window}")
+    click.echo(f"WOB min/max {s['wob_min_n'] * kn:10.1f} / {s['wob_max_n'] * kn:.1f} kN   "
+               f"std {s['wob_std_n'] * kn:.1f} kN")
+    click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} kN   (tools off, same initial state)")
+    click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} kN")
+    click.echo(f"run time    {elapsed:10.2f} s    on {arch}")
+    click.echo(f"results     {out}")
+    if fig_path:
+        click.echo(f"figure      {fig_path}")
+
+
+@click.command()
+@click.argument("case_file", required=False, type=click.Path(dir_okay=False))
+@case_options
+@json_option
+@handles_errors
+def statics(case_file, sets, as_json):
+    """The static initial state (impending slack-off, friction at its static limit) of CASE_FILE."""
+    from wormti.discretise import discretise
+    from wormti.statics import solve_statics
+
+    case, res = _load(case_file, sets)
+    sign = 1.0 if case.friction.normal_force_sign == "physical" else -1.0
+    grid = discretise(case)
+    st = solve_statics(grid, case.friction.static, case.drilling.initial_wob_n, sign)
+    fn = st.normal_force_n / grid.cell_m
+    if as_json:
+        emit_json({
+            "hook_load_n": st.hook_load_n, "top_displacement_m": st.top_displacement_m,
+            "md_m": grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": fn,
+        })
+        return
+    click.echo(f"case              {case.name}: {grid.n_nodes} nodes every {grid.h_m:g} m")
+    click.echo(f"hook load         {st.hook_load_n * 1e-3:10.1f} kN  (negative = push at the top)")
+    click.echo(f"top displacement  {st.top_displacement_m:10.4f} m   (positive downhole)")
+    click.echo("   md (m)   tension (kN)   contact force (N/m)   inclination (deg)")
+    for p in sorted(set(list(range(0, grid.n_nodes, max(1, grid.n_nodes // 12))) + [grid.n_nodes - 1])):
+        click.echo(f"{grid.s_m[p]:9.1f}   {st.node_tension_n[p] * 1e-3:12.2f}   {fn[p]:19.2f}   "
+                   f"{grid.inc_rad[p] * 57.29577951308232:17.2f}")
+
+
+@click.command()
+@click.option("--instances", type=click.IntRange(min=1), default=1024, show_default=True)
+@click.option("--nodes", type=click.IntRange(min=8), default=601, show_default=True)
+@click.option("--steps", type=click.IntRange(min=1), default=2000, show_default=True)
+@click.option("--reference-steps", type=click.IntRange(min=1), default=None,
+              help="Steps timed on the NumPy reference (default: min(steps, 200)).")
+@engine_options
+@json_option
+@handles_errors
+def bench(instances, nodes, steps, reference_steps, arch, threads, as_json):
+    """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch."""
+    from wormti.bench import run_bench
+
+    r = run_bench(instances, nodes, steps, arch, threads, reference_steps)
+    if as_json:
+        emit_json(r)
+        return
+    click.echo(f"batch      {r['instances']} instances x {r['nodes']} nodes, curved well, stick-slip, 3 shakers")
+    click.echo(f"engine     {r['node_updates_per_s']:.3e} node-updates/s  ({r['steps']} steps, {r['arch']}, "
+               f"{r['threads']} threads)")
+    click.echo(f"reference  {r['reference_node_updates_per_s']:.3e} node-updates/s  "
+               f"({r['reference_steps']} steps, NumPy)")
+    click.echo(f"speedup    {r['speedup']:.1f}x")

@@ -1,0 +1,124 @@
+"""Case files: strict keys, layered defaults, overrides, provenance, and every bad input of the engine issue."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import pytest
+
+from wormti.casefile import CaseError, case_hash, load_case, resolved_toml
+
+CASES = "sweeps/cases"
+
+
+def write(tmp_path, text, name="case.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def test_default_case_is_the_papers_earthworm():
+    case, res = load_case(None)
+    assert case.well.profile == "horizontal" and case.well.td_m == 3000.0
+    assert case.tools.arrangement == "earthworm"
+    assert sorted(case.tools.shaker_positions_m) == [750.0, 1500.0, 2250.0]
+    assert case.tools.pressure_amplitude_pa == 4e6 and case.tools.frequency_hz == 24.0
+    assert case.numerics.duration_s == 50.0
+    # spec defaults
+    assert case.fluid.drag_n_s_m2 == 50.0 and case.friction.law == "stick_slip"
+    assert case.drilling.top_force_n == "static" and case.tools.start_s == 0.5
+
+
+def test_minimal_case_gets_spec_defaults(tmp_path):
+    p = write(tmp_path, """
+        [well]
+        profile = "horizontal"
+        td_m = 500
+    """)
+    case, res = load_case(p)
+    assert case.tools.arrangement == "none"
+    assert case.numerics.node_spacing_m == 5.0 and case.numerics.time_step_s == 5e-4
+    assert res["fluid"]["density_kg_m3"] == 1200.0
+
+
+def test_overrides_and_resolved_roundtrip(tmp_path):
+    case, res = load_case(None, ["friction.static=0.4", "tools.frequency_hz=30", 'friction.law="seed_literal"',
+                                 "string.sections.0.od_m=0.13"])
+    assert case.friction.static == 0.4 and case.tools.frequency_hz == 30.0
+    assert case.friction.law == "seed_literal" and case.string.sections[0].od_m == 0.13
+    p = write(tmp_path, resolved_toml(res), "resolved.toml")
+    case2, res2 = load_case(p)
+    assert case2 == case
+    assert case_hash(res2) == case_hash(res)
+    _, res3 = load_case(None, ["friction.static=0.41"])
+    assert case_hash(res3) != case_hash(res)
+
+
+def test_build_rate_converted_at_the_edge():
+    case, _ = load_case(f"{CASES}/well_4200.toml")
+    assert math.isclose(case.well.build_rate_rad_per_m * 30, 0.0524, rel_tol=1e-4)
+
+
+@pytest.mark.parametrize("sets, fragment", [
+    (["friction.statik=0.3"], "unknown key friction.statik"),
+    (["bogus.key=1"], "unknown case key 'bogus'"),
+    (["friction.static=\"high\""], "friction.static: expected number"),
+    (["well.td_m=-5"], "well.td_m must be > 0"),
+    (["numerics.node_spacing_m=0"], "numerics.node_spacing_m must be > 0"),
+    (["string.sections.0.id_m=0.2"], "id_m < od_m"),
+    (["friction.dynamic=0.5"], "must not exceed friction.static"),
+    (["tools.shaker_positions_m=[750, 1500, 2999]"], "outside the string"),
+    (["tools.shaker_positions_m=[750, 752, 2250]"], "overlap"),
+    (["numerics.time_step_s=1e-3"], "largest allowed"),
+    (['tools.arrangement="wiggle"'], "tools.arrangement"),
+    (['friction.normal_force_sign="upside"'], "normal_force_sign"),
+    (["numerics.duration_s=3"], "no evaluation window"),
+    (["drilling.top_force_n=\"hook\""], "top_force_n"),
+])
+def test_bad_input_names_the_key(sets, fragment):
+    with pytest.raises(CaseError) as err:
+        load_case(None, sets)
+    msg = str(err.value)
+    assert fragment in msg
+    assert "\n" not in msg
+
+
+def test_unstable_time_step_names_largest_allowed():
+    with pytest.raises(CaseError, match=r"9\.667e-04|0\.0009667"):
+        load_case(None, ["numerics.time_step_s=1e-3"])
+
+
+def test_survey_csv_units_and_errors(tmp_path):
+    case, _ = load_case(f"{CASES}/survey_example.toml")
+    assert case.well.survey is not None and len(case.well.survey.md_m) == 6
+    (tmp_path / "ft.csv").write_text("md_ft,inc_deg,azi_deg\n0,0,0\n1000,0,0\n3000,60,10\n")
+    (tmp_path / "bad.csv").write_text("md,inclination\n0,0\n100,10\n")
+    (tmp_path / "dec.csv").write_text("md_m,inc_deg,azi_deg\n0,0,0\n500,10,0\n400,20,0\n")
+    base = """
+        [well]
+        profile = "survey"
+        td_m = {td}
+        survey_csv = "{csv}"
+    """
+    c, _ = load_case(write(tmp_path, base.format(td=900, csv="ft.csv")))
+    assert math.isclose(c.well.survey.md_m[-1], 3000 * 0.3048)
+    with pytest.raises(CaseError, match="lacks column"):
+        load_case(write(tmp_path, base.format(td=90, csv="bad.csv")))
+    with pytest.raises(CaseError, match="increase strictly"):
+        load_case(write(tmp_path, base.format(td=90, csv="dec.csv")))
+    with pytest.raises(CaseError, match="cannot read"):
+        load_case(write(tmp_path, base.format(td=90, csv="missing.csv")))
+
+
+def test_not_toml(tmp_path):
+    with pytest.raises(CaseError, match="not valid TOML"):
+        load_case(write(tmp_path, "[well\nprofile="))
+    with pytest.raises(CaseError, match="cannot read case file"):
+        load_case(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize("name", ["horizontal_3000", "well_4200", "survey_example"])
+def test_every_case_file_loads(name):
+    case, _ = load_case(f"{CASES}/{name}.toml")
+    assert case.name == name

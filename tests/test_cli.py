@@ -1,0 +1,110 @@
+"""`wormti run / statics / bench` end to end through click's test runner, and their bad-input behaviour."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from wormti_cli.main import cli
+
+from wormti import open_results
+
+SHORT = ["--set", "numerics.duration_s=1.2", "--set", "numerics.settle_s=0.2", "--set", "well.td_m=600",
+         "--set", "tools.shaker_positions_m=[150, 300, 450]"]
+
+
+@pytest.fixture()
+def runner():
+    return CliRunner()
+
+
+def test_run_writes_results_and_figure(runner, tmp_path):
+    out = tmp_path / "r.h5"
+    res = runner.invoke(cli, ["run", *SHORT, "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "delta WOB" in res.output and str(out) in res.output
+    assert out.exists() and out.with_suffix(".png").exists()
+    r = open_results(out)
+    assert r.n_instances == 2 and list(r["is_baseline"]) == [0, 1]
+    assert "case_toml" in r.attrs and len(r.attrs["case_hash"]) == 64
+
+
+def test_run_json_is_the_only_stdout(runner, tmp_path):
+    out = tmp_path / "r.h5"
+    res = runner.invoke(cli, ["run", *SHORT, "-o", str(out), "--json", "--no-plot"])
+    assert res.exit_code == 0, res.output
+    obj = json.loads(res.stdout)
+    for key in ("hook_load_n", "wob_mean_n", "wob_min_n", "wob_max_n", "wob_std_n", "delta_wob_n",
+                "baseline_wob_mean_n", "elapsed_s", "arch", "output"):
+        assert key in obj
+    assert obj["output"] == str(out) and obj["arch"] == "cpu"
+    r = open_results(out)
+    assert np.isclose(obj["delta_wob_n"], r["delta_wob_n"][0])
+    assert np.isclose(obj["delta_wob_n"], obj["wob_mean_n"] - obj["baseline_wob_mean_n"])
+
+
+def test_run_case_file(runner, tmp_path):
+    res = runner.invoke(cli, ["run", "sweeps/cases/well_4200.toml", "--set", "numerics.duration_s=0.8",
+                              "--set", "numerics.settle_s=0.1", "-o", str(tmp_path / "w.h5"), "--json",
+                              "--no-plot"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["hook_load_n"] > 0  # a vertical section: the hook carries weight
+
+
+def test_statics_json(runner):
+    res = runner.invoke(cli, ["statics", "--json"])
+    assert res.exit_code == 0, res.output
+    obj = json.loads(res.stdout)
+    assert abs(obj["hook_load_n"] + 233.2e3) < 0.05e3
+    assert abs(obj["top_displacement_m"] - 0.489) < 5e-4
+    assert len(obj["md_m"]) == len(obj["tension_n"]) == len(obj["normal_force_n_per_m"]) == 601
+
+
+def test_bench_json_small(runner):
+    res = runner.invoke(cli, ["bench", "--instances", "4", "--nodes", "41", "--steps", "50", "--json"])
+    assert res.exit_code == 0, res.output
+    obj = json.loads(res.stdout)
+    for key in ("node_updates_per_s", "reference_node_updates_per_s", "speedup", "instances", "nodes", "steps",
+                "arch", "threads"):
+        assert key in obj
+    assert obj["instances"] == 4 and obj["nodes"] == 41 and obj["node_updates_per_s"] > 0
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["run", "--set", "friction.statik=0.3"], "unknown key friction.statik"),
+    (["run", "--set", "numerics.time_step_s=0.002"], "largest allowed"),
+    (["run", "--set", "tools.shaker_positions_m=[10, 3000]"], "outside the string"),
+    (["run", "--set", "string.sections.0.id_m=0.2"], "id_m"),
+    (["run", "--set", "well.td_m=-1"], "td_m"),
+    (["run", "--set", "friction.dynamic=0.9"], "friction.dynamic"),
+    (["run", "missing.toml"], "cannot read case file"),
+    (["statics", "--set", "numerics.node_spacing_m=-5"], "node_spacing_m"),
+])
+def test_bad_input_one_line_exit_2_no_file(runner, tmp_path, args, fragment):
+    out = tmp_path / "bad.h5"
+    res = runner.invoke(cli, [*args, "-o", str(out)] if args[0] == "run" else args)
+    assert res.exit_code == 2, res.output
+    assert fragment in res.stderr
+    assert res.stderr.strip().count("\n") == 0 and "Traceback" not in res.output
+    assert not out.exists()
+    assert not list(tmp_path.iterdir())
+
+
+def test_unwritable_output(runner, tmp_path):
+    res = runner.invoke(cli, ["run", *SHORT, "-o", str(tmp_path / "no" / "such" / "dir.h5")])
+    assert res.exit_code == 2 and "does not exist" in res.stderr
+
+
+def test_cuda_refused_without_gpu(runner, tmp_path):
+    from wormti import backend
+
+    try:
+        res = runner.invoke(cli, ["run", *SHORT, "--arch", "cuda", "-o", str(tmp_path / "c.h5")])
+        if res.exit_code == 0:
+            pytest.skip("a CUDA GPU is present")
+        assert res.exit_code == 2 and "cuda" in res.stderr
+        assert not (tmp_path / "c.h5").exists()
+    finally:
+        backend.init("cpu", 2)

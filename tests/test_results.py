@@ -1,0 +1,76 @@
+"""HDF5 results: dimension scales, units, provenance, xarray compatibility, symmetric write/open, bad files."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+import xarray as xr
+from conftest import short_case
+
+from wormti import open_results, simulate, write_results
+from wormti.results import SCHEMA, ResultsError
+
+
+@pytest.fixture(scope="module")
+def results():
+    case = short_case("well.td_m=600", "tools.shaker_positions_m=[150, 300, 450]", "numerics.duration_s=1.0",
+                      "numerics.settle_s=0.2")
+    return simulate(case)
+
+
+def test_roundtrip_and_xarray(results, tmp_path):
+    path = write_results(tmp_path / "r.h5", results, {"case_hash": "abc", "case_toml": "x = 1"})
+    back = open_results(path)
+    for k, v in results.data.items():
+        np.testing.assert_array_equal(back[k], v, err_msg=k)
+    assert back.attrs["case_hash"] == "abc"
+    ds = xr.open_dataset(path, engine="h5netcdf")
+    assert set(ds.dims) >= {"instance", "time_s", "md_m"}
+    assert ds["wob_n"].dims == ("instance", "time_s")
+    assert ds["max_velocity_m_s"].dims == ("instance", "md_m")
+    assert ds["wob_mean_n"].dims == ("instance",)
+    np.testing.assert_array_equal(ds["time_s"].values, results.time_s)
+    np.testing.assert_array_equal(ds["md_m"].values, results.md_m)
+    for name in SCHEMA:
+        assert "units" in ds[name].attrs, name
+    assert ds["wob_n"].attrs["units"] == "N"
+    assert list(ds["arrangement"].values) == ["earthworm", "none"]
+    ds.close()
+
+
+def test_every_dataset_has_units(results, tmp_path):
+    path = write_results(tmp_path / "r.h5", results)
+    with h5py.File(path) as f:
+        for name, obj in f.items():
+            assert "units" in obj.attrs, name
+
+
+def test_delta_wob_against_own_baseline(results):
+    d = results.data
+    assert d["is_baseline"][1] == 1 and d["baseline_index"][0] == 1
+    assert d["delta_wob_n"][0] == d["wob_mean_n"][0] - d["wob_mean_n"][1]
+    assert d["delta_wob_n"][1] == 0.0
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ResultsError, match="does not exist"):
+        open_results(tmp_path / "none.h5")
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(b"not hdf5 at all")
+    with pytest.raises(ResultsError, match="not a readable wormti results file"):
+        open_results(junk)
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["x"] = 1
+    with pytest.raises(ResultsError, match="not a wormti results file"):
+        open_results(other)
+
+
+def test_failed_write_leaves_nothing(results, tmp_path):
+    bad = dict(results.data)
+    bad["no_such_dataset"] = np.zeros(3)
+    broken = type(results)(results.time_s, results.md_m, bad, results.strings, results.attrs)
+    with pytest.raises(KeyError):
+        write_results(tmp_path / "r.h5", broken)
+    assert list(tmp_path.iterdir()) == []
