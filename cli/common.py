@@ -40,9 +40,12 @@ def handles_errors(fn):
                 click.echo("interrupted: nothing was written", err=True)
                 sys.exit(130)
             finally:
+                shown = set()
                 for w in caught:
-                    if not issubclass(w.category, DeprecationWarning):
-                        click.echo(f"warning: {w.message}", err=True)
+                    msg = str(w.message)
+                    if not issubclass(w.category, DeprecationWarning) and msg not in shown:
+                        shown.add(msg)
+                        click.echo(f"warning: {msg}", err=True)
 
     return wrapper
 
@@ -92,14 +95,15 @@ def _jsonable(x):
     raise TypeError(type(x))
 
 
-def progress_bar(total: int, desc: str, enabled: bool = True):
-    """A tqdm bar on stderr; returns (callback(done, total), close())."""
+def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step"):
+    """A tqdm bar on stderr (done, rate, time left); returns (callback(done, total), close())."""
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=desc, unit="step", unit_scale=True, file=sys.stderr, disable=not enabled,
-               leave=False, dynamic_ncols=True)
+    bar = tqdm(total=total, desc=desc, unit=unit, unit_scale=unit == "step", file=sys.stderr,
+               disable=not enabled, leave=False, dynamic_ncols=True,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} {unit}s [{elapsed}<{remaining}, {rate_fmt}]")
 
-    def update(done: int, _total: int) -> None:
+    def update(done: float, _total: int) -> None:
         bar.update(done - bar.n)
 
     return update, bar.close

@@ -7,6 +7,7 @@ import click
 from wormti import __version__
 
 from .run import bench, run, statics
+from .sweep import info, sweep, table
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -21,6 +22,9 @@ def cli() -> None:
 cli.add_command(run)
 cli.add_command(statics)
 cli.add_command(bench)
+cli.add_command(sweep)
+cli.add_command(info)
+cli.add_command(table)
 
 
 def main() -> None:

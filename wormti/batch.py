@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .case import Case
+from .case import Case, Fluid
 from .discretise import Grid, discretise, shaker_table
 from .statics import StaticState, solve_statics
 from .tools import PULSE_SHAPES, Tools
@@ -94,9 +94,14 @@ class Batch:
 
 
 def tools_off(case: Case) -> Case:
-    """The same case with the tools switched off (the delta_wob baseline); windows unchanged."""
-    return replace(case, tools=Tools(arrangement="none", shaker_length_m=case.tools.shaker_length_m,
-                                     start_s=case.tools.start_s, frequency_hz=case.tools.frequency_hz))
+    """The same case with the tools switched off (the delta_wob baseline); windows unchanged.
+
+    Keys that only shape the pulse (frequency, amplitude, pulse speed, mud viscosity) are reset to their
+    defaults, so cases differing only in those share one baseline.
+    """
+    return replace(case, tools=Tools(arrangement="none", start_s=case.tools.start_s),
+                   fluid=replace(case.fluid, pulse_speed_m_s=Fluid.pulse_speed_m_s,
+                                 plastic_viscosity_pa_s=Fluid.plastic_viscosity_pa_s))
 
 
 def _static_key(case: Case):

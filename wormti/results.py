@@ -78,6 +78,8 @@ class Results:
     data: dict[str, np.ndarray]
     strings: dict[str, list[str]]
     attrs: dict[str, Any] = field(default_factory=dict)
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+    """Swept keys along `instance` (sweep stores only)."""
 
     @property
     def n_instances(self) -> int:
@@ -126,7 +128,9 @@ class Results:
         time_s = np.arange(batch.n_samples) * batch.output_every * batch.time_step_s
         attrs = {"arch": arch, "elapsed_s": float(elapsed_s), "time_step_s": batch.time_step_s,
                  "friction_law": batch.law}
-        return cls(time_s=time_s, md_m=batch.grids[0].s_m.copy(), data=data, strings=strings, attrs=attrs)
+        grids = [g.s_m for g in batch.grids]
+        md = grids[0].copy() if all(np.array_equal(g, grids[0]) for g in grids) else np.stack(grids)
+        return cls(time_s=time_s, md_m=md, data=data, strings=strings, attrs=attrs)
 
     def summary(self, instance: int = 0) -> dict[str, float]:
         """Scalars of one instance (N), plus the hook load."""
@@ -169,15 +173,19 @@ def _write_coord(f: h5py.File, name: str, values: np.ndarray, units: str, long_n
     return ds
 
 
-def write_results(path: str | Path, results: Results, extra_attrs: dict[str, Any] | None = None) -> Path:
-    """Write `results` to HDF5 at `path` atomically (temporary name, then rename)."""
+def write_results(path: str | Path, results: Results, extra_attrs: dict[str, Any] | None = None,
+                  columns: dict[str, tuple[np.ndarray, str, dict]] | None = None) -> Path:
+    """Write `results` to HDF5 at `path` atomically (temporary name, then rename).
+
+    `columns`: extra 1-D datasets along `instance` (name -> (values, units, attrs)), e.g. swept keys.
+    """
     path = check_writable(path)
     attrs = {**results.attrs, **(extra_attrs or {})}
     fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
         with h5py.File(tmp, "w") as f:
-            write_group(f, results, attrs)
+            write_group(f, results, attrs, columns)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -186,15 +194,29 @@ def write_results(path: str | Path, results: Results, extra_attrs: dict[str, Any
     return path
 
 
-def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any]) -> None:
-    """Write the datasets and attributes of `results` into an open HDF5 file or group."""
+def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any],
+                columns: dict[str, tuple[np.ndarray, str, dict]] | None = None) -> None:
+    """Write the datasets and attributes of `results` into an open HDF5 file or group.
+
+    A 1-D `md_m` (shared grid) becomes the `md_m` dimension scale; a 2-D one (instances on different
+    grids, NaN-padded) becomes dataset `node_md_m` (instance, node) on a `node` index scale.
+    """
+    shared_grid = np.ndim(results.md_m) == 1
     scales = {
         "instance": _write_coord(f, "instance", np.arange(results.n_instances), "1", "instance index"),
         "time_s": _write_coord(f, "time_s", results.time_s, "s", "time"),
-        "md_m": _write_coord(f, "md_m", results.md_m, "m", "measured depth of the node"),
         "shaker": _write_coord(f, "shaker", np.arange(results.data["shaker_positions_m"].shape[1]), "1",
                                "shaker slot"),
     }
+    if shared_grid:
+        scales["md_m"] = _write_coord(f, "md_m", results.md_m, "m", "measured depth of the node")
+    else:
+        scales["md_m"] = _write_coord(f, "node", np.arange(results.md_m.shape[1]), "1", "node index")
+        ds = f.create_dataset("node_md_m", data=results.md_m)
+        ds.attrs["units"] = "m"
+        ds.attrs["long_name"] = "measured depth of the node (NaN = beyond this instance's string)"
+        ds.dims[0].attach_scale(scales["instance"])
+        ds.dims[1].attach_scale(scales["md_m"])
     for name, arr in results.data.items():
         dims, units, long_name = SCHEMA[name]
         ds = f.create_dataset(name, data=arr, compression="gzip" if np.ndim(arr) == 2 and arr.size > 4096 else None)
@@ -206,6 +228,18 @@ def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any]) -> None:
         ds = f.create_dataset(name, data=np.array(vals, dtype=object), dtype=h5py.string_dtype())
         ds.attrs["units"] = "1"
         ds.attrs["long_name"] = STRING_VARS[name]
+        ds.dims[0].attach_scale(scales["instance"])
+    for name, (vals, units, cattrs) in (columns or {}).items():
+        if vals.dtype == object:
+            ds = f.create_dataset(name, data=vals, dtype=h5py.string_dtype())
+        else:
+            ds = f.create_dataset(name, data=vals)
+        ds.attrs["units"] = units
+        ds.attrs["long_name"] = cattrs.get("long_name", f"swept case key {name}")
+        for k, v in cattrs.items():
+            if k != "long_name":
+                ds.attrs[k] = v
+        ds.attrs["swept_key"] = 1
         ds.dims[0].attach_scale(scales["instance"])
     f.attrs["format"] = FORMAT
     f.attrs["format_version"] = FORMAT_VERSION
@@ -238,4 +272,9 @@ def read_group(f: h5py.Group) -> Results:
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     for k in ("format", "format_version", "created"):
         attrs.pop(k, None)
-    return Results(time_s=f["time_s"][()], md_m=f["md_m"][()], data=data, strings=strings, attrs=attrs)
+    md = f["md_m"][()] if "md_m" in f else f["node_md_m"][()]
+    res = Results(time_s=f["time_s"][()], md_m=md, data=data, strings=strings, attrs=attrs)
+    res.columns = {k: f[k][()] for k in f if f[k].attrs.get("swept_key", 0) == 1}
+    res.columns = {k: (np.array([x.decode() if isinstance(x, bytes) else x for x in v], dtype=object)
+                       if v.dtype == object else v) for k, v in res.columns.items()}
+    return res

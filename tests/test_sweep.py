@@ -1,0 +1,264 @@
+"""Sweeps: expansion, Monte-Carlo reproducibility, shared baselines, the store, resume, sweep files, bad input."""
+
+from __future__ import annotations
+
+import glob
+import json
+import textwrap
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from wormti import open_results
+from wormti.sweep import SweepError, expand, load_sweep, monte_carlo_samples, plan
+from wormti_cli.main import cli
+
+SHORT = """
+name = "t"
+base = "default"
+[overrides]
+"numerics.duration_s" = 0.9
+"numerics.settle_s" = 0.2
+"well.td_m" = 400.0
+"tools.shaker_positions_m" = [100.0, 200.0, 300.0]
+"""
+
+
+def sweep_file(tmp_path, body, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(SHORT + body))
+    return p
+
+
+GRID = """
+[[grid]]
+key = "tools.pressure_amplitude_pa"
+values = [1e6, 4e6]
+[[grid]]
+key = "tools.frequency_hz"
+start = 10.0
+stop = 40.0
+num = 3
+"""
+
+
+def test_grid_expansion_order_and_counts(tmp_path):
+    sw = load_sweep(sweep_file(tmp_path, GRID))
+    pts = expand(sw)
+    assert len(pts) == 6
+    # row-major: the first axis varies slowest
+    assert [dict(p.values)["tools.pressure_amplitude_pa"] for p in pts] == [1e6] * 3 + [4e6] * 3
+    assert [dict(p.values)["tools.frequency_hz"] for p in pts] == [10.0, 25.0, 40.0] * 2
+    pl = plan(sw, batch_size=4)
+    # frequency and amplitude do not change the baseline: one baseline shared by all six
+    assert pl.n_points == 6 and len(pl.cases) == 7
+    assert set(pl.baseline_index[:6]) == {6}
+    assert [len(b) for b in pl.batches] == [4, 3]
+
+
+def test_log_axis_zip_axis_and_spacing(tmp_path):
+    sw = load_sweep(sweep_file(tmp_path, """
+        [[grid]]
+        key = "fluid.drag_n_s_m2"
+        start = 1.0
+        stop = 1000.0
+        num = 4
+        scale = "log"
+        [[grid]]
+        keys = ["tools.arrangement", "tools.shaker_positions_m"]
+        values = [["earthworm", [300.0]], ["multi", [300.0, 200.0]]]
+        [[grid]]
+        key = "tools.shaker_spacing_m"
+        values = [50.0, 100.0]
+        bit_nearest_m = 350.0
+        count = 2
+    """))
+    pts = expand(sw)
+    assert len(pts) == 4 * 2 * 2
+    np.testing.assert_allclose(sorted({dict(p.values)["fluid.drag_n_s_m2"] for p in pts}), [1, 10, 100, 1000])
+    pl = plan(sw)
+    c = pl.cases[0]
+    # the spacing axis is applied after the zipped layout: positions from bit-nearest, count, spacing
+    assert c.tools.shaker_positions_m == (350.0, 300.0)
+    # baselines differ by drag only (4 distinct tools-off cases)
+    assert len(pl.cases) - pl.n_points == 4
+
+
+def test_monte_carlo_reproducible_and_bounded(tmp_path):
+    body = """
+        [monte_carlo]
+        n = 8
+        seed = 11
+        sampling = "{s}"
+        [monte_carlo.params."friction.static"]
+        distribution = "normal"
+        mean = 0.35
+        std = 0.05
+        low = 0.3
+        high = 0.4
+        [monte_carlo.params."fluid.drag_n_s_m2"]
+        distribution = "lognormal"
+        median = 50.0
+        sigma = 0.5
+    """
+    for s in ("random", "latin_hypercube"):
+        a = monte_carlo_samples(load_sweep(sweep_file(tmp_path, body.format(s=s))).monte_carlo)
+        b = monte_carlo_samples(load_sweep(sweep_file(tmp_path, body.format(s=s), "b.toml")).monte_carlo)
+        np.testing.assert_array_equal(a, b)
+        assert a.shape == (8, 2) and np.all((a[:, 0] >= 0.3) & (a[:, 0] <= 0.4)) and np.all(a[:, 1] > 0)
+    lhs = monte_carlo_samples(load_sweep(sweep_file(tmp_path, body.format(s="latin_hypercube"))).monte_carlo)
+    # Latin hypercube: one sample in each of the n equal-probability strata of each key
+    from scipy import stats
+
+    u = stats.truncnorm.cdf(lhs[:, 0], -1, 1, loc=0.35, scale=0.05)
+    assert sorted(np.floor(u * 8).astype(int)) == list(range(8))
+
+
+MC_RUN = """
+[[grid]]
+key = "tools.pressure_amplitude_pa"
+values = [2e6, 4e6]
+[monte_carlo]
+n = 3
+seed = 5
+[monte_carlo.params."friction.static"]
+distribution = "uniform"
+low = 0.3
+high = 0.4
+"""
+
+
+@pytest.fixture(scope="module")
+def mc_store(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("mc")
+    p = sweep_file(tmp, MC_RUN)
+    out = tmp / "a.h5"
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out), "--batch-size", "64", "--json"])
+    assert res.exit_code == 0, res.output
+    return p, out, json.loads(res.stdout)
+
+
+def test_same_results_whatever_the_batch_size(mc_store, tmp_path):
+    p, out, summary = mc_store
+    assert summary["instances"] == 6 and summary["batches"] == 1
+    out2 = tmp_path / "b.h5"
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out2), "--batch-size", "2", "--threads", "1"])
+    assert res.exit_code == 0, res.output
+    a, b = open_results(out), open_results(out2)
+    assert b.attrs["n_batches"] > 1
+    for k in ("wob_n", "delta_wob_n", "max_velocity_m_s", "friction_static"):
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_store_opens_in_xarray_and_unstacks(mc_store):
+    _, out, _ = mc_store
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    pts = ds.where(ds.is_baseline == 0, drop=True)
+    pts = pts.assign_coords(sample=("instance", np.tile(np.arange(3), 2)))
+    grid = pts.set_index(instance=["tools.pressure_amplitude_pa", "sample"]).unstack("instance")
+    assert grid["delta_wob_n"].shape == (2, 3)
+    assert ds.attrs["complete"] == 1 and "sweep_toml" in ds.attrs
+    # every instance's delta refers to its own baseline
+    base = ds.baseline_index.values.astype(int)
+    np.testing.assert_allclose(ds.delta_wob_n.values, ds.wob_mean_n.values - ds.wob_mean_n.values[base])
+    assert (ds.is_baseline.values[base] == 1).all()
+    ds.close()
+
+
+def test_resume_after_interruption_is_identical(mc_store, tmp_path, monkeypatch):
+    from wormti import study
+
+    p, out, _ = mc_store
+    crashed = tmp_path / "c.h5"
+
+    class Killed(Exception):
+        pass
+
+    def die(code):
+        raise Killed(code)
+
+    monkeypatch.setenv(study.KILL_HOOK_ENV, "1")
+    monkeypatch.setattr(study.os, "_exit", die)
+    sw = load_sweep(p)
+    pl = plan(sw, batch_size=3)
+    with pytest.raises(Killed):
+        study.run_sweep(sw, pl, crashed)
+    assert not crashed.exists()
+    shards = sorted(glob.glob(str(crashed) + ".shards/batch-*.h5"))
+    assert len(shards) == 1 and not glob.glob(str(crashed) + ".shards/.*tmp")
+    monkeypatch.delenv(study.KILL_HOOK_ENV)
+    info = study.run_sweep(sw, pl, crashed)
+    assert info["batches_run"] == len(pl.batches) - 1
+    a, b = open_results(out), open_results(crashed)
+    for k in a.data:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    # a complete store is not rerun
+    assert study.run_sweep(sw, pl, crashed)["batches_run"] == 0
+
+
+def test_store_of_another_sweep_is_refused(mc_store, tmp_path):
+    _, out, _ = mc_store
+    other = sweep_file(tmp_path, GRID, "other.toml")
+    res = CliRunner().invoke(cli, ["sweep", str(other), "-o", str(out)])
+    assert res.exit_code == 2 and "not written by this sweep file" in res.stderr
+    assert open_results(out).attrs["sweep_hash"]  # untouched
+
+
+def test_info_and_table(mc_store):
+    _, out, _ = mc_store
+    r = CliRunner().invoke(cli, ["info", str(out), "--json"])
+    assert r.exit_code == 0, r.output
+    obj = json.loads(r.stdout)
+    assert obj["kind"] == "sweep" and obj["complete"] and "friction.static" in obj["swept_keys"]
+    t = CliRunner().invoke(cli, ["table", str(out), "--by", "tools.pressure_amplitude_pa", "--csv"])
+    assert t.exit_code == 0, t.output
+    lines = t.stdout.strip().splitlines()
+    assert lines[0].startswith("tools.pressure_amplitude_pa,wob_mean_kn") and len(lines) == 3
+    bad = CliRunner().invoke(cli, ["table", str(out), "--by", "nope"])
+    assert bad.exit_code == 2 and "not a swept key" in bad.stderr
+
+
+@pytest.mark.parametrize("body, fragment", [
+    ('[[grid]]\nkey = "friction.nope"\nvalues = [1]\n', "not a case key"),
+    ('[[grid]]\nkey = "friction.static"\nvalues = []\n', "empty"),
+    ('[[grid]]\nkey = "friction.static"\nvalues = [0.3]\nbogus = 1\n', "unknown key grid[0].bogus"),
+    ('[monte_carlo]\nn = 4\n[monte_carlo.params."friction.static"]\ndistribution = "uniform"\nlow = 0.5\n'
+     'high = 0.4\n', "low < high"),
+    ('[monte_carlo]\nn = 4\n[monte_carlo.params."friction.static"]\ndistribution = "weibull"\n', "distribution"),
+    ('[monte_carlo]\nn = 0\n', "monte_carlo.n"),
+    ('[nonsense]\nx = 1\n', "unknown sweep key"),
+    ('[[grid]]\nkey = "friction.dynamic"\nvalues = [0.2, 0.5]\n', "must not exceed friction.static"),
+])
+def test_bad_sweep_files(tmp_path, body, fragment):
+    p = sweep_file(tmp_path, body)
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(tmp_path / "x.h5")])
+    assert res.exit_code == 2, res.output
+    assert fragment in res.stderr and "Traceback" not in res.output
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_memory_refusal_suggests_batch_size(tmp_path, monkeypatch):
+    from wormti import sweep as sweep_mod
+
+    monkeypatch.setattr(sweep_mod, "available_memory_bytes", lambda: 100_000)
+    p = sweep_file(tmp_path, GRID)
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(tmp_path / "x.h5")])
+    assert res.exit_code == 2 and "--batch-size" in res.stderr
+
+
+@pytest.mark.parametrize("path", sorted(glob.glob("sweeps/paper/*.toml")))
+def test_every_paper_sweep_loads(path):
+    sw = load_sweep(path)
+    pl = plan(sw)
+    assert pl.n_points >= 4 and sw.description
+
+
+def test_a_paper_sweep_runs_shortened(tmp_path):
+    out = tmp_path / "arr.h5"
+    res = CliRunner().invoke(cli, ["sweep", "sweeps/paper/arrangements.toml", "-o", str(out), "--set",
+                                   "numerics.duration_s=0.8", "--set", "numerics.settle_s=0.1", "--json"])
+    assert res.exit_code == 0, res.output
+    r = open_results(out)
+    assert r.n_instances == 15 and np.all(np.isfinite(r["delta_wob_n"]))

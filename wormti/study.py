@@ -1,0 +1,207 @@
+"""Run a planned sweep into one results store: one shard per batch, resumable, then assembled.
+
+Layout on disk while running: `STUDY.h5.shards/batch-0000.h5 ...` (each written to a temporary name and
+renamed into place, so a shard that exists is complete) and `STUDY.h5.shards/index.json` (the sweep hash
+and the finished batches). When every batch is done the shards are joined into `STUDY.h5` (again via a
+temporary name) and the shard folder is removed. Interrupting loses at most the batches in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .batch import build_batch
+from .results import Results, ResultsError, open_results, read_group, write_group, write_results
+from .simulate import run_raw
+from .sweep import Plan, Sweep, SweepError, _atomic_json, param_columns, shard_dir
+
+KILL_HOOK_ENV = "WORMTI_TEST_KILL_AFTER_BATCHES"
+"""Test hook: after this many newly written shards the process exits abruptly (simulated crash)."""
+
+
+def run_batch_results(pl: Plan, batch_id: int, engine: str = "taichi", arch: str = "cpu",
+                      threads: int | None = None, progress: Callable[[int, int], None] | None = None) -> Results:
+    """Results of one batch; `delta_wob` is filled in at assembly (baselines may sit in other batches)."""
+    idx = pl.batches[batch_id]
+    batch = build_batch([pl.cases[i] for i in idx], [pl.points[i] is None for i in idx])
+    t0 = time.perf_counter()
+    raw = run_raw(batch, engine, arch, threads, progress)
+    return Results.from_raw(batch, raw, np.arange(len(idx)), elapsed_s=time.perf_counter() - t0, arch=arch)
+
+
+def write_shard(path: Path, res: Results, sweep_hash: str, batch_id: int, instances: list[int]) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with h5py.File(tmp, "w") as f:
+            write_group(f, res, {**res.attrs, "sweep_hash": sweep_hash, "batch_id": batch_id,
+                                 "instances": json.dumps(instances)})
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def shard_ok(path: Path, sweep_hash: str, instances: list[int]) -> bool:
+    """A finished shard of this sweep for exactly these instances (anything else is rerun)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("sweep_hash") == sweep_hash and json.loads(f.attrs["instances"]) == instances
+    except (OSError, KeyError, ValueError):
+        return False
+
+
+def read_shard(path: Path) -> Results:
+    with h5py.File(path, "r") as f:
+        return read_group(f)
+
+
+def prepare(store: Path, sweep: Sweep, pl: Plan, force: bool = False) -> Path:
+    """Check the store and shard folder belong to this sweep (or clear them with `force`); returns the folder."""
+    sdir = shard_dir(store)
+    if store.exists():
+        try:
+            old = open_results(store)
+        except ResultsError:
+            old = None
+        same = old is not None and old.attrs.get("sweep_hash") == sweep.sweep_hash
+        if not same and not force:
+            raise SweepError(f"{str(store)!r} exists and was not written by this sweep file; "
+                             "choose another -o or pass --force to overwrite it")
+    index = sdir / "index.json"
+    if index.exists():
+        try:
+            info = json.loads(index.read_text())
+        except (OSError, ValueError):
+            info = {}
+        if info.get("sweep_hash") != sweep.sweep_hash:
+            if not force:
+                raise SweepError(f"{str(sdir)!r} holds shards of a different sweep file; "
+                                 "choose another -o or pass --force to discard them")
+            shutil.rmtree(sdir)
+    if force and store.exists():
+        old = None
+        try:
+            old = open_results(store)
+        except ResultsError:
+            pass
+        if old is None or old.attrs.get("sweep_hash") != sweep.sweep_hash:
+            store.unlink()
+    sdir.mkdir(exist_ok=True)
+    _atomic_json(index, {"sweep_hash": sweep.sweep_hash, "batches": len(pl.batches), "done": _done(sdir, sweep, pl)})
+    return sdir
+
+
+def _done(sdir: Path, sweep: Sweep, pl: Plan) -> list[int]:
+    return [b for b, idx in enumerate(pl.batches) if shard_ok(sdir / f"batch-{b:04d}.h5", sweep.sweep_hash, idx)]
+
+
+def run_sweep(sweep: Sweep, pl: Plan, store: str | Path, engine: str = "taichi", arch: str = "cpu",
+              threads: int | None = None, force: bool = False,
+              progress: Callable[[float, int], None] | None = None, provenance: dict | None = None) -> dict:
+    """Run the missing batches of `pl` into shards, then assemble `store`. Returns a summary dict."""
+    store = Path(store)
+    if store.exists() and not force:
+        try:
+            old = open_results(store)
+            if old.attrs.get("sweep_hash") == sweep.sweep_hash and old.attrs.get("complete") == 1:
+                return {"output": str(store), "instances": pl.n_points, "batches": len(pl.batches),
+                        "batches_run": 0, "elapsed_s": 0.0, "resumed": True}
+        except ResultsError:
+            pass
+    sdir = prepare(store, sweep, pl, force)
+    done = set(_done(sdir, sweep, pl))
+    total = len(pl.cases)
+    finished = sum(len(pl.batches[b]) for b in done)
+    kill_after = int(os.environ.get(KILL_HOOK_ENV, "0") or 0)
+    t0 = time.perf_counter()
+    ran = 0
+    if progress:
+        progress(finished, total)
+    for b, idx in enumerate(pl.batches):
+        if b in done:
+            continue
+        n_steps = pl.cases[idx[0]].numerics.n_steps
+
+        def cb(k, _n, base=finished, size=len(idx), n_steps=n_steps):
+            if progress:
+                progress(base + size * k / n_steps, total)
+
+        res = run_batch_results(pl, b, engine, arch, threads, cb)
+        write_shard(sdir / f"batch-{b:04d}.h5", res, sweep.sweep_hash, b, idx)
+        done.add(b)
+        finished += len(idx)
+        ran += 1
+        _atomic_json(sdir / "index.json", {"sweep_hash": sweep.sweep_hash, "batches": len(pl.batches),
+                                           "done": sorted(done)})
+        if progress:
+            progress(finished, total)
+        if kill_after and ran >= kill_after:
+            os._exit(137)  # the test hook: die like a killed process, without cleanup
+    results = assemble(sdir, sweep, pl)
+    attrs = {**(provenance or {}), "sweep_toml": sweep.text, "sweep_hash": sweep.sweep_hash, "sweep_name": sweep.name,
+             "complete": 1, "n_batches": len(pl.batches), "batches_done": json.dumps(sorted(done)),
+             "n_points": pl.n_points, "swept_keys": json.dumps(list(sweep.swept_keys))}
+    write_results(store, results, attrs, param_columns(sweep, pl))
+    shutil.rmtree(sdir, ignore_errors=True)
+    return {"output": str(store), "instances": pl.n_points, "baselines": len(pl.cases) - pl.n_points,
+            "batches": len(pl.batches), "batches_run": ran, "elapsed_s": time.perf_counter() - t0,
+            "resumed": ran < len(pl.batches)}
+
+
+def _pad(arrs: list[np.ndarray], width: int, fill=np.nan) -> np.ndarray:
+    out = []
+    for a in arrs:
+        if a.shape[1] < width:
+            pad = np.full((a.shape[0], width - a.shape[1]), fill, dtype=np.result_type(a, np.float64))
+            a = np.concatenate([a.astype(pad.dtype), pad], axis=1)
+        out.append(a)
+    return np.concatenate(out, axis=0)
+
+
+def assemble(sdir: Path, sweep: Sweep, pl: Plan) -> Results:
+    """Join the shards in global instance order; compute delta_wob against each instance's own baseline."""
+    from .results import SCHEMA
+
+    parts = []
+    for b, idx in enumerate(pl.batches):
+        path = sdir / f"batch-{b:04d}.h5"
+        if not shard_ok(path, sweep.sweep_hash, idx):
+            raise SweepError(f"shard {str(path)!r} is missing or incomplete; rerun the sweep to finish it")
+        parts.append((idx, read_shard(path)))
+    order = np.argsort(np.concatenate([np.array(idx) for idx, _ in parts]), kind="stable")
+    n_time = max(r.time_s.size for _, r in parts)
+    time_s = max((r.time_s for _, r in parts), key=len)
+    shared = all(np.array_equal(r.md_m, parts[0][1].md_m) for _, r in parts)
+    n_node = max(r.md_m.shape[-1] for _, r in parts)
+    data = {}
+    for name in parts[0][1].data:
+        dims = SCHEMA[name][0]
+        arrs = [r.data[name] for _, r in parts]
+        if len(dims) == 2 and dims[1] in ("time_s", "md_m"):
+            width = n_time if dims[1] == "time_s" else n_node
+            data[name] = _pad(arrs, width)[order]
+        elif name == "shaker_positions_m":
+            data[name] = _pad(arrs, max(a.shape[1] for a in arrs))[order]
+        else:
+            data[name] = np.concatenate(arrs)[order]
+    strings = {k: list(np.concatenate([np.array(r.strings[k], dtype=object) for _, r in parts])[order])
+               for k in parts[0][1].strings}
+    base = pl.baseline_index
+    data["baseline_index"] = base
+    data["baseline_wob_mean_n"] = data["wob_mean_n"][base]
+    data["delta_wob_n"] = data["wob_mean_n"] - data["wob_mean_n"][base]
+    if shared:
+        md = parts[0][1].md_m
+    else:
+        md = _pad([np.broadcast_to(r.md_m, (r.n_instances, r.md_m.shape[-1])) for _, r in parts], n_node)[order]
+    attrs = {k: v for k, v in parts[0][1].attrs.items() if k not in ("batch_id", "instances", "elapsed_s")}
+    attrs["elapsed_s"] = float(sum(r.attrs.get("elapsed_s", 0.0) for _, r in parts))
+    return Results(time_s=time_s, md_m=md, data=data, strings=strings, attrs=attrs)
