@@ -6,6 +6,7 @@ import click
 
 from wormti import __version__
 
+from .optimize import optimize
 from .run import bench, run, statics
 from .sweep import info, sweep, table
 
@@ -25,6 +26,7 @@ cli.add_command(bench)
 cli.add_command(sweep)
 cli.add_command(info)
 cli.add_command(table)
+cli.add_command(optimize)
 
 
 def main() -> None:

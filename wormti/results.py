@@ -278,3 +278,83 @@ def read_group(f: h5py.Group) -> Results:
     res.columns = {k: (np.array([x.decode() if isinstance(x, bytes) else x for x in v], dtype=object)
                        if v.dtype == object else v) for k, v in res.columns.items()}
     return res
+
+
+# ----------------------------------------------------------------------------- optimisation files
+
+OPT_FORMAT = "wormti-optimization"
+
+
+def write_optimization(path: str | Path, tables: dict[str, tuple[tuple[str, ...], np.ndarray, str]],
+                       attrs: dict[str, Any], runs: Results | None = None) -> Path:
+    """Write an optimisation record atomically: `tables` name -> (dims, values, units) on dimension scales
+    named by the dims (created as index scales), `attrs` as file attributes, and the WOB runs of the start
+    and final layouts (a Results) in group `runs`."""
+    path = check_writable(path)
+    fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            sizes: dict[str, int] = {}
+            for dims, vals, _ in tables.values():
+                for ax, dim in enumerate(dims):
+                    sizes[dim] = max(sizes.get(dim, 0), np.shape(vals)[ax])
+            scales = {d: _write_coord(f, d, np.arange(n), "1", f"{d} index") for d, n in sizes.items()}
+            for name, (dims, vals, units) in tables.items():
+                vals = np.asarray(vals)
+                if vals.dtype == object or vals.dtype.kind == "U":
+                    ds = f.create_dataset(name, data=vals.astype(object), dtype=h5py.string_dtype())
+                else:
+                    ds = f.create_dataset(name, data=vals)
+                ds.attrs["units"] = units
+                for ax, dim in enumerate(dims):
+                    ds.dims[ax].attach_scale(scales[dim])
+            if runs is not None:
+                write_group(f.create_group("runs"), runs, runs.attrs)
+            f.attrs["format"] = OPT_FORMAT
+            f.attrs["format_version"] = FORMAT_VERSION
+            f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            for k, v in attrs.items():
+                f.attrs[k] = v
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def open_optimization(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any], Results | None]:
+    """(tables, attrs, runs) of an optimisation file written by `write_optimization`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"optimisation file {str(path)!r} does not exist")
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != OPT_FORMAT:
+                raise ResultsError(f"{str(path)!r} is not a wormti optimisation file")
+            tables = {k: f[k][()] for k in f if isinstance(f[k], h5py.Dataset)}
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+            runs = read_group(f["runs"]) if "runs" in f else None
+    except ResultsError:
+        raise
+    except (OSError, KeyError) as exc:
+        raise ResultsError(f"{str(path)!r} is not a readable wormti optimisation file ({exc})") from None
+    return tables, attrs, runs
+
+
+def file_format(path: str | Path) -> str:
+    """The wormti format of a file ('wormti-results' or 'wormti-optimization'); ResultsError otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"{str(path)!r} does not exist")
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+    except OSError:
+        raise ResultsError(f"{str(path)!r} is not an HDF5 file written by wormti") from None
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if fmt not in (FORMAT, OPT_FORMAT):
+        raise ResultsError(f"{str(path)!r} is not a wormti results, sweep or optimisation file")
+    return fmt

@@ -1,0 +1,72 @@
+"""`wormti optimize`: shaker placement by gradient projection (paper Eqs 27-32)."""
+
+from __future__ import annotations
+
+import time
+
+import click
+
+from .common import case_options, emit_json, engine_options, handles_errors, json_option
+from .run import provenance
+
+
+@click.command()
+@click.argument("opt_file", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), required=True, help="Optimisation record (HDF5).")
+@case_options
+@click.option("--max-iter", type=click.IntRange(min=0), default=None, help="Iteration limit (overrides the file).")
+@click.option("--start-from", type=click.Path(dir_okay=False), default=None,
+              help="Also start from the best feasible layouts of this sweep store.")
+@click.option("--global/--no-global", "use_global", default=True, show_default=True,
+              help="Run the batched Latin-hypercube global start given in [optimize.global_start].")
+@engine_options
+@json_option
+@handles_errors
+def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, threads, as_json):
+    """Place the shakers of OPT_FILE's case to maximise delta_wob within the string's limits."""
+    from dataclasses import replace
+
+    from wormti import backend
+    from wormti.placement import load_problem, optimise, outcome_summary, outcome_tables, starts_from_store
+    from wormti.results import check_writable, write_optimization
+    from wormti.simulate import simulate
+
+    prob = load_problem(opt_file, list(sets), max_iter)
+    if not use_global:
+        prob = replace(prob, options=replace(prob.options, global_n=0))
+    out = check_writable(output)
+    starts = starts_from_store(start_from, prob) if start_from else None
+    backend.init(arch, threads)
+
+    def progress(kind, r):
+        if not as_json:
+            click.echo(f"{kind:6s} search: {r.iterations} iterations, delta WOB {-r.f / 1e3:.1f} kN at "
+                       f"[{', '.join(f'{v:.0f}' for v in r.x)}] m ({r.reason})", err=True)
+
+    t0 = time.perf_counter()
+    outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress)
+    runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
+                    threads=threads)
+    elapsed = time.perf_counter() - t0
+    summary = outcome_summary(outcome, elapsed)
+    prov = provenance(prob.resolved, arch)
+    runs.attrs.update(prov)
+    attrs = {**prov, "problem_toml": prob.text, "summary": __import__("json").dumps(summary)}
+    write_optimization(out, outcome_tables(outcome), attrs, runs)
+    summary["output"] = str(out)
+    if as_json:
+        emit_json(summary)
+        return
+    kn = 1e-3
+    click.echo(f"start   [{', '.join(f'{v:.0f}' for v in summary['start_m'])}] m   "
+               f"delta WOB {summary['start_delta_wob_n'] * kn:.1f} kN")
+    click.echo(f"local   [{', '.join(f'{v:.0f}' for v in summary['final_m'])}] m   "
+               f"delta WOB {summary['final_delta_wob_n'] * kn:.1f} kN   ({summary['iterations']} iterations, "
+               f"{summary['reason']})")
+    if summary["global_searches"]:
+        better = "better than" if summary["global_start_improved"] else "not better than"
+        click.echo(f"global  [{', '.join(f'{v:.0f}' for v in summary['best_m'])}] m   "
+                   f"delta WOB {summary['best_delta_wob_n'] * kn:.1f} kN   ({better} the local search)")
+    click.echo(f"engine  {summary['engine_calls']} batched calls, {len(outcome.evaluator.records)} evaluations, "
+               f"{elapsed:.1f} s")
+    click.echo(f"output  {out}")

@@ -1,0 +1,169 @@
+"""Gradient projection on problems with known answers, and shaker placement on a short real simulation."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from wormti.optimize import InfeasibleStart, fd_points, gradient_from, multipliers, projector, solve
+from wormti_cli.main import cli
+
+# x >= 0, x0 + x1 <= 2
+A = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]])
+B = np.array([0.0, 0.0, 2.0])
+
+
+def quad(c):
+    c = np.asarray(c, float)
+
+    def ev(X):
+        return np.sum((X - c) ** 2, axis=1), np.zeros((len(X), 0))
+
+    return ev
+
+
+# forward differences on a quadratic are off by the step (1e-7): the optimum is found to ~1e-5
+TOL = 1e-4
+
+
+def test_quadratic_with_active_constraint():
+    r = solve(quad([2.0, 1.0]), [0.2, 0.2], A, B, fd_step=1e-7, max_iter=60, tol_grad=1e-5, tol_step=1e-10)
+    np.testing.assert_allclose(r.x, [1.5, 0.5], atol=TOL)  # projection of (2, 1) on x0 + x1 = 2
+    assert r.reason.startswith("stationary")
+    final = r.history[-1]
+    assert 2 in final.active and final.multipliers.size and np.all(final.multipliers >= 0)
+
+
+def test_quadratic_with_inactive_constraints():
+    r = solve(quad([0.7, 0.4]), [0.1, 0.1], A, B, fd_step=1e-7, max_iter=60, tol_grad=1e-5, tol_step=1e-10)
+    np.testing.assert_allclose(r.x, [0.7, 0.4], atol=TOL)
+    assert r.history[-1].active == []
+
+
+def test_release_by_negative_multiplier():
+    # start on x0 + x1 = 2 and on x1 = 0 ... the optimum (0.5, 0.2) is interior: both must be released
+    r = solve(quad([0.5, 0.2]), [2.0, 0.0], A, B, fd_step=1e-7, max_iter=60, tol_grad=1e-5, tol_step=1e-10)
+    np.testing.assert_allclose(r.x, [0.5, 0.2], atol=TOL)
+    first = r.history[0]
+    assert set(first.released) and np.min(first.multipliers) < 0
+
+
+def test_projection_properties():
+    rng = np.random.default_rng(0)
+    M = rng.normal(size=(2, 5))
+    P = projector(M)
+    np.testing.assert_allclose(P @ P, P, atol=1e-12)        # projecting twice changes nothing
+    np.testing.assert_allclose(M @ P, 0, atol=1e-12)        # directions keep active constraints satisfied
+    g = rng.normal(size=5)
+    d = -P @ g
+    assert d @ g <= 1e-12                                  # a descent direction
+    lam = multipliers(M, g)
+    np.testing.assert_allclose(M.T @ lam + P @ g, g, atol=1e-12)  # g = M^T lambda + P g
+
+
+def test_finite_difference_gradient():
+    def f(X):
+        return np.sin(X[:, 0]) * np.exp(0.3 * X[:, 1])
+
+    x = np.array([0.4, 1.2])
+    for h in (1e-2, 1e-3):
+        pts, signed = fd_points(x, np.full(2, h), np.zeros((0, 2)), np.zeros(0))
+        g = gradient_from(f(pts), signed)
+        exact = np.array([np.cos(0.4) * np.exp(0.36), 0.3 * np.sin(0.4) * np.exp(0.36)])
+        # forward differences are first order: error <= |f''| h / 2 (|f''| < 1.5 here)
+        assert np.max(np.abs(g - exact)) < 0.75 * h
+
+
+def test_fd_points_step_backwards_at_a_bound():
+    pts, signed = fd_points(np.array([1.0, 0.5]), np.array([0.1, 0.1]), A, B)
+    assert signed.tolist() == [0.1, 0.1]  # inside: forward
+    pts, signed = fd_points(np.array([1.5, 0.45]), np.array([0.1, 0.1]), A, B)
+    assert signed.tolist() == [-0.1, -0.1]  # forward would cross x0 + x1 = 2: backward
+    assert np.all(pts @ A.T + B >= -1e-12)
+
+
+def test_infeasible_start():
+    with pytest.raises(InfeasibleStart, match="linear constraint 2 violated by 1"):
+        solve(quad([0, 0]), [1.5, 1.5], A, B, fd_step=1e-3)
+
+
+OPT = """
+name = "short"
+base = "default"
+[overrides]
+"well.td_m" = 500.0
+"tools.shaker_positions_m" = [150.0, 260.0, 400.0]
+"numerics.duration_s" = 1.2
+"numerics.settle_s" = 0.3
+[optimize]
+{extra}
+"""
+
+
+def opt_file(tmp_path, extra="max_iter = 2\nmax_step_m = 60.0\nmin_spacing_m = 40.0"):
+    p = tmp_path / "opt.toml"
+    p.write_text(textwrap.dedent(OPT.format(extra=extra)))
+    return p
+
+
+def test_placement_runs_batches_and_keeps_spacing(tmp_path):
+    from wormti.placement import load_problem, optimise
+
+    prob = load_problem(opt_file(tmp_path))
+    out = optimise(prob)
+    r = out.local
+    sizes = np.bincount([rec["call"] for rec in out.evaluator.records])
+    # each call is one engine batch: n+1 gradient points or the line-search candidates
+    assert set(sizes) <= {prob.n + 1, 5}
+    assert out.evaluator.calls == r.calls
+    A_, b_ = prob.linear()
+    for rec in out.evaluator.records:
+        x = rec["x"]
+        assert np.all(np.diff(x) >= 40.0 - 1e-9)  # never closer than D_min, FD points included
+        assert np.all(A_ @ x + b_ >= -1e-9)
+    for h in r.history:
+        assert np.all(np.diff(h.x) >= 40.0 - 1e-9)
+
+
+def test_optimize_cli_json_and_record(tmp_path):
+    from wormti.results import open_optimization
+
+    out = tmp_path / "o.h5"
+    res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path)), "-o", str(out), "--json", "--no-global"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.stdout)
+    for key in ("start_m", "final_m", "start_delta_wob_n", "final_delta_wob_n", "iterations", "engine_evaluations",
+                "elapsed_s"):
+        assert key in s
+    assert s["final_delta_wob_n"] >= s["start_delta_wob_n"]
+    tables, attrs, runs = open_optimization(out)
+    assert tables["iterate_positions_m"].shape[1] == 3 and runs.n_instances == 3
+    np.testing.assert_allclose(tables["iterate_positions_m"][0], [150, 260, 400])
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    ("start_m = [150.0, 170.0, 400.0]\nmin_spacing_m = 40.0", "nearest feasible start_m = [130.0, 170.0, 400.0]"),
+    ("start_m = [50.0, 100.0, 150.0, 200.0, 250.0, 300.0]\nmin_spacing_m = 100.0", "use fewer shakers"),
+    ("min_spacing_m = 3.0", "below the shaker length"),
+    ("fd_step_m = 0.0", "fd_step_m must be > 0"),
+    ("fd_step_m = 1.0", "below the node spacing"),
+    ("bogus = 1", "unknown key optimize.bogus"),
+])
+def test_bad_optimisation_input(tmp_path, extra, fragment):
+    res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path, extra)), "-o", str(tmp_path / "o.h5")])
+    assert res.exit_code == 2, res.output
+    assert fragment in res.stderr and "Traceback" not in res.output
+    assert not (tmp_path / "o.h5").exists()
+
+
+def test_paper_optimisation_file_loads():
+    from wormti.placement import load_problem
+
+    prob = load_problem("sweeps/paper/optimize_well_4200.toml")
+    np.testing.assert_array_equal(prob.start_m, [1740, 2945, 3700])
+    assert prob.limits.min_spacing_m == 9.0
+    assert np.isclose(prob.limits.max_fluctuation_n, 0.3 * prob.limits.max_tension_n)
