@@ -23,9 +23,12 @@ ASSUMED_RATE = 2.0e8
 @engine_options
 @click.option("--dry-run", is_flag=True, help="Print instances, batches and estimates; run nothing.")
 @click.option("--force", is_flag=True, help="Overwrite a store or shards written by a different sweep file.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the batches on a Dask cluster: a scheduler address (tcp://host:8786) or local[:N] "
+                   "(N single-threaded worker processes here).")
 @json_option
 @handles_errors
-def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, as_json):
+def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, scheduler, as_json):
     """Run the grid / Monte-Carlo study SWEEP_FILE into one results store (resumes an interrupted run)."""
     from wormti import backend
     from wormti.results import check_writable
@@ -57,13 +60,14 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, a
         update(done, total)
 
     try:
-        backend.init(arch, threads)
+        if not scheduler:
+            backend.init(arch, threads)
         prov = provenance({"name": sw.name, **sw.base_raw}, arch)
         prov.pop("case_name")
         prov["base_case_toml"] = prov.pop("case_toml")
         prov["base_case_hash"] = prov.pop("case_hash")
         info = run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=progress,
-                         provenance=prov)
+                         provenance=prov, scheduler=scheduler)
     finally:
         close()
     if as_json:

@@ -105,55 +105,69 @@ def _done(sdir: Path, sweep: Sweep, pl: Plan) -> list[int]:
 
 def run_sweep(sweep: Sweep, pl: Plan, store: str | Path, engine: str = "taichi", arch: str = "cpu",
               threads: int | None = None, force: bool = False,
-              progress: Callable[[float, int], None] | None = None, provenance: dict | None = None) -> dict:
-    """Run the missing batches of `pl` into shards, then assemble `store`. Returns a summary dict."""
+              progress: Callable[[float, int], None] | None = None, provenance: dict | None = None,
+              scheduler: str | None = None) -> dict:
+    """Run the missing batches of `pl` into shards (here, or on a Dask cluster), then assemble `store`."""
     store = Path(store)
+    t0 = time.perf_counter()
+    summary = {"output": str(store), "instances": pl.n_points, "baselines": len(pl.cases) - pl.n_points,
+               "batches": len(pl.batches)}
     if store.exists() and not force:
         try:
             old = open_results(store)
             if old.attrs.get("sweep_hash") == sweep.sweep_hash and old.attrs.get("complete") == 1:
-                return {"output": str(store), "instances": pl.n_points, "batches": len(pl.batches),
-                        "batches_run": 0, "elapsed_s": 0.0, "resumed": True}
+                return {**summary, "batches_run": 0, "elapsed_s": 0.0, "resumed": True}
         except ResultsError:
             pass
+    client = None
+    if scheduler:
+        from .distributed import connect
+
+        client = connect(scheduler)  # fail fast, before anything is written
     sdir = prepare(store, sweep, pl, force)
     done = set(_done(sdir, sweep, pl))
     total = len(pl.cases)
-    finished = sum(len(pl.batches[b]) for b in done)
-    kill_after = int(os.environ.get(KILL_HOOK_ENV, "0") or 0)
-    t0 = time.perf_counter()
-    ran = 0
+    state = {"finished": sum(len(pl.batches[b]) for b in done)}
     if progress:
-        progress(finished, total)
-    for b, idx in enumerate(pl.batches):
-        if b in done:
-            continue
-        n_steps = pl.cases[idx[0]].numerics.n_steps
+        progress(state["finished"], total)
 
-        def cb(k, _n, base=finished, size=len(idx), n_steps=n_steps):
-            if progress:
-                progress(base + size * k / n_steps, total)
-
-        res = run_batch_results(pl, b, engine, arch, threads, cb)
-        write_shard(sdir / f"batch-{b:04d}.h5", res, sweep.sweep_hash, b, idx)
+    def finished(b: int) -> None:
         done.add(b)
-        finished += len(idx)
-        ran += 1
+        state["finished"] += len(pl.batches[b])
         _atomic_json(sdir / "index.json", {"sweep_hash": sweep.sweep_hash, "batches": len(pl.batches),
                                            "done": sorted(done)})
         if progress:
-            progress(finished, total)
-        if kill_after and ran >= kill_after:
-            os._exit(137)  # the test hook: die like a killed process, without cleanup
+            progress(state["finished"], total)
+
+    todo = [b for b in range(len(pl.batches)) if b not in done]
+    if client is not None:
+        from .distributed import run_batches
+
+        ran = run_batches(client, pl, sdir, sweep.sweep_hash, todo, arch, threads or 1, finished)
+    else:
+        ran = 0
+        kill_after = int(os.environ.get(KILL_HOOK_ENV, "0") or 0)
+        for b in todo:
+            idx = pl.batches[b]
+            n_steps = pl.cases[idx[0]].numerics.n_steps
+
+            def cb(k, _n, base=state["finished"], size=len(idx), n_steps=n_steps):
+                if progress:
+                    progress(base + size * k / n_steps, total)
+
+            res = run_batch_results(pl, b, engine, arch, threads, cb)
+            write_shard(sdir / f"batch-{b:04d}.h5", res, sweep.sweep_hash, b, idx)
+            ran += 1
+            finished(b)
+            if kill_after and ran >= kill_after:
+                os._exit(137)  # the test hook: die like a killed process, without cleanup
     results = assemble(sdir, sweep, pl)
     attrs = {**(provenance or {}), "sweep_toml": sweep.text, "sweep_hash": sweep.sweep_hash, "sweep_name": sweep.name,
              "complete": 1, "n_batches": len(pl.batches), "batches_done": json.dumps(sorted(done)),
              "n_points": pl.n_points, "swept_keys": json.dumps(list(sweep.swept_keys))}
     write_results(store, results, attrs, param_columns(sweep, pl))
     shutil.rmtree(sdir, ignore_errors=True)
-    return {"output": str(store), "instances": pl.n_points, "baselines": len(pl.cases) - pl.n_points,
-            "batches": len(pl.batches), "batches_run": ran, "elapsed_s": time.perf_counter() - t0,
-            "resumed": ran < len(pl.batches)}
+    return {**summary, "batches_run": ran, "elapsed_s": time.perf_counter() - t0, "resumed": ran < len(pl.batches)}
 
 
 def _pad(arrs: list[np.ndarray], width: int, fill=np.nan) -> np.ndarray:

@@ -1,0 +1,75 @@
+"""Sweeps on a Dask LocalCluster: same store as a local run, a killed worker's batch retried, bad addresses."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from wormti import open_results
+from wormti_cli.main import cli
+
+pytest.importorskip("dask.distributed")
+
+SWEEP = """
+name = "dist"
+base = "default"
+[overrides]
+"numerics.duration_s" = 0.8
+"numerics.settle_s" = 0.2
+"well.td_m" = 300.0
+"tools.shaker_positions_m" = [100.0, 200.0]
+[[grid]]
+key = "tools.pressure_amplitude_pa"
+values = [1e6, 2e6, 4e6]
+[[grid]]
+key = "fluid.drag_n_s_m2"
+values = [1.0, 50.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("dist")
+    p = tmp / "s.toml"
+    p.write_text(SWEEP)
+    local = tmp / "local.h5"
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(local), "--batch-size", "3"])
+    assert res.exit_code == 0, res.output
+    return tmp, p, local
+
+
+def _same(a, b):
+    ra, rb = open_results(a), open_results(b)
+    for k in ra.data:
+        np.testing.assert_array_equal(ra[k], rb[k], err_msg=k)
+    for k in ra.columns:
+        np.testing.assert_array_equal(ra.columns[k], rb.columns[k], err_msg=k)
+
+
+def test_local_cluster_equals_local_and_survives_a_killed_worker(files, monkeypatch):
+    from wormti.distributed import KILL_BATCH_ENV
+
+    tmp, p, local = files
+    marker = tmp / "killed"
+    # the worker that first takes batch 1 dies mid-task; Dask reruns the batch on another worker
+    monkeypatch.setenv(KILL_BATCH_ENV, f"1:{marker}")
+    out = tmp / "dist.h5"
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out), "--batch-size", "3", "--scheduler", "local:2",
+                                   "--json"])
+    assert res.exit_code == 0, res.output
+    assert marker.exists(), "the kill hook did not fire"
+    _same(local, out)
+    assert open_results(out).attrs["complete"] == 1
+
+
+def test_unreachable_scheduler_fails_fast(files):
+    tmp, p, _ = files
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(tmp / "x.h5"), "--scheduler", "tcp://127.0.0.1:9"])
+    assert res.exit_code == 2, res.output
+    assert "cannot reach the Dask scheduler" in res.stderr
+    assert time.perf_counter() - t0 < 30
+    assert not (tmp / "x.h5").exists() and not (tmp / "x.h5.shards").exists()

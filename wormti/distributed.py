@@ -1,0 +1,94 @@
+"""Sweeps on a Dask distributed cluster: one task per batch, each writing its shard; the driver assembles.
+
+`scheduler` is a Dask scheduler address (`tcp://host:8786`) or `local[:N]`, which starts a LocalCluster
+of N single-threaded worker processes on this machine. Each worker process initialises Taichi once (the
+first task) and reuses it. The shard folder must be on a file system the workers share with the driver.
+A worker that dies has its batch retried elsewhere (Dask reschedules tasks lost with a worker); an
+interrupted driver resumes like a local sweep, since finished shards stay.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .sweep import Plan, SweepError
+
+KILL_BATCH_ENV = "WORMTI_TEST_KILL_BATCH"
+"""Test hook: `B:MARKER` makes the worker that first runs batch B die (os._exit) after creating MARKER."""
+
+
+def _worker_task(cases, baseline_flags, batch_id, shard_path, sweep_hash, instances, arch, threads):
+    """Runs in a worker process: one batch -> one shard. Returns (batch_id, seconds, pid)."""
+    import numpy as np
+
+    from .batch import build_batch
+    from .results import Results
+    from .simulate import run_raw
+    from .study import write_shard
+
+    hook = os.environ.get(KILL_BATCH_ENV, "")
+    if hook:
+        b, _, marker = hook.partition(":")
+        if int(b) == batch_id and not os.path.exists(marker):
+            Path(marker).write_text(str(os.getpid()))
+            os._exit(1)  # die like a crashed worker, mid-task
+    t0 = time.perf_counter()
+    batch = build_batch(list(cases), list(baseline_flags))
+    raw = run_raw(batch, "taichi", arch, threads)
+    res = Results.from_raw(batch, raw, np.arange(len(cases)), elapsed_s=time.perf_counter() - t0, arch=arch)
+    write_shard(Path(shard_path), res, sweep_hash, batch_id, list(instances))
+    return batch_id, time.perf_counter() - t0, os.getpid()
+
+
+def connect(scheduler: str, timeout_s: float = 5.0):
+    """A dask.distributed Client for an address or `local[:N]` (the cluster is closed with the client)."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError("--scheduler needs Dask: pip install 'dask[distributed]'") from None
+    if scheduler == "local" or scheduler.startswith("local:"):
+        n = scheduler.partition(":")[2] or str(os.cpu_count() or 1)
+        if not n.isdigit() or int(n) < 1:
+            raise SweepError(f"--scheduler {scheduler!r}: use local:N with N >= 1 workers")
+        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None)
+        return Client(cluster)
+    try:
+        return Client(scheduler, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({str(exc).splitlines()[0]}); "
+                         "check the address or start one with `dask scheduler`") from None
+    except ValueError as exc:
+        raise SweepError(f"--scheduler {scheduler!r}: not a scheduler address ({exc})") from None
+
+
+def run_batches(client, pl: Plan, sdir: Path, sweep_hash: str, todo: list[int], arch: str = "cpu",
+                threads: int | None = 1, on_done: Callable[[int], None] | None = None, retries: int = 3) -> int:
+    """Run the batches `todo` of `pl` as Dask tasks writing shards into `sdir`; returns how many ran.
+
+    Closes `client` (and a LocalCluster it started) when done.
+    """
+    from dask.distributed import as_completed
+
+    ran = 0
+    try:
+        futures = []
+        for b in todo:
+            idx = pl.batches[b]
+            futures.append(client.submit(
+                _worker_task, [pl.cases[i] for i in idx], [pl.points[i] is None for i in idx], b,
+                str((sdir / f"batch-{b:04d}.h5").resolve()), sweep_hash, idx, arch, threads,
+                key=f"wormti-{sweep_hash[:12]}-batch-{b}", pure=False, retries=retries))
+        for fut in as_completed(futures):
+            b, _, _ = fut.result()
+            ran += 1
+            if on_done:
+                on_done(b)
+    finally:
+        cluster = getattr(client, "cluster", None)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return ran
