@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from wormti_cli.main import cli
 
 from wormti import open_results
+from wormti_cli.main import cli
 
 SHORT = ["--set", "numerics.duration_s=1.2", "--set", "numerics.settle_s=0.2", "--set", "well.td_m=600",
          "--set", "tools.shaker_positions_m=[150, 300, 450]"]

@@ -8,9 +8,9 @@ import textwrap
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from wormti_cli.main import cli
 
 from wormti.optimize import InfeasibleStart, fd_points, gradient_from, multipliers, projector, solve
+from wormti_cli.main import cli
 
 # x >= 0, x0 + x1 <= 2
 A = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]])

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import xarray as xr
 from click.testing import CliRunner
-from wormti_cli.main import cli
 
 from wormti import open_results
 from wormti.sweep import expand, load_sweep, monte_carlo_samples, plan
+from wormti_cli.main import cli
 
 SHORT = """
 name = "t"
