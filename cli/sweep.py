@@ -90,7 +90,21 @@ def _open(path):
 @json_option
 @handles_errors
 def info(store, as_json):
-    """What is inside a results file or sweep store."""
+    """What is inside a results file, sweep store or optimisation record."""
+    from wormti.results import OPT_FORMAT, file_format, open_optimization
+
+    if file_format(store) == OPT_FORMAT:
+        _, attrs, runs = open_optimization(store)
+        summary = json.loads(attrs.get("summary", "{}"))
+        out = {"path": str(store), "kind": "optimization", "name": attrs.get("case_name", ""), **summary,
+               "arch": attrs.get("arch", ""), "wormti_version": attrs.get("wormti_version", ""),
+               "hash": attrs.get("case_hash", "")}
+        if as_json:
+            emit_json(out)
+        else:
+            for k, v in out.items():
+                click.echo(f"{k:24s} {v}")
+        return
     r = _open(store)
     a = r.attrs
     out = {

@@ -115,9 +115,9 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         raise ValueError("a batch needs at least one case")
     baseline = baseline or [False] * len(cases)
     grids, tables, stats = [], [], []
-    cache: dict[int, tuple[Grid, StaticState]] = {}
+    cache: dict[tuple, tuple[Grid, StaticState]] = {}
     for c in cases:
-        key = hash((c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s))
+        key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
         skey = (key, c.friction.static, c.drilling.initial_wob_n, c.friction.normal_force_sign)
         if skey not in cache:
             g = discretise(c)

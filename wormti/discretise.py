@@ -74,7 +74,7 @@ def check_numerics(case: Case) -> None:
             f"the largest allowed at node_spacing_m = {case.numerics.node_spacing_m:g} is {tau_max:.4g} s"
         )
     if case.tools.active:
-        c = max(s.bar_wave_speed_m_s for s in case.string.sections)
+        c = min(s.bar_wave_speed_m_s for s in case.string.sections)  # the slowest section is the worst resolved
         h = case.length_m / n_elements(case)
         per_wave = c / case.tools.frequency_hz / h
         if per_wave < 10:
