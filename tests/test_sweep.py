@@ -248,11 +248,24 @@ def test_memory_refusal_suggests_batch_size(tmp_path, monkeypatch):
     assert res.exit_code == 2 and "--batch-size" in res.stderr
 
 
-@pytest.mark.parametrize("path", sorted(glob.glob("sweeps/paper/*.toml")))
-def test_every_paper_sweep_loads(path):
-    sw = load_sweep(path)
-    pl = plan(sw)
-    assert pl.n_points >= 4 and sw.description
+@pytest.mark.parametrize("path", sorted(glob.glob("sweeps/**/*.toml", recursive=True)))
+def test_every_file_in_sweeps_loads(path):
+    """Case files load as cases, optimisation files as problems, the rest as sweeps."""
+    from pathlib import Path
+
+    from wormti.casefile import load_case
+    from wormti.placement import load_problem
+
+    name = Path(path).name
+    if "/cases/" in path:
+        case, _ = load_case(path)
+        assert case.name == Path(path).stem
+    elif name.startswith("optimize_"):
+        assert load_problem(path).n >= 1
+    else:
+        sw = load_sweep(path)
+        pl = plan(sw)
+        assert pl.n_points >= 4 and sw.description
 
 
 def test_a_paper_sweep_runs_shortened(tmp_path):

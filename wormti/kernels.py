@@ -1,10 +1,27 @@
 """The Taichi engine: per-node physics as @ti.func, one kernel that advances B instances many steps.
 
-Parallel over instances (outermost loop), the time loop and the node loop serial inside, so each
-instance's state stays in cache (see shared/notes/taichi-facts.md). Same arithmetic, in the same order,
-as `reference.py`. No I/O here; Taichi must be initialised by `backend.init` first.
-"""
+Parallel over groups of LANES instances (outermost loop), the time loop and the node loop serial inside,
+so a group's state stays in cache (see shared/notes/taichi-facts.md). Within a group every quantity is
+an L-vector, one component per instance, stored innermost (`ti.Matrix.field(slot, lane)` per node):
+the per-node @ti.func work elementwise on scalars or on such vectors, and LLVM's SLP vectoriser turns
+the lane-unrolled chains into SIMD instructions. Same arithmetic, in the same order, as `reference.py`
+(bit-for-bit). No I/O here; Taichi must be initialised by `backend.init` first.
 
+Speed measures (each keeps the result bit-identical):
+- SIMD across instances: LANES = 4 instances per group, one AVX2 register per quantity;
+- the interior node loop runs in runs of nodes of one kind (straight hole / curved hole or tool node)
+  so the loop bodies have no per-lane branches; the straight hole skips the contact-force sqrt and uses
+  the per-node constants `mu_d N` and `mu_s N (1 + tol)`;
+- a node at rest in every lane of its group that stays stuck (the usual case under stick-slip) takes a
+  short path: only its tension is recorded (v, w and the other accumulators cannot change). In curved
+  hole that test runs on the squared contact force with a 1e-12 margin, so the sqrt is only taken when
+  a lane may slide;
+- the accumulator record is specialised by phase: inside the evaluation window (M_EVAL) the max/min
+  tension goes to the eval pair only and the [t_on, t_end] extremes are max/min of both pairs at the
+  end; before it (M_MIXED, a few percent of a run) per-lane masks; so a run compiles two kernels;
+- max/min of the accumulators as a plain compare-select (no NaN fix-up), the stuck count only at output
+  samples, the tool forces (one sin per shaker and step) computed once per step.
+"""
 
 import math
 
@@ -18,8 +35,16 @@ ti = taichi()
 
 TWO_PI = 2.0 * math.pi
 SAMPLES_PER_CHUNK = 256
+LANES = 4
+"""Instances per SIMD group (4 doubles = one AVX2 register)."""
+STICK_FACTOR = 1.0 + STICK_TOLERANCE
+HELD_MARGIN = 1.0 - 1e-12
+"""Curved hole, node at rest: Q^2 <= (mu_s (1 + tol))^2 F^2 HELD_MARGIN proves |Q| <= mu_s F (1 + tol) as
+computed (round-off is ~1e-15 relative) without the sqrt; inside the margin the exact test decides."""
+HELD_MIN_SQ = 1e-250
 
 # ----------------------------------------------------------------------------- per-node physics
+# Elementwise: each works on scalars (a future one-thread-per-node CUDA kernel) or on lane vectors.
 
 
 @ti.func
@@ -28,29 +53,60 @@ def sgn(x):
 
 
 @ti.func
-def contact(tn, ka, kp, lat, sign):
-    """Contact force of a control volume (spec §3); straight hole skips the sqrt."""
-    nf = ti.abs(lat)
-    if ka != 0.0 or kp != 0.0:
-        nf = ti.sqrt((tn * ka - sign * lat) ** 2 + (tn * kp) ** 2)
-    return nf
+def contact_sq(tn, ka, kp, lat_s):
+    """Square of the contact force per length (spec §3), lat_s = sign * lateral weight."""
+    return (tn * ka - lat_s) ** 2 + (tn * kp) ** 2
+
+
+@ti.func
+def contact(tn, ka, kp, lat_s):
+    """Contact force per length (spec §3). Straight hole (ka = kp = 0): exactly |lat|."""
+    return ti.sqrt(contact_sq(tn, ka, kp, lat_s))
+
+
+@ti.func
+def friction_stick_slip(q, mudn, stickn, v_old, invd):
+    """Velocity after the friction decision of spec §4 (stick_slip).
+
+    q: force that would stop the node this step (times invd: its velocity), mudn = mu_d N,
+    stickn = mu_s N (1 + tol). Sliding on (sign kept): (q -/+ mu_d N) invd; otherwise stick, or break
+    away against q. Equal, bit for bit, to (q - mu_d N sgn(v_old)) invd etc. (sgn = +-1 is exact).
+    """
+    a = (q - mudn) * invd
+    b = (q + mudn) * invd
+    keep = ((v_old > 0.0) & (a > 0.0)) | ((v_old < 0.0) & (b < 0.0))
+    vs = ti.select(v_old > 0.0, a, b)
+    vb = ti.select(q > 0.0, a, b)
+    return ti.select(keep, vs, ti.select(ti.abs(q) <= stickn, 0.0, vb))
+
+
+@ti.func
+def friction_literal(q, nf, mus, mud, v_old, invd):
+    """Eq 11/21 as printed (seed_literal): no true sticking."""
+    mu = ti.select(v_old <= 0.0, mus, mud)
+    return (q - sgn(v_old) * mu * nf) * invd
 
 
 @ti.func
 def friction_update(q, nf, mus, mud, v_old, invd, law: ti.template()):
-    """Velocity after the friction decision: spec §4 stick_slip (law 0) or Eq 11/21 as printed (law 1)."""
-    v_new = 0.0
+    """Velocity after the friction decision: stick_slip (law 0) or seed_literal (law 1)."""
+    v_new = v_old
     if ti.static(law == 0):
-        so = sgn(v_old)
-        vs = (q - mud * nf * so) * invd
-        keep = (so != 0.0) and (vs * so > 0.0)
-        vb = (q - mud * nf * sgn(q)) * invd
-        stick = ti.abs(q) <= mus * nf * (1.0 + STICK_TOLERANCE)
-        v_new = ti.select(keep, vs, ti.select(stick, 0.0, vb))
+        v_new = friction_stick_slip(q, mud * nf, mus * nf * STICK_FACTOR, v_old, invd)
     else:
-        mu = ti.select(v_old <= 0.0, mus, mud)
-        v_new = (q - sgn(v_old) * mu * nf) * invd
+        v_new = friction_literal(q, nf, mus, mud, v_old, invd)
     return v_new
+
+
+@ti.func
+def vmax(a, b):
+    """max without NaN handling (one maxpd; the state is finite): equal to ti.max up to the sign of zero."""
+    return ti.select(a > b, a, b)
+
+
+@ti.func
+def vmin(a, b):
+    return ti.select(a < b, a, b)
 
 
 @ti.func
@@ -64,22 +120,46 @@ def pulse(shape, phase):
     return out
 
 
-# ----------------------------------------------------------------------------- the engine
+@ti.func
+def all_lanes(mask):
+    out = mask[0]
+    for ln in ti.static(range(1, LANES)):
+        out = out & mask[ln]
+    return out
 
-_PER_NODE = ("inv_d", "c_minus", "r0_n", "ea_h", "tn0_n", "ka", "kp", "lat")
-_PER_INSTANCE_F = ("mu_s", "mu_d", "sign", "rop_m_s", "freq_hz")
-_PER_INSTANCE_I = ("dirichlet", "k_on", "k_eval", "shape")
-_PER_SHAKER_F = ("sh_fu", "sh_fl", "sh_amp_n", "sh_delay_s")
-_PER_SHAKER_I = ("sh_ju", "sh_jl")
-_ACC_NODE = ("max_velocity_m_s", "sum_v2", "max_acceleration_m_s2", "sum_a2", "max_tension_n", "min_tension_n",
-             "max_tension_eval_n", "min_tension_eval_n")
-_ACC_INST = ("wob_sum", "wob_sum2", "wob_min", "wob_max")
+
+# ----------------------------------------------------------------------------- layout
+
+# per-node slots (each an L-vector): hot ones first
+(N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
+ N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN,
+ N_KA, N_KP, N_LATS, N_NF0) = range(22)
+N_SLOTS = 22
+_ACC = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2}
+# per-instance slots
+I_MUS, I_MUD, I_ROP, I_FREQ, I_U0, I_WSUM, I_WSUM2, I_WMIN, I_WMAX = range(9)
+I_SLOTS = 9
+J_KON, J_KEV, J_DIR, J_SHAPE = range(4)
+J_SLOTS = 4
+# per-shaker slots
+H_FU, H_FL, H_AMP, H_DELAY = range(4)
+K_JU, K_JL = range(2)
 _SERIES = ("wob_n", "top_velocity_m_s", "top_displacement_m", "stuck_fraction")
-# slots of the per-node records: one cache line of constants, one of accumulators, state alongside.
-# Array-of-structs, because 19 separate (B, N) arrays at power-of-two strides thrash the L1 sets.
-C_INVD, C_CM, C_R0, C_EAH, C_TN0, C_KA, C_KP, C_LAT = range(8)
-A_VMAX, A_V2, A_AMAX, A_A2, A_TMAX, A_TMIN, A_TEMAX, A_TEMIN = range(8)
-S_W, S_V, S_F = range(3)
+# node-run kinds: bit 0 curved hole (contact-force sqrt), bit 1 tool force present
+RUN_CURVED, RUN_TOOL = 1, 2
+# accumulator phases
+M_EVAL, M_MIXED = range(2)
+
+
+def _runs(curved: np.ndarray, tool: np.ndarray, N: int):
+    """Run starts and kinds over the interior nodes 1..N-2 of one group."""
+    # a tool node takes the curved body (exact in straight hole too: sqrt(lat^2) = |lat|): three bodies, not four
+    kind = (curved[1:N - 1] | tool[1:N - 1]).astype(np.int32) * RUN_CURVED | tool[1:N - 1].astype(np.int32) * RUN_TOOL
+    if kind.size == 0:
+        return np.array([1, 1], np.int32), np.zeros(0, np.int32)
+    cut = np.flatnonzero(np.diff(kind)) + 1
+    starts = np.concatenate([[0], cut, [kind.size]]) + 1
+    return starts.astype(np.int32), kind[starts[:-1] - 1].astype(np.int32)
 
 
 @ti.data_oriented
@@ -88,20 +168,20 @@ class Engine:
 
     def __init__(self, cap_b: int, cap_n: int, cap_s: int):
         self.cap_b, self.cap_n, self.cap_s = cap_b, cap_n, cap_s
+        L = LANES
+        self.cap_g = cap_g = (cap_b + L - 1) // L
         f64, i32 = ti.f64, ti.i32
-        self.par = ti.field(f64, shape=(cap_b, cap_n, 8))
-        self.acc = ti.field(f64, shape=(cap_b, cap_n, 8))
-        self.st = ti.field(f64, shape=(cap_b, cap_n, 4))
-        for name in (*_PER_INSTANCE_F, "u0_top_m", *_ACC_INST):
-            setattr(self, name, ti.field(f64, shape=cap_b))
-        for name in _PER_INSTANCE_I:
-            setattr(self, name, ti.field(i32, shape=cap_b))
-        for name in _PER_SHAKER_F:
-            setattr(self, name, ti.field(f64, shape=(cap_b, cap_s)))
-        for name in _PER_SHAKER_I:
-            setattr(self, name, ti.field(i32, shape=(cap_b, cap_s)))
+        self.nd = ti.Matrix.field(N_SLOTS, L, f64, shape=(cap_g, cap_n))
+        self.ins = ti.Matrix.field(I_SLOTS, L, f64, shape=cap_g)
+        self.insi = ti.Matrix.field(J_SLOTS, L, i32, shape=cap_g)
+        self.sh = ti.Matrix.field(4, L, f64, shape=(cap_g, cap_s))
+        self.shi = ti.Matrix.field(2, L, i32, shape=(cap_g, cap_s))
+        self.frc = ti.Vector.field(L, f64, shape=(cap_g, cap_s))
+        self.run_start = ti.field(i32, shape=(cap_g, cap_n + 1))
+        self.run_kind = ti.field(i32, shape=(cap_g, cap_n))
+        self.n_runs = ti.field(i32, shape=cap_g)
         for name in _SERIES:
-            setattr(self, name, ti.field(f64, shape=(cap_b, SAMPLES_PER_CHUNK)))
+            setattr(self, name, ti.field(f64, shape=(cap_g * L, SAMPLES_PER_CHUNK)))
 
     def fits(self, B: int, N: int, S: int) -> bool:
         return B <= self.cap_b and N <= self.cap_n and S <= self.cap_s
@@ -109,39 +189,98 @@ class Engine:
     # -- host side ----------------------------------------------------------------------------
     def load(self, batch: Batch) -> None:
         B, N, S = batch.n_instances, batch.n_nodes, batch.n_shakers
+        L, G = LANES, (B + LANES - 1) // LANES
+        # pad to whole groups with copies of instance 0 (never read back)
+        pad = np.concatenate([np.arange(B), np.zeros(G * L - B, dtype=np.int64)])
 
-        def put(field, arr, dtype):
-            buf = np.zeros(field.shape, dtype=dtype)
-            buf[tuple(slice(0, n) for n in arr.shape)] = arr
-            field.from_numpy(buf)
+        def lanes(a):  # (B, ...) -> (G, ..., L)
+            a = np.asarray(a)[pad]
+            return np.moveaxis(a.reshape(G, L, *a.shape[1:]), 1, -1)
 
-        par = np.zeros(self.par.shape)
-        for c, name in enumerate(_PER_NODE):
-            par[:B, :N, c] = getattr(batch, name)
-        self.par.from_numpy(par)
-        acc = np.zeros(self.acc.shape)
-        acc[..., [A_TMAX, A_TEMAX]] = -BIG
-        acc[..., [A_TMIN, A_TEMIN]] = BIG
-        self.acc.from_numpy(acc)
-        self.st.fill(0.0)
-        for name in (*_PER_INSTANCE_F, "u0_top_m"):
-            put(getattr(self, name), getattr(batch, name), np.float64)
-        for name in _PER_INSTANCE_I:
-            put(getattr(self, name), getattr(batch, name), np.int32)
-        for name in _PER_SHAKER_F:
-            put(getattr(self, name), getattr(batch, name), np.float64)
-        for name in _PER_SHAKER_I:
-            put(getattr(self, name), getattr(batch, name), np.int32)
-        for name in ("wob_sum", "wob_sum2"):
-            getattr(self, name).fill(0.0)
-        self.wob_min.fill(BIG)
-        self.wob_max.fill(-BIG)
+        law = LAWS[batch.law]
+        nf0 = np.abs(batch.lat)
+        nd = np.zeros(self.nd.shape + (N_SLOTS, L))
+        for slot, arr in ((N_INVD, batch.inv_d), (N_CM, batch.c_minus), (N_R0, batch.r0_n), (N_EAH, batch.ea_h),
+                          (N_TN0, batch.tn0_n), (N_KA, batch.ka), (N_KP, batch.kp),
+                          (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
+                          (N_MUDN, batch.mu_d[:, None] * nf0),
+                          (N_STKN, batch.mu_s[:, None] * nf0 * STICK_FACTOR)):
+            nd[:G, :N, slot] = lanes(arr)
+        nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
+        self.nd.from_numpy(nd)
+
+        ins = np.zeros(self.ins.shape + (I_SLOTS, L))
+        for slot, arr in ((I_MUS, batch.mu_s), (I_MUD, batch.mu_d), (I_ROP, batch.rop_m_s),
+                          (I_FREQ, batch.freq_hz), (I_U0, batch.u0_top_m)):
+            ins[:G, slot] = lanes(arr)
+        ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG
+        self.ins.from_numpy(ins)
+        insi = np.zeros(self.insi.shape + (J_SLOTS, L), dtype=np.int32)
+        for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_DIR, batch.dirichlet),
+                          (J_SHAPE, batch.shape)):
+            insi[:G, slot] = lanes(arr)
+        self.insi.from_numpy(insi)
+
+        sh = np.zeros(self.sh.shape + (4, L))
+        shi = np.zeros(self.shi.shape + (2, L), dtype=np.int32)
+        for slot, arr in ((H_FU, batch.sh_fu), (H_FL, batch.sh_fl), (H_AMP, batch.sh_amp_n),
+                          (H_DELAY, batch.sh_delay_s)):
+            sh[:G, :S, slot] = lanes(arr)
+        shi[:G, :S, K_JU] = lanes(batch.sh_ju)
+        shi[:G, :S, K_JL] = lanes(batch.sh_jl)
+        self.sh.from_numpy(sh)
+        self.shi.from_numpy(shi)
+
+        # node runs: curved hole in any lane, a tool force in any lane
+        curved = lanes((batch.ka != 0.0) | (batch.kp != 0.0)).any(axis=-1)  # (G, N)
+        tool = np.zeros((G, N), dtype=bool)
+        gi = np.repeat(np.arange(G), L)
+        used = np.asarray(batch.sh_amp_n)[pad] != 0.0
+        for col in (np.asarray(batch.sh_ju)[pad], np.asarray(batch.sh_jl)[pad]):
+            for off in (0, 1):
+                rows, slots = np.nonzero(used)
+                tool[gi[rows], np.minimum(col[rows, slots] + off, N - 1)] = True
+        rs = np.zeros(self.run_start.shape, dtype=np.int32)
+        rk = np.zeros(self.run_kind.shape, dtype=np.int32)
+        nr = np.zeros(self.n_runs.shape, dtype=np.int32)
+        for g in range(G):
+            starts, kinds = _runs(curved[g], tool[g], N)
+            rs[g, :starts.size] = starts
+            rk[g, :kinds.size] = kinds
+            nr[g] = kinds.size
+        self.run_start.from_numpy(rs)
+        self.run_kind.from_numpy(rk)
+        self.n_runs.from_numpy(nr)
+
         self._dims = (B, N, S)
+        self._law = law
+        kon, kev = np.asarray(batch.k_on), np.asarray(batch.k_eval)
+        # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
+        self._fold = bool(np.all(kev >= kon))
+        self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
+
+    def _segments(self, k0: int, n: int):
+        """Split steps [k0, k0+n) into spans of one accumulator phase: (start, count, mode).
+
+        M_EVAL (every lane inside the evaluation window) is the fast one; everything before it runs with
+        per-lane masks (M_MIXED), a few percent of a run, so one run compiles at most two kernels.
+        """
+        on_hi, ev_hi = self._phase[1], self._phase[3]
+        start = max(ev_hi, on_hi) if self._fold else k0 + n
+        cut = min(max(start, k0), k0 + n)
+        return [(a, b - a, m) for a, b, m in ((k0, cut, M_MIXED), (cut, k0 + n, M_EVAL)) if b > a]
+
+    def advance(self, k0: int, nsteps: int, B: int, N: int, S: int, tau: float, every: int, law: int) -> None:
+        """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every."""
+        G = (B + LANES - 1) // LANES
+        for a, n, mode in self._segments(k0, nsteps):
+            self._advance(a, n, k0 // every, G, N, S, tau, every, law, mode, self._fold)
 
     def run(self, batch: Batch, progress=None) -> RawOutputs:
         """Advance the loaded batch to its end, in chunks of SAMPLES_PER_CHUNK output samples."""
         self.load(batch)
         B, N, S = self._dims
+        L = LANES
         out = RawOutputs.empty(B, N, batch.n_samples)
         out.wob_n[:, 0] = batch.initial_wob_n
         out.top_displacement_m[:, 0] = batch.u0_top_m
@@ -149,10 +288,9 @@ class Engine:
         every = batch.output_every
         chunk = SAMPLES_PER_CHUNK * every
         k = 0
-        law = LAWS[batch.law]
         while k < batch.n_steps:
             n = min(chunk, batch.n_steps - k)
-            self.advance(k, n, B, N, S, batch.time_step_s, every, law)
+            self.advance(k, n, B, N, S, batch.time_step_s, every, self._law)
             s0 = k // every + 1
             ns = (k + n) // every - k // every
             for name in _SERIES:
@@ -160,143 +298,276 @@ class Engine:
             k += n
             if progress is not None:
                 progress(k)
-        acc = self.acc.to_numpy()[:B, :N]
-        for c, name in enumerate(_ACC_NODE):
-            setattr(out, name, acc[..., c].copy())
-        for name in _ACC_INST:
-            setattr(out, name, getattr(self, name).to_numpy()[:B])
+        G = (B + L - 1) // L
+        nd = self.nd.to_numpy()[:G, :N]  # (G, N, slot, L)
+
+        def per_instance(x):  # (G, N, L) -> (B, N)
+            return np.ascontiguousarray(np.moveaxis(x, -1, 1).reshape(G * L, N)[:B])
+
+        for name, slot in _ACC.items():
+            setattr(out, name, per_instance(nd[:, :, slot]))
+        tmax, tmin = per_instance(nd[:, :, N_TMAX]), per_instance(nd[:, :, N_TMIN])
+        temax, temin = per_instance(nd[:, :, N_TEMAX]), per_instance(nd[:, :, N_TEMIN])
+        if self._fold:
+            tmax, tmin = np.maximum(tmax, temax), np.minimum(tmin, temin)
+        out.max_tension_n, out.min_tension_n = tmax, tmin
+        out.max_tension_eval_n, out.min_tension_eval_n = temax, temin
+        ins = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)[:B]
+        out.wob_sum, out.wob_sum2 = ins[:, I_WSUM].copy(), ins[:, I_WSUM2].copy()
+        out.wob_min, out.wob_max = ins[:, I_WMIN].copy(), ins[:, I_WMAX].copy()
         out.n_on = np.maximum(batch.n_steps - batch.k_on, 0).astype(np.int64)
         out.n_eval = np.maximum(batch.n_steps - batch.k_eval, 0).astype(np.int64)
-        st = self.st.to_numpy()[:B, :N]
-        out.final_w = st[..., S_W].copy()
-        out.final_v = st[..., S_V].copy()
+        out.final_w = per_instance(nd[:, :, N_W])
+        out.final_v = per_instance(nd[:, :, N_V])
         return out
 
     # -- device side --------------------------------------------------------------------------
     @ti.func
-    def add_force(self, i, j, f):
-        self.st[i, j, S_F] = self.st[i, j, S_F] + f
+    def ld(self, g, p, c: ti.template()):
+        return ti.Vector([self.nd[g, p][c, ln] for ln in ti.static(range(LANES))])
 
     @ti.func
-    def tool_forces(self, i, t, S):
+    def st(self, g, p, c: ti.template(), x):
+        for ln in ti.static(range(LANES)):
+            self.nd[g, p][c, ln] = x[ln]
+
+    @ti.func
+    def ld_ins(self, g, c: ti.template()):
+        return ti.Vector([self.ins[g][c, ln] for ln in ti.static(range(LANES))])
+
+    @ti.func
+    def ld_insi(self, g, c: ti.template()):
+        return ti.Vector([self.insi[g][c, ln] for ln in ti.static(range(LANES))])
+
+    @ti.func
+    def tool_forces(self, g, t, S):
+        """Nodal tool forces at time t, scattered in the reference's order (upper j, upper j+1, lower j,
+        lower j+1, each over the shakers); a shaker not yet reached adds an exact zero."""
         for s in range(S):
-            amp = self.sh_amp_n[i, s]
-            tl = t - self.sh_delay_s[i, s]
-            if amp != 0.0 and tl >= 0.0:
-                force = amp * pulse(self.shape[i], TWO_PI * self.freq_hz[i] * tl)
-                ju, fu = self.sh_ju[i, s], self.sh_fu[i, s]
-                jl, fl = self.sh_jl[i, s], self.sh_fl[i, s]
-                self.add_force(i, ju, -force * (1.0 - fu))
-                self.add_force(i, ju + 1, -force * fu)
-                self.add_force(i, jl, force * (1.0 - fl))
-                self.add_force(i, jl + 1, force * fl)
-
-    @ti.func
-    def clear_tool_forces(self, i, S):
+            for ln in ti.static(range(LANES)):
+                amp = self.sh[g, s][H_AMP, ln]
+                tl = t - self.sh[g, s][H_DELAY, ln]
+                force = 0.0
+                if amp != 0.0 and tl >= 0.0:
+                    force = amp * pulse(self.insi[g][J_SHAPE, ln], TWO_PI * self.ins[g][I_FREQ, ln] * tl)
+                self.frc[g, s][ln] = force
         for s in range(S):
-            ju, jl = self.sh_ju[i, s], self.sh_jl[i, s]
-            self.st[i, ju, S_F] = 0.0
-            self.st[i, ju + 1, S_F] = 0.0
-            self.st[i, jl, S_F] = 0.0
-            self.st[i, jl + 1, S_F] = 0.0
+            for ln in ti.static(range(LANES)):
+                j = self.shi[g, s][K_JU, ln]
+                self.nd[g, j][N_F, ln] = self.nd[g, j][N_F, ln] + -self.frc[g, s][ln] * (1.0 - self.sh[g, s][H_FU, ln])
+        for s in range(S):
+            for ln in ti.static(range(LANES)):
+                j = self.shi[g, s][K_JU, ln] + 1
+                self.nd[g, j][N_F, ln] = self.nd[g, j][N_F, ln] + -self.frc[g, s][ln] * self.sh[g, s][H_FU, ln]
+        for s in range(S):
+            for ln in ti.static(range(LANES)):
+                j = self.shi[g, s][K_JL, ln]
+                self.nd[g, j][N_F, ln] = self.nd[g, j][N_F, ln] + self.frc[g, s][ln] * (1.0 - self.sh[g, s][H_FL, ln])
+        for s in range(S):
+            for ln in ti.static(range(LANES)):
+                j = self.shi[g, s][K_JL, ln] + 1
+                self.nd[g, j][N_F, ln] = self.nd[g, j][N_F, ln] + self.frc[g, s][ln] * self.sh[g, s][H_FL, ln]
 
     @ti.func
-    def record(self, i, p, v_new, v_old, tn, inv_tau, on, ev):
-        if on:
-            acc = (v_new - v_old) * inv_tau
-            self.acc[i, p, A_VMAX] = ti.max(self.acc[i, p, A_VMAX], ti.abs(v_new))
-            self.acc[i, p, A_V2] = self.acc[i, p, A_V2] + v_new * v_new
-            self.acc[i, p, A_AMAX] = ti.max(self.acc[i, p, A_AMAX], ti.abs(acc))
-            self.acc[i, p, A_A2] = self.acc[i, p, A_A2] + acc * acc
-            self.acc[i, p, A_TMAX] = ti.max(self.acc[i, p, A_TMAX], tn)
-            self.acc[i, p, A_TMIN] = ti.min(self.acc[i, p, A_TMIN], tn)
-            if ev:
-                self.acc[i, p, A_TEMAX] = ti.max(self.acc[i, p, A_TEMAX], tn)
-                self.acc[i, p, A_TEMIN] = ti.min(self.acc[i, p, A_TEMIN], tn)
+    def clear_tool_forces(self, g, S):
+        for s in range(S):
+            for ln in ti.static(range(LANES)):
+                ju, jl = self.shi[g, s][K_JU, ln], self.shi[g, s][K_JL, ln]
+                self.nd[g, ju][N_F, ln] = 0.0
+                self.nd[g, ju + 1][N_F, ln] = 0.0
+                self.nd[g, jl][N_F, ln] = 0.0
+                self.nd[g, jl + 1][N_F, ln] = 0.0
 
     @ti.func
-    def node(self, i, p, r, tn, sign, mus, mud, law: ti.template()):
-        """Friction decision and update of node p given its non-friction force sum r; returns (v_new, v_old)."""
-        v_old = self.st[i, p, S_V]
-        q = r + self.par[i, p, C_CM] * v_old
-        nf = contact(tn, self.par[i, p, C_KA], self.par[i, p, C_KP], self.par[i, p, C_LAT], sign)
-        return friction_update(q, nf, mus, mud, v_old, self.par[i, p, C_INVD], law), v_old, q, nf
+    def record(self, g, p, v_new, v_old, tn, inv_tau, on, ton, ev, mode: ti.template()):
+        """Per-node accumulators of spec §8 for this step (phase `mode`; per-lane masks for M_MIXED: `on`
+        for velocity and acceleration, `ton` and `ev` for the two tension pairs)."""
+        a = (v_new - v_old) * inv_tau
+        vm = vmax(self.ld(g, p, N_VMAX), ti.abs(v_new))
+        v2 = v_new * v_new
+        am = vmax(self.ld(g, p, N_AMAX), ti.abs(a))
+        a2 = a * a
+        if ti.static(mode == M_MIXED):
+            self.st(g, p, N_VMAX, ti.select(on, vm, self.ld(g, p, N_VMAX)))
+            self.st(g, p, N_V2, self.ld(g, p, N_V2) + ti.select(on, v2, 0.0))
+            self.st(g, p, N_AMAX, ti.select(on, am, self.ld(g, p, N_AMAX)))
+            self.st(g, p, N_A2, self.ld(g, p, N_A2) + ti.select(on, a2, 0.0))
+        else:
+            self.st(g, p, N_VMAX, vm)
+            self.st(g, p, N_V2, self.ld(g, p, N_V2) + v2)
+            self.st(g, p, N_AMAX, am)
+            self.st(g, p, N_A2, self.ld(g, p, N_A2) + a2)
+        self.record_tension(g, p, tn, ton, ev, mode)
+
+    @ti.func
+    def record_tension(self, g, p, tn, ton, ev, mode: ti.template()):
+        if ti.static(mode == M_MIXED):
+            self.st(g, p, N_TMAX, ti.select(ton, vmax(self.ld(g, p, N_TMAX), tn), self.ld(g, p, N_TMAX)))
+            self.st(g, p, N_TMIN, ti.select(ton, vmin(self.ld(g, p, N_TMIN), tn), self.ld(g, p, N_TMIN)))
+            self.st(g, p, N_TEMAX, ti.select(ev, vmax(self.ld(g, p, N_TEMAX), tn), self.ld(g, p, N_TEMAX)))
+            self.st(g, p, N_TEMIN, ti.select(ev, vmin(self.ld(g, p, N_TEMIN), tn), self.ld(g, p, N_TEMIN)))
+        else:
+            self.st(g, p, N_TEMAX, vmax(self.ld(g, p, N_TEMAX), tn))
+            self.st(g, p, N_TEMIN, vmin(self.ld(g, p, N_TEMIN), tn))
+
+    @ti.func
+    def slide(self, g, p, r, tn, w0, v_old, nf, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved: ti.template(),
+              mode: ti.template(), law: ti.template()):
+        """The full update of an interior node: friction decision, record, new v and w."""
+        q = r + self.ld(g, p, N_CM) * v_old
+        invd = self.ld(g, p, N_INVD)
+        v_new = v_old
+        if ti.static(law == 1):
+            v_new = friction_literal(q, nf, mus, mud, v_old, invd)
+        elif ti.static(curved):
+            v_new = friction_stick_slip(q, mud * nf, stickn, v_old, invd)
+        else:
+            v_new = friction_stick_slip(q, self.ld(g, p, N_MUDN), stickn, v_old, invd)
+        self.record(g, p, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
+        self.st(g, p, N_V, v_new)
+        self.st(g, p, N_W, w0 + tau * v_new)
+
+    @ti.func
+    def interior(self, g, p, d_left, w0, mus, mud, c2, inv_tau, tau, on, ton, ev, curved: ti.template(),
+                 tool: ti.template(), mode: ti.template(), law: ti.template()):
+        """Node p (0 < p < N-1), in place: element p's tension uses w[p], w[p+1] before either moves.
+
+        w0 = w[p] (carried from the previous node). Returns (element p's tension increment, old w[p+1]).
+        A node that is stuck in every lane and stays stuck (|Q| within static friction) only records its
+        tension: its velocity, displacement and the other accumulators do not change (bit for bit).
+        """
+        w1 = self.ld(g, p + 1, N_W)
+        d_right = self.ld(g, p, N_EAH) * (w1 - w0)
+        tn = self.ld(g, p, N_TN0) + 0.5 * (d_left + d_right)
+        r = self.ld(g, p, N_R0) + d_right - d_left
+        if ti.static(tool):
+            r = r + self.ld(g, p, N_F)
+        v_old = self.ld(g, p, N_V)
+        if ti.static(curved):
+            x = contact_sq(tn, self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_LATS))
+            if ti.static(law == 0):
+                held = (v_old == 0.0) & (r * r <= c2 * x * HELD_MARGIN) & (x >= HELD_MIN_SQ)
+                if all_lanes(held):
+                    self.record_tension(g, p, tn, ton, ev, mode)
+                else:
+                    nf = ti.sqrt(x)
+                    self.slide(g, p, r, tn, w0, v_old, nf, mus * nf * STICK_FACTOR, mus, mud, inv_tau, tau, on, ton,
+                               ev, curved, mode, law)
+            else:
+                nf = ti.sqrt(x)
+                self.slide(g, p, r, tn, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+        elif ti.static(law == 0):
+            stickn = self.ld(g, p, N_STKN)
+            held = (v_old == 0.0) & (ti.abs(r) <= stickn)  # Q = r + c v_old = r exactly when v_old = 0
+            if all_lanes(held):
+                self.record_tension(g, p, tn, ton, ev, mode)
+            else:
+                self.slide(g, p, r, tn, w0, v_old, stickn, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
+                           law)
+        else:
+            nf = self.ld(g, p, N_NF0)
+            self.slide(g, p, r, tn, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+        return d_right, w1
 
     @ti.kernel
-    def advance(self, k0: ti.i32, nsteps: ti.i32, B: ti.i32, N: ti.i32, S: ti.i32, tau: ti.f64,
-                every: ti.i32, law: ti.template()):
+    def _advance(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, G: ti.i32, N: ti.i32, S: ti.i32, tau: ti.f64,
+                 every: ti.i32, law: ti.template(), mode: ti.template(), fold: ti.template()):
         ti.loop_config(block_dim=1)
-        for i in range(B):
+        for g in range(G):
             inv_tau = 1.0 / tau
-            mus, mud, sign = self.mu_s[i], self.mu_d[i], self.sign[i]
-            kon, kev = self.k_on[i], self.k_eval[i]
-            dirichlet, rop = self.dirichlet[i], self.rop_m_s[i]
-            wsum, wsum2, wmin, wmax = self.wob_sum[i], self.wob_sum2[i], self.wob_min[i], self.wob_max[i]
+            mus, mud = self.ld_ins(g, I_MUS), self.ld_ins(g, I_MUD)
+            c2 = (mus * STICK_FACTOR) * (mus * STICK_FACTOR)
+            kon, kev = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV)
+            dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
+            wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
+            wmin, wmax = self.ld_ins(g, I_WMIN), self.ld_ins(g, I_WMAX)
+            nrun = self.n_runs[g]
+            b = N - 1
             for kk in range(nsteps):
                 k = k0 + kk
                 on = k >= kon
                 ev = k >= kev
-                self.tool_forces(i, k * tau, S)
-                stuck = 0
+                ton = on
+                if ti.static(fold):
+                    ton = on & (k < kev)  # eval steps go to the eval pair only; folded at the end
+                t = k * tau
+                self.tool_forces(g, t, S)
                 # top node
-                d_right = self.par[i, 0, C_EAH] * (self.st[i, 1, S_W] - self.st[i, 0, S_W])
-                tn = self.par[i, 0, C_TN0] + d_right
-                r = self.par[i, 0, C_R0] + d_right + self.st[i, 0, S_F]
-                v_new, v_old, q, nf = self.node(i, 0, r, tn, sign, mus, mud, law)
-                self.record(i, 0, v_new, v_old, tn, inv_tau, on, ev)
-                self.st[i, 0, S_V] = v_new
-                self.st[i, 0, S_W] = self.st[i, 0, S_W] + tau * v_new
-                stuck += ti.select(v_new == 0.0, 1, 0)
-                v_top = v_new
+                w0 = self.ld(g, 0, N_W)
+                d_right = self.ld(g, 0, N_EAH) * (self.ld(g, 1, N_W) - w0)
+                tn = self.ld(g, 0, N_TN0) + d_right
+                r = self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F)
+                v_old = self.ld(g, 0, N_V)
+                q = r + self.ld(g, 0, N_CM) * v_old
+                nf = contact(tn, self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS))
+                v_top = friction_update(q, nf, mus, mud, v_old, self.ld(g, 0, N_INVD), law)
+                self.record(g, 0, v_top, v_old, tn, inv_tau, on, ton, ev, mode)
+                self.st(g, 0, N_V, v_top)
+                self.st(g, 0, N_W, w0 + tau * v_top)
                 d_left = d_right
-                # interior nodes, in place: element p's tension uses w[p], w[p+1] before either moves
-                for p in range(1, N - 1):
-                    d_right = self.par[i, p, C_EAH] * (self.st[i, p + 1, S_W] - self.st[i, p, S_W])
-                    tn = self.par[i, p, C_TN0] + 0.5 * (d_left + d_right)
-                    r = self.par[i, p, C_R0] + d_right - d_left + self.st[i, p, S_F]
-                    v_new, v_old, q, nf = self.node(i, p, r, tn, sign, mus, mud, law)
-                    self.record(i, p, v_new, v_old, tn, inv_tau, on, ev)
-                    self.st[i, p, S_V] = v_new
-                    self.st[i, p, S_W] = self.st[i, p, S_W] + tau * v_new
-                    stuck += ti.select(v_new == 0.0, 1, 0)
-                    d_left = d_right
+                w_c = self.ld(g, 1, N_W)
+                # interior nodes, run by run
+                for ri in range(nrun):
+                    p0, p1, kind = self.run_start[g, ri], self.run_start[g, ri + 1], self.run_kind[g, ri]
+                    if kind == 0:
+                        for p in range(p0, p1):
+                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2, inv_tau, tau, on, ton, ev,
+                                                        False, False, mode, law)
+                    elif kind == RUN_CURVED:
+                        for p in range(p0, p1):
+                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2, inv_tau, tau, on, ton, ev,
+                                                        True, False, mode, law)
+                    else:
+                        for p in range(p0, p1):
+                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2, inv_tau, tau, on, ton, ev,
+                                                        True, True, mode, law)
                 # bit node against the hole bottom (spec §5, §8)
-                b = N - 1
-                tn = self.par[i, b, C_TN0] + d_left
-                wb = self.st[i, b, S_W]
-                r = self.par[i, b, C_R0] - d_left + self.st[i, b, S_F]
-                vfree, v_old, q, nf = self.node(i, b, r, tn, sign, mus, mud, law)
+                tn = self.ld(g, b, N_TN0) + d_left
+                wb = self.ld(g, b, N_W)
+                r = self.ld(g, b, N_R0) - d_left + self.ld(g, b, N_F)
+                v_old = self.ld(g, b, N_V)
+                q = r + self.ld(g, b, N_CM) * v_old
+                invd = self.ld(g, b, N_INVD)
+                nf = contact(tn, self.ld(g, b, N_KA), self.ld(g, b, N_KP), self.ld(g, b, N_LATS))
+                vfree = friction_update(q, nf, mus, mud, v_old, invd, law)
                 bottom = rop * ((k + 1) * tau)
                 vc = (bottom - wb) / tau
-                fc = mud * nf * sgn(vc)
-                if vc == 0.0:
-                    fc = ti.min(ti.max(q, -mus * nf), mus * nf)
-                wob_c = q - fc - vc / self.par[i, b, C_INVD]
-                wob = 0.0
-                v_new = vfree
-                if dirichlet == 1:
-                    v_new = vc
-                    wob = wob_c
-                elif wb + tau * vfree > bottom:
-                    v_new = vc
-                    wob = ti.max(wob_c, 0.0)
-                self.record(i, b, v_new, v_old, tn, inv_tau, on, ev)
-                self.st[i, b, S_V] = v_new
-                self.st[i, b, S_W] = wb + tau * v_new
-                stuck += ti.select(v_new == 0.0, 1, 0)
-                self.clear_tool_forces(i, S)
-                if ev:
-                    wsum += wob
-                    wsum2 += wob * wob
+                fc = ti.select(vc == 0.0, ti.min(ti.max(q, -mus * nf), mus * nf), mud * nf * sgn(vc))
+                wob_c = q - fc - vc / invd
+                contact_on = (dirichlet == 1) | (wb + tau * vfree > bottom)
+                v_new = ti.select(contact_on, vc, vfree)
+                wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
+                self.record(g, b, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
+                self.st(g, b, N_V, v_new)
+                self.st(g, b, N_W, wb + tau * v_new)
+                self.clear_tool_forces(g, S)
+                if ti.static(mode == M_EVAL):
+                    wsum = wsum + wob
+                    wsum2 = wsum2 + wob * wob
                     wmin = ti.min(wmin, wob)
                     wmax = ti.max(wmax, wob)
+                elif ti.static(mode == M_MIXED):
+                    wsum = wsum + ti.select(ev, wob, 0.0)
+                    wsum2 = wsum2 + ti.select(ev, wob * wob, 0.0)
+                    wmin = ti.select(ev, ti.min(wmin, wob), wmin)
+                    wmax = ti.select(ev, ti.max(wmax, wob), wmax)
                 if (k + 1) % every == 0:
-                    s = (k + 1) // every - k0 // every - 1
-                    self.wob_n[i, s] = wob
-                    self.top_velocity_m_s[i, s] = v_top
-                    self.top_displacement_m[i, s] = self.u0_top_m[i] + self.st[i, 0, S_W]
-                    self.stuck_fraction[i, s] = stuck / N
-            self.wob_sum[i], self.wob_sum2[i], self.wob_min[i], self.wob_max[i] = wsum, wsum2, wmin, wmax
+                    s = (k + 1) // every - s_base - 1
+                    stuck = ti.Vector([0] * LANES)
+                    for p in range(N):
+                        stuck += ti.select(self.ld(g, p, N_V) == 0.0, 1, 0)
+                    w_top = self.ld(g, 0, N_W)
+                    for ln in ti.static(range(LANES)):
+                        i = g * LANES + ln
+                        self.wob_n[i, s] = wob[ln]
+                        self.top_velocity_m_s[i, s] = v_top[ln]
+                        self.top_displacement_m[i, s] = self.ins[g][I_U0, ln] + w_top[ln]
+                        self.stuck_fraction[i, s] = stuck[ln] / N
+            for ln in ti.static(range(LANES)):
+                self.ins[g][I_WSUM, ln] = wsum[ln]
+                self.ins[g][I_WSUM2, ln] = wsum2[ln]
+                self.ins[g][I_WMIN, ln] = wmin[ln]
+                self.ins[g][I_WMAX, ln] = wmax[ln]
 
 
 _engines: dict[tuple[int, int, int], Engine] = {}
@@ -311,7 +582,8 @@ def engine_for(B: int, N: int, S: int) -> Engine:
     for eng in _engines.values():
         if eng.fits(B, N, S):
             return eng
-    key = (_cap(B, 8), _cap(N, 256), _cap(S, 4))
+    # generous minimum capacities: one engine (one set of compiled kernels) serves most batches
+    key = (_cap(B, 32), _cap(N, 1024), _cap(S, 8))
     eng = Engine(*key)
     _engines[key] = eng
     return eng
