@@ -7,6 +7,7 @@ import click
 from wormti import __version__
 
 from .optimize import optimize
+from .plot import plot, reproduce
 from .run import bench, run, statics
 from .sweep import info, sweep, table
 
@@ -27,6 +28,8 @@ cli.add_command(sweep)
 cli.add_command(info)
 cli.add_command(table)
 cli.add_command(optimize)
+cli.add_command(plot)
+cli.add_command(reproduce)
 
 
 def main() -> None:

@@ -275,3 +275,30 @@ def test_a_paper_sweep_runs_shortened(tmp_path):
     assert res.exit_code == 0, res.output
     r = open_results(out)
     assert r.n_instances == 15 and np.all(np.isfinite(r["delta_wob_n"]))
+
+
+def test_case_level_sweep_over_td_runs_as_separate_batches(tmp_path):
+    p = sweep_file(tmp_path, """
+        [[grid]]
+        key = "well.td_m"
+        values = [350.0, 400.0]
+        [[grid]]
+        key = "numerics.duration_s"
+        values = [0.8, 0.9]
+    """)
+    pl = plan(load_sweep(p))
+    assert len(pl.batches) == 4  # node count and step count differ: four static configurations
+    out = tmp_path / "td.h5"
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    r = open_results(out)
+    assert r.md_m.ndim == 2  # per-instance node depths, NaN-padded
+    n_nodes = np.sum(np.isfinite(r.md_m), axis=1)
+    pts = r["is_baseline"] == 0
+    np.testing.assert_array_equal(np.nanmax(r.md_m, axis=1)[pts], r.columns["well.td_m"][pts])
+    assert set(n_nodes) == {71, 81}
+    # shorter runs are NaN-padded in time
+    assert np.isnan(r["wob_n"][r.columns["numerics.duration_s"] == 0.8][:, -1]).all()
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    assert ds["max_velocity_m_s"].dims == ("instance", "node") and "node_md_m" in ds
+    ds.close()

@@ -1,13 +1,33 @@
-"""Matplotlib figures from Results (headless; no computation beyond unit conversion for labels)."""
+"""Matplotlib figures from Results (headless, Agg). Each `*_plot` function returns (Figure, data): `data` maps
+column names to 1-D arrays in SI units (the numbers behind the figure, for `--csv`); axes are in display
+units (kN, MPa, m, s, Hz). Tests inspect the Figure objects (lines, markers), not pixels.
+
+`reproduce_report` draws the paper's figures 4-11 from the study stores and writes report.md / report.html.
+"""
 
 from __future__ import annotations
 
+import base64
+import csv
+import html
+import io
+import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .results import Results
-from .units import N_TO_KN
+from . import analysis as an
+from .results import SCHEMA, Results
+from .units import N_TO_KN, PA_TO_MPA
+
+FIG_SUFFIXES = (".png", ".svg", ".pdf")
+SWEEP_Y = ("wob_mean_n", "delta_wob_n", "wob_std_n", "max_tension_fluctuation_n")
+
+
+class PlotError(ValueError):
+    """A figure that cannot be drawn from this file; the message says why and what to do."""
 
 
 def _pyplot():
@@ -19,38 +39,513 @@ def _pyplot():
     return plt
 
 
-def _label(results: Results, i: int) -> str:
-    arr = results.strings.get("arrangement", ["?"] * results.n_instances)[i]
-    if results.data["is_baseline"][i]:
+# ----------------------------------------------------------------------------- labels and units
+
+KEY_LABELS: dict[str, tuple[str, str, float]] = {
+    "tools.pressure_amplitude_pa": ("pulse amplitude P0", "MPa", PA_TO_MPA),
+    "tools.frequency_hz": ("frequency f", "Hz", 1.0),
+    "fluid.drag_n_s_m2": ("mud drag c", "N s/m2", 1.0),
+    "tools.shaker_spacing_m": ("shaker spacing", "m", 1.0),
+    "fluid.pulse_speed_m_s": ("pulse speed a", "m/s", 1.0),
+    "friction.static": ("static friction mu_s", "", 1.0),
+    "friction.dynamic": ("dynamic friction mu_d", "", 1.0),
+    "tools.arrangement": ("arrangement", "", 1.0),
+    "tools.shaker_positions_m": ("shaker layout", "m", 1.0),
+}
+
+
+SHORT = {"tools.pressure_amplitude_pa": "P0", "tools.frequency_hz": "f", "fluid.drag_n_s_m2": "c",
+         "tools.shaker_spacing_m": "spacing", "fluid.pulse_speed_m_s": "a", "friction.static": "mu_s",
+         "friction.dynamic": "mu_d", "tools.arrangement": "arrangement", "tools.shaker_positions_m": "layout"}
+
+
+def key_label(key: str) -> tuple[str, str, float]:
+    """(name, display unit, factor SI -> display) of a swept key."""
+    if key in KEY_LABELS:
+        return KEY_LABELS[key]
+    from .sweep import _units_of
+
+    unit = _units_of(key)
+    name = key.split(".")[-1]
+    if unit == "Pa":
+        return name, "MPa", PA_TO_MPA
+    if unit == "N":
+        return name, "kN", N_TO_KN
+    return name, "" if unit == "1" else unit, 1.0
+
+
+def _axis_text(name: str, unit: str) -> str:
+    return f"{name} ({unit})" if unit else name
+
+
+def scalar_label(name: str) -> tuple[str, float]:
+    """Axis label and factor SI -> display of a per-instance dataset."""
+    unit, long = SCHEMA[name][1], SCHEMA[name][2]
+    short = {"wob_mean_n": "mean WOB", "delta_wob_n": "WOB gain delta WOB", "wob_std_n": "WOB standard deviation",
+             "max_tension_fluctuation_n": "max tension fluctuation"}.get(name, long)
+    if unit == "N":
+        return f"{short} (kN)", N_TO_KN
+    if unit == "Pa":
+        return f"{short} (MPa)", PA_TO_MPA
+    return _axis_text(short, "" if unit == "1" else unit), 1.0
+
+
+def _fmt(v: Any, key: str | None = None) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, tuple):
+        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+    if isinstance(v, str):
+        return v
+    if key is not None:
+        _, unit, f = key_label(key)
+        return f"{v * f:g}{(' ' + unit) if unit else ''}"
+    return f"{v:g}"
+
+
+def instance_label(res: Results, i: int) -> str:
+    """A legend label: the swept values (sweep stores) or the tools (single runs)."""
+    d = res.data
+    if d["is_baseline"][i]:
         return f"#{i} tools off (baseline)"
-    pos = results.data["shaker_positions_m"][i]
+    if res.columns:
+        parts = []
+        for k in an.swept_keys(res):
+            if k == "tools.shaker_positions_m" and "tools.arrangement" in res.columns:
+                continue
+            if k == "tools.arrangement":
+                parts.append(f"{res.strings['arrangement'][i]}-{int(d['n_shakers'][i])}")
+                continue
+            v = an.display_values(res, k)[i]
+            parts.append(f"{SHORT.get(k, k.split('.')[-1])}={_fmt(v, k if not isinstance(v, (str, tuple)) else None)}")
+        return f"#{i} " + ", ".join(parts)
+    arr = res.strings.get("arrangement", ["?"] * res.n_instances)[i]
+    pos = d["shaker_positions_m"][i]
     pos = ", ".join(f"{x:g}" for x in pos[np.isfinite(pos)])
-    amp = results.data["pressure_amplitude_pa"][i] * 1e-6
-    f = results.data["frequency_hz"][i]
-    return f"#{i} {arr} [{pos}] m, {amp:g} MPa, {f:g} Hz"
+    return f"#{i} {arr} [{pos}] m, {d['pressure_amplitude_pa'][i] * PA_TO_MPA:g} MPa, {d['frequency_hz'][i]:g} Hz"
 
 
-def wob_figure(results: Results, instances: list[int] | None = None, title: str | None = None):
-    """WOB (kN) against time (s); baselines dashed, the evaluation window shaded. Returns the Figure."""
-    plt = _pyplot()
+def _instances(res: Results, instances) -> list[int]:
     if instances is None:
-        instances = list(range(results.n_instances))
+        return list(range(res.n_instances))
+    out = [int(i) for i in instances]
+    for i in out:
+        if not 0 <= i < res.n_instances:
+            raise PlotError(f"instance {i} does not exist (the file holds 0..{res.n_instances - 1})")
+    if not out:
+        raise PlotError("no instance to plot")
+    return out
+
+
+def _title(ax_or_fig, what: str, attrs: Mapping[str, Any], title: str | None, fig: bool = False) -> None:
+    text = title or f"{what} — {an.source_title(attrs)}"
+    if fig:
+        ax_or_fig.suptitle(text, fontsize=10)
+    else:
+        ax_or_fig.set_title(text, fontsize=10)
+
+
+def _legend(ax, n: int) -> None:
+    if n <= 16:
+        ax.legend(fontsize=7 if n > 6 else 8, loc="best")
+    else:
+        ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5), ncol=max(1, n // 24))
+
+
+# ----------------------------------------------------------------------------- WOB against time
+
+
+def wob_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None,
+             labels: Sequence[str] | None = None):
+    """WOB (kN) against time (s), one line per instance; baselines dashed, the evaluation window shaded."""
+    plt = _pyplot()
+    inst = _instances(res, instances)
     fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
-    t = results.time_s
-    for i in instances:
-        base = bool(results.data["is_baseline"][i])
-        ax.plot(t, results.data["wob_n"][i] * N_TO_KN, ls="--" if base else "-", lw=1.0 if base else 0.8,
-                label=_label(results, i))
-    t0 = float(np.nanmin(results.data["eval_start_s"][instances]))
+    t = res.time_s
+    data: dict[str, np.ndarray] = {"time_s": t}
+    for k, i in enumerate(inst):
+        base = bool(res.data["is_baseline"][i])
+        ax.plot(t, res.data["wob_n"][i] * N_TO_KN, ls="--" if base else "-", lw=1.0 if base else 0.8,
+                label=labels[k] if labels is not None else instance_label(res, i))
+        data[f"wob_n[{i}]"] = res.data["wob_n"][i]
+    t0 = float(np.nanmin(res.data["eval_start_s"][inst]))
     ax.axvspan(t0, t[-1], color="0.9", zorder=0, label="evaluation window")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("weight on bit (kN)")
     ax.set_xlim(t[0], t[-1])
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    name = results.attrs.get("case_name", "")
-    ax.set_title(title or f"WOB — case {name} ({results.attrs.get('case_hash', '')[:10]})", fontsize=10)
-    return fig
+    _legend(ax, len(inst) + 1)
+    _title(ax, "WOB", res.attrs, title)
+    return fig, data
+
+
+def wob_figure(results: Results, instances: list[int] | None = None, title: str | None = None):
+    """WOB (kN) against time (s); baselines dashed, the evaluation window shaded. Returns the Figure."""
+    return wob_plot(results, instances, title)[0]
+
+
+# ----------------------------------------------------------------------------- along the string
+
+PROFILE = {"velocity": ("max_velocity_m_s", "rms_velocity_m_s", "velocity", "m/s"),
+           "acceleration": ("max_acceleration_m_s2", "rms_acceleration_m_s2", "acceleration", "m/s2")}
+
+
+def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity: str = "velocity",
+                 title: str | None = None, labels: Sequence[str] | None = None):
+    """Max and RMS velocity or acceleration along measured depth (two panels), shaker positions marked
+    (one marker line per instance and panel); baselines dashed."""
+    if quantity not in PROFILE:
+        raise PlotError(f"--quantity {quantity!r}: choose velocity or acceleration")
+    plt = _pyplot()
+    inst = _instances(res, instances)
+    kmax, krms, word, unit = PROFILE[quantity]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True, layout="constrained")
+    data: dict[str, np.ndarray] = {}
+    shared = np.ndim(res.md_m) == 1
+    if shared:
+        data["md_m"] = np.asarray(res.md_m)
+    for k, i in enumerate(inst):
+        md = an.md_of(res, i)
+        if not shared:
+            data[f"md_m[{i}]"] = md
+        base = bool(res.data["is_baseline"][i])
+        pos = res.data["shaker_positions_m"][i]
+        pos = pos[np.isfinite(pos)]
+        lab = labels[k] if labels is not None else instance_label(res, i)
+        for ax, name in ((axes[0], kmax), (axes[1], krms)):
+            y = res.data[name][i]
+            (ln,) = ax.plot(md, y, ls="--" if base else "-", lw=0.9, label=lab)
+            if pos.size:
+                ok = np.isfinite(md)
+                ax.plot(pos, np.interp(pos, md[ok], y[ok]), ls="none", marker="v", ms=6, color=ln.get_color(),
+                        markeredgecolor="k", markeredgewidth=0.5)
+            data[f"{name}[{i}]"] = y
+        if pos.size:
+            data[f"shaker_positions_m[{i}]"] = pos
+    axes[0].set_ylabel(f"max |{'v' if quantity == 'velocity' else 'a'}| ({unit})")
+    axes[1].set_ylabel(f"RMS {'v' if quantity == 'velocity' else 'a'} ({unit})")
+    axes[1].set_xlabel("measured depth (m)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _legend(axes[0], len(inst))
+    axes[0].set_title("triangles: shaker positions", fontsize=8, loc="right")
+    _title(fig, f"{word.capitalize()} along the string", res.attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- sweep scalars
+
+
+def _numeric(res: Results, group: Sequence[str]) -> bool:
+    return len(group) == 1 and res.columns[group[0]].dtype != object and group[0] not in an.column_values(res)
+
+
+def _determined(vals: dict, by: Sequence[tuple], g: tuple, idx) -> bool:
+    """Group g takes one value for each combination of the groups `by` over the instances idx."""
+    seen: dict[tuple, Any] = {}
+    for i in idx:
+        c = tuple(vals[b][i] for b in by)
+        if seen.setdefault(c, vals[g][i]) != vals[g][i]:
+            return False
+    return True
+
+
+def _group_label(group: Sequence[str]) -> tuple[str, str, float]:
+    if len(group) == 1:
+        return key_label(group[0])
+    return " / ".join(key_label(k)[0] for k in group), "", 1.0
+
+
+def _cat_key(v):
+    return (0, float(v)) if isinstance(v, (int, float)) else (1, str(v))
+
+
+def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: str | None = None,
+               heatmap: bool = False, instances: Sequence[int] | None = None, title: str | None = None):
+    """A per-instance scalar against a swept key (one line per value of `hue`), or a heatmap over two
+    keys; Monte-Carlo stores (x not given): histogram of the scalar and a scatter against each sampled key.
+    Baselines are left out; other varying keys are averaged (the title says which)."""
+    if not res.columns:
+        raise PlotError("this is a single-run file, not a sweep store: `wormti plot sweep` needs the output of "
+                        "`wormti sweep`")
+    if y not in res.data or SCHEMA[y][0] != ("instance",):
+        raise PlotError(f"--y {y!r}: choose a per-instance scalar such as {', '.join(SWEEP_Y)}")
+    idx = np.flatnonzero(res.data["is_baseline"] == 0)
+    if instances is not None:
+        idx = np.intersect1d(idx, np.asarray(instances, int))
+    if idx.size == 0:
+        raise PlotError("the selection holds only tools-off baselines; a sweep plot needs tools-on instances")
+    keys = an.swept_keys(res)
+    for name, k in (("--x", x), ("--hue", hue)):
+        if k is not None and k not in res.columns:
+            raise PlotError(f"{name} {k!r}: not a swept key of this store (swept: {', '.join(keys)})")
+    mc = an.monte_carlo_keys(res)
+    if x is None and mc and not heatmap:
+        return _monte_carlo_plot(res, y, mc, idx, title)
+    groups = an.key_groups(res)
+    vals = {g: an.group_values(res, g) for g in groups}
+    varying = [g for g in groups if len({vals[g][i] for i in idx}) > 1]
+    if x is None:
+        cand = [g for g in varying if not set(g) & set(mc)]
+        if not cand:
+            raise PlotError("no swept key varies over the selected instances; drop a --select or give --x")
+        gx = next((g for g in cand if _numeric(res, g)), cand[0])
+    else:
+        gx = an.group_of(res, x)
+    gh = an.group_of(res, hue) if hue else None
+    if gh == gx:
+        raise PlotError(f"--hue {hue!r} varies together with --x (one [[grid]] table); choose another key")
+    free = [g for g in varying if g != gx and not _determined(vals, [gx], g, idx)]
+    if gh is None and free:
+        gh = free[0]
+    if heatmap and gh is None:
+        raise PlotError("--heatmap needs two varying keys: give --x and --hue")
+    by = [gx] + ([gh] if gh else [])
+    averaged = [g for g in varying if g not in by and not _determined(vals, by, g, idx)]
+    x, hue = gx[0], (gh[0] if gh else None)
+    xv, hv = vals[gx], vals[gh] if gh else [None] * res.n_instances
+    cells: dict[tuple, list[int]] = {}
+    for i in idx:
+        cells.setdefault((xv[i], hv[i]), []).append(int(i))
+    xs = sorted({c[0] for c in cells}, key=_cat_key)
+    hs = sorted({c[1] for c in cells}, key=lambda v: _cat_key(v) if v is not None else (2, ""))
+    ylab, yf = scalar_label(y)
+    plt = _pyplot()
+    numeric_x = all(isinstance(v, (int, float)) for v in xs) and _numeric(res, gx)
+    numeric_h = gh is not None and _numeric(res, gh)
+    xname, xunit, xf = _group_label(gx)
+    rows = [(xval, hval, float(np.mean(res.data[y][m])), len(m))
+            for hval in hs for xval in xs if (m := cells.get((xval, hval)))]
+    data = {"+".join(gx): np.array([_csv_value(r[0]) for r in rows], dtype=object)}
+    if hue:
+        data["+".join(gh)] = np.array([_csv_value(r[1]) for r in rows], dtype=object)
+    data[y] = np.array([r[2] for r in rows])
+    data["count"] = np.array([r[3] for r in rows])
+    if heatmap:
+        fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
+        grid = np.full((len(hs), len(xs)), np.nan)
+        for xval, hval, val, _ in rows:
+            grid[hs.index(hval), xs.index(xval)] = val * yf
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(xs)), [_fmt(v, x if numeric_x else None) for v in xs], rotation=30, fontsize=8)
+        ax.set_yticks(range(len(hs)), [_fmt(v, hue if numeric_h else None) for v in hs], fontsize=8)
+        for (r, c), val in np.ndenumerate(grid):
+            if np.isfinite(val):
+                ax.text(c, r, f"{val:.3g}", ha="center", va="center", fontsize=7, color="w")
+        fig.colorbar(im, ax=ax, label=ylab)
+        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
+        hname, hunit, _ = _group_label(gh)
+        ax.set_ylabel(_axis_text(hname, hunit if numeric_h else ""))
+    else:
+        fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+        for hval in hs:
+            pts = [(xs.index(r[0]) if not numeric_x else r[0], r[2]) for r in rows if r[1] == hval]
+            px = np.array([p[0] for p in pts], float) * (xf if numeric_x else 1.0)
+            py = np.array([p[1] for p in pts]) * yf
+            lab = None
+            if gh is not None:
+                lab = f"{_group_label(gh)[0]} = {_fmt(hval, hue if numeric_h else None)}"
+            ax.plot(px, py, marker="o", ms=4, label=lab)
+        if not numeric_x:
+            ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=20, fontsize=8)
+        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
+        ax.set_ylabel(ylab)
+        ax.grid(alpha=0.3)
+        if hue:
+            _legend(ax, len(hs))
+    note = f"\n(mean over {', '.join(_group_label(g)[0] for g in averaged)})" if averaged else ""
+    ax.set_title(title or f"{ylab.split(' (')[0]} against {xname} — {an.source_title(res.attrs)}{note}", fontsize=10)
+    return fig, data
+
+
+def _csv_value(v):
+    if isinstance(v, tuple):
+        return json.dumps(list(v))
+    return v
+
+
+def _monte_carlo_plot(res: Results, y: str, keys: Sequence[str], idx: np.ndarray, title: str | None):
+    plt = _pyplot()
+    ylab, yf = scalar_label(y)
+    n = 1 + len(keys)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2), layout="constrained", squeeze=False)
+    axes = axes[0]
+    vals = res.data[y][idx]
+    axes[0].hist(vals * yf, bins=max(5, min(30, int(np.sqrt(idx.size)) + 3)), color="C0", alpha=0.8)
+    axes[0].set_xlabel(ylab)
+    axes[0].set_ylabel("instances")
+    axes[0].set_title(f"n = {idx.size}, mean {np.mean(vals) * yf:.4g}, std {np.std(vals) * yf:.3g}", fontsize=8)
+    data: dict[str, np.ndarray] = {"instance": idx, y: vals}
+    for ax, k in zip(axes[1:], keys):
+        name, unit, f = key_label(k)
+        kv = res.columns[k][idx].astype(float)
+        ax.scatter(kv * f, vals * yf, s=12)
+        ax.set_xlabel(_axis_text(name, unit))
+        ax.set_ylabel(ylab)
+        data[k] = kv
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _title(fig, f"Monte-Carlo: {ylab.split(' (')[0]}", res.attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- optimisation
+
+
+def optimization_plot(tables: Mapping[str, np.ndarray], attrs: Mapping[str, Any], runs: Results | None = None,
+                      title: str | None = None, paper_positions_m: Sequence[float] | None = None):
+    """The paper's Fig 11: (A) WOB against time of the start layout, the final layout and the tools-off
+    baseline (runs 0, 1, 2), (B) shaker positions against iteration, (C) objective delta WOB against iteration."""
+    for k in ("iterate_search", "iterate_positions_m", "iterate_delta_wob_n"):
+        if k not in tables:
+            raise PlotError(f"the optimisation record has no {k} table; rerun `wormti optimize`")
+    plt = _pyplot()
+    n_panels = 3 if runs is not None else 2
+    fig, axes = plt.subplots(1, n_panels, figsize=(5 * n_panels, 4.4), layout="constrained")
+    search = np.asarray(tables["iterate_search"])
+    pos = np.asarray(tables["iterate_positions_m"])
+    dw = np.asarray(tables["iterate_delta_wob_n"])
+    it = np.concatenate([np.arange(np.sum(search == s)) for s in np.unique(search)]) if search.size else search
+    data: dict[str, np.ndarray] = {"iterate_search": search, "iteration": it}
+    k = 0
+    if runs is not None:
+        ax = axes[0]
+        names = {0: "start layout", 1: "final layout", 2: "tools off (baseline)"}
+        data["time_s"] = runs.time_s
+        for i in range(runs.n_instances):
+            base = bool(runs.data["is_baseline"][i])
+            p = runs.data["shaker_positions_m"][i]
+            p = p[np.isfinite(p)]
+            lab = names.get(i, f"#{i}") + ("" if base else f" [{', '.join(f'{v:.0f}' for v in p)}] m")
+            ax.plot(runs.time_s, runs.data["wob_n"][i] * N_TO_KN, ls="--" if base else "-", lw=0.9, label=lab)
+            data[f"wob_n[{i}]"] = runs.data["wob_n"][i]
+        t0 = float(np.nanmin(runs.data["eval_start_s"]))
+        ax.axvspan(t0, runs.time_s[-1], color="0.9", zorder=0, label="evaluation window")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("weight on bit (kN)")
+        ax.set_title("(A) WOB before and after", fontsize=9)
+        ax.legend(fontsize=7)
+        k = 1
+    ax = axes[k]
+    for s in np.unique(search):
+        m = search == s
+        for j in range(pos.shape[1]):
+            ax.plot(np.arange(m.sum()), pos[m, j], marker="o", ms=3, ls="-" if s == 0 else ":",
+                    color=f"C{j}", label=f"shaker {j + 1}" + ("" if s == 0 else f" (search {s})"))
+    if paper_positions_m is not None:
+        for j, v in enumerate(paper_positions_m):
+            ax.axhline(v, color=f"C{j}", ls="--", lw=0.7, alpha=0.6, label="paper's optimum" if j == 0 else None)
+    for j in range(pos.shape[1]):
+        data[f"iterate_positions_m[{j}]"] = pos[:, j]
+    ax.set_xlabel("iteration")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_ylabel("shaker position, measured depth (m)")
+    ax.set_title("(B) shaker positions", fontsize=9)
+    ax.legend(fontsize=7)
+    ax = axes[k + 1]
+    for s in np.unique(search):
+        m = search == s
+        ax.plot(np.arange(m.sum()), dw[m] * N_TO_KN, marker="o", ms=3, ls="-" if s == 0 else ":",
+                label="local search" if s == 0 else f"search {s}")
+    data["iterate_delta_wob_n"] = dw
+    ax.set_xlabel("iteration")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_ylabel("objective delta WOB (kN)")
+    ax.set_title("(C) objective", fontsize=9)
+    ax.legend(fontsize=7)
+    for a in axes:
+        a.grid(alpha=0.3)
+    _title(fig, "Shaker placement", attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- the well
+
+
+def case_of(res: Results):
+    """The Case stored with a results file (a sweep store: its base case)."""
+    from .casefile import CaseError, build_case
+
+    raw = an.case_raw(res)
+    try:
+        return build_case(raw)
+    except (CaseError, ValueError) as exc:
+        raise PlotError(f"the stored case cannot be rebuilt ({exc})") from None
+
+
+def well_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None):
+    """Trajectory (vertical section, plan view) with the static tension and contact force along depth;
+    shakers marked (one marker line per instance and panel). Default instance: the first with tools."""
+    plt = _pyplot()
+    if instances is None:
+        tools = np.flatnonzero(res.data["is_baseline"] == 0)
+        instances = [int(tools[0]) if tools.size else 0]
+    inst = _instances(res, instances)
+    case = case_of(res)
+    md_all = np.linspace(0.0, case.well.td_m, max(200, int(case.well.td_m / 5) + 1))
+    xyz = case.well.position(md_all)
+    north, east, tvd = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    az = float(np.arctan2(east[-1], north[-1])) if np.hypot(east[-1], north[-1]) > 1e-6 else case.well.azimuth_rad
+    vs = north * np.cos(az) + east * np.sin(az)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), layout="constrained")
+    (a_vs, a_plan), (a_t, a_f) = axes
+    a_vs.plot(vs, tvd, color="k", lw=1.2, label="well")
+    a_plan.plot(east, north, color="k", lw=1.2, label="well")
+    data: dict[str, np.ndarray] = {"trajectory_md_m": md_all, "north_m": north, "east_m": east, "tvd_m": tvd,
+                                   "vertical_section_m": vs}
+    shared = np.ndim(res.md_m) == 1
+    if shared:
+        data["md_m"] = np.asarray(res.md_m)
+    for i in inst:
+        md = an.md_of(res, i)
+        lab = instance_label(res, i)
+        (ln,) = a_t.plot(md, res.data["static_tension_n"][i] * N_TO_KN, lw=1.0, label=lab)
+        a_f.plot(md, res.data["static_normal_force_n_per_m"][i], lw=1.0, color=ln.get_color(), label=lab)
+        if not shared:
+            data[f"md_m[{i}]"] = md
+        data[f"static_tension_n[{i}]"] = res.data["static_tension_n"][i]
+        data[f"static_normal_force_n_per_m[{i}]"] = res.data["static_normal_force_n_per_m"][i]
+        pos = res.data["shaker_positions_m"][i]
+        pos = pos[np.isfinite(pos)]
+        if pos.size:
+            p = case.well.position(pos)
+            pvs = p[..., 0] * np.cos(az) + p[..., 1] * np.sin(az)
+            ok = np.isfinite(md)
+            mk = dict(ls="none", marker="v", ms=7, color=ln.get_color(), markeredgecolor="k", markeredgewidth=0.5)
+            a_vs.plot(pvs, p[..., 2], **mk, label=f"shakers #{i}")
+            a_plan.plot(p[..., 1], p[..., 0], **mk, label=f"shakers #{i}")
+            a_t.plot(pos, np.interp(pos, md[ok], res.data["static_tension_n"][i][ok]) * N_TO_KN, **mk)
+            a_f.plot(pos, np.interp(pos, md[ok], res.data["static_normal_force_n_per_m"][i][ok]), **mk)
+            data[f"shaker_positions_m[{i}]"] = pos
+    a_vs.invert_yaxis()
+    a_vs.set_xlabel(f"vertical section along {np.degrees(az) % 360:.0f} deg azimuth (m)")
+    a_vs.set_ylabel("true vertical depth (m)")
+    a_vs.set_title("vertical section", fontsize=9)
+    a_plan.set_xlabel("east (m)")
+    a_plan.set_ylabel("north (m)")
+    a_plan.set_title("plan view", fontsize=9)
+    if np.ptp(east) < 1e-6 and np.ptp(north) < 1e-6:
+        a_plan.text(0.5, 0.5, "vertical well: no horizontal departure", transform=a_plan.transAxes, ha="center")
+    for a in (a_vs, a_plan):
+        a.set_aspect("equal", adjustable="datalim")
+        a.legend(fontsize=7)
+    a_t.set_xlabel("measured depth (m)")
+    a_t.set_ylabel("static tension (kN)")
+    a_t.axhline(0, color="0.5", lw=0.6)
+    a_t.set_title("initial static tension (negative = compression)", fontsize=9)
+    a_f.set_xlabel("measured depth (m)")
+    a_f.set_ylabel("static contact force (N/m)")
+    a_f.set_title("initial contact force per length", fontsize=9)
+    if len(inst) <= 8:
+        a_t.legend(fontsize=7)
+    for a in axes.flat:
+        a.grid(alpha=0.3)
+    note = " — trajectory of the base case" if res.columns else ""
+    _title(fig, f"Well {case.name}{note}", res.attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- output
 
 
 def save_figure(fig, path: str | Path) -> Path:
@@ -58,3 +553,243 @@ def save_figure(fig, path: str | Path) -> Path:
     fig.savefig(path, dpi=120)
     _pyplot().close(fig)
     return path
+
+
+def close(fig) -> None:
+    _pyplot().close(fig)
+
+
+def write_csv(data: Mapping[str, np.ndarray], out) -> None:
+    """The data behind a figure as CSV: one column per entry (shorter columns padded with empty cells);
+    `out` is a path or a text stream. Floats in full precision (repr)."""
+    cols = {k: np.asarray(v).reshape(-1) for k, v in data.items()}
+    n = max((c.size for c in cols.values()), default=0)
+
+    def cell(c, r):
+        if r >= c.size:
+            return ""
+        v = c[r]
+        if isinstance(v, (float, np.floating)):
+            return "" if np.isnan(v) else repr(float(v))
+        if isinstance(v, (np.integer,)):
+            return str(int(v))
+        return str(v)
+
+    def emit(fh):
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(list(cols))
+        for r in range(n):
+            w.writerow([cell(c, r) for c in cols.values()])
+
+    if isinstance(out, (str, Path)):
+        with open(out, "w", newline="") as fh:
+            emit(fh)
+    else:
+        emit(out)
+
+
+def read_csv(path_or_text: str | Path) -> dict[str, np.ndarray]:
+    """Read a CSV written by `write_csv` back into float columns (empty cells -> NaN, text kept as str)."""
+    p = Path(path_or_text) if not str(path_or_text).count("\n") else None
+    text = p.read_text() if p is not None else str(path_or_text)
+    rows = list(csv.reader(io.StringIO(text)))
+    head, body = rows[0], rows[1:]
+    out = {}
+    for j, h in enumerate(head):
+        vals = [r[j] if j < len(r) else "" for r in body]
+        try:
+            out[h] = np.array([float(v) if v != "" else np.nan for v in vals])
+        except ValueError:
+            out[h] = np.array(vals, dtype=object)
+    return out
+
+
+# ----------------------------------------------------------------------------- the paper report
+
+STUDIES = ("arrangements", "amplitude_24hz", "frequency_2mpa", "wriggle", "spacing", "phase_lag",
+           "optimize_well_4200")
+
+
+def _pick_drag(res: Results) -> np.ndarray:
+    """Instances (tools on and baselines) at the default drag, or the middle drag value."""
+    if an.DRAG_KEY not in res.columns:
+        return np.arange(res.n_instances)
+    d = res.data["drag_n_s_m2"]
+    vals = np.unique(d)
+    v = an.DEFAULT_DRAG if np.any(np.isclose(vals, an.DEFAULT_DRAG)) else vals[len(vals) // 2]
+    return np.flatnonzero(np.isclose(d, v))
+
+
+def _figures_for(study: str, res, outdir: Path) -> list[tuple[str, str]]:
+    """Draw the paper figures of one study; returns [(file name, caption)]."""
+    out = []
+
+    def save(fig, name, caption):
+        save_figure(fig, outdir / name)
+        out.append((name, caption))
+
+    if study == "optimize_well_4200":
+        tables, attrs, runs = res
+        fig, _ = optimization_plot(tables, attrs, runs, title=f"Fig 11 — {an.source_title(attrs)}",
+                                   paper_positions_m=an.PAPER_OPTIMUM_M)
+        save(fig, "fig11_optimization.png", "Fig 11: WOB before/after optimisation, shaker positions and the "
+             "objective against iteration (dashed: the paper's optimum 2684 / 3300 / 3921 m)")
+        return out
+    sel = _pick_drag(res)
+    dtag = f" at drag {res.data['drag_n_s_m2'][sel[0]]:g} N s/m2" if an.DRAG_KEY in res.columns else ""
+    st = an.source_title(res.attrs)
+    if study == "arrangements":
+        labels = [("tools off (baseline)" if res.data["is_baseline"][i] else
+                   an.BHA.get(an.arrangement_label(res, i), an.arrangement_label(res, i))) for i in sel]
+        save(wob_plot(res, sel, title=f"Fig 4 — WOB of the vibration manners{dtag} — {st}", labels=labels)[0],
+             "fig4_wob_arrangements.png", f"Fig 4: WOB against time of BHA-1..4{dtag}")
+        tools = [i for i in sel if not res.data["is_baseline"][i]]
+        lab2 = [lb for i, lb in zip(sel, labels) if not res.data["is_baseline"][i]]
+        save(profile_plot(res, tools, "velocity", title=f"Fig 5 — velocity along the string{dtag} — {st}",
+                          labels=lab2)[0], "fig5_velocity.png", f"Fig 5: max and RMS velocity along the string{dtag}")
+        save(profile_plot(res, tools, "acceleration", title=f"Fig 6 — acceleration along the string{dtag} — {st}",
+                          labels=lab2)[0], "fig6_acceleration.png",
+             f"Fig 6: max and RMS acceleration along the string{dtag}")
+    elif study == "amplitude_24hz":
+        save(sweep_plot(res, "wob_mean_n", x="tools.pressure_amplitude_pa", hue=an.DRAG_KEY if an.DRAG_KEY in
+                        res.columns else None, title=f"Fig 7A — mean WOB against pulse amplitude (24 Hz) — {st}")[0],
+             "fig7a_amplitude.png", "Fig 7A: mean WOB against pulse amplitude at 24 Hz, one line per drag")
+        save(wob_plot(res, sel, title=f"Fig 7A (time series){dtag} — {st}")[0], "fig7a_wob_time.png",
+             f"Fig 7A: WOB against time for each amplitude{dtag}")
+    elif study == "frequency_2mpa":
+        fig, _ = sweep_plot(res, "wob_mean_n", x="tools.frequency_hz", hue=an.DRAG_KEY if an.DRAG_KEY in
+                            res.columns else None, title=f"Fig 7B — mean WOB against frequency (2 MPa) — {st}")
+        fig.axes[0].axvline(96.0, ls=":", color="0.3", label="the paper's optimum (96 Hz)")
+        fig.axes[0].legend(fontsize=8)
+        save(fig, "fig7b_frequency.png", "Fig 7B: mean WOB against pulse frequency at 2 MPa, one line per drag "
+             "(dotted: the paper's optimum, 96 Hz)")
+    elif study == "wriggle":
+        inst = sel[res.data["is_baseline"][sel] == 0]
+        save(sweep_plot(res, "delta_wob_n", x="tools.pressure_amplitude_pa", hue="tools.frequency_hz",
+                        instances=inst, title=f"Fig 8 — WOB gain against amplitude at 2/6/10 Hz{dtag} — {st}")[0],
+             "fig8_wriggle.png", f"Fig 8: delta WOB against pulse amplitude, one line per frequency{dtag}")
+    elif study in ("spacing", "phase_lag"):
+        n = 9 if study == "spacing" else 10
+        what = "shaker spacing" if study == "spacing" else "phase lag (pulse speed)"
+        save(wob_plot(res, sel, title=f"Fig {n}A — WOB for each {what}{dtag} — {st}")[0], f"fig{n}a_wob.png",
+             f"Fig {n}A: WOB against time for each {what}{dtag}")
+        tools = [i for i in sel if not res.data["is_baseline"][i]]
+        save(profile_plot(res, tools, "acceleration", title=f"Fig {n}B/C — acceleration along the string{dtag} — "
+                          f"{st}")[0], f"fig{n}bc_acceleration.png",
+             f"Fig {n}B/C: max and RMS acceleration along the string{dtag}")
+    return out
+
+
+def _claims_for(study: str, res) -> list[an.Claim]:
+    if study == "optimize_well_4200":
+        return an.verdict_optimization(*res)
+    return {"arrangements": an.verdict_arrangements, "amplitude_24hz": an.verdict_amplitude,
+            "frequency_2mpa": an.verdict_frequency, "wriggle": an.verdict_wriggle, "spacing": an.verdict_spacing,
+            "phase_lag": an.verdict_phase_lag}[study](res)
+
+
+def _png_b64(path: Path) -> str:
+    return base64.b64encode(path.read_bytes()).decode()
+
+
+def reproduce_report(stores: Mapping[str, Any], outdir: str | Path, notes: Mapping[str, Any] | None = None
+                     ) -> dict[str, Any]:
+    """Figures 4-11, report.md and report.html (images embedded as base64) in `outdir`.
+
+    `stores`: study name -> Results (sweep studies) or (tables, attrs, runs) (the optimisation).
+    `notes`: shown at the top (mode, overrides, timings). Returns {"figures", "claims", "report_md", ...}.
+    """
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    sections = []
+    all_claims: list[an.Claim] = []
+    for study in STUDIES:
+        if study not in stores:
+            continue
+        res = stores[study]
+        figs = _figures_for(study, res, outdir)
+        try:
+            claims = _claims_for(study, res)
+        except an.AnalysisError as exc:
+            claims = [an.Claim(study, "", an.UNTESTED, str(exc))]
+        steady = an.steady_summary(res) if isinstance(res, Results) else (
+            an.steady_summary(res[2]) if res[2] is not None else None)
+        all_claims += claims
+        sections.append((study, figs, claims, steady))
+    md = _markdown(sections, notes or {})
+    (outdir / "report.md").write_text(md)
+    (outdir / "report.html").write_text(_html(sections, notes or {}, outdir))
+    (outdir / "claims.json").write_text(an.claims_json(all_claims))
+    counts = {v: sum(c.verdict == v for c in all_claims) for v in (an.AGREES, an.PARTLY, an.DISAGREES, an.UNTESTED)}
+    return {"output": str(outdir), "report_md": str(outdir / "report.md"), "report_html": str(outdir / "report.html"),
+            "figures": [f for _, figs, _, _ in sections for f, _ in figs], "verdicts": counts,
+            "claims": [{"figure": c.figure, "verdict": c.verdict, "finding": c.finding} for c in all_claims]}
+
+
+def _steady_text(steady) -> str:
+    if not steady:
+        return ""
+    return (f"WOB steady (running mean within 5 % of its final-window mean before the last 20 % of the record) in "
+            f"{steady['steady']} of {steady['instances']} instances over {steady['duration_s']:g} s"
+            + (f"; the latest settled at {steady['latest_settling_s']:.2f} s" if steady["steady"] else "") + ".")
+
+
+def _markdown(sections, notes) -> str:
+    lines = ["# wormti against the paper", "",
+             "Wang, Ni, Wang, *A new drilling method — earthworm-like vibration drilling*, PLoS ONE 13(4): "
+             "e0194582 (2018). Each figure below is wormti's version of the paper's figure; the quotes are the "
+             "paper's own sentences (its figures are not available, only its text).", ""]
+    for k, v in notes.items():
+        lines.append(f"- **{k}**: {v}")
+    lines += ["", "| figure | verdict | finding |", "|---|---|---|"]
+    for _, _, claims, _ in sections:
+        for c in claims:
+            lines.append(f"| {c.figure} | **{c.verdict}** | {c.finding} |")
+    lines.append("")
+    for study, figs, claims, steady in sections:
+        lines += [f"## {study}", ""]
+        for name, cap in figs:
+            lines += [f"![{cap}]({name})", "", f"*{cap}*", ""]
+        if steady:
+            lines += [_steady_text(steady), ""]
+        for c in claims:
+            lines += [f"> {c.quote}", ">", f"> — the paper ({c.figure})", "",
+                      f"**wormti {c.verdict}**: {c.finding}.", "", "<details><summary>numbers</summary>", "",
+                      "```json", json.dumps(c.numbers, indent=1, default=an._jsonable), "```", "", "</details>", ""]
+    return "\n".join(lines)
+
+
+VERDICT_COLOURS = {an.AGREES: "#1a7f37", an.PARTLY: "#9a6700", an.DISAGREES: "#cf222e", an.UNTESTED: "#57606a"}
+
+
+def _html(sections, notes, outdir: Path) -> str:
+    e = html.escape
+    parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>wormti against the paper</title>",
+             "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em;line-height:1.4}"
+             "img{max-width:100%;border:1px solid #ddd}blockquote{border-left:4px solid #ccc;margin:0;padding:0 1em;"
+             "color:#444}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;"
+             "vertical-align:top}pre{background:#f6f8fa;padding:8px;overflow:auto;font-size:12px}</style></head><body>",
+             "<h1>wormti against the paper</h1>",
+             "<p>Wang, Ni, Wang, <i>A new drilling method — earthworm-like vibration drilling</i>, PLoS ONE 13(4): "
+             "e0194582 (2018). The quotes are the paper's own sentences.</p><ul>"]
+    parts += [f"<li><b>{e(str(k))}</b>: {e(str(v))}</li>" for k, v in notes.items()]
+    parts.append("</ul><table><tr><th>figure</th><th>verdict</th><th>finding</th></tr>")
+    for _, _, claims, _ in sections:
+        for c in claims:
+            parts.append(f"<tr><td>{e(c.figure)}</td><td style='color:{VERDICT_COLOURS.get(c.verdict, '#000')}'>"
+                         f"<b>{e(c.verdict)}</b></td><td>{e(c.finding)}</td></tr>")
+    parts.append("</table>")
+    for study, figs, claims, steady in sections:
+        parts.append(f"<h2>{e(study)}</h2>")
+        for name, cap in figs:
+            parts.append(f"<figure><img alt='{e(cap)}' src='data:image/png;base64,{_png_b64(outdir / name)}'>"
+                         f"<figcaption>{e(cap)}</figcaption></figure>")
+        if steady:
+            parts.append(f"<p>{e(_steady_text(steady))}</p>")
+        for c in claims:
+            parts.append(f"<blockquote>{e(c.quote)}<br>— the paper ({e(c.figure)})</blockquote>"
+                         f"<p><b style='color:{VERDICT_COLOURS.get(c.verdict, '#000')}'>wormti {e(c.verdict)}</b>: "
+                         f"{e(c.finding)}.</p><details><summary>numbers</summary><pre>"
+                         f"{e(json.dumps(c.numbers, indent=1, default=an._jsonable))}</pre></details>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
