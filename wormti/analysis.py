@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -751,9 +752,11 @@ def verdict_spacing(res: Results, key: str = "tools.shaker_spacing_m", rop_m_s: 
     length = float(cell_lengths(md_of(res, int(np.flatnonzero(res.data["is_baseline"] == 0)[0]))).sum())
     ranges = [np.asarray(r["action_ranges_m"], float) for t in act.values() for r in t.values()]
     bounded = [bool(np.all(np.isfinite(a)) and np.all(a[:, 1] - a[:, 0] < 0.99 * length)) for a in ranges]
-    mean_len = float(np.nanmean([np.nanmean(a[:, 1] - a[:, 0]) for a in ranges])) if ranges else float("nan")
     halves = [np.asarray(r["rms_acceleration_half_ranges_m"], float) for t in act.values() for r in t.values()]
-    half_len = float(np.nanmean([np.nanmean(a[:, 1] - a[:, 0]) for a in halves])) if halves else float("nan")
+    with warnings.catch_warnings():  # a layout whose ranges are all undefined gives an empty mean: NaN is right
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean_len = float(np.nanmean([np.nanmean(a[:, 1] - a[:, 0]) for a in ranges])) if ranges else float("nan")
+        half_len = float(np.nanmean([np.nanmean(a[:, 1] - a[:, 0]) for a in halves])) if halves else float("nan")
     return [
         Claim("Fig 9", QUOTES["fig9"], _combine(ok),
               f"max WOB and WOB std both fall as the spacing grows at {sum(ok)} of {len(ok)} drag values ("
@@ -817,12 +820,16 @@ def verdict_optimization(tables: Mapping[str, np.ndarray], attrs: Mapping[str, A
             nums["best_m"] = np.round(s.get("best_m", []), 1).tolist()
         except ValueError:
             pass
-    gain_st = AGREES if gain > 0 and toward_bit else (PARTLY if gain > 0 else DISAGREES)
+    # agreement needs a gain of the paper's order (at least half its 30 kN) and a real move toward the bit
+    # (the mean position deeper by more than 10 m); any gain alone is only partial agreement
+    moved = float(np.mean(final) - np.mean(start))
+    toward_bit = moved > 10.0
+    gain_st = AGREES if gain >= 15e3 and toward_bit else (PARTLY if gain > 0 else DISAGREES)
     return [
         Claim("Fig 11", QUOTES["fig11"], gain_st,
               f"WOB gain {gain * 1e-3:.1f} kN after {nums['iterations']} iterations (paper: about 30 kN); the "
-              f"shakers moved {'toward' if toward_bit else 'away from'} the bit (mean position "
-              f"{np.mean(start):.0f} -> {np.mean(final):.0f} m)", nums),
+              f"mean shaker position moved {moved:+.0f} m ({np.mean(start):.0f} -> {np.mean(final):.0f} m; "
+              f"paper: {np.mean(start):.0f} -> {np.mean(PAPER_OPTIMUM_M):.0f} m, toward the bit)", nums),
         Claim("Fig 11", QUOTES["fig11_close"], AGREES if closer else DISAGREES,
               f"the span of the layout went {np.ptp(start):.0f} -> {np.ptp(final):.0f} m", nums),
     ]
