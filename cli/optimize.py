@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import click
 
 from .common import case_options, emit_json, engine_options, handles_errors, json_option
@@ -27,9 +25,8 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
     from dataclasses import replace
 
     from wormti import backend
-    from wormti.placement import load_problem, optimise, outcome_summary, outcome_tables, starts_from_store
-    from wormti.results import check_writable, write_optimization
-    from wormti.simulate import simulate
+    from wormti.placement import load_problem, optimise_and_record, starts_from_store
+    from wormti.results import check_writable
 
     prob = load_problem(opt_file, list(sets), max_iter)
     if not use_global:
@@ -43,16 +40,9 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
             click.echo(f"{kind:6s} search: {r.iterations} iterations, delta WOB {-r.f / 1e3:.1f} kN at "
                        f"[{', '.join(f'{v:.0f}' for v in r.x)}] m ({r.reason})", err=True)
 
-    t0 = time.perf_counter()
-    outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress)
-    runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
-                    threads=threads)
-    elapsed = time.perf_counter() - t0
-    summary = outcome_summary(outcome, elapsed)
-    prov = provenance(prob.resolved, arch)
-    runs.attrs.update(prov)
-    attrs = {**prov, "problem_toml": prob.text, "summary": __import__("json").dumps(summary)}
-    write_optimization(out, outcome_tables(outcome), attrs, runs)
+    outcome, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
+                                           starts=starts, progress=progress)
+    elapsed = summary["elapsed_s"]
     summary["output"] = str(out)
     if as_json:
         emit_json(summary)

@@ -194,9 +194,8 @@ def _run_study_optimization(path: Path, out: Path, sets, quick, arch, threads, f
     from dataclasses import replace
 
     from wormti import backend
-    from wormti.placement import load_problem, optimise, outcome_summary, outcome_tables
-    from wormti.results import ResultsError, open_optimization, write_optimization
-    from wormti.simulate import simulate
+    from wormti.placement import load_problem, optimise_and_record
+    from wormti.results import ResultsError, open_optimization
 
     from .run import provenance
 
@@ -215,17 +214,9 @@ def _run_study_optimization(path: Path, out: Path, sets, quick, arch, threads, f
             fail(f"{str(out)!r} exists and was not written with these settings; choose another -o or pass --force "
                  "to overwrite it")
     backend.init(arch, threads)
-    t0 = time.perf_counter()
-    outcome = optimise(prob, arch=arch, threads=threads)
-    runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
-                    threads=threads)
-    elapsed = time.perf_counter() - t0
-    summary = outcome_summary(outcome, elapsed)
-    prov = provenance(prob.resolved, arch)
-    runs.attrs.update(prov)
-    write_optimization(out, outcome_tables(outcome),
-                       {**prov, "problem_toml": prob.text, "summary": json.dumps(summary),
-                        "reproduce_settings": settings}, runs)
+    _, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
+                                     extra_attrs={"reproduce_settings": settings})
+    elapsed = summary["elapsed_s"]
     return {"output": str(out), "reused": False, "elapsed_s": elapsed}
 
 

@@ -274,6 +274,18 @@ def set_path(d: dict[str, Any], path: list[str], value: Any) -> None:
         node[last] = value
 
 
+def read_toml_text(path: str | Path, what: str = "file") -> tuple[str, dict[str, Any]]:
+    """(text, parsed) of a TOML file; CaseError naming the file on a read or syntax error."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+        return text, tomllib.loads(text)
+    except OSError as exc:
+        raise CaseError(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{str(path)!r} is not valid TOML: {exc}") from None
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:

@@ -16,11 +16,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from .batch import tools_off
 from .case import Case
-from .casefile import CaseError, build_case, default_raw, read_toml, resolve, set_path
+from .casefile import CaseError, build_case, default_raw, read_toml, read_toml_text, resolve, set_path
 from .optimize import InfeasibleStart, Result, solve
 
 PSI_TO_PA = 6894.757293168
@@ -124,12 +123,9 @@ def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) 
         raise PlacementError("give an optimisation file (e.g. sweeps/paper/optimize_well_4200.toml)")
     path = Path(path)
     try:
-        text = path.read_text()
-        raw = tomllib.loads(text)
-    except OSError as exc:
-        raise PlacementError(f"cannot read {str(path)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise PlacementError(f"{str(path)!r} is not valid TOML: {exc}") from None
+        text, raw = read_toml_text(path, "optimisation file")
+    except CaseError as exc:
+        raise PlacementError(str(exc)) from None
     for k in raw:
         if k not in TOP_KEYS:
             raise PlacementError(f"unknown key {k!r}; allowed: {', '.join(TOP_KEYS)}")
@@ -419,3 +415,25 @@ def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
         "max_fluctuation_limit_n": out.problem.limits.max_fluctuation_n,
         "elapsed_s": elapsed_s,
     }
+
+
+def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu", threads: int | None = None,
+                        starts: np.ndarray | None = None, progress=None,
+                        extra_attrs: dict | None = None) -> tuple[Outcome, dict]:
+    """Optimise, rerun the start and the best layout with full outputs (WOB before/after), and write the
+    record to `path` (HDF5). Returns (outcome, summary); the summary is also stored as attribute `summary`."""
+    import json
+    import time
+
+    from .results import write_optimization
+    from .simulate import simulate
+
+    t0 = time.perf_counter()
+    outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress)
+    runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
+                    threads=threads)
+    summary = outcome_summary(outcome, time.perf_counter() - t0)
+    runs.attrs.update(provenance)
+    attrs = {**provenance, "problem_toml": prob.text, "summary": json.dumps(summary), **(extra_attrs or {})}
+    write_optimization(path, outcome_tables(outcome), attrs, runs)
+    return outcome, summary

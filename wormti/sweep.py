@@ -42,11 +42,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from .batch import tools_off
 from .case import Case
-from .casefile import SCHEMA, SECTION_SCHEMA, CaseError, apply_overrides, build_case, default_raw, read_toml, resolve
+from .casefile import (
+    SCHEMA,
+    SECTION_SCHEMA,
+    CaseError,
+    apply_overrides,
+    build_case,
+    default_raw,
+    read_toml,
+    read_toml_text,
+    resolve,
+)
 
 SPACING_KEY = "tools.shaker_spacing_m"
 SAMPLINGS = ("random", "latin_hypercube")
@@ -241,12 +250,9 @@ def load_sweep(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Swee
     """Read and check a sweep file; `sets` override the base case (as `wormti run --set`)."""
     path = Path(path)
     try:
-        text = path.read_text()
-        raw = tomllib.loads(text)
-    except OSError as exc:
-        raise SweepError(f"cannot read sweep file {str(path)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{str(path)!r} is not valid TOML: {exc}") from None
+        text, raw = read_toml_text(path, "sweep file")
+    except CaseError as exc:
+        raise SweepError(str(exc)) from None
     return parse_sweep(raw, text + "".join(f"\n#--set {s}" for s in sets), path.resolve().parent, sets)
 
 
