@@ -167,3 +167,38 @@ def test_paper_optimisation_file_loads():
     np.testing.assert_array_equal(prob.start_m, [1740, 2945, 3700])
     assert prob.limits.min_spacing_m == 9.0
     assert np.isclose(prob.limits.max_fluctuation_n, 0.3 * prob.limits.max_tension_n)
+
+
+def test_start_from_a_sweep_store(tmp_path):
+    """A spacing sweep feeds the optimiser: its best feasible layouts become extra starting points."""
+    from wormti.placement import load_problem, starts_from_store
+
+    sweep = tmp_path / "sp.toml"
+    sweep.write_text(textwrap.dedent('''
+        name = "sp"
+        base = "default"
+        [overrides]
+        "well.td_m" = 500.0
+        "tools.shaker_positions_m" = [150.0, 260.0, 400.0]
+        "numerics.duration_s" = 1.2
+        "numerics.settle_s" = 0.3
+        [[grid]]
+        key = "tools.shaker_spacing_m"
+        values = [60.0, 120.0]
+        bit_nearest_m = 450.0
+        count = 3
+    '''))
+    store = tmp_path / "sp.h5"
+    r = CliRunner().invoke(cli, ["sweep", str(sweep), "-o", str(store)])
+    assert r.exit_code == 0, r.output
+    prob = load_problem(opt_file(tmp_path, "max_iter = 1\nmax_step_m = 30.0\nmin_spacing_m = 40.0"))
+    starts = starts_from_store(store, prob)
+    assert starts.shape == (2, 3)
+    assert {tuple(s) for s in starts} == {(210.0, 330.0, 450.0), (330.0, 390.0, 450.0)}
+    out = tmp_path / "o.h5"
+    res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path, "max_iter = 1\nmax_step_m = 30.0\n"
+                                                            "min_spacing_m = 40.0")),
+                                   "-o", str(out), "--start-from", str(store), "--no-global", "--json"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.stdout)
+    assert s["global_searches"] == 2 and s["best_delta_wob_n"] >= s["final_delta_wob_n"]
