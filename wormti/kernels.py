@@ -19,6 +19,12 @@ Speed measures (each keeps the result bit-identical):
 - the accumulator record is specialised by phase: inside the evaluation window (M_EVAL) the max/min
   tension goes to the eval pair only and the [t_on, t_end] extremes are max/min of both pairs at the
   end; before it (M_MIXED, a few percent of a run) per-lane masks; so a run compiles two kernels;
+- an interior node records the extremes of ds = d_left + d_right, not of its tension tn = tn0 + 0.5 ds: that
+  map is monotone as rounded, so the host's tn0 + 0.5 ds_max after the run is the extreme tension bit for
+  bit (two flops less per node and step; straight hole never forms tn);
+- the stuck short path tests "v_old = 0 in every lane" first, so a node moving in some lane skips the force
+  test; friction_stick_slip in 15 vector ops (min/max for the sign tests, one select for the kept/broken
+  away velocity, see there);
 - max/min of the accumulators as a plain compare-select (no NaN fix-up), the stuck count only at output
   samples, the tool forces (one sin per shaker and step) computed once per step.
 """
@@ -74,10 +80,12 @@ def friction_stick_slip(q, mudn, stickn, v_old, invd):
     """
     a = (q - mudn) * invd
     b = (q + mudn) * invd
-    keep = ((v_old > 0.0) & (a > 0.0)) | ((v_old < 0.0) & (b < 0.0))
-    vs = ti.select(v_old > 0.0, a, b)
+    # a > 0 implies q > 0 and b >= a (mu_d N >= 0, rounding is monotone), b < 0 implies q < 0: in both
+    # cases the kept sliding velocity is select(q > 0, a, b); otherwise break away (same value) or stick
+    # keep: v_old > 0 and a > 0, or v_old < 0 and b < 0 (the state is finite: min/max need no NaN care)
+    keep = (vmin(v_old, a) > 0.0) | (vmax(v_old, b) < 0.0)
     vb = ti.select(q > 0.0, a, b)
-    return ti.select(keep, vs, ti.select(ti.abs(q) <= stickn, 0.0, vb))
+    return ti.select(keep | (ti.abs(q) > stickn), vb, 0.0)
 
 
 @ti.func
@@ -160,6 +168,17 @@ def _runs(curved: np.ndarray, tool: np.ndarray, N: int):
     cut = np.flatnonzero(np.diff(kind)) + 1
     starts = np.concatenate([[0], cut, [kind.size]]) + 1
     return starts.astype(np.int32), kind[starts[:-1] - 1].astype(np.int32)
+
+
+def _tension(x: np.ndarray, tn0: np.ndarray, B: int, init: float) -> np.ndarray:
+    """A tension extreme (B, N) from its slot (G, N, L): the interior nodes hold the extreme of
+    ds = d_left + d_right, whose tension tn0 + 0.5 ds (the kernel's arithmetic, monotone in ds) is the
+    extreme tension bit for bit; the end nodes hold the tension itself; `init` marks no step recorded."""
+    G, N, L = x.shape
+    x = np.ascontiguousarray(np.moveaxis(x, -1, 1).reshape(G * L, N)[:B])
+    inner = x[:, 1:N - 1]
+    x[:, 1:N - 1] = np.where(inner == init, init, tn0[:, 1:N - 1] + 0.5 * inner)
+    return x
 
 
 @ti.data_oriented
@@ -306,8 +325,9 @@ class Engine:
 
         for name, slot in _ACC.items():
             setattr(out, name, per_instance(nd[:, :, slot]))
-        tmax, tmin = per_instance(nd[:, :, N_TMAX]), per_instance(nd[:, :, N_TMIN])
-        temax, temin = per_instance(nd[:, :, N_TEMAX]), per_instance(nd[:, :, N_TEMIN])
+        tn0 = np.asarray(batch.tn0_n)
+        tmax, tmin = _tension(nd[:, :, N_TMAX], tn0, B, -BIG), _tension(nd[:, :, N_TMIN], tn0, B, BIG)
+        temax, temin = _tension(nd[:, :, N_TEMAX], tn0, B, -BIG), _tension(nd[:, :, N_TEMIN], tn0, B, BIG)
         if self._fold:
             tmax, tmin = np.maximum(tmax, temax), np.minimum(tmin, temin)
         out.max_tension_n, out.min_tension_n = tmax, tmin
@@ -428,7 +448,7 @@ class Engine:
         self.st(g, p, N_W, w0 + tau * v_new)
 
     @ti.func
-    def interior(self, g, p, d_left, w0, mus, mud, c2, inv_tau, tau, on, ton, ev, curved: ti.template(),
+    def interior(self, g, p, d_left, w0, mus, mud, c2m, inv_tau, tau, on, ton, ev, curved: ti.template(),
                  tool: ti.template(), mode: ti.template(), law: ti.template()):
         """Node p (0 < p < N-1), in place: element p's tension uses w[p], w[p+1] before either moves.
 
@@ -438,35 +458,40 @@ class Engine:
         """
         w1 = self.ld(g, p + 1, N_W)
         d_right = self.ld(g, p, N_EAH) * (w1 - w0)
-        tn = self.ld(g, p, N_TN0) + 0.5 * (d_left + d_right)
+        ds = d_left + d_right  # tn = tn0 + 0.5 ds is monotone in ds: the extremes of ds are recorded
         r = self.ld(g, p, N_R0) + d_right - d_left
         if ti.static(tool):
             r = r + self.ld(g, p, N_F)
         v_old = self.ld(g, p, N_V)
         if ti.static(curved):
+            tn = self.ld(g, p, N_TN0) + 0.5 * ds
             x = contact_sq(tn, self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_LATS))
             if ti.static(law == 0):
-                held = (v_old == 0.0) & (r * r <= c2 * x * HELD_MARGIN) & (x >= HELD_MIN_SQ)
-                if all_lanes(held):
-                    self.record_tension(g, p, tn, ton, ev, mode)
+                held = all_lanes(v_old == 0.0)  # a node that moved in a lane slides: skip the rest of the test
+                if held:
+                    held = all_lanes((r * r <= c2m * x) & (x >= HELD_MIN_SQ))
+                if held:
+                    self.record_tension(g, p, ds, ton, ev, mode)
                 else:
                     nf = ti.sqrt(x)
-                    self.slide(g, p, r, tn, w0, v_old, nf, mus * nf * STICK_FACTOR, mus, mud, inv_tau, tau, on, ton,
+                    self.slide(g, p, r, ds, w0, v_old, nf, mus * nf * STICK_FACTOR, mus, mud, inv_tau, tau, on, ton,
                                ev, curved, mode, law)
             else:
                 nf = ti.sqrt(x)
-                self.slide(g, p, r, tn, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+                self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
         elif ti.static(law == 0):
             stickn = self.ld(g, p, N_STKN)
-            held = (v_old == 0.0) & (ti.abs(r) <= stickn)  # Q = r + c v_old = r exactly when v_old = 0
-            if all_lanes(held):
-                self.record_tension(g, p, tn, ton, ev, mode)
+            held = all_lanes(v_old == 0.0)
+            if held:
+                held = all_lanes(ti.abs(r) <= stickn)  # Q = r + c v_old = r exactly when v_old = 0
+            if held:
+                self.record_tension(g, p, ds, ton, ev, mode)
             else:
-                self.slide(g, p, r, tn, w0, v_old, stickn, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
+                self.slide(g, p, r, ds, w0, v_old, stickn, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
                            law)
         else:
             nf = self.ld(g, p, N_NF0)
-            self.slide(g, p, r, tn, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+            self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
         return d_right, w1
 
     @ti.kernel
@@ -476,7 +501,7 @@ class Engine:
         for g in range(G):
             inv_tau = 1.0 / tau
             mus, mud = self.ld_ins(g, I_MUS), self.ld_ins(g, I_MUD)
-            c2 = (mus * STICK_FACTOR) * (mus * STICK_FACTOR)
+            c2m = (mus * STICK_FACTOR) * (mus * STICK_FACTOR) * HELD_MARGIN
             kon, kev = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV)
             dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
             wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
@@ -511,15 +536,15 @@ class Engine:
                     p0, p1, kind = self.run_start[g, ri], self.run_start[g, ri + 1], self.run_kind[g, ri]
                     if kind == 0:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2m, inv_tau, tau, on, ton, ev,
                                                         False, False, mode, law)
                     elif kind == RUN_CURVED:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2m, inv_tau, tau, on, ton, ev,
                                                         True, False, mode, law)
                     else:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2m, inv_tau, tau, on, ton, ev,
                                                         True, True, mode, law)
                 # bit node against the hole bottom (spec §5, §8)
                 tn = self.ld(g, b, N_TN0) + d_left
