@@ -97,7 +97,8 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
                f"std {s['wob_std_n'] * kn:.1f} kN")
     click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} kN   (tools off, same initial state)")
     click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} kN")
-    click.echo(f"run time    {elapsed:10.2f} s    on {arch}")
+    click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "
+               "cached for later runs)")
     click.echo(f"results     {out}")
     if fig_path:
         click.echo(f"figure      {fig_path}")
