@@ -96,14 +96,25 @@ def _jsonable(x):
 
 
 def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step"):
-    """A tqdm bar on stderr (done, rate, time left); returns (callback(done, total), close())."""
+    """A tqdm bar on stderr (done, rate, time left), drawn from the first update on (so an early error
+    prints alone); returns (callback(done, total), close())."""
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=desc, unit=unit, unit_scale=unit == "step", file=sys.stderr,
-               disable=not enabled, leave=False, dynamic_ncols=True,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} {unit}s [{elapsed}<{remaining}, {rate_fmt}]")
+    state: dict = {}
 
-    def update(done: float, _total: int) -> None:
+    def update(done: float, total_now: int) -> None:
+        bar = state.get("bar")
+        if bar is None:
+            bar = state["bar"] = tqdm(
+                total=total_now or total, desc=desc, unit=unit, unit_scale=unit == "step", file=sys.stderr,
+                disable=not enabled, leave=False, dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} {unit}s [{elapsed}<{remaining}, {rate_fmt}]")
+        if total_now and bar.total != total_now:  # the total may only be known once work starts
+            bar.total = total_now
         bar.update(done - bar.n)
 
-    return update, bar.close
+    def close() -> None:
+        if "bar" in state:
+            state["bar"].close()
+
+    return update, close

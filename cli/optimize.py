@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import click
 
+from wormti.simulate import provenance
+
 from .common import case_options, emit_json, engine_options, handles_errors, json_option
-from .run import provenance
 
 
 @click.command()

@@ -117,107 +117,14 @@ QUICK_SETS = ("numerics.duration_s=3.5", "numerics.settle_s=1.0")
 QUICK_MAX_ITER = 2
 
 
-def find_studies(given: str | None) -> Path:
-    """The folder of the paper's study files: --studies-dir, else sweeps/paper of the source tree or CWD."""
-    if given:
-        p = Path(given)
-        if not p.is_dir():
-            fail(f"--studies-dir {given!r} is not a folder")
-        return p
-    import wormti
+def _study_sweep(path, store, sets, quick, arch, threads, batch_size, show, force):
+    from wormti.reproduce import run_study_sweep
 
-    for p in (Path(wormti.__file__).resolve().parent.parent / "sweeps" / "paper", Path("sweeps") / "paper"):
-        if p.is_dir():
-            return p
-    fail("cannot find sweeps/paper; run from the wormti source tree or give --studies-dir")
-    raise AssertionError
-
-
-def _only_default_drag(sw):
-    """The sweep with its drag axis cut to the default drag (50 N s/m2), renamed so its store never
-    passes for the full study's."""
-    from dataclasses import replace
-
-    from wormti.analysis import DEFAULT_DRAG, DRAG_KEY
-
-    axes = []
-    cut = False
-    for a in sw.axes:
-        if a.keys == (DRAG_KEY,) and len(a.values) > 1:
-            keep = tuple(v for v in a.values if abs(float(v[0]) - DEFAULT_DRAG) < 1e-9) or (a.values[len(a.values)
-                                                                                                     // 2],)
-            a = replace(a, values=keep)
-            cut = True
-        axes.append(a)
-    if not cut:
-        return sw
-    return replace(sw, axes=tuple(axes), text=sw.text + f"\n# reproduce --quick: {DRAG_KEY} cut to the default")
-
-
-def _run_study_sweep(path: Path, out: Path, sets, quick, arch, threads, batch_size, show, force):
-    from wormti import backend
-    from wormti.study import run_sweep
-    from wormti.sweep import load_sweep, plan
-
-    from .run import provenance
-
-    sw = load_sweep(path, list(sets))
-    if quick:
-        sw = _only_default_drag(sw)
-    pl = plan(sw, batch_size)
-    if out.exists() and not force:
-        from wormti.results import ResultsError, open_results
-
-        try:
-            same = open_results(out).attrs.get("sweep_hash") == sw.sweep_hash
-        except ResultsError:
-            same = False
-        if not same:
-            fail(f"{str(out)!r} exists and was not written with these settings; choose another -o or pass --force "
-                 "to overwrite it")
-    update, close = progress_bar(len(pl.cases), f"{sw.name}", enabled=show, unit="instance")
+    update, close = progress_bar(0, path.stem, enabled=show, unit="instance")
     try:
-        backend.init(arch, threads)
-        prov = provenance({"name": sw.name, **sw.base_raw}, arch)
-        prov.pop("case_name")
-        prov["base_case_toml"] = prov.pop("case_toml")
-        prov["base_case_hash"] = prov.pop("case_hash")
-        info = run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=update, provenance=prov)
+        return run_study_sweep(path, store, sets, quick, arch, threads, batch_size, force, update)
     finally:
         close()
-    return info
-
-
-def _run_study_optimization(path: Path, out: Path, sets, quick, arch, threads, force):
-    """Run (or reuse, when `out` holds the same problem and settings) the placement study."""
-    import json
-    from dataclasses import replace
-
-    from wormti import backend
-    from wormti.placement import load_problem, optimise_and_record
-    from wormti.results import ResultsError, open_optimization
-
-    from .run import provenance
-
-    prob = load_problem(path, list(sets), QUICK_MAX_ITER if quick else None)
-    if quick:
-        prob = replace(prob, options=replace(prob.options, global_n=0))
-    settings = json.dumps({"sets": list(sets), "quick": bool(quick)})
-    if out.exists():
-        try:
-            _, attrs, _ = open_optimization(out)
-            if attrs.get("problem_toml") == prob.text and attrs.get("reproduce_settings") == settings:
-                return {"output": str(out), "reused": True, "elapsed_s": 0.0}
-        except ResultsError:
-            pass
-        if not force:
-            fail(f"{str(out)!r} exists and was not written with these settings; choose another -o or pass --force "
-                 "to overwrite it")
-    backend.init(arch, threads)
-    _, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
-                                     extra_attrs={"reproduce_settings": settings})
-    elapsed = summary["elapsed_s"]
-    return {"output": str(out), "reused": False, "elapsed_s": elapsed}
 
 
 @click.command()
@@ -251,6 +158,8 @@ def reproduce(outdir, quick, only, studies_dir, sets, batch_size, force, arch, t
     for s in only:
         if s not in STUDIES:
             fail(f"--only {s!r}: not a study; choose from {', '.join(STUDIES)}")
+    from wormti.reproduce import find_studies, run_study_optimization
+
     src = find_studies(studies_dir)
     chosen = [s for s in STUDIES if not only or s in only]
     missing = [s for s in chosen if not (src / f"{s}.toml").is_file()]
@@ -268,11 +177,10 @@ def reproduce(outdir, quick, only, studies_dir, sets, batch_size, force, arch, t
         t0 = time.perf_counter()
         store = out / f"{s}{'-quick' if quick else ''}.h5"
         if s == "optimize_well_4200":
-            _run_study_optimization(src / f"{s}.toml", store, all_sets, quick, arch, threads, force)
+            run_study_optimization(src / f"{s}.toml", store, all_sets, quick, arch, threads, force, QUICK_MAX_ITER)
             stores[s] = open_optimization(store)
         else:
-            _run_study_sweep(src / f"{s}.toml", store, all_sets, quick, arch, threads, batch_size, not as_json,
-                             force)
+            _study_sweep(src / f"{s}.toml", store, all_sets, quick, arch, threads, batch_size, not as_json, force)
             stores[s] = open_store(store)
         timings[s] = time.perf_counter() - t0
         if not as_json:

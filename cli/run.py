@@ -18,24 +18,6 @@ def _load(case_path, sets):
     return load_case(case_path, list(sets))
 
 
-def provenance(res: dict, arch: str) -> dict:
-    """Attributes stored with every results file: the resolved case, its hash, versions, arch."""
-    import wormti
-    from wormti import backend
-    from wormti.casefile import case_hash, resolved_toml
-
-    ti = backend.taichi()
-    return {
-        "case_toml": resolved_toml(res),
-        "case_hash": case_hash(res),
-        "case_name": res["name"],
-        "wormti_version": wormti.__version__,
-        "taichi_version": ".".join(map(str, ti.__version__)),
-        "arch": arch,
-        "threads": backend.threads_in_use(),
-    }
-
-
 @click.command()
 @click.argument("case_file", required=False, type=click.Path(dir_okay=False))
 @case_options
@@ -53,7 +35,7 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     against it over the evaluation window [start_s + settle_s, duration_s].
     """
     from wormti.results import check_writable, write_results
-    from wormti.simulate import simulate
+    from wormti.simulate import provenance, simulate
 
     case, res = _load(case_file, sets)
     if output is None:
@@ -67,12 +49,13 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     finally:
         close()
     elapsed = time.perf_counter() - t0
-    write_results(out, results, provenance(res, arch))
+    prov = provenance(res, arch)
+    write_results(out, results, prov)
     fig_path = None
     if plot:
         from wormti.plots import save_figure, wob_figure
 
-        results.attrs.update(provenance(res, arch))
+        results.attrs.update(prov)
         fig_path = save_figure(wob_figure(results), out.with_suffix(".png"))
     s = results.summary(0)
     summary = {
@@ -82,7 +65,7 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
         "arch": arch,
         "output": str(out),
         "figure": str(fig_path) if fig_path else None,
-        "case_hash": provenance(res, arch)["case_hash"],
+        "case_hash": prov["case_hash"],
     }
     if as_json:
         emit_json(summary)

@@ -8,7 +8,6 @@ import click
 import numpy as np
 
 from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
-from .run import provenance
 
 ASSUMED_RATE = 2.0e8
 """Node-updates/s per CPU thread assumed by --dry-run's time estimate (see README, Performance)."""
@@ -62,10 +61,9 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     try:
         if not scheduler:
             backend.init(arch, threads)
-        prov = provenance({"name": sw.name, **sw.base_raw}, arch)
-        prov.pop("case_name")
-        prov["base_case_toml"] = prov.pop("case_toml")
-        prov["base_case_hash"] = prov.pop("case_hash")
+        from wormti.simulate import sweep_provenance
+
+        prov = sweep_provenance(sw, arch)
         info = run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=progress,
                          provenance=prov, scheduler=scheduler)
     finally:

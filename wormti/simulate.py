@@ -67,3 +67,29 @@ def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "
     elapsed = time.perf_counter() - t0
     return Results.from_raw(batch, raw, index, elapsed_s=elapsed,
                             arch=arch if engine == "taichi" else "numpy-reference")
+
+
+def provenance(res: dict, arch: str) -> dict:
+    """Attributes stored with every results file: the resolved case (TOML), its hash, versions, arch."""
+    from . import __version__
+    from .casefile import case_hash, resolved_toml
+
+    ti = backend.taichi()
+    return {
+        "case_toml": resolved_toml(res),
+        "case_hash": case_hash(res),
+        "case_name": res["name"],
+        "wormti_version": __version__,
+        "taichi_version": ".".join(map(str, ti.__version__)),
+        "arch": arch,
+        "threads": backend.threads_in_use(),
+    }
+
+
+def sweep_provenance(sweep, arch: str) -> dict:
+    """Provenance of a sweep store: the base case as `base_case_toml` / `base_case_hash`, versions, arch."""
+    prov = provenance({"name": sweep.name, **sweep.base_raw}, arch)
+    prov.pop("case_name")
+    prov["base_case_toml"] = prov.pop("case_toml")
+    prov["base_case_hash"] = prov.pop("case_hash")
+    return prov

@@ -1,0 +1,108 @@
+"""The paper's studies as one job: run (or reuse) each study's store for `wormti reproduce`.
+
+The figures and the report are drawn by `wormti.plots.reproduce_report`; the verdicts come from
+`wormti.analysis`. This module only runs studies.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+from .analysis import DEFAULT_DRAG, DRAG_KEY
+
+
+class ReproduceError(ValueError):
+    """A study folder or store that cannot be used; the message says what to do."""
+
+
+def find_studies(given: str | Path | None = None) -> Path:
+    """The folder of the paper's study files: `given`, else sweeps/paper of the source tree or the CWD."""
+    if given:
+        p = Path(given)
+        if not p.is_dir():
+            raise ReproduceError(f"--studies-dir {str(given)!r} is not a folder")
+        return p
+    for p in (Path(__file__).resolve().parent.parent / "sweeps" / "paper", Path("sweeps") / "paper"):
+        if p.is_dir():
+            return p
+    raise ReproduceError("cannot find sweeps/paper; run from the wormti source tree or give --studies-dir")
+
+
+def only_default_drag(sw):
+    """The sweep with its drag axis cut to the default drag (50 N s/m2), its text marked so the store never
+    passes for the full study's."""
+    axes = []
+    cut = False
+    for a in sw.axes:
+        if a.keys == (DRAG_KEY,) and len(a.values) > 1:
+            keep = tuple(v for v in a.values if abs(float(v[0]) - DEFAULT_DRAG) < 1e-9) or (
+                a.values[len(a.values) // 2],)
+            a = replace(a, values=keep)
+            cut = True
+        axes.append(a)
+    if not cut:
+        return sw
+    return replace(sw, axes=tuple(axes), text=sw.text + f"\n# reproduce --quick: {DRAG_KEY} cut to the default")
+
+
+def _refuse_other(out: Path, same: bool, force: bool) -> None:
+    if out.exists() and not same and not force:
+        raise ReproduceError(f"{str(out)!r} exists and was not written with these settings; choose another -o "
+                             "or pass --force to overwrite it")
+
+
+def run_study_sweep(path: Path, out: Path, sets, quick: bool, arch: str = "cpu", threads: int | None = None,
+                    batch_size: int = 512, force: bool = False,
+                    progress: Callable[[float, int], None] | None = None) -> dict:
+    """Run (or reuse, when `out` holds the same sweep) one sweep study into `out`."""
+    from . import backend
+    from .results import ResultsError, open_results
+    from .simulate import sweep_provenance
+    from .study import run_sweep
+    from .sweep import load_sweep, plan
+
+    sw = load_sweep(path, list(sets))
+    if quick:
+        sw = only_default_drag(sw)
+    pl = plan(sw, batch_size)
+    same = False
+    if out.exists():
+        try:
+            same = open_results(out).attrs.get("sweep_hash") == sw.sweep_hash
+        except ResultsError:
+            same = False
+    _refuse_other(out, same, force)
+    backend.init(arch, threads)
+    return run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=progress,
+                     provenance=sweep_provenance(sw, arch))
+
+
+def run_study_optimization(path: Path, out: Path, sets, quick: bool, arch: str = "cpu",
+                           threads: int | None = None, force: bool = False, quick_max_iter: int = 2) -> dict:
+    """Run (or reuse, when `out` holds the same problem and settings) the placement study."""
+    from . import backend
+    from .placement import load_problem, optimise_and_record
+    from .results import ResultsError, open_optimization
+    from .simulate import provenance
+
+    prob = load_problem(path, list(sets), quick_max_iter if quick else None)
+    if quick:
+        prob = replace(prob, options=replace(prob.options, global_n=0))
+    settings = json.dumps({"sets": list(sets), "quick": bool(quick)})
+    same = False
+    if out.exists():
+        try:
+            _, attrs, _ = open_optimization(out)
+            same = attrs.get("problem_toml") == prob.text and attrs.get("reproduce_settings") == settings
+        except ResultsError:
+            same = False
+        if same:
+            return {"output": str(out), "reused": True, "elapsed_s": 0.0}
+    _refuse_other(out, same, force)
+    backend.init(arch, threads)
+    _, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
+                                     extra_attrs={"reproduce_settings": settings})
+    return {"output": str(out), "reused": False, "elapsed_s": summary["elapsed_s"]}
