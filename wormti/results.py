@@ -173,25 +173,56 @@ def _write_coord(f: h5py.File, name: str, values: np.ndarray, units: str, long_n
     return ds
 
 
-def write_results(path: str | Path, results: Results, extra_attrs: dict[str, Any] | None = None,
-                  columns: dict[str, tuple[np.ndarray, str, dict]] | None = None) -> Path:
-    """Write `results` to HDF5 at `path` atomically (temporary name, then rename).
-
-    `columns`: extra 1-D datasets along `instance` (name -> (values, units, attrs)), e.g. swept keys.
-    """
+def _write_atomic(path: str | Path, fill) -> Path:
+    """Create the HDF5 file at `path` via a temporary name in the same folder: `fill(h5py.File)` writes it,
+    then it is renamed into place; on any failure (or interrupt) nothing is left behind."""
     path = check_writable(path)
-    attrs = {**results.attrs, **(extra_attrs or {})}
     fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
         with h5py.File(tmp, "w") as f:
-            write_group(f, results, attrs, columns)
+            fill(f)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def _read_checked(path: str | Path, fmt: str, what: str, read):
+    """`read(h5py.File)` of a wormti file of format `fmt`; ResultsError naming the file otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"{what} file {str(path)!r} does not exist")
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != fmt:
+                raise ResultsError(f"{str(path)!r} is not a wormti {what} file (no format = {fmt!r} attribute)")
+            return read(f)
+    except ResultsError:
+        raise
+    except (OSError, KeyError) as exc:
+        raise ResultsError(f"{str(path)!r} is not a readable wormti {what} file ({exc}); rerun to recreate it"
+                           ) from None
+
+
+def _stamp(f: h5py.Group, fmt: str, attrs: dict[str, Any]) -> None:
+    f.attrs["format"] = fmt
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    for k, v in attrs.items():
+        f.attrs[k] = v
+
+
+def write_results(path: str | Path, results: Results, extra_attrs: dict[str, Any] | None = None,
+                  columns: dict[str, tuple[np.ndarray, str, dict]] | None = None) -> Path:
+    """Write `results` to HDF5 at `path` atomically (temporary name, then rename).
+
+    `columns`: extra 1-D datasets along `instance` (name -> (values, units, attrs)), e.g. swept keys.
+    """
+    attrs = {**results.attrs, **(extra_attrs or {})}
+    return _write_atomic(path, lambda f: write_group(f, results, attrs, columns))
 
 
 def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any],
@@ -241,29 +272,12 @@ def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any],
                 ds.attrs[k] = v
         ds.attrs["swept_key"] = 1
         ds.dims[0].attach_scale(scales["instance"])
-    f.attrs["format"] = FORMAT
-    f.attrs["format_version"] = FORMAT_VERSION
-    f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    for k, v in attrs.items():
-        f.attrs[k] = v
+    _stamp(f, FORMAT, attrs)
 
 
 def open_results(path: str | Path) -> Results:
     """Read a results file written by `write_results`. Raises ResultsError with a clear message."""
-    path = Path(path)
-    if not path.is_file():
-        raise ResultsError(f"results file {str(path)!r} does not exist")
-    try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != FORMAT:
-                raise ResultsError(f"{str(path)!r} is not a wormti results file (no format = {FORMAT!r} attribute)")
-            return read_group(f)
-    except ResultsError:
-        raise
-    except (OSError, KeyError) as exc:
-        raise ResultsError(
-            f"{str(path)!r} is not a readable wormti results file ({exc}); rerun to recreate it"
-        ) from None
+    return _read_checked(path, FORMAT, "results", read_group)
 
 
 def read_group(f: h5py.Group) -> Results:
@@ -290,57 +304,38 @@ def write_optimization(path: str | Path, tables: dict[str, tuple[tuple[str, ...]
     """Write an optimisation record atomically: `tables` name -> (dims, values, units) on dimension scales
     named by the dims (created as index scales), `attrs` as file attributes, and the WOB runs of the start
     and final layouts (a Results) in group `runs`."""
-    path = check_writable(path)
-    fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            sizes: dict[str, int] = {}
-            for dims, vals, _ in tables.values():
-                for ax, dim in enumerate(dims):
-                    sizes[dim] = max(sizes.get(dim, 0), np.shape(vals)[ax])
-            scales = {d: _write_coord(f, d, np.arange(n), "1", f"{d} index") for d, n in sizes.items()}
-            for name, (dims, vals, units) in tables.items():
-                vals = np.asarray(vals)
-                if vals.dtype == object or vals.dtype.kind == "U":
-                    ds = f.create_dataset(name, data=vals.astype(object), dtype=h5py.string_dtype())
-                else:
-                    ds = f.create_dataset(name, data=vals)
-                ds.attrs["units"] = units
-                for ax, dim in enumerate(dims):
-                    ds.dims[ax].attach_scale(scales[dim])
-            if runs is not None:
-                write_group(f.create_group("runs"), runs, runs.attrs)
-            f.attrs["format"] = OPT_FORMAT
-            f.attrs["format_version"] = FORMAT_VERSION
-            f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-            for k, v in attrs.items():
-                f.attrs[k] = v
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+
+    def fill(f: h5py.File) -> None:
+        sizes: dict[str, int] = {}
+        for dims, vals, _ in tables.values():
+            for ax, dim in enumerate(dims):
+                sizes[dim] = max(sizes.get(dim, 0), np.shape(vals)[ax])
+        scales = {d: _write_coord(f, d, np.arange(n), "1", f"{d} index") for d, n in sizes.items()}
+        for name, (dims, vals, units) in tables.items():
+            vals = np.asarray(vals)
+            if vals.dtype == object or vals.dtype.kind == "U":
+                ds = f.create_dataset(name, data=vals.astype(object), dtype=h5py.string_dtype())
+            else:
+                ds = f.create_dataset(name, data=vals)
+            ds.attrs["units"] = units
+            for ax, dim in enumerate(dims):
+                ds.dims[ax].attach_scale(scales[dim])
+        if runs is not None:
+            write_group(f.create_group("runs"), runs, runs.attrs)
+        _stamp(f, OPT_FORMAT, attrs)
+
+    return _write_atomic(path, fill)
 
 
 def open_optimization(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any], Results | None]:
     """(tables, attrs, runs) of an optimisation file written by `write_optimization`."""
-    path = Path(path)
-    if not path.is_file():
-        raise ResultsError(f"optimisation file {str(path)!r} does not exist")
-    try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != OPT_FORMAT:
-                raise ResultsError(f"{str(path)!r} is not a wormti optimisation file")
-            tables = {k: f[k][()] for k in f if isinstance(f[k], h5py.Dataset)}
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            runs = read_group(f["runs"]) if "runs" in f else None
-    except ResultsError:
-        raise
-    except (OSError, KeyError) as exc:
-        raise ResultsError(f"{str(path)!r} is not a readable wormti optimisation file ({exc})") from None
-    return tables, attrs, runs
+
+    def read(f: h5py.File):
+        tables = {k: f[k][()] for k in f if isinstance(f[k], h5py.Dataset)}
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        return tables, attrs, (read_group(f["runs"]) if "runs" in f else None)
+
+    return _read_checked(path, OPT_FORMAT, "optimisation", read)
 
 
 def file_format(path: str | Path) -> str:
