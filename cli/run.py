@@ -98,9 +98,8 @@ def statics(case_file, sets, as_json):
     from wormti.statics import solve_statics
 
     case, res = _load(case_file, sets)
-    sign = 1.0 if case.friction.normal_force_sign == "physical" else -1.0
     grid = discretise(case)
-    st = solve_statics(grid, case.friction.static, case.drilling.initial_wob_n, sign)
+    st = solve_statics(grid, case.friction.static, case.drilling.initial_wob_n, case.friction.sign)
     fn = st.normal_force_n / grid.cell_m
     if as_json:
         emit_json({

@@ -7,6 +7,8 @@ import json
 import click
 import numpy as np
 
+from wormti.results import open_results
+
 from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
 
 ASSUMED_RATE = 2.0e8
@@ -77,12 +79,6 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     click.echo(f"store       {info['output']}")
 
 
-def _open(path):
-    from wormti.results import open_results
-
-    return open_results(path)
-
-
 @click.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @json_option
@@ -103,7 +99,7 @@ def info(store, as_json):
             for k, v in out.items():
                 click.echo(f"{k:24s} {v}")
         return
-    r = _open(store)
+    r = open_results(store)
     a = r.attrs
     out = {
         "path": str(store),
@@ -147,7 +143,7 @@ def table(store, by, as_csv, baselines):
 
     Values in kN and m/s2. With --by, rows with equal values of those keys are averaged.
     """
-    r = _open(store)
+    r = open_results(store)
     cols = dict(r.columns)
     keys = list(by) or list(cols)
     for k in keys:

@@ -85,10 +85,6 @@ def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
     return cfg
 
 
-def current() -> BackendConfig | None:
-    return _current
-
-
 def threads_in_use() -> int:
     if _current is None:
         return 0

@@ -121,7 +121,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         skey = (key, c.friction.static, c.drilling.initial_wob_n, c.friction.normal_force_sign)
         if skey not in cache:
             g = discretise(c)
-            st = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, _sign(c))
+            st = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, c.friction.sign)
             cache[skey] = (g, st)
         g, st = cache[skey]
         grids.append(g)
@@ -171,7 +171,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         tn0_n=arr(lambda i: stats[i].node_tension_n), ka=arr(lambda i: grids[i].ka_cell),
         kp=arr(lambda i: grids[i].kp_cell), lat=arr(lambda i: grids[i].lateral_weight_n), mass_kg=mass,
         mu_s=np.array([c.friction.static for c in cases]), mu_d=np.array([c.friction.dynamic for c in cases]),
-        sign=np.array([_sign(c) for c in cases]),
+        sign=np.array([c.friction.sign for c in cases]),
         dirichlet=np.array([c.drilling.bit_bc == "dirichlet" for c in cases], dtype=np.int32),
         rop_m_s=np.array([c.drilling.rop_m_s for c in cases]),
         k_on=np.array([steps(c.tools.start_s) for c in cases], dtype=np.int32),
@@ -185,6 +185,3 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         sh_amp_n=sh[4], sh_delay_s=sh[5], grids=grids, statics=stats,
     )
 
-
-def _sign(case: Case) -> float:
-    return 1.0 if case.friction.normal_force_sign == "physical" else -1.0

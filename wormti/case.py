@@ -53,6 +53,11 @@ class Friction:
                 f"friction.normal_force_sign: {self.normal_force_sign!r} is not one of {', '.join(NORMAL_FORCE_SIGNS)}"
             )
 
+    @property
+    def sign(self) -> float:
+        """+1 for the physical contact-force reading, -1 for the paper's printed sign (spec §3)."""
+        return 1.0 if self.normal_force_sign == "physical" else -1.0
+
 
 @dataclass(frozen=True)
 class Drilling:

@@ -138,14 +138,6 @@ class Results:
         out["hook_load_n"] = float(self.data["hook_load_n"][instance])
         return out
 
-    def to_xarray(self):
-        import xarray as xr
-
-        coords = {"instance": np.arange(self.n_instances), "time_s": self.time_s, "md_m": self.md_m,
-                  "shaker": np.arange(self.data["shaker_positions_m"].shape[1])}
-        dv = {k: (SCHEMA[k][0], v, {"units": SCHEMA[k][1]}) for k, v in self.data.items() if k in SCHEMA}
-        dv.update({k: (("instance",), np.array(v, dtype=object)) for k, v in self.strings.items()})
-        return xr.Dataset(dv, coords=coords, attrs=self.attrs)
 
 
 def check_writable(path: str | Path) -> Path:

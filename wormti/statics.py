@@ -23,10 +23,6 @@ class StaticState:
     hook_load_n: float              # the top force of the same march (negative = a push at the top)
 
     @property
-    def normal_force_n_per_m(self) -> np.ndarray:
-        return self.normal_force_n  # divided by the cell length by the caller who has the grid
-
-    @property
     def top_displacement_m(self) -> float:
         return float(self.displacement_m[0])
 
