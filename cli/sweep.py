@@ -150,7 +150,11 @@ def table(store, by, as_csv, baselines):
         if k not in cols:
             fail(f"--by {k!r}: not a swept key of this store (swept: {', '.join(cols) or 'none'})")
     keep = np.ones(r.n_instances, bool) if baselines else r.data["is_baseline"] == 0
-    values = {k: _col_values(r, k, cols[k]) for k in keys}
+    from wormti.analysis import display_values
+
+    # layouts show as their positions, not as an index into the axis
+    values = {k: [("-" if v is None else "/".join(f"{x:g}" for x in v) if isinstance(v, tuple) else v)
+                  for v in display_values(r, k)] for k in keys}
     groups: dict[tuple, list[int]] = {}
     for i in np.flatnonzero(keep):
         groups.setdefault(tuple(values[k][i] for k in keys) if by else (i,), []).append(int(i))
@@ -176,8 +180,3 @@ def table(store, by, as_csv, baselines):
     for row in rows:
         cells = [f"{x:.4g}" if isinstance(x, float) else str(x) for x in row]
         click.echo("  ".join(c.rjust(w) for c, w in zip(cells, widths)))
-
-
-def _col_values(r, key, col):
-    """Display values of a swept key per instance (list-valued keys, e.g. layouts, show as their index)."""
-    return [x.item() if hasattr(x, "item") else x for x in col]

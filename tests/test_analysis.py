@@ -144,11 +144,10 @@ def fake(n: int, *, columns=None, wob_mean=None, arrangement=None, n_shakers=Non
     }
     strings = {"arrangement": list(arrangement) if arrangement is not None else ["earthworm"] * n}
     attrs = {"case_toml": CASE_TOML, "sweep_name": "syn", "sweep_hash": "abcdef0123456789"}
-    if column_values:
-        attrs["column_values"] = json.dumps(column_values)
     cols = {k: np.asarray(v) for k, v in (columns or {}).items()}
     attrs["swept_keys"] = json.dumps(list(cols))
-    return Results(time_s=t, md_m=md, data=data, strings=strings, attrs=attrs, columns=cols)
+    return Results(time_s=t, md_m=md, data=data, strings=strings, attrs=attrs, columns=cols,
+                   column_values=dict(column_values or {}))
 
 
 def test_select_instances_by_keys_lists_and_baselines():

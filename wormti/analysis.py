@@ -289,24 +289,13 @@ def _check_instance(res: Results, i: int) -> None:
 
 
 def open_store(path: str | Path) -> Results:
-    """open_results, plus the list values of list-valued swept keys (stored as indices with a JSON
-    'values' attribute) in attrs['column_values'] (JSON: key -> list)."""
-    import h5py
-
-    res = open_results(path)
-    vals = {}
-    with h5py.File(path, "r") as f:
-        for k in res.columns:
-            v = f[k].attrs.get("values")
-            if v is not None:
-                vals[k] = json.loads(v.decode() if isinstance(v, bytes) else v)
-    res.attrs["column_values"] = json.dumps(vals)
-    return res
+    """open_results (kept as the analysis layer's entry point; list values come with the Results)."""
+    return open_results(path)
 
 
 def column_values(res: Results) -> dict[str, list]:
-    v = res.attrs.get("column_values")
-    return json.loads(v) if v else {}
+    """The lists behind list-valued swept keys (key -> list)."""
+    return res.column_values
 
 
 def swept_keys(res: Results) -> list[str]:

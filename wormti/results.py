@@ -8,6 +8,7 @@ place, so a failed or interrupted write never leaves a damaged results file.
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -80,6 +81,8 @@ class Results:
     attrs: dict[str, Any] = field(default_factory=dict)
     columns: dict[str, np.ndarray] = field(default_factory=dict)
     """Swept keys along `instance` (sweep stores only)."""
+    column_values: dict[str, list] = field(default_factory=dict)
+    """For list-valued swept keys (stored as indices): the lists the indices point into."""
 
     @property
     def n_instances(self) -> int:
@@ -283,6 +286,10 @@ def read_group(f: h5py.Group) -> Results:
     res.columns = {k: f[k][()] for k in f if f[k].attrs.get("swept_key", 0) == 1}
     res.columns = {k: (np.array([x.decode() if isinstance(x, bytes) else x for x in v], dtype=object)
                        if v.dtype == object else v) for k, v in res.columns.items()}
+    for k in res.columns:
+        v = f[k].attrs.get("values")
+        if v is not None:
+            res.column_values[k] = json.loads(v.decode() if isinstance(v, bytes) else v)
     return res
 
 
