@@ -36,13 +36,27 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
     starts = starts_from_store(start_from, prob) if start_from else None
     backend.init(arch, threads)
 
+    import sys
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, desc="optimising", unit="batch", file=sys.stderr, disable=as_json, leave=False)
+
+    def on_call(calls, points, best):
+        bar.set_postfix_str(f"{points} layouts, best delta WOB {best / 1e3:.1f} kN")
+        bar.update(calls - bar.n)
+
     def progress(kind, r):
         if not as_json:
+            bar.clear()
             click.echo(f"{kind:6s} search: {r.iterations} iterations, delta WOB {-r.f / 1e3:.1f} kN at "
                        f"[{', '.join(f'{v:.0f}' for v in r.x)}] m ({r.reason})", err=True)
 
-    outcome, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
-                                           starts=starts, progress=progress)
+    try:
+        outcome, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
+                                               starts=starts, progress=progress, on_call=on_call)
+    finally:
+        bar.close()
     elapsed = summary["elapsed_s"]
     summary["output"] = str(out)
     if as_json:

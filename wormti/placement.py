@@ -224,8 +224,10 @@ def check_start(prob: Problem, x: np.ndarray) -> None:
 class Evaluator:
     """Batched objective: points (m, n) -> (-delta_wob (m,), constraint slacks (m, 2)), one engine batch per call."""
 
-    def __init__(self, prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: int | None = None):
+    def __init__(self, prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+                 on_call=None):
         self.prob, self.engine, self.arch, self.threads = prob, engine, arch, threads
+        self.on_call = on_call  # on_call(calls, points_evaluated, best delta_wob so far (N)) after each batch
         self.records: list[dict[str, Any]] = []   # every evaluated point
         self.calls = 0
         self.seconds = 0.0
@@ -261,6 +263,8 @@ class Evaluator:
                                  "wob_mean_n": float(wob[k]), "max_tension_n": float(tmax[k]),
                                  "max_fluctuation_n": float(fluct[k])})
         self.calls += 1
+        if self.on_call is not None:
+            self.on_call(self.calls, len(self.records), max(r["delta_wob_n"] for r in self.records))
         return -delta, G
 
     @property
@@ -296,9 +300,11 @@ class Outcome:
 
 
 def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
-             starts: np.ndarray | None = None, progress=None) -> Outcome:
-    """Local search from the start layout, plus (optionally) a batched global start and searches from its best."""
-    ev = Evaluator(prob, engine, arch, threads)
+             starts: np.ndarray | None = None, progress=None, on_call=None) -> Outcome:
+    """Local search from the start layout, plus (optionally) a batched global start and searches from its best.
+
+    progress(kind, Result) after each search; on_call(calls, points, best delta_wob) after each engine batch."""
+    ev = Evaluator(prob, engine, arch, threads, on_call)
     A, b = prob.linear()
     o = prob.options
 
@@ -419,7 +425,7 @@ def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
 
 def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu", threads: int | None = None,
                         starts: np.ndarray | None = None, progress=None,
-                        extra_attrs: dict | None = None) -> tuple[Outcome, dict]:
+                        extra_attrs: dict | None = None, on_call=None) -> tuple[Outcome, dict]:
     """Optimise, rerun the start and the best layout with full outputs (WOB before/after), and write the
     record to `path` (HDF5). Returns (outcome, summary); the summary is also stored as attribute `summary`."""
     import json
@@ -429,7 +435,7 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
     from .simulate import simulate
 
     t0 = time.perf_counter()
-    outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress)
+    outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress, on_call=on_call)
     runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
                     threads=threads)
     summary = outcome_summary(outcome, time.perf_counter() - t0)
