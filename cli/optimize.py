@@ -40,7 +40,7 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
 
     from tqdm import tqdm
 
-    bar = tqdm(total=None, desc="optimising", unit="batch", file=sys.stderr, disable=as_json, leave=False)
+    bar = tqdm(total=None, desc="optimising", unit=" engine batch", file=sys.stderr, disable=as_json, leave=False)
 
     def on_call(calls, points, best):
         bar.set_postfix_str(f"{points} layouts, best delta WOB {best / 1e3:.1f} kN")
