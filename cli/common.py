@@ -59,8 +59,9 @@ def case_options(fn):
 def engine_options(fn):
     fn = click.option("--threads", type=click.IntRange(min=1), default=None,
                       help="CPU threads (default: all cores).")(fn)
-    fn = click.option("--arch", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True,
-                      help="Taichi backend; cuda refuses (no silent fallback) when no GPU is present.")(fn)
+    fn = click.option("--arch", type=click.Choice(["cpu", "cuda", "vulkan"]), default="cpu", show_default=True,
+                      help="Taichi backend: cpu; cuda (NVIDIA GPU); vulkan (the GPU kernel through Vulkan, needs "
+                           "float64 shaders). A GPU arch refuses (no silent fallback) when it is not present.")(fn)
     return fn
 
 

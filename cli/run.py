@@ -117,25 +117,34 @@ def statics(case_file, sets, as_json):
 
 
 @click.command()
-@click.option("--instances", type=click.IntRange(min=1), default=1024, show_default=True)
-@click.option("--nodes", type=click.IntRange(min=8), default=601, show_default=True)
+@click.option("--instances", type=click.IntRange(min=1), multiple=True,
+              help="Batch size B (repeatable: one timing each). Default 1024 on the CPU; 1024, 8192 and 32768 "
+                   "on a GPU arch.")
+@click.option("--nodes", type=click.IntRange(min=8), default=None,
+              help="Nodes N. Default 601 on the CPU, 841 (the 4200 m well at 5 m) on a GPU arch.")
 @click.option("--steps", type=click.IntRange(min=1), default=2000, show_default=True)
 @click.option("--reference-steps", type=click.IntRange(min=1), default=None,
-              help="Steps timed on the NumPy reference (default: min(steps, 200)).")
+              help="Steps timed on the NumPy reference (default: min(steps, 200)), on at most 1024 instances.")
+@click.option("--block-threads", type=click.IntRange(32, 1024), default=None,
+              help="GPU kernel: threads per block (one block per instance) at most; default 512.")
 @engine_options
 @json_option
 @handles_errors
-def bench(instances, nodes, steps, reference_steps, arch, threads, as_json):
+def bench(instances, nodes, steps, reference_steps, block_threads, arch, threads, as_json):
     """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch."""
     from wormti.bench import run_bench
 
-    r = run_bench(instances, nodes, steps, arch, threads, reference_steps)
+    r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads)
     if as_json:
         emit_json(r)
         return
-    click.echo(f"batch      {r['instances']} instances x {r['nodes']} nodes, curved well, stick-slip, 3 shakers")
-    click.echo(f"engine     {r['node_updates_per_s']:.3e} node-updates/s  ({r['steps']} steps, {r['arch']}, "
-               f"{r['threads']} threads)")
+    where = f"{r['threads']} threads" if r["threads"] else f"{r['block_threads']} threads x {r['nodes_per_thread']} " \
+        "nodes per instance block"
+    click.echo(f"batch      B x {r['nodes']} nodes, curved well, stick-slip, 3 shakers, {r['steps']} steps, "
+               f"{r['arch']} ({where})")
+    for run in r.get("runs", [r]):
+        click.echo(f"engine     B = {run['instances']:6d}: {run['node_updates_per_s']:.3e} node-updates/s  "
+                   f"({run['speedup']:.1f}x the reference)")
     click.echo(f"reference  {r['reference_node_updates_per_s']:.3e} node-updates/s  "
-               f"({r['reference_steps']} steps, NumPy)")
-    click.echo(f"speedup    {r['speedup']:.1f}x")
+               f"({r['reference_steps']} steps on {r['reference_instances']} instances, NumPy)")
+    click.echo(f"device     {r['device']}")

@@ -1,55 +1,143 @@
-"""CPU-vs-GPU agreement of the engine. Skipped, with the reason printed, where no CUDA GPU is present.
+"""The GPU kernel (one thread block per instance, `Engine._advance_block`) against the NumPy reference.
 
-Runs in a subprocess: Taichi has one runtime per process and the test session holds the CPU one.
+Each GPU arch runs in a subprocess (Taichi has one runtime per process; the test session holds the CPU
+one) and is skipped, with the reason printed, where it is not present:
+- vulkan: any Vulkan device with float64 shaders, Mesa's lavapipe on a plain CPU included
+  (`apt install mesa-vulkan-drivers`): it checks the kernel's threads, shared memory and barriers;
+- cuda: an NVIDIA GPU (the issue's CPU/GPU agreement check).
+The float64 sine the Vulkan path needs (GLSL's Sin is 32-bit only) is checked on the CPU here.
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-PROBE = "import taichi as ti; ti.init(arch=ti.cuda, enable_fallback=False, log_level=ti.ERROR)"
+TESTS = Path(__file__).resolve().parent
 
+PROBE = textwrap.dedent("""
+    import taichi as ti
+    ti.init(arch=ti.{arch}, enable_fallback=False, default_fp=ti.f64, log_level=ti.ERROR)
+    x = ti.field(ti.f64, shape=2)
+    @ti.kernel
+    def k():
+        x[0] = ti.sqrt(x[1] + 2.0)  # float64 arithmetic must compile on the device
+    k()
+    assert abs(x[0] - 2.0 ** 0.5) < 1e-15
+""")
+
+# the engine cross-check's batch (one instance per feature, both laws), run on the GPU kernel with the default
+# block shape and, for stick_slip, with several nodes per thread; then the batch reversed
 SCRIPT = textwrap.dedent("""
+    import json, sys
     import numpy as np
-    from wormti import backend
-    from wormti.casefile import load_case
-    from wormti.simulate import with_baselines, run_raw
-    from wormti.batch import build_batch
-    sets = ["numerics.duration_s=1.5", "numerics.settle_s=0.3", 'well.profile="build"', "well.kickoff_m=300",
-            "well.td_m=1500", "tools.shaker_positions_m=[500, 1000, 1400]"]
-    cases = [load_case(None, sets + [f"friction.static={m}"])[0] for m in (0.3, 0.35, 0.4)]
-    allc, flags, _ = with_baselines(cases)
-    batch = build_batch(allc, flags)
-    gpu = run_raw(batch, "taichi", "cuda")
-    ref = run_raw(batch, "reference")
-    worst = 0.0
-    for name in ("wob_n", "top_velocity_m_s", "max_velocity_m_s", "rms_velocity_m_s", "max_tension_n", "final_w"):
-        a, b = getattr(gpu, name), getattr(ref, name)
-        scale = np.max(np.abs(b)) or 1.0
-        worst = max(worst, float(np.max(np.abs(a - b)) / scale))
-    print("WORST", worst)
+    sys.path.insert(0, {tests!r})
+    from dataclasses import fields
+    from wormti import backend, kernels
+    from wormti.simulate import run_raw
+    from test_engine_crosscheck import VARIANTS, batch_for
+    arch = {arch!r}
+    backend.init(arch)
+    tools_off = list(VARIANTS).index("no_tools_push")
+    report = {{"device": backend.device_name(), "checks": []}}
+    for law, shapes in (("stick_slip", (None, 64)), ("seed_literal", (None,))):
+        b, _ = batch_for(law)
+        ref = run_raw(b, "reference")
+        eng = kernels.engine_for(b.n_instances, b.n_nodes, b.n_shakers)
+        for bt in shapes:
+            eng.block_threads = bt
+            gpu = run_raw(b, "taichi", arch)
+            worst, exact = 0.0, True
+            for f in fields(gpu):
+                a, r = getattr(gpu, f.name), getattr(ref, f.name)
+                if not isinstance(a, np.ndarray) or a.dtype.kind != "f":
+                    continue
+                scale = np.max(np.abs(r[np.abs(r) < 1e299]), initial=0.0) or 1.0
+                worst = max(worst, float(np.max(np.abs(a - r)) / scale))
+                exact = exact and bool(np.array_equal(a[tools_off], r[tools_off]))
+            report["checks"].append({{"law": law, "block": list(kernels.block_shape(b.n_nodes, bt)),
+                                      "worst": worst, "tools_off_identical": exact}})
+        eng.block_threads = None
+        perm = np.arange(b.n_instances)[::-1]
+        flipped = run_raw(b.select(perm), "taichi", arch)
+        report["checks"].append({{"law": law, "permutation_identical": all(
+            np.array_equal(getattr(flipped, f.name), np.asarray(getattr(gpu, f.name))[perm])
+            for f in fields(gpu) if isinstance(getattr(gpu, f.name), np.ndarray) and getattr(gpu, f.name).ndim)}})
+    print("REPORT" + json.dumps(report))
 """)
 
 
-def _cuda_available() -> tuple[bool, str]:
-    r = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, timeout=120)
+def _available(arch: str, tmp: Path) -> tuple[bool, str]:
+    probe = tmp / f"probe_{arch}.py"  # Taichi reads a kernel's source: a file, not `python -c`
+    probe.write_text(PROBE.format(arch=arch))
+    try:
+        r = subprocess.run([sys.executable, str(probe)], capture_output=True, text=True, timeout=180)
+    except subprocess.TimeoutExpired:
+        return False, "the probe timed out"
     if r.returncode == 0:
         return True, ""
-    tail = (r.stderr.strip().splitlines() or ["no output"])[-1]
-    return False, tail[:160]
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()] or ["no output"]
+    return False, lines[-1][:160]
 
 
-def test_cuda_engine_agrees_with_the_reference():
-    ok, why = _cuda_available()
+WHY = {"vulkan": "no Vulkan device with float64 shaders ({why}); `apt install mesa-vulkan-drivers` gives one "
+                 "on the CPU (lavapipe)",
+       "cuda": "no CUDA GPU here ({why}); the CPU/GPU agreement check needs one"}
+
+
+@pytest.mark.parametrize("arch", ["vulkan", "cuda"])
+def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
+    ok, why = _available(arch, tmp_path)
     if not ok:
-        pytest.skip(f"no CUDA GPU here ({why}); the CPU/GPU agreement check needs one")
-    r = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stderr[-2000:]
-    worst = float(r.stdout.split("WORST")[-1])
-    # float64 on both; the GPU's sin and fused multiply-add may differ in the last ulp, and a stick/slip
-    # decision that flips on such a difference would show up as a large jump: 1e-9 of each quantity's scale
-    assert worst < 1e-9, worst
+        pytest.skip(WHY[arch].format(why=why))
+    r = subprocess.run([sys.executable, "-c", SCRIPT.format(tests=str(TESTS), arch=arch)], capture_output=True,
+                       text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr[-3000:]
+    report = json.loads(r.stdout.split("REPORT")[-1])
+    print(json.dumps(report, indent=1))
+    for check in report["checks"]:
+        if "worst" in check:
+            # float64 on both. The pulse's sine differs from NumPy's in the last ulp on ~3 % of phases (the
+            # Vulkan polynomial, CUDA's libdevice), and a GPU compiler may fuse multiply-adds: such differences
+            # grow to ~1e-12 of each output's scale over the run (measured 2e-12 on lavapipe); a stick/slip
+            # decision flipped by one would jump by ~1e-3. 1e-9 lies between, with margin both ways.
+            assert check["worst"] < 1e-9, check
+            if "llvmpipe" in report["device"]:
+                # lavapipe neither fuses nor reorders, and the tools-off instance uses no sine: the kernel does
+                # the reference's arithmetic in its order, bit for bit
+                assert check["tools_off_identical"], check
+        else:
+            assert check["permutation_identical"], check  # blocks are independent: batch invariance
+
+
+def test_float64_sine_of_the_vulkan_path_is_within_one_ulp():
+    """`sin_f64` (fdlibm's reduction and kernels) against the C library's sine, on the CPU backend."""
+    from wormti import backend
+    from wormti.kernels import sin_f64
+
+    ti = backend.taichi()
+    rng = np.random.default_rng(5)
+    # phases 2 pi f t of the pulses: up to ~1e6 rad (30 Hz for an hour), and the quadrant boundaries
+    x = np.concatenate([np.linspace(0.0, 10.0, 20001), rng.uniform(0, 2e5, 20000), rng.uniform(0, 1e6, 20000),
+                        np.arange(1, 4000) * (np.pi / 2), np.arange(1, 4000) * (np.pi / 2) + 1e-9])
+    xf, yf = ti.field(ti.f64, x.size), ti.field(ti.f64, x.size)
+    xf.from_numpy(x)
+
+    @ti.kernel
+    def evaluate():
+        for i in xf:
+            yf[i] = sin_f64(xf[i])
+
+    evaluate()
+    y, s = yf.to_numpy(), np.sin(x)
+    big = np.abs(s) > 1e-290  # np.spacing of tinier values is flushed to zero under Taichi's FTZ
+    ulps = np.abs(y - s)[big] / np.spacing(np.abs(s[big]))
+    assert ulps.max() <= 1.0  # fdlibm's bound: error < 1 ulp, so at most one ulp from the rounded value
+    assert np.max(np.abs(y - s)[~big], initial=0.0) < 1e-300
+    assert np.mean(y == s) > 0.95  # and mostly the same double (measured 97 %)

@@ -7,7 +7,9 @@ import os
 import sys
 from dataclasses import dataclass
 
-ARCHS = ("cpu", "cuda")
+ARCHS = ("cpu", "cuda", "vulkan")
+"""cuda: NVIDIA GPUs; vulkan: the same GPU kernel through Vulkan (needs float64 shaders; Mesa's lavapipe
+runs it on a CPU, which the tests use to check the GPU kernel where no GPU is present)."""
 
 
 class BackendError(RuntimeError):
@@ -72,7 +74,7 @@ def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
                       cpu_block_dim_adaptive=False)
         target = ti.cpu
     else:
-        target = ti.cuda
+        target = ti.cuda if arch == "cuda" else ti.vulkan
         kwargs.update(enable_fallback=False)
     try:
         with _quiet_stdout():
@@ -83,6 +85,31 @@ def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
                            "use --arch cpu") from None
     _current = cfg
     return cfg
+
+
+def device_name() -> str:
+    """What the current arch runs on, in words (best effort: a GPU's model, a CPU's model name)."""
+    import subprocess
+
+    arch = current_arch() or "cpu"
+    try:
+        if arch == "cuda":
+            r = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True,
+                               text=True, timeout=20)
+            return r.stdout.strip().splitlines()[0]
+        if arch == "vulkan":
+            r = subprocess.run(["vulkaninfo", "--summary"], capture_output=True, text=True, timeout=20)
+            names = [ln.split("=", 1)[1].strip() for ln in r.stdout.splitlines() if "deviceName" in ln]
+            return names[0]
+        with open("/proc/cpuinfo") as fh:
+            return next(ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name"))
+    except (OSError, IndexError, StopIteration, subprocess.SubprocessError):
+        return f"{arch} (model unknown)"
+
+
+def current_arch() -> str | None:
+    """The arch Taichi was initialised with (None before `init`)."""
+    return None if _current is None else _current.arch
 
 
 def threads_in_use() -> int:

@@ -15,11 +15,19 @@ from . import backend
 from .batch import Batch, build_batch
 from .casefile import load_case
 
+DISTINCT = 1024
+"""Distinct instances built (discretised, statics solved); a larger batch repeats them (same work per node)."""
+GPU_INSTANCES = (1024, 8192, 32768)
+GPU_NODES = 841
+"""`wormti bench --arch cuda` defaults: the 4200 m well at 5 m, from a GPU-filling batch down."""
+
 
 def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000) -> Batch:
     """B instances of an N-node curved-well case with three shakers, `steps` steps long."""
     if instances < 1 or nodes < 8 or steps < 1:
         raise ValueError("bench needs --instances >= 1, --nodes >= 8 and --steps >= 1")
+    if instances > DISTINCT:
+        return bench_batch(DISTINCT, nodes, steps).select(np.arange(instances) % DISTINCT)
     h = 5.0
     td = (nodes - 1) * h
     kick = round(td / 6 / h) * h
@@ -44,45 +52,81 @@ def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000) -> B
     return build_batch(cases)
 
 
-def run_bench(instances: int = 1024, nodes: int = 601, steps: int = 2000, arch: str = "cpu",
-              threads: int | None = None, reference_steps: int | None = None) -> dict:
-    """Measure both engines on the same batch; returns the figures of `wormti bench --json`."""
-    batch = bench_batch(instances, nodes, steps)
-    cfg = backend.init(arch, threads)
+def time_engine(batch: Batch, block_threads: int | None = None) -> float:
+    """Seconds the Taichi engine takes for the batch's steps after a one-sample warm-up (compile excluded)."""
     from . import kernels
 
     B, N, S = batch.n_instances, batch.n_nodes, batch.n_shakers
     eng = kernels.engine_for(B, N, S)
+    eng.block_threads = block_threads
     eng.load(batch)
     every = batch.output_every
     eng.advance(0, every, B, N, S, batch.time_step_s, every, 0)  # compile + warm-up
     kernels.ti.sync()
     t0 = time.perf_counter()
-    eng.advance(every, steps, B, N, S, batch.time_step_s, every, 0)
+    eng.advance(every, batch.n_steps, B, N, S, batch.time_step_s, every, 0)
     kernels.ti.sync()
-    t_engine = time.perf_counter() - t0
+    return time.perf_counter() - t0
 
+
+def time_reference(batch: Batch, steps: int) -> tuple[float, int]:
+    """(seconds, instances) of `steps` NumPy reference steps on at most DISTINCT of the batch's instances
+    (its rate per node-update does not grow with the batch; a GPU-sized batch would take minutes)."""
     from .reference import Reference
 
+    if batch.n_instances > DISTINCT:
+        batch = batch.select(np.arange(DISTINCT))
     ref = Reference(batch)
-    k_ref = reference_steps or max(5, min(steps, 200))
     ref.step()
     t0 = time.perf_counter()
-    for _ in range(k_ref):
+    for _ in range(steps):
         ref.step()
-    t_ref = time.perf_counter() - t0
-    rate = B * N * steps / t_engine
-    rate_ref = B * N * k_ref / t_ref
-    return {
-        "node_updates_per_s": rate,
+    return time.perf_counter() - t0, batch.n_instances
+
+
+def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None = None, steps: int = 2000,
+              arch: str = "cpu", threads: int | None = None, reference_steps: int | None = None,
+              block_threads: int | None = None) -> dict:
+    """Measure the engine on one or several batch sizes and the reference once; `wormti bench --json`.
+
+    Defaults: B = 1024, N = 601 on the CPU; B in GPU_INSTANCES, N = GPU_NODES on a GPU arch. With one
+    batch size the figures are top-level keys; with several, `runs` lists one entry per size and the
+    top-level figures are those of the largest.
+    """
+    from .kernels import GPU_ARCHS, block_shape
+
+    gpu = arch in GPU_ARCHS
+    sizes = (instances,) if isinstance(instances, int) else tuple(instances or (GPU_INSTANCES if gpu else (1024,)))
+    nodes = nodes or (GPU_NODES if gpu else 601)
+    if block_threads is not None and not gpu:
+        raise ValueError("--block-threads applies to the GPU kernel: use it with --arch cuda or vulkan")
+    batches = {B: bench_batch(B, nodes, steps) for B in sizes}  # bad sizes fail before Taichi starts
+    cfg = backend.init(arch, threads)
+    runs = []
+    for B in sizes:
+        t_engine = time_engine(batches[B], block_threads)
+        runs.append({"instances": B, "node_updates_per_s": B * nodes * steps / t_engine, "engine_seconds": t_engine})
+    k_ref = reference_steps or max(5, min(steps, 200))
+    t_ref, b_ref = time_reference(batches[sizes[-1]], k_ref)
+    rate_ref = b_ref * nodes * k_ref / t_ref
+    for r in runs:
+        r["speedup"] = r["node_updates_per_s"] / rate_ref
+    top = max(runs, key=lambda r: r["instances"])
+    out = {
+        **top,
         "reference_node_updates_per_s": rate_ref,
-        "speedup": rate / rate_ref,
-        "instances": B,
-        "nodes": N,
+        "nodes": nodes,
         "steps": steps,
         "reference_steps": k_ref,
+        "reference_instances": b_ref,
+        "reference_seconds": t_ref,
         "arch": cfg.arch,
         "threads": backend.threads_in_use() if cfg.arch == "cpu" else None,
-        "engine_seconds": t_engine,
-        "reference_seconds": t_ref,
     }
+    if gpu:
+        T, npt = block_shape(nodes, block_threads)
+        out.update(block_threads=T, nodes_per_thread=npt)
+    out["device"] = backend.device_name()
+    if len(runs) > 1:
+        out["runs"] = runs
+    return out

@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from . import backend
 from .backend import taichi
 from .batch import LAWS, STICK_TOLERANCE, Batch
 from .outputs import BIG, RawOutputs
@@ -43,6 +44,11 @@ TWO_PI = 2.0 * math.pi
 SAMPLES_PER_CHUNK = 256
 LANES = 4
 """Instances per SIMD group (4 doubles = one AVX2 register)."""
+GPU_ARCHS = ("cuda", "vulkan")
+"""Arches that run the block-per-instance kernel (`Engine._advance_block`)."""
+MAX_BLOCK_THREADS = 512
+"""Default cap on threads per block: each thread holds ~21 float64 per node in registers (65536 32-bit
+registers per block leave 128 per thread at 512 threads)."""
 STICK_FACTOR = 1.0 + STICK_TOLERANCE
 HELD_MARGIN = 1.0 - 1e-12
 """Curved hole, node at rest: Q^2 <= (mu_s (1 + tol))^2 F^2 HELD_MARGIN proves |Q| <= mu_s F (1 + tol) as
@@ -119,12 +125,109 @@ def vmin(a, b):
 
 @ti.func
 def pulse(shape, phase):
-    s = ti.sin(phase)
+    return pulse_of(shape, ti.sin(phase))
+
+
+@ti.func
+def node_velocity(r, v_old, cm, invd, tn, ka, kp, lats, mus, mud, law: ti.template()):
+    """Any node with its full contact force (the end nodes on the CPU, every node on the GPU): (q, N, v_new)."""
+    q = r + cm * v_old
+    nf = contact(tn, ka, kp, lats)
+    return q, nf, friction_update(q, nf, mus, mud, v_old, invd, law)
+
+
+@ti.func
+def bit_contact(q, nf, mus, mud, vfree, invd, wb, bottom, tau, dirichlet):
+    """The bit node against the hole bottom (spec §5, §8): (velocity, WOB)."""
+    vc = (bottom - wb) / tau
+    fc = ti.select(vc == 0.0, ti.min(ti.max(q, -mus * nf), mus * nf), mud * nf * sgn(vc))
+    wob_c = q - fc - vc / invd
+    contact_on = (dirichlet == 1) | (wb + tau * vfree > bottom)
+    v_new = ti.select(contact_on, vc, vfree)
+    wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
+    return v_new, wob
+
+
+@ti.func
+def accumulate(vm, v2, am, a2, v_new, v_old, inv_tau, on, masked: ti.template()):
+    """One step of the velocity / acceleration accumulators of spec §8: (max|v|, sum v^2, max|a|, sum a^2).
+    `masked`: only lanes with `on` set count this step."""
+    a = (v_new - v_old) * inv_tau
+    vm1 = vmax(vm, ti.abs(v_new))
+    am1 = vmax(am, ti.abs(a))
+    v21 = v2 + v_new * v_new
+    a21 = a2 + a * a
+    if ti.static(masked):
+        vm1 = ti.select(on, vm1, vm)
+        v21 = v2 + ti.select(on, v_new * v_new, 0.0)
+        am1 = ti.select(on, am1, am)
+        a21 = a2 + ti.select(on, a * a, 0.0)
+    return vm1, v21, am1, a21
+
+
+@ti.func
+def shaker_force(amp, tl, shape, freq, poly_sin: ti.template()):
+    """One shaker's axial force at local time tl (exact zero before its pulse arrives or when unused)."""
+    force = 0.0
+    if amp != 0.0 and tl >= 0.0:
+        phase = TWO_PI * freq * tl
+        if ti.static(poly_sin):
+            force = amp * pulse_of(shape, sin_f64(phase))
+        else:
+            force = amp * pulse(shape, phase)
+    return force
+
+
+@ti.func
+def pulse_of(shape, s):
     out = s
     if shape == 1:
         out = ti.max(s, 0.0)
     elif shape == 2:
         out = 0.5 + s
+    return out
+
+
+# fdlibm / musl sin in float64 for backends without a float64 sine (Vulkan's GLSL.std.450 Sin is 32-bit only):
+# Cody-Waite reduction by pi/2 in three parts (accurate for |x| < 2^20 pi/2), then the kernels __sin / __cos
+_INVPIO2 = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e+00
+_PIO2_2, _PIO2_2T = 6.07710050630396597660e-11, 2.02226624879595063154e-21
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+
+
+@ti.func
+def sin_f64(x):
+    fn = ti.floor(x * _INVPIO2 + 0.5)
+    n = ti.cast(fn, ti.i32)
+    t = x - fn * _PIO2_1  # exact: fn * _PIO2_1 has 33 significant bits (fdlibm's second round follows)
+    w = fn * _PIO2_2
+    r = t - w
+    w = fn * _PIO2_2T - ((t - r) - w)
+    y0 = r - w
+    y1 = (r - y0) - w
+    z = y0 * y0
+    zz = z * z
+    # __sin(y0, y1, 1)
+    rs = _S2 + z * (_S3 + z * _S4) + z * zz * (_S5 + z * _S6)
+    vs = z * y0
+    sn = y0 - ((z * (0.5 * y1 - vs * rs) - y1) - vs * _S1)
+    # __cos(y0, y1)
+    rc = z * (_C1 + z * (_C2 + z * _C3)) + zz * zz * (_C4 + z * (_C5 + z * _C6))
+    hz = 0.5 * z
+    wc = 1.0 - hz
+    cs = wc + (((1.0 - wc) - hz) + (z * rc - y0 * y1))
+    q = n & 3
+    out = sn
+    if q == 1:
+        out = cs
+    elif q == 2:
+        out = -sn
+    elif q == 3:
+        out = -cs
     return out
 
 
@@ -159,6 +262,16 @@ RUN_CURVED, RUN_TOOL = 1, 2
 M_EVAL, M_MIXED = range(2)
 
 
+def block_shape(N: int, max_threads: int | None = None) -> tuple[int, int]:
+    """GPU kernel shape for N nodes: (threads per block T, nodes per thread NPT), T a multiple of 32."""
+    cap = max_threads or MAX_BLOCK_THREADS
+    if cap < 32 or cap > 1024:
+        raise ValueError(f"block threads {cap}: choose 32 ... 1024")
+    npt = math.ceil(N / cap)
+    T = 32 * math.ceil(math.ceil(N / npt) / 32)
+    return T, npt
+
+
 def _runs(curved: np.ndarray, tool: np.ndarray, N: int):
     """Run starts and kinds over the interior nodes 1..N-2 of one group."""
     # a tool node takes the curved body (exact in straight hole too: sqrt(lat^2) = |lat|): three bodies, not four
@@ -187,6 +300,8 @@ class Engine:
 
     def __init__(self, cap_b: int, cap_n: int, cap_s: int):
         self.cap_b, self.cap_n, self.cap_s = cap_b, cap_n, cap_s
+        self.block_threads: int | None = None
+        """GPU kernel: threads per block (instance) at most; None = MAX_BLOCK_THREADS."""
         L = LANES
         self.cap_g = cap_g = (cap_b + L - 1) // L
         f64, i32 = ti.f64, ti.i32
@@ -291,6 +406,12 @@ class Engine:
 
     def advance(self, k0: int, nsteps: int, B: int, N: int, S: int, tau: float, every: int, law: int) -> None:
         """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every."""
+        arch = backend.current_arch()
+        if arch in GPU_ARCHS:
+            T, npt = block_shape(N, self.block_threads)
+            self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, law, self._fold, T, npt,
+                                arch == "vulkan")
+            return
         G = (B + LANES - 1) // LANES
         for a, n, mode in self._segments(k0, nsteps):
             self._advance(a, n, k0 // every, G, N, S, tau, every, law, mode, self._fold)
@@ -365,12 +486,8 @@ class Engine:
         lower j+1, each over the shakers); a shaker not yet reached adds an exact zero."""
         for s in range(S):
             for ln in ti.static(range(LANES)):
-                amp = self.sh[g, s][H_AMP, ln]
-                tl = t - self.sh[g, s][H_DELAY, ln]
-                force = 0.0
-                if amp != 0.0 and tl >= 0.0:
-                    force = amp * pulse(self.insi[g][J_SHAPE, ln], TWO_PI * self.ins[g][I_FREQ, ln] * tl)
-                self.frc[g, s][ln] = force
+                self.frc[g, s][ln] = shaker_force(self.sh[g, s][H_AMP, ln], t - self.sh[g, s][H_DELAY, ln],
+                                                  self.insi[g][J_SHAPE, ln], self.ins[g][I_FREQ, ln], False)
         for s in range(S):
             for ln in ti.static(range(LANES)):
                 j = self.shi[g, s][K_JU, ln]
@@ -402,21 +519,12 @@ class Engine:
     def record(self, g, p, v_new, v_old, tn, inv_tau, on, ton, ev, mode: ti.template()):
         """Per-node accumulators of spec §8 for this step (phase `mode`; per-lane masks for M_MIXED: `on`
         for velocity and acceleration, `ton` and `ev` for the two tension pairs)."""
-        a = (v_new - v_old) * inv_tau
-        vm = vmax(self.ld(g, p, N_VMAX), ti.abs(v_new))
-        v2 = v_new * v_new
-        am = vmax(self.ld(g, p, N_AMAX), ti.abs(a))
-        a2 = a * a
-        if ti.static(mode == M_MIXED):
-            self.st(g, p, N_VMAX, ti.select(on, vm, self.ld(g, p, N_VMAX)))
-            self.st(g, p, N_V2, self.ld(g, p, N_V2) + ti.select(on, v2, 0.0))
-            self.st(g, p, N_AMAX, ti.select(on, am, self.ld(g, p, N_AMAX)))
-            self.st(g, p, N_A2, self.ld(g, p, N_A2) + ti.select(on, a2, 0.0))
-        else:
-            self.st(g, p, N_VMAX, vm)
-            self.st(g, p, N_V2, self.ld(g, p, N_V2) + v2)
-            self.st(g, p, N_AMAX, am)
-            self.st(g, p, N_A2, self.ld(g, p, N_A2) + a2)
+        vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAX), self.ld(g, p, N_V2), self.ld(g, p, N_AMAX),
+                                    self.ld(g, p, N_A2), v_new, v_old, inv_tau, on, mode == M_MIXED)
+        self.st(g, p, N_VMAX, vm)
+        self.st(g, p, N_V2, v2)
+        self.st(g, p, N_AMAX, am)
+        self.st(g, p, N_A2, a2)
         self.record_tension(g, p, tn, ton, ev, mode)
 
     @ti.func
@@ -523,9 +631,9 @@ class Engine:
                 tn = self.ld(g, 0, N_TN0) + d_right
                 r = self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F)
                 v_old = self.ld(g, 0, N_V)
-                q = r + self.ld(g, 0, N_CM) * v_old
-                nf = contact(tn, self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS))
-                v_top = friction_update(q, nf, mus, mud, v_old, self.ld(g, 0, N_INVD), law)
+                _q, _nf, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
+                                                   self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
+                                                   mus, mud, law)
                 self.record(g, 0, v_top, v_old, tn, inv_tau, on, ton, ev, mode)
                 self.st(g, 0, N_V, v_top)
                 self.st(g, 0, N_W, w0 + tau * v_top)
@@ -551,17 +659,10 @@ class Engine:
                 wb = self.ld(g, b, N_W)
                 r = self.ld(g, b, N_R0) - d_left + self.ld(g, b, N_F)
                 v_old = self.ld(g, b, N_V)
-                q = r + self.ld(g, b, N_CM) * v_old
                 invd = self.ld(g, b, N_INVD)
-                nf = contact(tn, self.ld(g, b, N_KA), self.ld(g, b, N_KP), self.ld(g, b, N_LATS))
-                vfree = friction_update(q, nf, mus, mud, v_old, invd, law)
-                bottom = rop * ((k + 1) * tau)
-                vc = (bottom - wb) / tau
-                fc = ti.select(vc == 0.0, ti.min(ti.max(q, -mus * nf), mus * nf), mud * nf * sgn(vc))
-                wob_c = q - fc - vc / invd
-                contact_on = (dirichlet == 1) | (wb + tau * vfree > bottom)
-                v_new = ti.select(contact_on, vc, vfree)
-                wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
+                q, nf, vfree = node_velocity(r, v_old, self.ld(g, b, N_CM), invd, tn, self.ld(g, b, N_KA),
+                                                 self.ld(g, b, N_KP), self.ld(g, b, N_LATS), mus, mud, law)
+                v_new, wob = bit_contact(q, nf, mus, mud, vfree, invd, wb, rop * ((k + 1) * tau), tau, dirichlet)
                 self.record(g, b, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
                 self.st(g, b, N_V, v_new)
                 self.st(g, b, N_W, wb + tau * v_new)
@@ -594,6 +695,235 @@ class Engine:
                 self.ins[g][I_WMIN, ln] = wmin[ln]
                 self.ins[g][I_WMAX, ln] = wmax[ln]
 
+
+    # -- GPU kernel: one thread block per instance --------------------------------------------
+    @ti.func
+    def nd_get(self, g, p, c: ti.template(), ln):
+        """Lane ln of a node slot. Lanes are picked with static indices: Vulkan cannot index a matrix
+        field dynamically (only done at a launch's start and end, so the selects cost nothing)."""
+        out = self.nd[g, p][c, 0]
+        for lc in ti.static(range(1, LANES)):
+            if ln == lc:
+                out = self.nd[g, p][c, lc]
+        return out
+
+    @ti.func
+    def nd_set(self, g, p, c: ti.template(), ln, x):
+        for lc in ti.static(range(LANES)):
+            if ln == lc:
+                self.nd[g, p][c, lc] = x
+
+    @ti.func
+    def ins_get(self, g, c: ti.template(), ln):
+        out = self.ins[g][c, 0]
+        for lc in ti.static(range(1, LANES)):
+            if ln == lc:
+                out = self.ins[g][c, lc]
+        return out
+
+    @ti.func
+    def ins_set(self, g, c: ti.template(), ln, x):
+        for lc in ti.static(range(LANES)):
+            if ln == lc:
+                self.ins[g][c, lc] = x
+
+    @ti.func
+    def insi_get(self, g, c: ti.template(), ln):
+        out = self.insi[g][c, 0]
+        for lc in ti.static(range(1, LANES)):
+            if ln == lc:
+                out = self.insi[g][c, lc]
+        return out
+
+    @ti.func
+    def sh_get(self, g, s, c: ti.template(), ln):
+        out = self.sh[g, s][c, 0]
+        for lc in ti.static(range(1, LANES)):
+            if ln == lc:
+                out = self.sh[g, s][c, lc]
+        return out
+
+    @ti.func
+    def shi_get(self, g, s, c: ti.template(), ln):
+        out = self.shi[g, s][c, 0]
+        for lc in ti.static(range(1, LANES)):
+            if ln == lc:
+                out = self.shi[g, s][c, lc]
+        return out
+
+    @ti.kernel
+    def _advance_block(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, B: ti.i32, N: ti.i32, S: ti.i32,
+                       tau: ti.f64, every: ti.i32, law: ti.template(), fold: ti.template(), T: ti.template(),
+                       NPT: ti.template(), poly_sin: ti.template()):
+        """GPU shape of `_advance`: instance i is thread block i, its T threads own nodes t, t + T, ...
+        (NPT each), holding their constants, state and accumulators in registers through the time loop.
+
+        Neighbour displacements pass through block shared memory, double-buffered by step parity so one
+        barrier per step suffices (a thread writes buffer k % 2 only after every thread has passed the
+        barrier of step k - 1, i.e. finished reading buffer k % 2 at step k - 2). The shaker forces of a
+        step are computed once, by threads 0..S-1, into shared memory. Per-node physics: the same @ti.func
+        as the CPU kernel, on scalars, always with the full contact force (no per-warp branches); the CPU
+        kernel's stuck short path and straight-hole constants are bit-identical shortcuts of it.
+        """
+        M = ti.static(T * NPT)
+        SC = ti.static(self.cap_s)
+        ti.loop_config(block_dim=T)
+        for i, t in ti.ndrange(B, T):
+            wsh = ti.simt.block.SharedArray((2 * M,), ti.f64)
+            fsh = ti.simt.block.SharedArray((2 * SC,), ti.f64)
+            s_fu = ti.simt.block.SharedArray((SC,), ti.f64)
+            s_fl = ti.simt.block.SharedArray((SC,), ti.f64)
+            s_ju = ti.simt.block.SharedArray((SC,), ti.i32)
+            s_jl = ti.simt.block.SharedArray((SC,), ti.i32)
+            s_on = ti.simt.block.SharedArray((SC,), ti.i32)
+            cnt = ti.simt.block.SharedArray((1,), ti.i32)
+            g = i // LANES
+            ln = i % LANES
+            inv_tau = 1.0 / tau
+            mus, mud = self.ins_get(g, I_MUS, ln), self.ins_get(g, I_MUD, ln)
+            rop, freq, u0 = self.ins_get(g, I_ROP, ln), self.ins_get(g, I_FREQ, ln), self.ins_get(g, I_U0, ln)
+            kon, kev = self.insi_get(g, J_KON, ln), self.insi_get(g, J_KEV, ln)
+            dirichlet, shape = self.insi_get(g, J_DIR, ln), self.insi_get(g, J_SHAPE, ln)
+            wsum, wsum2 = self.ins_get(g, I_WSUM, ln), self.ins_get(g, I_WSUM2, ln)
+            wmin, wmax = self.ins_get(g, I_WMIN, ln), self.ins_get(g, I_WMAX, ln)
+            amp, delay = 0.0, 0.0
+            if t < S:
+                amp, delay = self.sh_get(g, t, H_AMP, ln), self.sh_get(g, t, H_DELAY, ln)
+                s_fu[t], s_fl[t] = self.sh_get(g, t, H_FU, ln), self.sh_get(g, t, H_FL, ln)
+                s_ju[t], s_jl[t] = self.shi_get(g, t, K_JU, ln), self.shi_get(g, t, K_JL, ln)
+                s_on[t] = ti.select(amp != 0.0, 1, 0)
+            if t == 0:
+                cnt[0] = 0
+            ti.simt.block.sync()
+            zero = ti.Vector([0.0] * NPT)
+            w, v, invd, cm, r0, eah, eahl, tn0 = zero, zero, zero, zero, zero, zero, zero, zero
+            ka, kp, lats = zero, zero, zero
+            vmx, v2s, amx, a2s, tmx, tmn, temx, temn = zero, zero, zero, zero, zero, zero, zero, zero
+            tool = ti.Vector([0] * NPT)
+            for j in ti.static(range(NPT)):
+                p = ti.min(t + j * T, N - 1)  # threads past the bit mirror it and never store
+                w[j], v[j] = self.nd_get(g, p, N_W, ln), self.nd_get(g, p, N_V, ln)
+                invd[j], cm[j] = self.nd_get(g, p, N_INVD, ln), self.nd_get(g, p, N_CM, ln)
+                r0[j], tn0[j] = self.nd_get(g, p, N_R0, ln), self.nd_get(g, p, N_TN0, ln)
+                eah[j], eahl[j] = self.nd_get(g, p, N_EAH, ln), self.nd_get(g, ti.max(p - 1, 0), N_EAH, ln)
+                ka[j], kp[j] = self.nd_get(g, p, N_KA, ln), self.nd_get(g, p, N_KP, ln)
+                lats[j] = self.nd_get(g, p, N_LATS, ln)
+                vmx[j], v2s[j] = self.nd_get(g, p, N_VMAX, ln), self.nd_get(g, p, N_V2, ln)
+                amx[j], a2s[j] = self.nd_get(g, p, N_AMAX, ln), self.nd_get(g, p, N_A2, ln)
+                tmx[j], tmn[j] = self.nd_get(g, p, N_TMAX, ln), self.nd_get(g, p, N_TMIN, ln)
+                temx[j], temn[j] = self.nd_get(g, p, N_TEMAX, ln), self.nd_get(g, p, N_TEMIN, ln)
+                for s in range(S):
+                    if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
+                        tool[j] = 1
+            wob, v_top = 0.0, 0.0
+            for kk in range(nsteps):
+                k = k0 + kk
+                buf = kk % 2
+                on = k >= kon
+                ev = k >= kev
+                ton = on
+                if ti.static(fold):
+                    ton = on & (k < kev)
+                if t < S:
+                    fsh[buf * SC + t] = shaker_force(amp, k * tau - delay, shape, freq, poly_sin)
+                for j in ti.static(range(NPT)):
+                    wsh[buf * M + t + j * T] = w[j]
+                ti.simt.block.sync()
+                for j in ti.static(range(NPT)):
+                    p = t + j * T
+                    if p < N:
+                        f = 0.0
+                        if tool[j]:
+                            # node p's share of the shaker forces, in the CPU kernel's (and reference's) order:
+                            # upper j, upper j + 1, lower j, lower j + 1, each over the shakers
+                            for s in range(S):
+                                if s_ju[s] == p:
+                                    f = f + -fsh[buf * SC + s] * (1.0 - s_fu[s])
+                            for s in range(S):
+                                if s_ju[s] + 1 == p:
+                                    f = f + -fsh[buf * SC + s] * s_fu[s]
+                            for s in range(S):
+                                if s_jl[s] == p:
+                                    f = f + fsh[buf * SC + s] * (1.0 - s_fl[s])
+                            for s in range(S):
+                                if s_jl[s] + 1 == p:
+                                    f = f + fsh[buf * SC + s] * s_fl[s]
+                        w0 = w[j]
+                        d_left = eahl[j] * (w0 - wsh[buf * M + ti.max(p - 1, 0)])
+                        d_right = eah[j] * (wsh[buf * M + ti.min(p + 1, N - 1)] - w0)
+                        v_old = v[j]
+                        v_new = v_old
+                        rec = 0.0  # the tension record: ds for interior nodes, the tension at the ends
+                        if p == 0:
+                            tn = tn0[j] + d_right
+                            _q, _nf, v_new = node_velocity(r0[j] + d_right + f, v_old, cm[j], invd[j], tn, ka[j],
+                                                           kp[j], lats[j], mus, mud, law)
+                            rec = tn
+                            v_top = v_new
+                        elif p == N - 1:
+                            tn = tn0[j] + d_left
+                            q, nf, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
+                                                         kp[j], lats[j], mus, mud, law)
+                            v_new, wob = bit_contact(q, nf, mus, mud, vfree, invd[j], w0, rop * ((k + 1) * tau),
+                                                     tau, dirichlet)
+                            rec = tn
+                        else:
+                            ds = d_left + d_right
+                            r = r0[j] + d_right - d_left
+                            if tool[j]:
+                                r = r + f
+                            _q, _nf, v_new = node_velocity(r, v_old, cm[j], invd[j], tn0[j] + 0.5 * ds, ka[j],
+                                                           kp[j], lats[j], mus, mud, law)
+                            rec = ds
+                        vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
+                                                                    inv_tau, on, True)
+                        tmx[j] = ti.select(ton, vmax(tmx[j], rec), tmx[j])
+                        tmn[j] = ti.select(ton, vmin(tmn[j], rec), tmn[j])
+                        temx[j] = ti.select(ev, vmax(temx[j], rec), temx[j])
+                        temn[j] = ti.select(ev, vmin(temn[j], rec), temn[j])
+                        v[j] = v_new
+                        w[j] = w0 + tau * v_new
+                if ev:
+                    wsum = wsum + wob
+                    wsum2 = wsum2 + wob * wob
+                    wmin = ti.min(wmin, wob)
+                    wmax = ti.max(wmax, wob)
+                if (k + 1) % every == 0:
+                    s = (k + 1) // every - s_base - 1
+                    stuck = 0
+                    for j in ti.static(range(NPT)):
+                        if t + j * T < N and v[j] == 0.0:
+                            stuck += 1
+                    ti.atomic_add(cnt[0], stuck)
+                    ti.simt.block.sync()
+                    if t == 0:
+                        self.stuck_fraction[i, s] = cnt[0] / N
+                        self.top_velocity_m_s[i, s] = v_top
+                        self.top_displacement_m[i, s] = u0 + w[0]
+                    for j in ti.static(range(NPT)):
+                        if t + j * T == N - 1:
+                            self.wob_n[i, s] = wob
+                    ti.simt.block.sync()
+                    if t == 0:
+                        cnt[0] = 0
+            for j in ti.static(range(NPT)):
+                p = t + j * T
+                if p < N:
+                    self.nd_set(g, p, N_W, ln, w[j])
+                    self.nd_set(g, p, N_V, ln, v[j])
+                    self.nd_set(g, p, N_VMAX, ln, vmx[j])
+                    self.nd_set(g, p, N_V2, ln, v2s[j])
+                    self.nd_set(g, p, N_AMAX, ln, amx[j])
+                    self.nd_set(g, p, N_A2, ln, a2s[j])
+                    self.nd_set(g, p, N_TMAX, ln, tmx[j])
+                    self.nd_set(g, p, N_TMIN, ln, tmn[j])
+                    self.nd_set(g, p, N_TEMAX, ln, temx[j])
+                    self.nd_set(g, p, N_TEMIN, ln, temn[j])
+                if p == N - 1:
+                    self.ins_set(g, I_WSUM, ln, wsum)
+                    self.ins_set(g, I_WSUM2, ln, wsum2)
+                    self.ins_set(g, I_WMIN, ln, wmin)
+                    self.ins_set(g, I_WMAX, ln, wmax)
 
 _engines: dict[tuple[int, int, int], Engine] = {}
 
