@@ -72,12 +72,23 @@ def test_bench_json_small(runner):
     assert obj["instances"] == 4 and obj["nodes"] == 41 and obj["node_updates_per_s"] > 0
 
 
+def test_bench_several_batch_sizes(runner):
+    res = runner.invoke(cli, ["bench", "--instances", "9", "--instances", "3", "--nodes", "41", "--steps", "20",
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    obj = json.loads(res.stdout)
+    assert [r["instances"] for r in obj["runs"]] == [3, 9]
+    assert obj["instances"] == 9 and obj["reference_instances"] == 9
+    assert all(r["node_updates_per_s"] > 0 and r["speedup"] > 0 for r in obj["runs"])
+
+
 @pytest.mark.parametrize("args, fragment", [
     (["run", "--set", "friction.statik=0.3"], "unknown key friction.statik"),
     (["run", "--set", "numerics.time_step_s=0.002"], "largest allowed"),
     (["run", "--set", "tools.shaker_positions_m=[10, 3000]"], "outside the string"),
     (["run", "--set", "string.sections.0.id_m=0.2"], "id_m"),
     (["run", "--set", "well.td_m=-1"], "td_m"),
+    (["bench", "--block-threads", "64"], "--block-threads applies to the GPU kernel"),
     (["run", "--set", "friction.dynamic=0.9"], "friction.dynamic"),
     (["run", "missing.toml"], "cannot read case file"),
     (["statics", "--set", "numerics.node_spacing_m=-5"], "node_spacing_m"),

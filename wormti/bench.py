@@ -100,14 +100,20 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
     nodes = nodes or (GPU_NODES if gpu else 601)
     if block_threads is not None and not gpu:
         raise ValueError("--block-threads applies to the GPU kernel: use it with --arch cuda or vulkan")
-    batches = {B: bench_batch(B, nodes, steps) for B in sizes}  # bad sizes fail before Taichi starts
+    if min(sizes) < 1:
+        raise ValueError("bench needs --instances >= 1")
+    # the distinct instances are built once (discretisation and statics take ~15 ms each); each size takes
+    # the first B of them, repeated when B exceeds them
+    base = bench_batch(min(max(sizes), DISTINCT), nodes, steps)
     cfg = backend.init(arch, threads)
     runs = []
-    for B in sizes:
-        t_engine = time_engine(batches[B], block_threads)
+    for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all
+        batch = base if B == base.n_instances else base.select(np.arange(B) % base.n_instances)
+        t_engine = time_engine(batch, block_threads)
         runs.append({"instances": B, "node_updates_per_s": B * nodes * steps / t_engine, "engine_seconds": t_engine})
+    runs.sort(key=lambda r: r["instances"])
     k_ref = reference_steps or max(5, min(steps, 200))
-    t_ref, b_ref = time_reference(batches[sizes[-1]], k_ref)
+    t_ref, b_ref = time_reference(base, k_ref)
     rate_ref = b_ref * nodes * k_ref / t_ref
     for r in runs:
         r["speedup"] = r["node_updates_per_s"] / rate_ref

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Issue 6's GPU checks in one run, on an offline machine with an NVIDIA GPU and CPython 3.12:
+#   1. the CPU/GPU agreement test (tests/test_gpu.py, cuda), 2. `wormti bench --arch cuda` (B = 1024, 8192,
+#   32768 at N = 841, float64), 3. the same at B = 32768 with other block shapes.
+# Prepare with scripts/gpu-wheels.sh; then run from the repository root: bash scripts/gpu-check.sh
+# Writes to $OUT (default ./gpu-check-out): check.log, tests.log, bench.json, bench-block-<T>.json.
+# A dry run on a CPU through lavapipe: NO_INSTALL=1 ARCH=vulkan BENCH="--instances 8 --nodes 101 --steps 50" \
+#   BLOCK_BENCH="--instances 8 --nodes 101 --steps 50" BLOCKS=64 bash scripts/gpu-check.sh
+set -uo pipefail
+ARCH=${ARCH:-cuda}
+BENCH=${BENCH:-}
+BLOCK_BENCH=${BLOCK_BENCH:---instances 32768}
+OUT=${OUT:-$PWD/gpu-check-out}
+mkdir -p "$OUT"
+exec > >(tee "$OUT/check.log") 2>&1
+export PYTHONUNBUFFERED=1 TI_SKIP_VERSION_CHECK=ON
+if [ -z "${NO_INSTALL:-}" ]; then
+    SITE=/tmp/wormti-site
+    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$SITE" \
+        .whl/*.whl || { echo "wheel install failed"; exit 1; }
+    export PYTHONPATH=$SITE PATH=$SITE/bin:$PATH
+    if ! python3 -m pip install -q --no-index --no-deps --no-build-isolation --no-compile --target "$SITE" .; then
+        echo "wormti did not install (setuptools too old?): running it from the tree"
+        export PYTHONPATH=$SITE:$PWD
+        wormti() { python3 -c "from cli.main import main; main()" "$@"; }
+    fi
+fi
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || true
+python3 -c "import numpy, taichi; print('numpy', numpy.__version__, 'taichi', taichi.__version__)"
+date +%T; echo "== agreement test"
+timeout 400 python3 -m pytest -q -rs -s -p no:cacheprovider tests/test_gpu.py -k "$ARCH or sine" 2>&1 | tee "$OUT/tests.log"
+date +%T; echo "== bench (defaults)"
+timeout 400 wormti bench --arch "$ARCH" $BENCH --json > "$OUT/bench.json"; echo "rc=$?"; cat "$OUT/bench.json"; echo
+for T in ${BLOCKS:-256 1024}; do
+    date +%T; echo "== bench $BLOCK_BENCH, block threads $T"
+    timeout 240 wormti bench --arch "$ARCH" $BLOCK_BENCH --block-threads "$T" --reference-steps 5 --json \
+        > "$OUT/bench-block-$T.json"; echo "rc=$?"; cat "$OUT/bench-block-$T.json"; echo
+done
+date +%T
