@@ -232,6 +232,25 @@ def sin_f64(x):
 
 
 @ti.func
+def lane(m: ti.template(), idx, c: ti.template(), ln):
+    """Lane ln of slot c of the matrix field m at idx (a scalar or a vector index). Lanes are picked with
+    static indices: Vulkan cannot index a matrix field dynamically (the GPU kernel does this only at a
+    launch's start and end)."""
+    out = m[idx][c, 0]
+    for lc in ti.static(range(1, LANES)):
+        if ln == lc:
+            out = m[idx][c, lc]
+    return out
+
+
+@ti.func
+def set_lane(m: ti.template(), idx, c: ti.template(), ln, x):
+    for lc in ti.static(range(LANES)):
+        if ln == lc:
+            m[idx][c, lc] = x
+
+
+@ti.func
 def all_lanes(mask):
     out = mask[0]
     for ln in ti.static(range(1, LANES)):
@@ -247,6 +266,10 @@ def all_lanes(mask):
  N_KA, N_KP, N_LATS, N_NF0) = range(22)
 N_SLOTS = 22
 _ACC = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2}
+BLOCK_LOADED = (N_W, N_V, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_KA, N_KP, N_LATS,
+                N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN)
+"""Node slots the GPU kernel holds in registers, and those it writes back."""
+BLOCK_SAVED = BLOCK_LOADED[:2] + BLOCK_LOADED[-8:]
 # per-instance slots
 I_MUS, I_MUD, I_ROP, I_FREQ, I_U0, I_WSUM, I_WSUM2, I_WMIN, I_WMAX = range(9)
 I_SLOTS = 9
@@ -697,60 +720,6 @@ class Engine:
 
 
     # -- GPU kernel: one thread block per instance --------------------------------------------
-    @ti.func
-    def nd_get(self, g, p, c: ti.template(), ln):
-        """Lane ln of a node slot. Lanes are picked with static indices: Vulkan cannot index a matrix
-        field dynamically (only done at a launch's start and end, so the selects cost nothing)."""
-        out = self.nd[g, p][c, 0]
-        for lc in ti.static(range(1, LANES)):
-            if ln == lc:
-                out = self.nd[g, p][c, lc]
-        return out
-
-    @ti.func
-    def nd_set(self, g, p, c: ti.template(), ln, x):
-        for lc in ti.static(range(LANES)):
-            if ln == lc:
-                self.nd[g, p][c, lc] = x
-
-    @ti.func
-    def ins_get(self, g, c: ti.template(), ln):
-        out = self.ins[g][c, 0]
-        for lc in ti.static(range(1, LANES)):
-            if ln == lc:
-                out = self.ins[g][c, lc]
-        return out
-
-    @ti.func
-    def ins_set(self, g, c: ti.template(), ln, x):
-        for lc in ti.static(range(LANES)):
-            if ln == lc:
-                self.ins[g][c, lc] = x
-
-    @ti.func
-    def insi_get(self, g, c: ti.template(), ln):
-        out = self.insi[g][c, 0]
-        for lc in ti.static(range(1, LANES)):
-            if ln == lc:
-                out = self.insi[g][c, lc]
-        return out
-
-    @ti.func
-    def sh_get(self, g, s, c: ti.template(), ln):
-        out = self.sh[g, s][c, 0]
-        for lc in ti.static(range(1, LANES)):
-            if ln == lc:
-                out = self.sh[g, s][c, lc]
-        return out
-
-    @ti.func
-    def shi_get(self, g, s, c: ti.template(), ln):
-        out = self.shi[g, s][c, 0]
-        for lc in ti.static(range(1, LANES)):
-            if ln == lc:
-                out = self.shi[g, s][c, lc]
-        return out
-
     @ti.kernel
     def _advance_block(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, B: ti.i32, N: ti.i32, S: ti.i32,
                        tau: ti.f64, every: ti.i32, law: ti.template(), fold: ti.template(), T: ti.template(),
@@ -780,17 +749,18 @@ class Engine:
             g = i // LANES
             ln = i % LANES
             inv_tau = 1.0 / tau
-            mus, mud = self.ins_get(g, I_MUS, ln), self.ins_get(g, I_MUD, ln)
-            rop, freq, u0 = self.ins_get(g, I_ROP, ln), self.ins_get(g, I_FREQ, ln), self.ins_get(g, I_U0, ln)
-            kon, kev = self.insi_get(g, J_KON, ln), self.insi_get(g, J_KEV, ln)
-            dirichlet, shape = self.insi_get(g, J_DIR, ln), self.insi_get(g, J_SHAPE, ln)
-            wsum, wsum2 = self.ins_get(g, I_WSUM, ln), self.ins_get(g, I_WSUM2, ln)
-            wmin, wmax = self.ins_get(g, I_WMIN, ln), self.ins_get(g, I_WMAX, ln)
+            mus, mud = lane(self.ins, g, I_MUS, ln), lane(self.ins, g, I_MUD, ln)
+            rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
+            kon, kev = lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln)
+            dirichlet, shape = lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln)
+            wsum, wsum2 = lane(self.ins, g, I_WSUM, ln), lane(self.ins, g, I_WSUM2, ln)
+            wmin, wmax = lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln)
             amp, delay = 0.0, 0.0
             if t < S:
-                amp, delay = self.sh_get(g, t, H_AMP, ln), self.sh_get(g, t, H_DELAY, ln)
-                s_fu[t], s_fl[t] = self.sh_get(g, t, H_FU, ln), self.sh_get(g, t, H_FL, ln)
-                s_ju[t], s_jl[t] = self.shi_get(g, t, K_JU, ln), self.shi_get(g, t, K_JL, ln)
+                gs = ti.Vector([g, t])
+                amp, delay = lane(self.sh, gs, H_AMP, ln), lane(self.sh, gs, H_DELAY, ln)
+                s_fu[t], s_fl[t] = lane(self.sh, gs, H_FU, ln), lane(self.sh, gs, H_FL, ln)
+                s_ju[t], s_jl[t] = lane(self.shi, gs, K_JU, ln), lane(self.shi, gs, K_JL, ln)
                 s_on[t] = ti.select(amp != 0.0, 1, 0)
             if t == 0:
                 cnt[0] = 0
@@ -802,16 +772,11 @@ class Engine:
             tool = ti.Vector([0] * NPT)
             for j in ti.static(range(NPT)):
                 p = ti.min(t + j * T, N - 1)  # threads past the bit mirror it and never store
-                w[j], v[j] = self.nd_get(g, p, N_W, ln), self.nd_get(g, p, N_V, ln)
-                invd[j], cm[j] = self.nd_get(g, p, N_INVD, ln), self.nd_get(g, p, N_CM, ln)
-                r0[j], tn0[j] = self.nd_get(g, p, N_R0, ln), self.nd_get(g, p, N_TN0, ln)
-                eah[j], eahl[j] = self.nd_get(g, p, N_EAH, ln), self.nd_get(g, ti.max(p - 1, 0), N_EAH, ln)
-                ka[j], kp[j] = self.nd_get(g, p, N_KA, ln), self.nd_get(g, p, N_KP, ln)
-                lats[j] = self.nd_get(g, p, N_LATS, ln)
-                vmx[j], v2s[j] = self.nd_get(g, p, N_VMAX, ln), self.nd_get(g, p, N_V2, ln)
-                amx[j], a2s[j] = self.nd_get(g, p, N_AMAX, ln), self.nd_get(g, p, N_A2, ln)
-                tmx[j], tmn[j] = self.nd_get(g, p, N_TMAX, ln), self.nd_get(g, p, N_TMIN, ln)
-                temx[j], temn[j] = self.nd_get(g, p, N_TEMAX, ln), self.nd_get(g, p, N_TEMIN, ln)
+                # (a tuple bound to a name would copy the vectors: the zips name them in place)
+                for c, x in ti.static(zip(BLOCK_LOADED, (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, vmx, v2s, amx,
+                                                         a2s, tmx, tmn, temx, temn))):
+                    x[j] = lane(self.nd, ti.Vector([g, p]), c, ln)
+                eahl[j] = lane(self.nd, ti.Vector([g, ti.max(p - 1, 0)]), N_EAH, ln)
                 for s in range(S):
                     if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
                         tool[j] = 1
@@ -909,21 +874,11 @@ class Engine:
             for j in ti.static(range(NPT)):
                 p = t + j * T
                 if p < N:
-                    self.nd_set(g, p, N_W, ln, w[j])
-                    self.nd_set(g, p, N_V, ln, v[j])
-                    self.nd_set(g, p, N_VMAX, ln, vmx[j])
-                    self.nd_set(g, p, N_V2, ln, v2s[j])
-                    self.nd_set(g, p, N_AMAX, ln, amx[j])
-                    self.nd_set(g, p, N_A2, ln, a2s[j])
-                    self.nd_set(g, p, N_TMAX, ln, tmx[j])
-                    self.nd_set(g, p, N_TMIN, ln, tmn[j])
-                    self.nd_set(g, p, N_TEMAX, ln, temx[j])
-                    self.nd_set(g, p, N_TEMIN, ln, temn[j])
+                    for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn))):
+                        set_lane(self.nd, ti.Vector([g, p]), c, ln, x[j])
                 if p == N - 1:
-                    self.ins_set(g, I_WSUM, ln, wsum)
-                    self.ins_set(g, I_WSUM2, ln, wsum2)
-                    self.ins_set(g, I_WMIN, ln, wmin)
-                    self.ins_set(g, I_WMAX, ln, wmax)
+                    for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX), (wsum, wsum2, wmin, wmax))):
+                        set_lane(self.ins, g, c, ln, x)
 
 _engines: dict[tuple[int, int, int], Engine] = {}
 
