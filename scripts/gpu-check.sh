@@ -3,6 +3,8 @@
 #   1. the CPU/GPU agreement test (tests/test_gpu.py, cuda), 2. `wormti bench --arch cuda` (B = 1024, 8192,
 #   32768 at N = 841, float64), 3. the same at B = 32768 with other block shapes.
 # Prepare with scripts/gpu-wheels.sh; then run from the repository root: bash scripts/gpu-check.sh
+# (with the device tool: carry [".whl"], timeout_s 590; about 5 minutes, each step has its own timeout and
+# writes its file as it ends, so what finished comes back even if the call is cut short).
 # Writes to $OUT (default ./gpu-check-out): check.log, tests.log, bench.json, bench-block-<T>.json.
 # A dry run on a CPU through lavapipe: NO_INSTALL=1 ARCH=vulkan BENCH="--instances 8 --nodes 101 --steps 50" \
 #   BLOCK_BENCH="--instances 8 --nodes 101 --steps 50" BLOCKS=64 bash scripts/gpu-check.sh
@@ -28,12 +30,12 @@ fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || true
 python3 -c "import numpy, taichi; print('numpy', numpy.__version__, 'taichi', taichi.__version__)"
 date +%T; echo "== agreement test"
-timeout 400 python3 -m pytest -q -rs -s -p no:cacheprovider tests/test_gpu.py -k "$ARCH or sine" 2>&1 | tee "$OUT/tests.log"
+timeout 240 python3 -m pytest -q -rs -s -p no:cacheprovider tests/test_gpu.py -k "$ARCH or sine" 2>&1 | tee "$OUT/tests.log"
 date +%T; echo "== bench (defaults)"
-timeout 400 wormti bench --arch "$ARCH" $BENCH --json > "$OUT/bench.json"; echo "rc=$?"; cat "$OUT/bench.json"; echo
+timeout 300 wormti bench --arch "$ARCH" $BENCH --json > "$OUT/bench.json"; echo "rc=$?"; cat "$OUT/bench.json"; echo
 for T in ${BLOCKS:-256 1024}; do
     date +%T; echo "== bench $BLOCK_BENCH, block threads $T"
-    timeout 240 wormti bench --arch "$ARCH" $BLOCK_BENCH --block-threads "$T" --reference-steps 5 --json \
+    timeout 120 wormti bench --arch "$ARCH" $BLOCK_BENCH --block-threads "$T" --reference-steps 5 --json \
         > "$OUT/bench-block-$T.json"; echo "rc=$?"; cat "$OUT/bench-block-$T.json"; echo
 done
 date +%T

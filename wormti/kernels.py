@@ -1,6 +1,10 @@
-"""The Taichi engine: per-node physics as @ti.func, one kernel that advances B instances many steps.
+"""The Taichi engine: per-node physics as @ti.func, kernels that advance B instances many steps.
 
-Parallel over groups of LANES instances (outermost loop), the time loop and the node loop serial inside,
+Two kernel shapes over the same fields and host code, calling the same per-node @ti.func physics:
+`Engine._advance` for the CPU (below) and `Engine._advance_block` for GPUs (cuda, vulkan: a thread block per
+instance, nodes across its threads, see there). `Engine.advance` picks by the initialised arch.
+
+CPU: parallel over groups of LANES instances (outermost loop), the time loop and the node loop serial inside,
 so a group's state stays in cache (see shared/notes/taichi-facts.md). Within a group every quantity is
 an L-vector, one component per instance, stored innermost (`ti.Matrix.field(slot, lane)` per node):
 the per-node @ti.func work elementwise on scalars or on such vectors, and LLVM's SLP vectoriser turns
