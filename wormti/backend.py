@@ -79,12 +79,27 @@ def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
     try:
         with _quiet_stdout():
             ti.init(arch=target, **kwargs)
+            if arch == "vulkan":
+                _check_float64(ti)
     except Exception as exc:  # Taichi raises RuntimeError and others when CUDA is missing
         _current = None
         raise BackendError(f"--arch {arch} is not available here ({str(exc).splitlines()[0][:120]}); "
                            "use --arch cpu") from None
     _current = cfg
     return cfg
+
+
+def _check_float64(ti) -> None:
+    """Compile and run a float64 kernel: Vulkan devices without float64 shaders fail here, not mid-run."""
+    x = ti.field(ti.f64, shape=1)
+
+    @ti.kernel
+    def probe():
+        x[0] = ti.sqrt(x[0] + 2.0)
+
+    probe()
+    if abs(x[0] - 2.0 ** 0.5) > 1e-15:
+        raise RuntimeError("float64 arithmetic is not exact on this device")
 
 
 def device_name() -> str:

@@ -436,8 +436,14 @@ class Engine:
         arch = backend.current_arch()
         if arch in GPU_ARCHS:
             T, npt = block_shape(N, self.block_threads)
-            self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, law, self._fold, T, npt,
-                                arch == "vulkan")
+            try:
+                self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, law, self._fold, T, npt,
+                                    arch == "vulkan")
+            except RuntimeError as exc:  # compile or launch failure (e.g. too many registers for the block)
+                raise backend.BackendError(
+                    f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block "
+                    f"({str(exc).strip().splitlines()[0][:160]}); `wormti bench --block-threads` tries other "
+                    "block sizes") from exc
             return
         G = (B + LANES - 1) // LANES
         for a, n, mode in self._segments(k0, nsteps):
