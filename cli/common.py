@@ -43,7 +43,8 @@ def handles_errors(fn):
                 shown = set()
                 for w in caught:
                     msg = str(w.message)
-                    if not issubclass(w.category, DeprecationWarning) and msg not in shown:
+                    # Python 3.12 raises SyntaxWarnings for escapes in Taichi's own sources at import
+                    if not issubclass(w.category, (DeprecationWarning, SyntaxWarning)) and msg not in shown:
                         shown.add(msg)
                         click.echo(f"warning: {msg}", err=True)
 

@@ -20,13 +20,27 @@ if [ -z "${NO_INSTALL:-}" ]; then
     SITE=/tmp/wormti-site
     python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$SITE" \
         .whl/*.whl || { echo "wheel install failed"; exit 1; }
-    export PYTHONPATH=$SITE PATH=$SITE/bin:$PATH
-    if ! python3 -m pip install -q --no-index --no-deps --no-build-isolation --no-compile --target "$SITE" .; then
+    export PYTHONPATH=$SITE
+    if ! python3 -m pip install -q --no-index --no-deps --no-build-isolation --no-compile --upgrade \
+            --target "$SITE" .; then
         echo "wormti did not install (setuptools too old?): running it from the tree"
         export PYTHONPATH=$SITE:$PWD
-        wormti() { python3 -c "from cli.main import main; main()" "$@"; }
     fi
 fi
+# the command through this python3 (a console script elsewhere on PATH may belong to another Python)
+mkdir -p /tmp/wormti-bin
+cat > /tmp/wormti-bin/wormti <<'PY'
+#!/bin/sh
+exec python3 -c "import sys
+sys.argv[0] = 'wormti'
+try:
+    from wormti_cli.main import main
+except ImportError:
+    from cli.main import main
+main()" "$@"
+PY
+chmod +x /tmp/wormti-bin/wormti
+export PATH=/tmp/wormti-bin:$PATH
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || true
 python3 -c "import numpy, taichi; print('numpy', numpy.__version__, 'taichi', taichi.__version__)"
 date +%T; echo "== agreement test"
