@@ -141,3 +141,28 @@ def test_float64_sine_of_the_vulkan_path_is_within_one_ulp():
     assert ulps.max() <= 1.0  # fdlibm's bound: error < 1 ulp, so at most one ulp from the rounded value
     assert np.max(np.abs(y - s)[~big], initial=0.0) < 1e-300
     assert np.mean(y == s) > 0.95  # and mostly the same double (measured 97 %)
+
+
+def test_block_shape_covers_the_nodes_in_whole_warps():
+    from wormti.kernels import block_shape
+
+    for N in (8, 41, 201, 601, 841, 1024, 1025, 3001, 6001):
+        for cap in (None, 32, 100, 256, 512, 1000, 1024):
+            T, npt = block_shape(N, cap)
+            limit = (cap or 512) // 32 * 32
+            assert T % 32 == 0 and 32 <= T <= limit, (N, cap, T)
+            assert T * npt >= N and npt == -(-N // limit), (N, cap, T, npt)  # fewest nodes per thread
+            assert T - 32 < -(-N // npt), (N, cap, T, npt)  # no idle warp
+    with pytest.raises(ValueError, match="block threads"):
+        block_shape(841, 2048)
+
+
+def test_bench_batch_repeats_its_distinct_instances():
+    from wormti.bench import DISTINCT, bench_batch
+
+    small = bench_batch(3, 41, 10)
+    big = bench_batch(DISTINCT + 5, 41, 10)
+    assert big.n_instances == DISTINCT + 5
+    np.testing.assert_array_equal(big.mu_s[DISTINCT:], big.mu_s[:5])
+    np.testing.assert_array_equal(big.sh_amp_n[DISTINCT:], big.sh_amp_n[:5])
+    assert small.n_instances == 3

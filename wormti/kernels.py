@@ -294,6 +294,7 @@ def block_shape(N: int, max_threads: int | None = None) -> tuple[int, int]:
     cap = max_threads or MAX_BLOCK_THREADS
     if cap < 32 or cap > 1024:
         raise ValueError(f"block threads {cap}: choose 32 ... 1024")
+    cap = cap // 32 * 32  # whole warps, so rounding T up to a warp stays within the cap
     npt = math.ceil(N / cap)
     T = 32 * math.ceil(math.ceil(N / npt) / 32)
     return T, npt
