@@ -140,7 +140,8 @@ def _study_sweep(path, store, sets, quick, arch, threads, batch_size, show, forc
 @click.option("--studies-dir", default=None, type=click.Path(), help="Folder of the study files "
               "(default: sweeps/paper of the source tree).")
 @case_options
-@click.option("--batch-size", type=click.IntRange(min=1), default=512, show_default=True)
+@click.option("--batch-size", type=click.IntRange(min=1), default=None,
+              help="Instances per engine launch (default 512 on the CPU, 4096 on a GPU arch).")
 @click.option("--force", is_flag=True, help="Overwrite study stores in the folder written with other settings.")
 @engine_options
 @json_option

@@ -19,8 +19,8 @@ ASSUMED_RATE = 2.0e8
 @click.argument("sweep_file", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True, help="The results store (HDF5).")
 @case_options
-@click.option("--batch-size", type=click.IntRange(min=1), default=512, show_default=True,
-              help="Instances per engine launch.")
+@click.option("--batch-size", type=click.IntRange(min=1), default=None,
+              help="Instances per engine launch (default 512 on the CPU, 4096 on a GPU arch).")
 @engine_options
 @click.option("--dry-run", is_flag=True, help="Print instances, batches and estimates; run nothing.")
 @click.option("--force", is_flag=True, help="Overwrite a store or shards written by a different sweep file.")
@@ -33,15 +33,17 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     """Run the grid / Monte-Carlo study SWEEP_FILE into one results store (resumes an interrupted run)."""
     from wormti import backend
     from wormti.results import check_writable
-    from wormti.sweep import bytes_per_instance, check_memory, load_sweep, plan, sweep_summary
+    from wormti.sweep import bytes_per_instance, check_memory, default_batch_size, load_sweep, plan, sweep_summary
 
+    batch_size = batch_size or default_batch_size(arch)
     sw = load_sweep(sweep_file, list(sets))
     pl = plan(sw, batch_size)
     summary = sweep_summary(sw, pl)
     check_memory(pl, batch_size)
     if dry_run:
         thr = threads or __import__("os").cpu_count() or 1
-        est_s = summary["node_updates"] / (ASSUMED_RATE * thr)
+        # no GPU rate has been measured yet (README, Performance): no time estimate there
+        est_s = summary["node_updates"] / (ASSUMED_RATE * thr) if arch == "cpu" else None
         mem = max(sum(bytes_per_instance(pl.cases[i]) for i in b) for b in pl.batches)
         summary.update(estimated_seconds=est_s, peak_batch_bytes=mem, output=str(output))
         if as_json:
@@ -50,8 +52,9 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
         click.echo(f"sweep       {sw.name}: {summary['instances']} instances + {summary['baselines']} baselines")
         click.echo(f"swept keys  {', '.join(summary['swept_keys']) or '(none)'}")
         click.echo(f"batches     {summary['batches']} (sizes {summary['batch_sizes']})")
-        click.echo(f"estimate    {est_s:.3g} s on {thr} CPU thread(s) at {ASSUMED_RATE:.1e} node-updates/s each; "
-                   f"peak batch memory {mem / 2**20:.0f} MiB")
+        where = (f"{est_s:.3g} s on {thr} CPU thread(s) at {ASSUMED_RATE:.1e} node-updates/s each"
+                 if est_s is not None else f"{summary['node_updates']:.3g} node-updates on {arch}")
+        click.echo(f"estimate    {where}; peak batch memory {mem / 2**20:.0f} MiB")
         return
     from wormti.study import run_sweep
 

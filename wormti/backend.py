@@ -12,6 +12,10 @@ ARCHS = ("cpu", "cuda", "vulkan")
 runs it on a CPU, which the tests use to check the GPU kernel where no GPU is present)."""
 
 
+GPU_ARCHS = ("cuda", "vulkan")
+"""Arches that run the GPU kernel (one thread block per instance)."""
+
+
 class BackendError(RuntimeError):
     """The requested arch cannot be used (e.g. cuda without a GPU)."""
 

@@ -48,7 +48,7 @@ TWO_PI = 2.0 * math.pi
 SAMPLES_PER_CHUNK = 256
 LANES = 4
 """Instances per SIMD group (4 doubles = one AVX2 register)."""
-GPU_ARCHS = ("cuda", "vulkan")
+GPU_ARCHS = backend.GPU_ARCHS
 """Arches that run the block-per-instance kernel (`Engine._advance_block`)."""
 MAX_BLOCK_THREADS = 512
 """Default cap on threads per block: each thread holds ~21 float64 per node in registers (65536 32-bit

@@ -55,19 +55,19 @@ def _refuse_other(out: Path, same: bool, force: bool) -> None:
 
 
 def run_study_sweep(path: Path, out: Path, sets, quick: bool, arch: str = "cpu", threads: int | None = None,
-                    batch_size: int = 512, force: bool = False,
+                    batch_size: int | None = None, force: bool = False,
                     progress: Callable[[float, int], None] | None = None) -> dict:
     """Run (or reuse, when `out` holds the same sweep) one sweep study into `out`."""
     from . import backend
     from .results import ResultsError, open_results
     from .simulate import sweep_provenance
     from .study import run_sweep
-    from .sweep import load_sweep, plan
+    from .sweep import default_batch_size, load_sweep, plan
 
     sw = load_sweep(path, list(sets))
     if quick:
         sw = only_default_drag(sw)
-    pl = plan(sw, batch_size)
+    pl = plan(sw, batch_size or default_batch_size(arch))
     same = False
     if out.exists():
         try:

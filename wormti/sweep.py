@@ -392,7 +392,18 @@ def _static_key(c: Case):
     return (n_elements(c), n.time_step_s, n.n_steps, n.output_every, c.friction.law)
 
 
-def plan(sweep: Sweep, batch_size: int = 512) -> Plan:
+BATCH_SIZE = {"cpu": 512, "gpu": 4096}
+"""Default instances per engine launch: a CPU batch of 512 keeps both cores busy; a GPU wants thousands of
+thread blocks (one per instance) in flight."""
+
+
+def default_batch_size(arch: str) -> int:
+    from .backend import GPU_ARCHS
+
+    return BATCH_SIZE["gpu" if arch in GPU_ARCHS else "cpu"]
+
+
+def plan(sweep: Sweep, batch_size: int = BATCH_SIZE["cpu"]) -> Plan:
     """Expand, add one baseline per distinct tools-off case, group into batches of compatible instances."""
     if batch_size < 1:
         raise SweepError("--batch-size must be >= 1")
