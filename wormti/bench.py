@@ -104,8 +104,8 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
         raise ValueError("bench needs --instances >= 1")
     # the distinct instances are built once (discretisation and statics take ~15 ms each); each size takes
     # the first B of them, repeated when B exceeds them
+    cfg = backend.init(arch, threads)  # an unavailable arch fails here, before the batch is built
     base = bench_batch(min(max(sizes), DISTINCT), nodes, steps)
-    cfg = backend.init(arch, threads)
     runs = []
     for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all
         batch = base if B == base.n_instances else base.select(np.arange(B) % base.n_instances)
