@@ -104,9 +104,11 @@ def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
     for check in report["checks"]:
         if "worst" in check:
             # float64 on both. The pulse's sine differs from NumPy's in the last ulp on ~3 % of phases (the
-            # Vulkan polynomial, CUDA's libdevice), and a GPU compiler may fuse multiply-adds: such differences
-            # grow to ~1e-12 of each output's scale over the run (measured 2e-12 on lavapipe); a stick/slip
-            # decision flipped by one would jump by ~1e-3. 1e-9 lies between, with margin both ways.
+            # Vulkan polynomial, CUDA's libdevice), and Taichi's CUDA backend marks kernels unsafe-fp-math, so
+            # multiply-adds fuse even with fast_math off. Such differences grow to ~1e-11 of each output's
+            # scale over this batch's run: measured 6e-12 on lavapipe, and perturbing every node's inv_d, ea_h
+            # or c_minus by one ulp in the reference moves its outputs by at most 7e-12. A stick/slip decision
+            # flipped by one would jump by ~1e-3; a wrong kernel by O(1). 1e-9 lies between, with margin.
             assert check["worst"] < 1e-9, check
             if "llvmpipe" in report["device"]:
                 # lavapipe neither fuses nor reorders, and the tools-off instance uses no sine: the kernel does
