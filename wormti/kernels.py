@@ -52,7 +52,7 @@ GPU_ARCHS = backend.GPU_ARCHS
 """Arches that run the block-per-instance kernel (`Engine._advance_block`)."""
 MAX_BLOCK_THREADS = 512
 """Default cap on threads per block: each thread holds ~21 float64 per node in registers (65536 32-bit
-registers per block leave 128 per thread at 512 threads)."""
+registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA)."""
 STICK_FACTOR = 1.0 + STICK_TOLERANCE
 HELD_MARGIN = 1.0 - 1e-12
 """Curved hole, node at rest: Q^2 <= (mu_s (1 + tol))^2 F^2 HELD_MARGIN proves |Q| <= mu_s F (1 + tol) as
