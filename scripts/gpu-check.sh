@@ -7,7 +7,7 @@
 # writes its file as it ends, so what finished comes back even if the call is cut short).
 # Writes to $OUT (default ./gpu-check-out): check.log, tests.log, bench.json, bench-block-<T>.json.
 # A dry run on a CPU through lavapipe: NO_INSTALL=1 ARCH=vulkan BENCH="--instances 8 --nodes 101 --steps 50" \
-#   BLOCK_BENCH="--instances 8 --nodes 101 --steps 50" BLOCKS=64 bash scripts/gpu-check.sh
+#   BLOCK_BENCH="--instances 8 --nodes 101 --steps 50" BLOCKS=64:128 bash scripts/gpu-check.sh
 set -uo pipefail
 ARCH=${ARCH:-cuda}
 BENCH=${BENCH:-}
@@ -47,9 +47,12 @@ date +%T; echo "== agreement test"
 timeout 240 python3 -m pytest -q -rs -s -p no:cacheprovider tests/test_gpu.py -k "$ARCH or sine" 2>&1 | tee "$OUT/tests.log"
 date +%T; echo "== bench (defaults)"
 timeout 300 wormti bench --arch "$ARCH" $BENCH --json > "$OUT/bench.json"; echo "rc=$?"; cat "$OUT/bench.json"; echo
-for T in ${BLOCKS:-256 1024}; do
-    date +%T; echo "== bench $BLOCK_BENCH, block threads $T"
-    timeout 120 wormti bench --arch "$ARCH" $BLOCK_BENCH --block-threads "$T" --reference-steps 5 --json \
-        > "$OUT/bench-block-$T.json"; echo "rc=$?"; cat "$OUT/bench-block-$T.json"; echo
+# other block shapes (N = 841: the default 512 cap runs 448 threads x 2 nodes): 224 x 4 at the default
+# register cap, and 864 x 1, which needs <= 72 registers per thread (more spilling) to launch
+for spec in ${BLOCKS:-256:128 1024:72}; do
+    T=${spec%%:*}; R=${spec##*:}
+    date +%T; echo "== bench $BLOCK_BENCH, block threads $T, registers $R"
+    WORMTI_GPU_MAX_REGISTERS=$R timeout 120 wormti bench --arch "$ARCH" $BLOCK_BENCH --block-threads "$T" \
+        --reference-steps 5 --json > "$OUT/bench-block-$T.json"; echo "rc=$?"; cat "$OUT/bench-block-$T.json"; echo
 done
 date +%T

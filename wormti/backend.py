@@ -15,7 +15,8 @@ runs it on a CPU, which the tests use to check the GPU kernel where no GPU is pr
 GPU_ARCHS = ("cuda", "vulkan")
 """Arches that run the GPU kernel (one thread block per instance)."""
 GPU_MAX_REGISTERS = 128
-"""CUDA registers per thread at most (ptxas): 512 threads x 128 fill one block's 65536."""
+"""CUDA registers per thread at most (ptxas): 512 threads x 128 fill one block's 65536. The environment
+variable WORMTI_GPU_MAX_REGISTERS overrides it, for trying larger blocks (1024 threads need <= 64)."""
 
 
 class BackendError(RuntimeError):
@@ -85,7 +86,7 @@ def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
         if arch == "cuda":
             # the GPU kernel runs up to MAX_BLOCK_THREADS = 512 threads per block: capping registers at
             # 65536 / 512 = 128 per thread makes such a block always launchable (spilling, not failing)
-            kwargs.update(gpu_max_reg=GPU_MAX_REGISTERS)
+            kwargs.update(gpu_max_reg=int(os.environ.get("WORMTI_GPU_MAX_REGISTERS", GPU_MAX_REGISTERS)))
     try:
         with _quiet_stdout():
             ti.init(arch=target, **kwargs)
