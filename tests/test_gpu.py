@@ -4,7 +4,8 @@ Each GPU arch runs in a subprocess (Taichi has one runtime per process; the test
 one) and is skipped, with the reason printed, where it is not present:
 - vulkan: any Vulkan device with float64 shaders, Mesa's lavapipe on a plain CPU included
   (`apt install mesa-vulkan-drivers`): it checks the kernel's threads, shared memory and barriers;
-- cuda: an NVIDIA GPU (the issue's CPU/GPU agreement check).
+- cuda: an NVIDIA GPU (the issue's CPU/GPU agreement check: the CPU engine equals the reference bit for
+  bit, tests/test_engine_crosscheck.py).
 The float64 sine the Vulkan path needs (GLSL's Sin is 32-bit only) is checked on the CPU here.
 """
 
