@@ -50,6 +50,9 @@ def taichi():
     if _ti is None:
         os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
         os.environ.setdefault("TI_ENABLE_TORCH", "0")
+        # Taichi buffers kernel prints for notebooks whenever sys.stdout is not the console's (as under the
+        # redirect below) and then wraps every kernel call; the kernels print nothing
+        os.environ.setdefault("TI_ENABLE_PYBUF", "0")
         with _quiet_stdout():
             import taichi as ti
         _ti = ti
