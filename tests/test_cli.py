@@ -72,6 +72,26 @@ def test_bench_json_small(runner):
     assert obj["instances"] == 4 and obj["nodes"] == 41 and obj["node_updates_per_s"] > 0
 
 
+def test_bench_longer_than_one_launch(runner):
+    # 6000 steps at an output every 20 steps: 300 samples, more than one launch's series fields hold
+    res = runner.invoke(cli, ["bench", "--instances", "4", "--nodes", "41", "--steps", "6000",
+                              "--reference-steps", "5", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["node_updates_per_s"] > 0
+
+
+def test_engine_refuses_a_launch_with_more_samples_than_its_fields_hold():
+    from wormti import kernels
+    from wormti.bench import bench_batch
+
+    b = bench_batch(4, 41, 10)
+    eng = kernels.engine_for(4, 41, b.n_shakers)
+    eng.load(b)
+    every = b.output_every
+    with pytest.raises(ValueError, match="advance in chunks"):
+        eng.advance(0, (kernels.SAMPLES_PER_CHUNK + 1) * every, 4, 41, b.n_shakers, b.time_step_s, every, 0)
+
+
 def test_bench_several_batch_sizes(runner):
     res = runner.invoke(cli, ["bench", "--instances", "9", "--instances", "3", "--nodes", "41", "--steps", "20",
                               "--json"])

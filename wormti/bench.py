@@ -64,7 +64,10 @@ def time_engine(batch: Batch, block_threads: int | None = None) -> float:
     eng.advance(0, every, B, N, S, batch.time_step_s, every, 0)  # compile + warm-up
     kernels.ti.sync()
     t0 = time.perf_counter()
-    eng.advance(every, batch.n_steps, B, N, S, batch.time_step_s, every, 0)
+    # in launches of at most SAMPLES_PER_CHUNK output samples, as a run does (the series fields hold no more)
+    chunk = kernels.SAMPLES_PER_CHUNK * every
+    for k in range(every, every + batch.n_steps, chunk):
+        eng.advance(k, min(chunk, every + batch.n_steps - k), B, N, S, batch.time_step_s, every, 0)
     kernels.ti.sync()
     return time.perf_counter() - t0
 

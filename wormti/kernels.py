@@ -207,7 +207,7 @@ _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.1359
 def sin_f64(x):
     fn = ti.floor(x * _INVPIO2 + 0.5)
     n = ti.cast(fn, ti.i32)
-    t = x - fn * _PIO2_1  # exact: fn * _PIO2_1 has 33 significant bits (fdlibm's second round follows)
+    t = x - fn * _PIO2_1  # the product is exact: _PIO2_1 has 33 significant bits and fn < 2^20
     w = fn * _PIO2_2
     r = t - w
     w = fn * _PIO2_2T - ((t - r) - w)
@@ -433,7 +433,11 @@ class Engine:
         return [(a, b - a, m) for a, b, m in ((k0, cut, M_MIXED), (cut, k0 + n, M_EVAL)) if b > a]
 
     def advance(self, k0: int, nsteps: int, B: int, N: int, S: int, tau: float, every: int, law: int) -> None:
-        """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every."""
+        """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every
+        (at most SAMPLES_PER_CHUNK of them: the series fields hold no more, and kernels check no bounds)."""
+        if (k0 + nsteps) // every - k0 // every > SAMPLES_PER_CHUNK:
+            raise ValueError(f"advance: {nsteps} steps hold more than {SAMPLES_PER_CHUNK} output samples; "
+                             "advance in chunks")
         arch = backend.current_arch()
         if arch in GPU_ARCHS:
             T, npt = block_shape(N, self.block_threads)
