@@ -70,6 +70,24 @@ SCRIPT = textwrap.dedent("""
         report["checks"].append({{"law": law, "permutation_identical": all(
             np.array_equal(getattr(flipped, f.name), np.asarray(getattr(gpu, f.name))[perm])
             for f in fields(gpu) if isinstance(getattr(gpu, f.name), np.ndarray) and getattr(gpu, f.name).ndim)}})
+    # `wormti run` end to end on this arch (results file, provenance), against the reference's summary
+    import tempfile
+    from click.testing import CliRunner
+    from wormti.casefile import load_case
+    from wormti.results import open_results
+    from wormti.simulate import simulate
+    from wormti_cli.main import cli
+    from test_engine_crosscheck import BASE
+    sets = [*BASE, *VARIANTS["earthworm"]]
+    with tempfile.TemporaryDirectory() as tmp:
+        args = ["run", "--arch", arch, "--no-plot", "--json", "-o", tmp + "/run.h5"]
+        out = CliRunner().invoke(cli, [*args, *[a for s in sets for a in ("--set", s)]])
+        assert out.exit_code == 0, out.output
+        back = open_results(tmp + "/run.h5")
+        ref = simulate(load_case(None, sets)[0], engine="reference")
+        report["run"] = {{"arch": back.attrs["arch"], "delta": max(
+            abs(float(back[k][0]) - float(ref[k][0])) / max(abs(float(ref[k][0])), 1.0)
+            for k in ("wob_mean_n", "delta_wob_n", "wob_std_n"))}}
     print("REPORT" + json.dumps(report))
 """)
 
@@ -102,6 +120,7 @@ def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     report = json.loads(r.stdout.split("REPORT")[-1])
     print(json.dumps(report, indent=1))
+    assert report["run"]["arch"] == arch and report["run"]["delta"] < 1e-9, report["run"]
     for check in report["checks"]:
         if "worst" in check:
             # float64 on both. The pulse's sine differs from NumPy's in the last ulp on ~3 % of phases (the
