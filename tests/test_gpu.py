@@ -64,12 +64,15 @@ SCRIPT = textwrap.dedent("""
                 exact = exact and bool(np.array_equal(a[tools_off], r[tools_off]))
             report["checks"].append({{"law": law, "block": list(kernels.block_shape(b.n_nodes, bt)),
                                       "worst": worst, "tools_off_identical": exact}})
-        eng.block_threads = None
+        eng.block_threads = None  # `gpu` came from the last shape: equality below also spans block shapes
         perm = np.arange(b.n_instances)[::-1]
         flipped = run_raw(b.select(perm), "taichi", arch)
+        alone = run_raw(b.select([2]), "taichi", arch)  # instance 2 in a batch of one
+        arrays = [f.name for f in fields(gpu) if isinstance(getattr(gpu, f.name), np.ndarray)
+                  and getattr(gpu, f.name).ndim]
         report["checks"].append({{"law": law, "permutation_identical": all(
-            np.array_equal(getattr(flipped, f.name), np.asarray(getattr(gpu, f.name))[perm])
-            for f in fields(gpu) if isinstance(getattr(gpu, f.name), np.ndarray) and getattr(gpu, f.name).ndim)}})
+            np.array_equal(getattr(flipped, n), np.asarray(getattr(gpu, n))[perm]) for n in arrays),
+            "alone_identical": all(np.array_equal(getattr(alone, n)[0], getattr(gpu, n)[2]) for n in arrays)}})
     # `wormti run` end to end on this arch (results file, provenance), against the reference's summary
     import tempfile
     from click.testing import CliRunner
@@ -134,8 +137,8 @@ def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
                 # lavapipe neither fuses nor reorders, and the tools-off instance uses no sine: the kernel does
                 # the reference's arithmetic in its order, bit for bit
                 assert check["tools_off_identical"], check
-        else:
-            assert check["permutation_identical"], check  # blocks are independent: batch invariance
+        else:  # blocks are independent: batch invariance
+            assert check["permutation_identical"] and check["alone_identical"], check
 
 
 def test_float64_sine_of_the_vulkan_path_is_within_one_ulp():
