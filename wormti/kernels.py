@@ -361,7 +361,7 @@ class Engine:
 
         law = LAWS[batch.law]
         nf0 = np.abs(batch.lat)
-        nd = np.zeros(self.nd.shape + (N_SLOTS, L))
+        nd = np.zeros((G, N, N_SLOTS, L))  # only the used part: an engine may be far larger than the batch
         for slot, arr in ((N_INVD, batch.inv_d), (N_CM, batch.c_minus), (N_R0, batch.r0_n), (N_EAH, batch.ea_h),
                           (N_TN0, batch.tn0_n), (N_KA, batch.ka), (N_KP, batch.kp),
                           (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
@@ -369,7 +369,7 @@ class Engine:
                           (N_STKN, batch.mu_s[:, None] * nf0 * STICK_FACTOR)):
             nd[:G, :N, slot] = lanes(arr)
         nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
-        self.nd.from_numpy(nd)
+        self._put_nodes(nd)
 
         ins = np.zeros(self.ins.shape + (I_SLOTS, L))
         for slot, arr in ((I_MUS, batch.mu_s), (I_MUD, batch.mu_d), (I_ROP, batch.rop_m_s),
@@ -477,7 +477,8 @@ class Engine:
             if progress is not None:
                 progress(k)
         G = (B + L - 1) // L
-        nd = self.nd.to_numpy()[:G, :N]  # (G, N, slot, L)
+        nd = np.empty((G, N, N_SLOTS, L))
+        self._get_nodes(nd)
 
         def per_instance(x):  # (G, N, L) -> (B, N)
             return np.ascontiguousarray(np.moveaxis(x, -1, 1).reshape(G * L, N)[:B])
@@ -501,6 +502,21 @@ class Engine:
         return out
 
     # -- device side --------------------------------------------------------------------------
+    @ti.kernel
+    def _put_nodes(self, a: ti.types.ndarray(dtype=ti.f64, ndim=4)):
+        """Node slots of the first G groups and N nodes from a (G, N, slot, lane) array."""
+        for g, p in ti.ndrange(a.shape[0], a.shape[1]):
+            for c in ti.static(range(N_SLOTS)):
+                for ln in ti.static(range(LANES)):
+                    self.nd[g, p][c, ln] = a[g, p, c, ln]
+
+    @ti.kernel
+    def _get_nodes(self, a: ti.types.ndarray(dtype=ti.f64, ndim=4)):
+        for g, p in ti.ndrange(a.shape[0], a.shape[1]):
+            for c in ti.static(range(N_SLOTS)):
+                for ln in ti.static(range(LANES)):
+                    a[g, p, c, ln] = self.nd[g, p][c, ln]
+
     @ti.func
     def ld(self, g, p, c: ti.template()):
         return ti.Vector([self.nd[g, p][c, ln] for ln in ti.static(range(LANES))])
