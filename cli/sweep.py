@@ -59,17 +59,15 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     from wormti.study import run_sweep
 
     out = check_writable(output)
+    # the bar counts every instance run, tools-off baselines included (len(pl.cases))
     update, close = progress_bar(len(pl.cases), f"sweep {sw.name}", enabled=not as_json, unit="instance")
-    def progress(done, total):
-        update(done, total)
-
     try:
         if not scheduler:
             backend.init(arch, threads)
         from wormti.simulate import sweep_provenance
 
         prov = sweep_provenance(sw, arch)
-        info = run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=progress,
+        info = run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=update,
                          provenance=prov, scheduler=scheduler)
     finally:
         close()
@@ -77,7 +75,7 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
         emit_json(info)
         return
     how = "already complete" if info["batches_run"] == 0 else f"ran {info['batches_run']} of {info['batches']} batches"
-    click.echo(f"sweep       {sw.name}: {info['instances']} instances ({how})")
+    click.echo(f"sweep       {sw.name}: {info['instances']} instances + {summary['baselines']} baselines ({how})")
     click.echo(f"elapsed     {info['elapsed_s']:.1f} s")
     click.echo(f"store       {info['output']}")
 

@@ -202,3 +202,21 @@ def test_start_from_a_sweep_store(tmp_path):
     assert res.exit_code == 0, res.output
     s = json.loads(res.stdout)
     assert s["global_searches"] == 2 and s["best_delta_wob_n"] >= s["final_delta_wob_n"]
+
+
+def test_nearest_feasible_stays_within_the_bounds():
+    """Pushing shakers apart must not leave the bounds when a feasible layout exists (was: [-12, -3, 6])."""
+    from types import SimpleNamespace
+
+    from wormti.placement import Problem
+
+    prob = Problem.__new__(Problem)
+    object.__setattr__(prob, "start_m", np.zeros(3))
+    object.__setattr__(prob, "limits", SimpleNamespace(bounds_m=((4.5, 4195.5),) * 3, min_spacing_m=9.0))
+    x = prob.nearest_feasible([4.5, 5.0, 6.0])
+    A, b = prob.linear()
+    assert np.all(A @ x + b >= -1e-9), x
+    np.testing.assert_allclose(x, [4.5, 13.5, 22.5])
+    y = prob.nearest_feasible([4190.0, 4195.0, 4195.5])
+    assert np.all(A @ y + b >= -1e-9), y
+    np.testing.assert_allclose(y, [4177.5, 4186.5, 4195.5])

@@ -650,10 +650,9 @@ def verdict_amplitude(res: Results, key: str = "tools.pressure_amplitude_pa") ->
     up, down, nums = [], [], {}
     for drag, idx in _drag_groups(res).items():
         x, wob = _curve(res, idx, key, "wob_mean_n")
-        fl = np.array([np.mean([stick_slip(res, i)["wob_fluctuation"] for i in idx if res.columns[key][i] == v])
-                       for v in x])
-        sf = np.array([np.mean([stick_slip(res, i)["stuck_fraction_mean"] for i in idx if res.columns[key][i] == v])
-                       for v in x])
+        ss = {i: stick_slip(res, i) for i in idx}
+        fl = np.array([np.mean([ss[i]["wob_fluctuation"] for i in idx if res.columns[key][i] == v]) for v in x])
+        sf = np.array([np.mean([ss[i]["stuck_fraction_mean"] for i in idx if res.columns[key][i] == v]) for v in x])
         up.append(_monotone(wob, +1))
         down.append(_monotone(fl, -1) and _monotone(sf, -1))
         tag = "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
@@ -793,7 +792,6 @@ def verdict_optimization(tables: Mapping[str, np.ndarray], attrs: Mapping[str, A
     dw = np.asarray(tables["iterate_delta_wob_n"])[search == 0]
     start, final = pos[0], pos[-1]
     gain = float(dw[-1] - dw[0])
-    toward_bit = bool(np.mean(final) > np.mean(start))
     closer = bool(np.ptp(final) < np.ptp(start))
     nums = {"start_m": np.round(start, 1).tolist(), "final_m": np.round(final, 1).tolist(),
             "paper_final_m": list(PAPER_OPTIMUM_M), "iterations": int(pos.shape[0] - 1),
@@ -801,7 +799,7 @@ def verdict_optimization(tables: Mapping[str, np.ndarray], attrs: Mapping[str, A
             "paper_gain_kn": 30.0}
     if runs is not None and runs.n_instances >= 2:
         nums["run_mean_wob_start_kn"] = _kn(runs.data["wob_mean_n"][0])
-        nums["run_mean_wob_final_kn"] = _kn(runs.data["wob_mean_n"][1])
+        nums["run_mean_wob_best_kn"] = _kn(runs.data["wob_mean_n"][1])  # run 1: the best layout of all searches
     if "summary" in attrs:
         try:
             s = json.loads(attrs["summary"])
@@ -818,7 +816,7 @@ def verdict_optimization(tables: Mapping[str, np.ndarray], attrs: Mapping[str, A
         Claim("Fig 11", QUOTES["fig11"], gain_st,
               f"WOB gain {gain * 1e-3:.1f} kN after {nums['iterations']} iterations (paper: about 30 kN); the "
               f"mean shaker position moved {moved:+.0f} m ({np.mean(start):.0f} -> {np.mean(final):.0f} m; "
-              f"paper: {np.mean(start):.0f} -> {np.mean(PAPER_OPTIMUM_M):.0f} m, toward the bit)", nums),
+              f"paper: {np.mean(PAPER_START_M):.0f} -> {np.mean(PAPER_OPTIMUM_M):.0f} m, toward the bit)", nums),
         Claim("Fig 11", QUOTES["fig11_close"], AGREES if closer else DISAGREES,
               f"the span of the layout went {np.ptp(start):.0f} -> {np.ptp(final):.0f} m", nums),
     ]

@@ -87,16 +87,22 @@ class Problem:
     def with_positions(self, x) -> Case:
         return replace(self.case, tools=replace(self.case.tools, shaker_positions_m=tuple(float(v) for v in x)))
 
+    def lower_upper_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-shaker centre bounds (n,), (n,) in metres."""
+        b = np.array(self.limits.bounds_m, dtype=float).reshape(self.n, 2)
+        return b[:, 0], b[:, 1]
+
     def nearest_feasible(self, x) -> np.ndarray:
-        """A feasible layout near x: clipped to the bounds, then pushed apart to D_min (from the bit up)."""
+        """A feasible layout near x (when one exists): sorted, pushed apart to D_min from the bit up below the
+        high bounds, then from the top down above the low bounds; each pass keeps to its bound, and the second
+        never breaks the first (it only moves a shaker deeper, never past the largest feasible depth)."""
         x = np.sort(np.asarray(x, dtype=float))
-        lo = np.array([b[0] for b in self.limits.bounds_m])
-        hi = np.array([b[1] for b in self.limits.bounds_m])
-        x = np.clip(x, lo, hi)
-        for i in range(self.n - 2, -1, -1):
-            x[i] = min(x[i], x[i + 1] - self.limits.min_spacing_m)
-        for i in range(1, self.n):
-            x[i] = max(x[i], x[i - 1] + self.limits.min_spacing_m)
+        lo, hi = self.lower_upper_m()
+        d = self.limits.min_spacing_m
+        for i in range(self.n - 1, -1, -1):
+            x[i] = min(x[i], hi[i], x[i + 1] - d if i < self.n - 1 else np.inf)
+        for i in range(self.n):
+            x[i] = max(x[i], lo[i], x[i - 1] + d if i else -np.inf)
         return x
 
 
@@ -276,10 +282,9 @@ def latin_layouts(prob: Problem, n: int, seed: int) -> np.ndarray:
     """n feasible layouts from a Latin hypercube over the bounds (sorted, pushed apart to D_min)."""
     from scipy.stats import qmc
 
-    lo = np.array([b[0] for b in prob.limits.bounds_m])
-    hi = np.array([b[1] for b in prob.limits.bounds_m])
+    lo, hi = prob.lower_upper_m()
     u = qmc.LatinHypercube(d=prob.n, seed=np.random.default_rng(seed)).random(n)
-    pts = np.sort(lo.min() + u * (hi.max() - lo.min()), axis=1)
+    pts = np.sort(lo + u * (hi - lo), axis=1)  # each shaker within its own bounds
     return np.array([prob.nearest_feasible(p) for p in pts])
 
 
@@ -355,9 +360,9 @@ def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
         raise PlacementError(f"{str(path)!r} holds no feasible layout with {prob.n} shakers")
     idx = idx[np.argsort(-d["delta_wob_n"][idx])]
     out = []
+    A, b = prob.linear()
     for i in idx:
         x = np.sort(d["shaker_positions_m"][i][: prob.n])
-        A, b = prob.linear()
         if np.all(A @ x + b >= -1e-9) and not any(np.allclose(x, y) for y in out):
             out.append(x)
         if len(out) == k:
@@ -381,7 +386,7 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
         "iterate_delta_wob_n": (("iterate",), np.array([-h.f for _, h in its]), "N"),
         "iterate_constraint_slack_n": (("iterate", "constraint"),
                                        np.array([h.g for _, h in its]).reshape(len(its), -1), "N"),
-        "iterate_step": (("iterate",), np.array([h.step for _, h in its]), "1"),
+        "iterate_step": (("iterate",), np.array([h.step for _, h in its]), "m2/N"),  # alpha: m per N/m of d
         "iterate_active": (("iterate",), np.array([json.dumps(h.active) for _, h in its], dtype=object), "1"),
         "iterate_released": (("iterate",), np.array([json.dumps(h.released) for _, h in its], dtype=object), "1"),
         "iterate_multipliers": (("iterate",), np.array([json.dumps(np.asarray(h.multipliers).tolist())

@@ -302,7 +302,7 @@ def write_optimization(path: str | Path, tables: dict[str, tuple[tuple[str, ...]
                        attrs: dict[str, Any], runs: Results | None = None) -> Path:
     """Write an optimisation record atomically: `tables` name -> (dims, values, units) on dimension scales
     named by the dims (created as index scales), `attrs` as file attributes, and the WOB runs of the start
-    and final layouts (a Results) in group `runs`."""
+    and best layouts (a Results) in group `runs`."""
 
     def fill(f: h5py.File) -> None:
         sizes: dict[str, int] = {}
