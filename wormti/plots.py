@@ -395,7 +395,8 @@ def _monte_carlo_plot(res: Results, y: str, keys: Sequence[str], idx: np.ndarray
 def optimization_plot(tables: Mapping[str, np.ndarray], attrs: Mapping[str, Any], runs: Results | None = None,
                       title: str | None = None, paper_positions_m: Sequence[float] | None = None):
     """The paper's Fig 11: (A) WOB against time of the start layout, the best layout of all searches and the
-    tools-off baseline (runs 0, 1, 2), (B) shaker positions against iteration, (C) objective delta WOB against iteration."""
+    tools-off baseline (runs 0, 1, 2), (B) shaker positions against iteration, (C) objective delta WOB
+    against iteration."""
     for k in ("iterate_search", "iterate_positions_m", "iterate_delta_wob_n"):
         if k not in tables:
             raise PlotError(f"the optimisation record has no {k} table; rerun `wormti optimize`")
