@@ -37,7 +37,9 @@ def handles_errors(fn):
             except (ValueError, BackendError) as exc:
                 raise UsageProblem(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
             except KeyboardInterrupt:
-                click.echo("interrupted: nothing was written", err=True)
+                # results files are written atomically, so none is left half-written; a sweep keeps its
+                # finished batches (rerunning the same command resumes)
+                click.echo("interrupted: no partial results file was left; a sweep resumes when rerun", err=True)
                 sys.exit(130)
             finally:
                 shown = set()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .common import case_options, emit_json, engine_options, handles_errors, json_option, progress_bar
+from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
 
 DEFAULT_OUT_DIR = Path("wormti-results")
 
@@ -39,7 +39,10 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
 
     case, res = _load(case_file, sets)
     if output is None:
-        DEFAULT_OUT_DIR.mkdir(exist_ok=True)
+        try:
+            DEFAULT_OUT_DIR.mkdir(exist_ok=True)
+        except OSError as exc:
+            fail(f"cannot create the results folder {str(DEFAULT_OUT_DIR)!r} ({exc.strerror}); choose a path with -o")
         output = DEFAULT_OUT_DIR / f"{case.name}.h5"
     out = check_writable(output)
     update, close = progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json)

@@ -118,7 +118,7 @@ def test_bad_input_one_line_exit_2_no_file(runner, tmp_path, args, fragment):
     res = runner.invoke(cli, [*args, "-o", str(out)] if args[0] == "run" else args)
     assert res.exit_code == 2, res.output
     assert fragment in res.stderr
-    assert res.stderr.strip().count("\n") == 0 and "Traceback" not in res.output
+    assert res.stderr.strip().count("\n") == 0 and isinstance(res.exception, SystemExit)  # one line, handled
     assert not out.exists()
     assert not list(tmp_path.iterdir())
 

@@ -156,7 +156,7 @@ def test_optimize_cli_json_and_record(tmp_path):
 def test_bad_optimisation_input(tmp_path, extra, fragment):
     res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path, extra)), "-o", str(tmp_path / "o.h5")])
     assert res.exit_code == 2, res.output
-    assert fragment in res.stderr and "Traceback" not in res.output
+    assert fragment in res.stderr and len(res.stderr.strip().splitlines()) == 1  # one line, no traceback
     assert not (tmp_path / "o.h5").exists()
 
 

@@ -272,7 +272,7 @@ def test_bad_input_one_line_exit_2(files, args, fragment):
     args = [a.format(**{k: str(v) for k, v in files.items()}) for a in args]
     r = invoke("plot", *args)
     assert r.exit_code == 2, r.output
-    assert fragment in r.stderr and "Traceback" not in r.output
+    assert fragment in r.stderr and len(r.stderr.strip().splitlines()) == 1  # one line, no traceback
     assert len(r.stderr.strip().splitlines()) == 1
 
 

@@ -230,13 +230,36 @@ def test_info_and_table(mc_store):
     ('[monte_carlo]\nn = 0\n', "monte_carlo.n"),
     ('[nonsense]\nx = 1\n', "unknown sweep key"),
     ('[[grid]]\nkey = "friction.dynamic"\nvalues = [0.2, 0.5]\n', "must not exceed friction.static"),
+    # an unstable point is refused while planning, before any batch runs
+    ('[[grid]]\nkey = "numerics.time_step_s"\nvalues = [5e-4, 2e-3]\n', "beyond the stability limit"),
+    ('"tools.shaker_spacing_m" = 30.0\n', "belongs to a [[grid]] axis"),
+    ('[monte_carlo]\nn = 4\n[monte_carlo.params."tools.shaker_spacing_m"]\ndistribution = "uniform"\n'
+     'low = 10\nhigh = 20\n', "belongs to a [[grid]] axis"),
 ])
 def test_bad_sweep_files(tmp_path, body, fragment):
     p = sweep_file(tmp_path, body)
     res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(tmp_path / "x.h5")])
     assert res.exit_code == 2, res.output
-    assert fragment in res.stderr and "Traceback" not in res.output
+    assert fragment in res.stderr and len(res.stderr.strip().splitlines()) == 1  # one line, no traceback
     assert not (tmp_path / "x.h5").exists()
+
+
+@pytest.mark.parametrize("top, fragment", [("grid = [1]", "grid[0] must be a table"),
+                                           ("monte_carlo = 3", "monte_carlo must be a table")])
+def test_sweep_tables_of_the_wrong_type(tmp_path, top, fragment):
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "t"\nbase = "default"\n{top}\n')
+    res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(tmp_path / "x.h5")])
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit), res.output
+    assert fragment in res.stderr and not (tmp_path / "x.h5").exists()
+
+
+def test_units_of_swept_keys():
+    from wormti.sweep import _units_of
+
+    assert _units_of("fluid.plastic_viscosity_pa_s") == "Pa s" and _units_of("fluid.drag_n_s_m2") == "N s/m2"
+    assert _units_of("well.build_rate_deg_per_30m") == "deg/30m" and _units_of("tools.carrying_area_m2") == "m2"
+    assert _units_of("numerics.time_step_s") == "s" and _units_of("friction.static") == "1"
 
 
 def test_memory_refusal_suggests_batch_size(tmp_path, monkeypatch):

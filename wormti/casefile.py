@@ -17,7 +17,7 @@ import tomllib
 
 from . import units
 from .case import Case, Drilling, Fluid, Friction, Numerics
-from .discretise import check_numerics
+from .discretise import check_numerics, check_stability
 from .drillstring import DrillString, Section
 from .tools import Tools
 from .well import Well, read_survey_csv
@@ -209,7 +209,7 @@ def build_case(res: dict[str, Any], base_dir: Path | None = None) -> Case:
         d = dict(res["drilling"])
         if not isinstance(d["top_force_n"], str):
             d["top_force_n"] = float(d["top_force_n"])
-        return Case(
+        case = Case(
             name=res["name"],
             well=well,
             string=DrillString(tuple(Section(**s) for s in res["string"]["sections"])),
@@ -219,6 +219,8 @@ def build_case(res: dict[str, Any], base_dir: Path | None = None) -> Case:
             tools=Tools(**t),
             numerics=Numerics(**res["numerics"]),
         )
+        check_stability(case)  # every path to a Case (case files, sweep points, placement) refuses it here
+        return case
     except CaseError:
         raise
     except ValueError as exc:
@@ -308,10 +310,7 @@ def load_case(path: str | Path | None = None, sets: list[str] | tuple[str, ...] 
     res = resolve(raw)
     base = None if path is None else Path(path).resolve().parent
     case = build_case(res, base_dir=base)
-    try:
-        check_numerics(case)  # refuse an unstable time step before any work starts
-    except ValueError as exc:
-        raise CaseError(str(exc)) from None
+    check_numerics(case)  # stable (build_case checked); warn here, once, on an under-resolved excitation
     if res["well"]["survey_csv"] and base is not None and not Path(res["well"]["survey_csv"]).is_absolute():
         res["well"]["survey_csv"] = str(base / res["well"]["survey_csv"])
     return case, res

@@ -64,8 +64,8 @@ def n_elements(case: Case) -> int:
     return max(1, math.ceil(case.length_m / case.numerics.node_spacing_m - 1e-9))
 
 
-def check_numerics(case: Case) -> None:
-    """Refuse an unstable time step (naming the largest allowed); warn on under-resolved excitation."""
+def check_stability(case: Case) -> None:
+    """Refuse an unstable time step, naming the largest allowed."""
     tau_max = max_stable_time_step_s(case)
     tau = case.numerics.time_step_s
     if tau > tau_max * (1 + 1e-12):
@@ -73,6 +73,11 @@ def check_numerics(case: Case) -> None:
             f"numerics.time_step_s = {tau:g} s is beyond the stability limit sqrt(E/rho) tau / h <= 1; "
             f"the largest allowed at node_spacing_m = {case.numerics.node_spacing_m:g} is {tau_max:.4g} s"
         )
+
+
+def check_numerics(case: Case) -> None:
+    """`check_stability`, and a warning on under-resolved excitation."""
+    check_stability(case)
     if case.tools.active:
         c = min(s.bar_wave_speed_m_s for s in case.string.sections)  # the slowest section is the worst resolved
         h = case.length_m / n_elements(case)

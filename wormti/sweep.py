@@ -51,6 +51,7 @@ from .casefile import (
     CaseError,
     apply_overrides,
     build_case,
+    case_hash,
     default_raw,
     read_toml,
     read_toml_text,
@@ -117,7 +118,11 @@ class Sweep:
 
     @property
     def sweep_hash(self) -> str:
-        return hashlib.sha256(self.text.encode()).hexdigest()
+        """sha256 of the sweep file's text and of the resolved base case (its file and --set overrides), so a
+        store or its shards are only reused for the same study of the same case."""
+        h = hashlib.sha256(self.text.encode())
+        h.update(case_hash(resolve(copy.deepcopy(self.base_raw))).encode())
+        return h.hexdigest()
 
     @property
     def swept_keys(self) -> tuple[str, ...]:
@@ -130,9 +135,13 @@ class Sweep:
 # ----------------------------------------------------------------------------- parsing
 
 
-def _check_case_key(key: str, where: str) -> None:
+def _check_case_key(key: str, where: str, spacing: bool = False) -> None:
+    """A case key (or, where `spacing` allows, the generated-layout key SPACING_KEY of a grid axis)."""
     if key == SPACING_KEY:
-        return
+        if spacing:
+            return
+        raise SweepError(f"{where}: {SPACING_KEY} generates layouts and belongs to a [[grid]] axis with "
+                         "bit_nearest_m and count")
     parts = key.split(".")
     if len(parts) == 1 and parts[0] == "name":
         return
@@ -146,6 +155,8 @@ def _check_case_key(key: str, where: str) -> None:
 
 def _axis(i: int, t: dict) -> Axis:
     where = f"grid[{i}]"
+    if not isinstance(t, dict):
+        raise SweepError(f"{where} must be a table ([[grid]] with key = ... and values = [...])")
     allowed = {"key", "keys", "values", "start", "stop", "num", "scale", "bit_nearest_m", "count"}
     for k in t:
         if k not in allowed:
@@ -156,7 +167,7 @@ def _axis(i: int, t: dict) -> Axis:
     if not keys or not all(isinstance(k, str) for k in keys):
         raise SweepError(f"{where}.keys must be a non-empty list of case keys")
     for k in keys:
-        _check_case_key(k, where)
+        _check_case_key(k, where, spacing=True)
     if "values" in t:
         if any(k in t for k in ("start", "stop", "num")):
             raise SweepError(f"{where}: give values or start/stop/num, not both")
@@ -202,6 +213,8 @@ def _axis(i: int, t: dict) -> Axis:
 
 
 def _monte_carlo(t: dict) -> MonteCarlo:
+    if not isinstance(t, dict):
+        raise SweepError("monte_carlo must be a table ([monte_carlo] with n = ... and [[monte_carlo.params]])")
     allowed = {"n", "seed", "sampling", "params"}
     for k in t:
         if k not in allowed:
@@ -519,9 +532,11 @@ def param_columns(sweep: Sweep, pl: Plan) -> dict[str, tuple[np.ndarray, str, di
 
 def _units_of(key: str) -> str:
     name = key.split(".")[-1]
-    for suffix, unit in (("_pa", "Pa"), ("_hz", "Hz"), ("_n_s_m2", "N s/m2"), ("_m_s", "m/s"), ("_m", "m"),
-                         ("_s", "s"), ("_n", "N"), ("_kg_m3", "kg/m3"), ("_pa_s", "Pa s"), ("_deg", "deg"),
-                         ("_m2", "m2")):
+    # longer suffixes first (_pa_s before _s, _n_s_m2 before _m2)
+    for suffix, unit in (("_deg_per_30m", "deg/30m"), ("_n_s_m2", "N s/m2"), ("_pa_s", "Pa s"),
+                         ("_kg_m3", "kg/m3"), ("_m_s", "m/s"),
+                         ("_pa", "Pa"), ("_hz", "Hz"), ("_deg", "deg"), ("_m2", "m2"), ("_m", "m"), ("_s", "s"),
+                         ("_n", "N")):
         if name.endswith(suffix):
             return unit
     return "1"
