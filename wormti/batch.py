@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .case import Case, Fluid
-from .discretise import Grid, discretise, shaker_table
+from .discretise import Grid, check_numerics, discretise, shaker_table
 from .statics import StaticState, solve_statics
 from .tools import PULSE_SHAPES, Tools
 
@@ -115,17 +115,23 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         raise ValueError("a batch needs at least one case")
     baseline = baseline or [False] * len(cases)
     grids, tables, stats = [], [], []
-    cache: dict[tuple, tuple[Grid, StaticState]] = {}
+    # a grid depends on the geometry and numerics only; its static state also on friction and initial WOB
+    grid_cache: dict[tuple, Grid] = {}
+    stat_cache: dict[tuple, StaticState] = {}
+    checked: set[tuple] = set()
     for c in cases:
         key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
         skey = (key, c.friction.static, c.drilling.initial_wob_n, c.friction.normal_force_sign)
-        if skey not in cache:
-            g = discretise(c)
-            st = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, c.friction.sign)
-            cache[skey] = (g, st)
-        g, st = cache[skey]
+        if key not in grid_cache:
+            grid_cache[key] = discretise(c)
+        g = grid_cache[key]
+        if skey not in stat_cache:
+            stat_cache[skey] = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, c.friction.sign)
+        if (key, c.tools.active, c.tools.frequency_hz) not in checked:  # the resolution warning, per frequency
+            check_numerics(c)
+            checked.add((key, c.tools.active, c.tools.frequency_hz))
         grids.append(g)
-        stats.append(st)
+        stats.append(stat_cache[skey])
         tables.append(shaker_table(c, g))
     n_nodes = {g.n_nodes for g in grids}
     keys = {_static_key(c) for c in cases}

@@ -100,8 +100,9 @@ def _overlaps(bounds, a: np.ndarray, b: np.ndarray):
 
 
 def discretise(case: Case) -> Grid:
-    """Build the grid of `case` (raises StabilityError on an unstable time step)."""
-    check_numerics(case)
+    """Build the grid of `case` (raises StabilityError on an unstable time step). It depends on the well,
+    string, mud density, node spacing and time step only (see `batch.build_batch`'s cache)."""
+    check_stability(case)
     length = case.length_m
     n_el = n_elements(case)
     h = length / n_el

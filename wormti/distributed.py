@@ -22,12 +22,7 @@ KILL_BATCH_ENV = "WORMTI_TEST_KILL_BATCH"
 
 def _worker_task(cases, baseline_flags, batch_id, shard_path, sweep_hash, instances, arch, threads):
     """Runs in a worker process: one batch -> one shard. Returns (batch_id, seconds, pid)."""
-    import numpy as np
-
-    from .batch import build_batch
-    from .results import Results
-    from .simulate import run_raw
-    from .study import write_shard
+    from .study import run_cases, write_shard
 
     hook = os.environ.get(KILL_BATCH_ENV, "")
     if hook:
@@ -36,9 +31,7 @@ def _worker_task(cases, baseline_flags, batch_id, shard_path, sweep_hash, instan
             Path(marker).write_text(str(os.getpid()))
             os._exit(1)  # die like a crashed worker, mid-task
     t0 = time.perf_counter()
-    batch = build_batch(list(cases), list(baseline_flags))
-    raw = run_raw(batch, "taichi", arch, threads)
-    res = Results.from_raw(batch, raw, np.arange(len(cases)), elapsed_s=time.perf_counter() - t0, arch=arch)
+    res = run_cases(cases, baseline_flags, "taichi", arch, threads)
     write_shard(Path(shard_path), res, sweep_hash, batch_id, list(instances))
     return batch_id, time.perf_counter() - t0, os.getpid()
 
@@ -87,8 +80,13 @@ def run_batches(client, pl: Plan, sdir: Path, sweep_hash: str, todo: list[int], 
             if on_done:
                 on_done(b)
     finally:
-        cluster = getattr(client, "cluster", None)
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        close(client)
     return ran
+
+
+def close(client) -> None:
+    """Close a client and the LocalCluster it started, if any."""
+    cluster = getattr(client, "cluster", None)
+    client.close()
+    if cluster is not None:
+        cluster.close()

@@ -311,6 +311,12 @@ def _runs(curved: np.ndarray, tool: np.ndarray, N: int):
     return starts.astype(np.int32), kind[starts[:-1] - 1].astype(np.int32)
 
 
+def _to_lanes(a, pad: np.ndarray, G: int) -> np.ndarray:
+    """(B, ...) -> (G, ..., LANES): instances padded to whole groups (`pad` indexes them), lanes innermost."""
+    a = np.asarray(a)[pad]
+    return np.moveaxis(a.reshape(G, LANES, *a.shape[1:]), 1, -1)
+
+
 def _tension(x: np.ndarray, tn0: np.ndarray, B: int, init: float) -> np.ndarray:
     """A tension extreme (B, N) from its slot (G, N, L): the interior nodes hold the extreme of
     ds = d_left + d_right, whose tension tn0 + 0.5 ds (the kernel's arithmetic, monotone in ds) is the
@@ -355,9 +361,8 @@ class Engine:
         # pad to whole groups with copies of instance 0 (never read back)
         pad = np.concatenate([np.arange(B), np.zeros(G * L - B, dtype=np.int64)])
 
-        def lanes(a):  # (B, ...) -> (G, ..., L)
-            a = np.asarray(a)[pad]
-            return np.moveaxis(a.reshape(G, L, *a.shape[1:]), 1, -1)
+        def lanes(a):
+            return _to_lanes(a, pad, G)
 
         law = LAWS[batch.law]
         nf0 = np.abs(batch.lat)
@@ -393,14 +398,25 @@ class Engine:
         self.sh.from_numpy(sh)
         self.shi.from_numpy(shi)
 
-        # node runs: curved hole in any lane, a tool force in any lane
-        curved = lanes((batch.ka != 0.0) | (batch.kp != 0.0)).any(axis=-1)  # (G, N)
+        if backend.current_arch() not in GPU_ARCHS:  # the GPU kernel has no node runs
+            self._load_runs(batch, pad, G, N)
+
+        self._dims = (B, N, S)
+        self._law = law
+        kon, kev = np.asarray(batch.k_on), np.asarray(batch.k_eval)
+        # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
+        self._fold = bool(np.all(kev >= kon))
+        self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
+
+    def _load_runs(self, batch: Batch, pad: np.ndarray, G: int, N: int) -> None:
+        """The CPU kernel's node runs per group: curved hole in any lane, a tool force in any lane."""
+        L = LANES
+        curved = _to_lanes((batch.ka != 0.0) | (batch.kp != 0.0), pad, G).any(axis=-1)  # (G, N)
         tool = np.zeros((G, N), dtype=bool)
         gi = np.repeat(np.arange(G), L)
-        used = np.asarray(batch.sh_amp_n)[pad] != 0.0
+        rows, slots = np.nonzero(np.asarray(batch.sh_amp_n)[pad] != 0.0)
         for col in (np.asarray(batch.sh_ju)[pad], np.asarray(batch.sh_jl)[pad]):
             for off in (0, 1):
-                rows, slots = np.nonzero(used)
                 tool[gi[rows], np.minimum(col[rows, slots] + off, N - 1)] = True
         rs = np.zeros(self.run_start.shape, dtype=np.int32)
         rk = np.zeros(self.run_kind.shape, dtype=np.int32)
@@ -413,13 +429,6 @@ class Engine:
         self.run_start.from_numpy(rs)
         self.run_kind.from_numpy(rk)
         self.n_runs.from_numpy(nr)
-
-        self._dims = (B, N, S)
-        self._law = law
-        kon, kev = np.asarray(batch.k_on), np.asarray(batch.k_eval)
-        # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
-        self._fold = bool(np.all(kev >= kon))
-        self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
 
     def _segments(self, k0: int, n: int):
         """Split steps [k0, k0+n) into spans of one accumulator phase: (start, count, mode).
@@ -441,6 +450,8 @@ class Engine:
         arch = backend.current_arch()
         if arch in GPU_ARCHS:
             T, npt = block_shape(N, self.block_threads)
+            if S > T:  # threads 0..S-1 load the shakers and compute their forces
+                raise ValueError(f"the GPU kernel takes at most {T} shakers per instance at {T} threads per block")
             try:
                 self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, law, self._fold, T, npt,
                                     arch == "vulkan")

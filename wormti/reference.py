@@ -48,8 +48,6 @@ class Reference:
         self.w = np.zeros((B, N))
         self.v = np.zeros((B, N))
         self.k = 0
-        self.wob = batch.initial_wob_n.copy()
-        self.fext = np.zeros((B, N))
 
     def tool_forces(self, t: float) -> np.ndarray:
         """Nodal tool forces (B, N) at time t: each shaker's pair spread by linear interpolation."""
@@ -65,12 +63,11 @@ class Reference:
         np.add.at(f, (rows, b.sh_jl + 1), force * b.sh_fl)
         return f
 
-    def element_dtension(self, w=None):
-        w = self.w if w is None else w
-        return self.b.ea_h[:, :-1] * (w[:, 1:] - w[:, :-1])
+    def element_dtension(self):
+        return self.b.ea_h[:, :-1] * (self.w[:, 1:] - self.w[:, :-1])
 
     def step(self):
-        """Advance one step; returns (v_new, node tension used, wob)."""
+        """Advance one step; returns (v_new, v_old, node tension used, wob)."""
         b = self.b
         k = self.k
         t = k * b.time_step_s
@@ -103,7 +100,6 @@ class Reference:
         v_old = self.v
         self.v = v_new
         self.k += 1
-        self.wob = wob
         return v_new, v_old, tn, wob
 
     def run(self, progress=None) -> RawOutputs:

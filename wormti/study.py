@@ -27,14 +27,22 @@ KILL_HOOK_ENV = "WORMTI_TEST_KILL_AFTER_BATCHES"
 """Test hook: after this many newly written shards the process exits abruptly (simulated crash)."""
 
 
-def run_batch_results(pl: Plan, batch_id: int, engine: str = "taichi", arch: str = "cpu",
-                      threads: int | None = None, progress: Callable[[int, int], None] | None = None) -> Results:
-    """Results of one batch; `delta_wob` is filled in at assembly (baselines may sit in other batches)."""
-    idx = pl.batches[batch_id]
-    batch = build_batch([pl.cases[i] for i in idx], [pl.points[i] is None for i in idx])
+def run_cases(cases, baseline_flags, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+              progress: Callable[[int, int], None] | None = None) -> Results:
+    """Results of one batch of cases (here or in a Dask worker); `delta_wob` is filled in at assembly
+    (baselines may sit in other batches)."""
+    batch = build_batch(list(cases), list(baseline_flags))
     t0 = time.perf_counter()
     raw = run_raw(batch, engine, arch, threads, progress)
-    return Results.from_raw(batch, raw, np.arange(len(idx)), elapsed_s=time.perf_counter() - t0, arch=arch)
+    return Results.from_raw(batch, raw, np.arange(len(cases)), elapsed_s=time.perf_counter() - t0, arch=arch)
+
+
+def run_batch_results(pl: Plan, batch_id: int, engine: str = "taichi", arch: str = "cpu",
+                      threads: int | None = None, progress: Callable[[int, int], None] | None = None) -> Results:
+    """Results of batch `batch_id` of the plan."""
+    idx = pl.batches[batch_id]
+    return run_cases([pl.cases[i] for i in idx], [pl.points[i] is None for i in idx], engine, arch, threads,
+                     progress)
 
 
 def write_shard(path: Path, res: Results, sweep_hash: str, batch_id: int, instances: list[int]) -> None:
@@ -124,7 +132,14 @@ def run_sweep(sweep: Sweep, pl: Plan, store: str | Path, engine: str = "taichi",
         from .distributed import connect
 
         client = connect(scheduler)  # fail fast, before anything is written
-    sdir = prepare(store, sweep, pl, force)
+    try:
+        sdir = prepare(store, sweep, pl, force)
+    except BaseException:
+        if client is not None:
+            from .distributed import close
+
+            close(client)
+        raise
     done = set(_done(sdir, sweep, pl))
     total = len(pl.cases)
     state = {"finished": sum(len(pl.batches[b]) for b in done)}
