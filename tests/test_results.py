@@ -25,6 +25,12 @@ def test_roundtrip_and_xarray(results, tmp_path):
     for k, v in results.data.items():
         np.testing.assert_array_equal(back[k], v, err_msg=k)
     assert back.attrs["case_hash"] == "abc"
+    from wormti.results import read_attrs
+
+    attrs = read_attrs(path)  # the attributes alone, without reading the datasets
+    assert attrs["case_hash"] == "abc" and attrs["format"] == "wormti-results"
+    with pytest.raises(ResultsError, match="not a wormti optimization file"):
+        read_attrs(path, optimization=True)
     ds = xr.open_dataset(path, engine="h5netcdf")
     assert set(ds.dims) >= {"instance", "time_s", "md_m"}
     assert ds["wob_n"].dims == ("instance", "time_s")

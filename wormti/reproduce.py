@@ -59,22 +59,15 @@ def run_study_sweep(path: Path, out: Path, sets, quick: bool, arch: str = "cpu",
                     progress: Callable[[float, int], None] | None = None) -> dict:
     """Run (or reuse, when `out` holds the same sweep) one sweep study into `out`."""
     from . import backend
-    from .results import ResultsError, open_results
     from .simulate import sweep_provenance
-    from .study import run_sweep
+    from .study import run_sweep, store_of
     from .sweep import default_batch_size, load_sweep, plan
 
     sw = load_sweep(path, list(sets))
     if quick:
         sw = only_default_drag(sw)
     pl = plan(sw, batch_size or default_batch_size(arch))
-    same = False
-    if out.exists():
-        try:
-            same = open_results(out).attrs.get("sweep_hash") == sw.sweep_hash
-        except ResultsError:
-            same = False
-    _refuse_other(out, same, force)
+    _refuse_other(out, store_of(out, sw), force)
     backend.init(arch, threads)
     return run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=progress,
                      provenance=sweep_provenance(sw, arch))
@@ -85,7 +78,7 @@ def run_study_optimization(path: Path, out: Path, sets, quick: bool, arch: str =
     """Run (or reuse, when `out` holds the same problem and settings) the placement study."""
     from . import backend
     from .placement import load_problem, optimise_and_record
-    from .results import ResultsError, open_optimization
+    from .results import ResultsError, read_attrs
     from .simulate import provenance
 
     prob = load_problem(path, list(sets), quick_max_iter if quick else None)
@@ -95,7 +88,7 @@ def run_study_optimization(path: Path, out: Path, sets, quick: bool, arch: str =
     same = False
     if out.exists():
         try:
-            _, attrs, _ = open_optimization(out)
+            attrs = read_attrs(out, optimization=True)
             same = attrs.get("problem_toml") == prob.text and attrs.get("reproduce_settings") == settings
         except ResultsError:
             same = False

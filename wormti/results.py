@@ -202,6 +202,14 @@ def _read_checked(path: str | Path, fmt: str, what: str, read):
                            ) from None
 
 
+def read_attrs(path: str | Path, optimization: bool = False) -> dict[str, Any]:
+    """The attributes of a results / sweep store (or, with `optimization`, an optimisation record), without
+    reading its datasets. Raises ResultsError as `open_results` does."""
+    fmt, what = (OPT_FORMAT, "optimization") if optimization else (FORMAT, "results")
+    return _read_checked(path, fmt, what, lambda f: {k: (v.decode() if isinstance(v, bytes) else v)
+                                                     for k, v in f.attrs.items()})
+
+
 def _stamp(f: h5py.Group, fmt: str, attrs: dict[str, Any]) -> None:
     f.attrs["format"] = fmt
     f.attrs["format_version"] = FORMAT_VERSION

@@ -19,7 +19,7 @@ import h5py
 import numpy as np
 
 from .batch import build_batch
-from .results import Results, ResultsError, open_results, read_group, write_group, write_results
+from .results import Results, ResultsError, read_attrs, read_group, write_group, write_results
 from .simulate import run_raw
 from .sweep import Plan, Sweep, SweepError, _atomic_json, param_columns, shard_dir
 
@@ -71,15 +71,19 @@ def read_shard(path: Path) -> Results:
         return read_group(f)
 
 
+def store_of(store: Path, sweep: Sweep) -> bool:
+    """Whether `store` is a readable store written by this sweep (complete or not)."""
+    try:
+        return store.exists() and read_attrs(store).get("sweep_hash") == sweep.sweep_hash
+    except ResultsError:
+        return False
+
+
 def prepare(store: Path, sweep: Sweep, pl: Plan, force: bool = False) -> Path:
     """Check the store and shard folder belong to this sweep (or clear them with `force`); returns the folder."""
     sdir = shard_dir(store)
+    same = store_of(store, sweep)
     if store.exists():
-        try:
-            old = open_results(store)
-        except ResultsError:
-            old = None
-        same = old is not None and old.attrs.get("sweep_hash") == sweep.sweep_hash
         if not same and not force:
             raise SweepError(f"{str(store)!r} exists and was not written by this sweep file; "
                              "choose another -o or pass --force to overwrite it")
@@ -94,14 +98,8 @@ def prepare(store: Path, sweep: Sweep, pl: Plan, force: bool = False) -> Path:
                 raise SweepError(f"{str(sdir)!r} holds shards of a different sweep file; "
                                  "choose another -o or pass --force to discard them")
             shutil.rmtree(sdir)
-    if force and store.exists():
-        old = None
-        try:
-            old = open_results(store)
-        except ResultsError:
-            pass
-        if old is None or old.attrs.get("sweep_hash") != sweep.sweep_hash:
-            store.unlink()
+    if force and store.exists() and not same:
+        store.unlink()
     sdir.mkdir(exist_ok=True)
     _atomic_json(index, {"sweep_hash": sweep.sweep_hash, "batches": len(pl.batches), "done": _done(sdir, sweep, pl)})
     return sdir
@@ -122,8 +120,8 @@ def run_sweep(sweep: Sweep, pl: Plan, store: str | Path, engine: str = "taichi",
                "batches": len(pl.batches)}
     if store.exists() and not force:
         try:
-            old = open_results(store)
-            if old.attrs.get("sweep_hash") == sweep.sweep_hash and old.attrs.get("complete") == 1:
+            old = read_attrs(store)
+            if old.get("sweep_hash") == sweep.sweep_hash and old.get("complete") == 1:
                 return {**summary, "batches_run": 0, "elapsed_s": 0.0, "resumed": True}
         except ResultsError:
             pass
