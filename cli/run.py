@@ -99,6 +99,7 @@ def statics(case_file, sets, as_json):
     """The static initial state (impending slack-off, friction at its static limit) of CASE_FILE."""
     from wormti.discretise import discretise
     from wormti.statics import solve_statics
+    from wormti.units import RAD_TO_DEG
 
     case, res = _load(case_file, sets)
     grid = discretise(case)
@@ -116,7 +117,7 @@ def statics(case_file, sets, as_json):
     click.echo("   md (m)   tension (kN)   contact force (N/m)   inclination (deg)")
     for p in sorted(set(list(range(0, grid.n_nodes, max(1, grid.n_nodes // 12))) + [grid.n_nodes - 1])):
         click.echo(f"{grid.s_m[p]:9.1f}   {st.node_tension_n[p] * 1e-3:12.2f}   {fn[p]:19.2f}   "
-                   f"{grid.inc_rad[p] * 57.29577951308232:17.2f}")
+                   f"{grid.inc_rad[p] * RAD_TO_DEG:17.2f}")
 
 
 @click.command()

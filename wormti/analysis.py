@@ -579,7 +579,7 @@ def verdict_arrangements(res: Results) -> list[Claim]:
         wob = {k[0]: float(np.mean(res.data["wob_mean_n"][v])) for k, v in g.items()}
         have = [a for a in PAPER_ARRANGEMENT_ORDER if a in wob]
         found = sorted(wob, key=wob.get)
-        tag = "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
+        tag = _drag_tag(drag)
         per_drag[tag] = {"order_worst_to_best": [BHA.get(a, a) for a in found],
                          "mean_wob_kn": {BHA.get(a, a): _kn(wob[a]) for a in found}}
         if len(have) >= 2:
@@ -644,6 +644,11 @@ def _spacing(md: np.ndarray) -> float:
     return float(np.median(d)) if d.size else 0.0
 
 
+def _drag_tag(drag: float | None) -> str:
+    """The key of a drag group in a verdict's numbers."""
+    return "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
+
+
 def verdict_amplitude(res: Results, key: str = "tools.pressure_amplitude_pa") -> list[Claim]:
     """Fig 7A: mean WOB rises with the pulse amplitude; WOB fluctuation and stick-slip fall."""
     _need(res, key)
@@ -655,7 +660,7 @@ def verdict_amplitude(res: Results, key: str = "tools.pressure_amplitude_pa") ->
         sf = np.array([np.mean([ss[i]["stuck_fraction_mean"] for i in idx if res.columns[key][i] == v]) for v in x])
         up.append(_monotone(wob, +1))
         down.append(_monotone(fl, -1) and _monotone(sf, -1))
-        tag = "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
+        tag = _drag_tag(drag)
         nums[tag] = {"amplitude_mpa": np.round(x * 1e-6, 3).tolist(), "mean_wob_kn": _kn(wob),
                      "wob_fluctuation_std_over_mean": np.round(fl, 4).tolist(),
                      "stuck_fraction_mean": np.round(sf, 4).tolist()}
@@ -680,7 +685,7 @@ def verdict_frequency(res: Results, key: str = "tools.frequency_hz", paper_optim
         k = int(np.argmax(wob))
         interior = 0 < k < x.size - 1
         ok.append(interior)
-        tag = "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
+        tag = _drag_tag(drag)
         nums[tag] = {"frequency_hz": x.tolist(), "mean_wob_kn": _kn(wob), "optimum_hz": float(x[k]),
                      "interior": interior}
     opt = {k: v["optimum_hz"] for k, v in nums.items()}
@@ -704,7 +709,7 @@ def verdict_wriggle(res: Results, f_key: str = "tools.frequency_hz",
                            for a in amps] for f in fs])
         amp_ok += [_monotone(row, +1) for row in table]
         freq_ok += [_monotone(col, +1) for col in table.T]
-        tag = "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
+        tag = _drag_tag(drag)
         nums[tag] = {"frequency_hz": fs.tolist(), "amplitude_mpa": np.round(amps * 1e-6, 3).tolist(),
                      "delta_wob_kn[frequency][amplitude]": [_kn(r) for r in table]}
     st = _combine([_combine(amp_ok) == AGREES, _combine(freq_ok) == AGREES]) if amp_ok else UNTESTED
@@ -725,7 +730,7 @@ def verdict_spacing(res: Results, key: str = "tools.shaker_spacing_m", rop_m_s: 
         _, wstd = _curve(res, idx, key, "wob_std_n")
         _, wmean = _curve(res, idx, key, "wob_mean_n")
         ok.append(_monotone(wmax, -1) and _monotone(wstd, -1))
-        tag = "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
+        tag = _drag_tag(drag)
         nums[tag] = {"spacing_m": x.tolist(), "max_wob_kn": _kn(wmax), "wob_std_kn": _kn(wstd),
                      "mean_wob_kn": _kn(wmean)}
         act[tag] = {}
@@ -770,7 +775,7 @@ def verdict_phase_lag(res: Results, key: str = "fluid.pulse_speed_m_s", rel_tol:
         m = float(np.mean(wob))
         spread = float(np.ptp(wob) / abs(m)) if m else float("inf")
         ok.append(spread <= rel_tol)
-        tag = "drag (n/a)" if drag is None else f"drag {drag:g} N s/m2"
+        tag = _drag_tag(drag)
         nums[tag] = {"pulse_speed_m_s": x.tolist(), "mean_wob_kn": _kn(wob), "max_wob_kn": _kn(wmax),
                      "min_wob_kn": _kn(wmin), "relative_spread_of_mean": round(spread, 4)}
     return [Claim("Fig 10", QUOTES["fig10"], _combine(ok),

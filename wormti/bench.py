@@ -13,6 +13,7 @@ import numpy as np
 
 from . import backend
 from .batch import Batch, build_batch
+from .case import Numerics
 from .casefile import load_case
 
 DISTINCT = 1024
@@ -28,14 +29,14 @@ def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000) -> B
         raise ValueError("bench needs --instances >= 1, --nodes >= 8 and --steps >= 1")
     if instances > DISTINCT:
         return bench_batch(DISTINCT, nodes, steps).select(np.arange(instances) % DISTINCT)
-    h = 5.0
+    h = Numerics.node_spacing_m  # the defaults: 5 m, 5e-4 s
     td = (nodes - 1) * h
     kick = round(td / 6 / h) * h
     sets = [
         'well.profile="build"', f"well.td_m={td}", f"well.kickoff_m={kick}", "well.build_rate_deg_per_30m=3.0",
         "well.landing_inc_deg=90", 'tools.arrangement="earthworm"',
         f"tools.shaker_positions_m=[{0.25 * td:.1f}, {0.5 * td:.1f}, {0.75 * td:.1f}]",
-        "tools.start_s=0", "numerics.settle_s=0", f"numerics.duration_s={steps * 5e-4}",
+        "tools.start_s=0", "numerics.settle_s=0", f"numerics.duration_s={steps * Numerics.time_step_s}",
         "numerics.output_interval_s=0.01",
     ]
     base, _ = load_case(None, sets)

@@ -17,12 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from . import units
 from .batch import tools_off
 from .case import Case
 from .casefile import CaseError, build_case, default_raw, read_toml, read_toml_text, resolve, set_path
 from .optimize import InfeasibleStart, Result, solve
 
-PSI_TO_PA = 6894.757293168
 GRADE_YIELD_PSI = {"E-75": 75_000.0, "X-95": 95_000.0, "G-105": 105_000.0, "S-135": 135_000.0}
 
 
@@ -109,7 +109,7 @@ class Problem:
 def pipe_yield_n(case: Case, grade: str) -> float:
     """Pipe-body tensile yield (N) of the weakest section for an API grade."""
     try:
-        y = GRADE_YIELD_PSI[grade] * PSI_TO_PA
+        y = GRADE_YIELD_PSI[grade] * units.PSI_TO_PA
     except KeyError:
         raise PlacementError(f"optimize.grade {grade!r}: choose one of {', '.join(GRADE_YIELD_PSI)} "
                              "or give optimize.max_tension_n") from None
