@@ -91,15 +91,16 @@ def test_infeasible_start():
         solve(quad([0, 0]), [1.5, 1.5], A, B, fd_step=1e-3)
 
 
-OPT = """
-name = "short"
+SHORT_CASE = """
 base = "default"
 [overrides]
 "well.td_m" = 500.0
 "tools.shaker_positions_m" = [150.0, 260.0, 400.0]
 "numerics.duration_s" = 1.2
 "numerics.settle_s" = 0.3
-[optimize]
+"""
+"""The short case of the optimisation files, and of the sweep whose layouts seed one (they must agree)."""
+OPT = 'name = "short"' + SHORT_CASE + """[optimize]
 {extra}
 """
 
@@ -174,14 +175,7 @@ def test_start_from_a_sweep_store(tmp_path):
     from wormti.placement import load_problem, starts_from_store
 
     sweep = tmp_path / "sp.toml"
-    sweep.write_text(textwrap.dedent('''
-        name = "sp"
-        base = "default"
-        [overrides]
-        "well.td_m" = 500.0
-        "tools.shaker_positions_m" = [150.0, 260.0, 400.0]
-        "numerics.duration_s" = 1.2
-        "numerics.settle_s" = 0.3
+    sweep.write_text('name = "sp"' + SHORT_CASE + textwrap.dedent('''
         [[grid]]
         key = "tools.shaker_spacing_m"
         values = [60.0, 120.0]
