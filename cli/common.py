@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
+import os
 import sys
 import warnings
+from collections.abc import Callable, Iterator
 
 import click
 
@@ -23,6 +26,10 @@ def fail(message: str) -> None:
     raise UsageProblem(message)
 
 
+DEBUG_ENV = "WORMTI_DEBUG"
+"""Set (WORMTI_DEBUG=1) to get the traceback of an input error instead of its one-line message."""
+
+
 def handles_errors(fn):
     """Turn the library's input errors into one-line messages with exit code 2 (no traceback)."""
 
@@ -35,6 +42,8 @@ def handles_errors(fn):
             try:
                 return fn(*args, **kwargs)
             except (ValueError, BackendError) as exc:
+                if os.environ.get(DEBUG_ENV):  # a bug may raise ValueError too: show where
+                    raise
                 raise UsageProblem(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
             except KeyboardInterrupt:
                 # results files are written atomically, so none is left half-written; a sweep keeps its
@@ -99,9 +108,12 @@ def _jsonable(x):
     raise TypeError(type(x))
 
 
-def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step"):
-    """A tqdm bar on stderr (done, rate, time left), drawn from the first update on (so an early error
-    prints alone); returns (callback(done, total), close())."""
+@contextlib.contextmanager
+def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step") -> Iterator[Callable]:
+    """A tqdm bar on stderr (done, rate, time left) for the `with` block; yields callback(done, total).
+
+    The bar is drawn from the first update on (so an early error prints alone) and closed on any exit.
+    """
     from tqdm import tqdm
 
     state: dict = {}
@@ -117,8 +129,8 @@ def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step"
             bar.total = total_now
         bar.update(done - bar.n)
 
-    def close() -> None:
+    try:
+        yield update
+    finally:
         if "bar" in state:
             state["bar"].close()
-
-    return update, close

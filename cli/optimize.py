@@ -49,8 +49,9 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
     def progress(kind, r):
         if not as_json:
             bar.clear()
-            click.echo(f"{kind:6s} search: {r.iterations} iterations, delta WOB {-r.f / 1e3:.1f} kN at "
-                       f"[{', '.join(f'{v:.0f}' for v in r.x)}] m ({r.reason})", err=True)
+            click.echo(f"{kind:6s} search: {r.iterations} moves ({r.rejected} rejected steps), "
+                       f"delta WOB {-r.f / 1e3:.1f} kN at [{', '.join(f'{v:.0f}' for v in r.x)}] m ({r.reason})",
+                       err=True)
 
     try:
         outcome, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
@@ -66,8 +67,8 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
     click.echo(f"start   [{', '.join(f'{v:.0f}' for v in summary['start_m'])}] m   "
                f"delta WOB {summary['start_delta_wob_n'] * kn:.1f} kN")
     click.echo(f"local   [{', '.join(f'{v:.0f}' for v in summary['final_m'])}] m   "
-               f"delta WOB {summary['final_delta_wob_n'] * kn:.1f} kN   ({summary['iterations']} iterations, "
-               f"{summary['reason']})")
+               f"delta WOB {summary['final_delta_wob_n'] * kn:.1f} kN   ({summary['iterations']} moves, "
+               f"{summary['rejected_steps']} rejected steps, {summary['reason']})")
     if summary["global_searches"]:
         better = "better than" if summary["global_start_improved"] else "not better than"
         click.echo(f"global  [{', '.join(f'{v:.0f}' for v in summary['best_m'])}] m   "

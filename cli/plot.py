@@ -120,11 +120,8 @@ QUICK_MAX_ITER = 2
 def _study_sweep(path, store, sets, quick, arch, threads, batch_size, show, force):
     from wormti.reproduce import run_study_sweep
 
-    update, close = progress_bar(0, path.stem, enabled=show, unit="instance")
-    try:
+    with progress_bar(0, path.stem, enabled=show, unit="instance") as update:
         return run_study_sweep(path, store, sets, quick, arch, threads, batch_size, force, update)
-    finally:
-        close()
 
 
 @click.command()

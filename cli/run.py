@@ -45,12 +45,9 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
             fail(f"cannot create the results folder {str(DEFAULT_OUT_DIR)!r} ({exc.strerror}); choose a path with -o")
         output = DEFAULT_OUT_DIR / f"{case.name}.h5"
     out = check_writable(output)
-    update, close = progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json)
     t0 = time.perf_counter()
-    try:
+    with progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json) as update:
         results = simulate(case, arch=arch, threads=threads, progress=update)
-    finally:
-        close()
     elapsed = time.perf_counter() - t0
     prov = provenance(res, arch)
     write_results(out, results, prov)

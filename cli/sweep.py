@@ -9,10 +9,7 @@ import numpy as np
 
 from wormti.results import open_results
 
-from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
-
-ASSUMED_RATE = 2.0e8
-"""Node-updates/s per CPU thread assumed by --dry-run's time estimate (see README, Performance)."""
+from .common import case_options, emit_json, engine_options, handles_errors, json_option, progress_bar
 
 
 @click.command()
@@ -33,7 +30,7 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     """Run the grid / Monte-Carlo study SWEEP_FILE into one results store (resumes an interrupted run)."""
     from wormti import backend
     from wormti.results import check_writable
-    from wormti.sweep import bytes_per_instance, check_memory, default_batch_size, load_sweep, plan, sweep_summary
+    from wormti.sweep import check_memory, default_batch_size, dry_run_estimate, load_sweep, plan, sweep_summary
 
     batch_size = batch_size or default_batch_size(arch)
     sw = load_sweep(sweep_file, list(sets))
@@ -41,27 +38,25 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     summary = sweep_summary(sw, pl)
     check_memory(pl, batch_size)
     if dry_run:
-        thr = threads or __import__("os").cpu_count() or 1
-        # no GPU rate has been measured yet (README, Performance): no time estimate there
-        est_s = summary["node_updates"] / (ASSUMED_RATE * thr) if arch == "cpu" else None
-        mem = max(sum(bytes_per_instance(pl.cases[i]) for i in b) for b in pl.batches)
-        summary.update(estimated_seconds=est_s, peak_batch_bytes=mem, output=str(output))
+        est = dry_run_estimate(pl, arch, threads)
+        summary.update(estimated_seconds=est["estimated_seconds"], peak_batch_bytes=est["peak_batch_bytes"],
+                       output=str(output))
         if as_json:
             emit_json(summary)
             return
         click.echo(f"sweep       {sw.name}: {summary['instances']} instances + {summary['baselines']} baselines")
         click.echo(f"swept keys  {', '.join(summary['swept_keys']) or '(none)'}")
         click.echo(f"batches     {summary['batches']} (sizes {summary['batch_sizes']})")
-        where = (f"{est_s:.3g} s on {thr} CPU thread(s) at {ASSUMED_RATE:.1e} node-updates/s each"
-                 if est_s is not None else f"{summary['node_updates']:.3g} node-updates on {arch}")
-        click.echo(f"estimate    {where}; peak batch memory {mem / 2**20:.0f} MiB")
+        where = (f"{est['estimated_seconds']:.3g} s on {est['threads']} CPU thread(s) at "
+                 f"{est['assumed_rate_per_thread']:.1e} node-updates/s each" if est["estimated_seconds"] is not None
+                 else f"{est['node_updates']:.3g} node-updates on {arch} (no measured rate to time them)")
+        click.echo(f"estimate    {where}; peak batch memory {est['peak_batch_bytes'] / 2**20:.0f} MiB")
         return
     from wormti.study import run_sweep
 
     out = check_writable(output)
     # the bar counts every instance run, tools-off baselines included (len(pl.cases))
-    update, close = progress_bar(len(pl.cases), f"sweep {sw.name}", enabled=not as_json, unit="instance")
-    try:
+    with progress_bar(len(pl.cases), f"sweep {sw.name}", enabled=not as_json, unit="instance") as update:
         if not scheduler:
             backend.init(arch, threads)
         from wormti.simulate import sweep_provenance
@@ -69,8 +64,6 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
         prov = sweep_provenance(sw, arch)
         info = run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=update,
                          provenance=prov, scheduler=scheduler)
-    finally:
-        close()
     if as_json:
         emit_json(info)
         return
@@ -130,9 +123,6 @@ def info(store, as_json):
         click.echo("\n# sweep file\n" + a["sweep_toml"])
 
 
-TABLE_COLUMNS = ("wob_mean_n", "delta_wob_n", "wob_std_n", "max_tension_fluctuation_n", "max_acceleration_string_m_s2")
-
-
 @click.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @click.option("--by", "by", multiple=True, help="Swept key(s) to group by (repeatable); default: all swept keys.")
@@ -144,28 +134,13 @@ def table(store, by, as_csv, baselines):
 
     Values in kN and m/s2. With --by, rows with equal values of those keys are averaged.
     """
-    r = open_results(store)
-    cols = dict(r.columns)
-    keys = list(by) or list(cols)
-    for k in keys:
-        if k not in cols:
-            fail(f"--by {k!r}: not a swept key of this store (swept: {', '.join(cols) or 'none'})")
-    keep = np.ones(r.n_instances, bool) if baselines else r.data["is_baseline"] == 0
-    from wormti.analysis import display_values
+    from wormti.analysis import TABLE_SCALARS, scalar_table
 
-    # layouts show as their positions, not as an index into the axis
-    values = {k: [("-" if v is None else "/".join(f"{x:g}" for x in v) if isinstance(v, tuple) else v)
-                  for v in display_values(r, k)] for k in keys}
-    groups: dict[tuple, list[int]] = {}
-    for i in np.flatnonzero(keep):
-        groups.setdefault(tuple(values[k][i] for k in keys) if by else (i,), []).append(int(i))
-    head = (list(keys) if by else ["instance", *keys]) + [c.replace("_n", "_kn") if c.endswith("_n") else c
-                                                           for c in TABLE_COLUMNS] + (["count"] if by else [])
-    rows = []
-    for g, members in groups.items():
-        nums = [float(np.nanmean(r.data[c][members])) * (1e-3 if c.endswith("_n") else 1.0) for c in TABLE_COLUMNS]
-        label = list(g) if by else [g[0], *[values[k][g[0]] for k in keys]]
-        rows.append([*label, *nums] + ([len(members)] if by else []))
+    head, rows = scalar_table(open_results(store), by, baselines)
+    # forces shown in kN (the library's table is SI)
+    kn = {i for i, c in enumerate(head) if c in TABLE_SCALARS and c.endswith("_n")}
+    head = [c[:-2] + "_kn" if i in kn else c for i, c in enumerate(head)]
+    rows = [[x * 1e-3 if i in kn else x for i, x in enumerate(row)] for row in rows]
     if as_csv:
         import csv
         import sys

@@ -284,9 +284,11 @@ def test_verdict_optimization():
     tables = {"iterate_search": np.array([0, 0, 0, 1]),
               "iterate_positions_m": np.array([[1740, 2945, 3700], [2200, 3100, 3800], [2684, 3300, 3921],
                                                [100, 200, 300.0]]),
-              "iterate_delta_wob_n": np.array([40e3, 60e3, 70e3, 0.0])}
+              "iterate_delta_wob_n": np.array([40e3, 60e3, 70e3, 0.0]),
+              "iterate_step": np.array([0.0, 0.5, 0.25, 0.0])}
     gain, close = an.verdict_optimization(tables, {"summary": json.dumps({"reason": "stationary"})})
     assert gain.verdict == an.AGREES and gain.numbers["gain_kn"] == 30.0
+    assert gain.numbers["iterations"] == 2  # accepted moves of search 0
     assert gain.numbers["final_m"] == [2684, 3300, 3921]
     assert close.verdict == an.AGREES
     tables["iterate_positions_m"][2] = [1000, 2000, 3800]

@@ -111,6 +111,50 @@ def test_survey_csv_units_and_errors(tmp_path):
         load_case(write(tmp_path, base.format(td=90, csv="missing.csv")))
 
 
+def test_relative_survey_paths_follow_the_file_that_set_them(tmp_path, monkeypatch):
+    """A case file's survey path is relative to the case file; in a sweep's or optimisation file's
+    [overrides], to that file; in --set, to the working directory. The resolved case (stored in every
+    results file) holds the absolute path, so it loads from anywhere."""
+    from pathlib import Path
+
+    from wormti.placement import load_problem
+    from wormti.sweep import load_sweep
+
+    src = (Path(CASES) / "survey_example.csv").read_text()
+    (tmp_path / "cases").mkdir()
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "cases" / "s.csv").write_text(src)
+    (tmp_path / "studies" / "other.csv").write_text(src)
+    (tmp_path / "cwd.csv").write_text(src)
+    case = write(tmp_path / "cases", 'name = "s"\n[well]\nprofile = "survey"\ntd_m = 2500.0\nsurvey_csv = "s.csv"\n')
+    monkeypatch.chdir(tmp_path / "studies")  # neither the case's folder nor the sweep's
+    _, res = load_case(case)
+    assert res["well"]["survey_csv"] == str((tmp_path / "cases" / "s.csv").resolve())
+    _, res = load_case(case, ["well.survey_csv=../cwd.csv"])
+    assert Path(res["well"]["survey_csv"]) == (tmp_path / "cwd.csv").resolve()
+    sweep = write(tmp_path / "studies", f'''
+        name = "sv"
+        base = "{case}"
+        [[grid]]
+        key = "friction.static"
+        values = [0.2, 0.3]
+    ''', "sweep.toml")
+    monkeypatch.chdir(tmp_path)
+    sw = load_sweep(sweep)
+    assert sw.base_raw["well"]["survey_csv"] == str((tmp_path / "cases" / "s.csv").resolve())
+    opt = write(tmp_path / "studies", '''
+        base = "../cases/case.toml"
+        [overrides]
+        "well.survey_csv" = "other.csv"
+        "tools.arrangement" = "earthworm"
+        "tools.shaker_positions_m" = [1500.0, 2000.0, 2400.0]
+        [optimize]
+        min_spacing_m = 40.0
+    ''', "opt.toml")
+    prob = load_problem(opt)
+    assert Path(prob.resolved["well"]["survey_csv"]) == (tmp_path / "studies" / "other.csv").resolve()
+
+
 def test_not_toml(tmp_path):
     with pytest.raises(CaseError, match="not valid TOML"):
         load_case(write(tmp_path, "[well\nprofile="))

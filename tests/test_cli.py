@@ -89,7 +89,7 @@ def test_engine_refuses_a_launch_with_more_samples_than_its_fields_hold():
     eng.load(b)
     every = b.output_every
     with pytest.raises(ValueError, match="advance in chunks"):
-        eng.advance(0, (kernels.SAMPLES_PER_CHUNK + 1) * every, 4, 41, b.n_shakers, b.time_step_s, every, 0)
+        eng.advance(0, (kernels.SAMPLES_PER_CHUNK + 1) * every)
 
 
 def test_bench_several_batch_sizes(runner):
@@ -126,6 +126,15 @@ def test_bad_input_one_line_exit_2_no_file(runner, tmp_path, args, fragment):
 def test_unwritable_output(runner, tmp_path):
     res = runner.invoke(cli, ["run", *SHORT, "-o", str(tmp_path / "no" / "such" / "dir.h5")])
     assert res.exit_code == 2 and "does not exist" in res.stderr
+
+
+def test_debug_env_shows_the_traceback(runner, tmp_path, monkeypatch):
+    from wormti.casefile import CaseError
+    from wormti_cli.common import DEBUG_ENV
+
+    monkeypatch.setenv(DEBUG_ENV, "1")
+    res = runner.invoke(cli, ["statics", "--set", "well.td_m=-5"])
+    assert res.exit_code != 2 and isinstance(res.exception, CaseError) and "td_m" in str(res.exception)
 
 
 def test_cuda_refused_without_gpu(runner, tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
@@ -62,7 +63,12 @@ def test_local_cluster_equals_local_and_survives_a_killed_worker(files, monkeypa
     assert res.exit_code == 0, res.output
     assert marker.exists(), "the kill hook did not fire"
     _same(local, out)
-    assert open_results(out).attrs["complete"] == 1
+    attrs = open_results(out).attrs
+    assert attrs["complete"] == 1
+    # each batch's own arch and host are kept (a distributed or resumed sweep may mix machines)
+    prov = json.loads(attrs["batch_provenance"])
+    assert [p["batch"] for p in prov] == list(range(attrs["n_batches"]))
+    assert all(p["arch"] == "cpu" and p["host"] and p["elapsed_s"] > 0 for p in prov)
 
 
 def test_unreachable_scheduler_fails_fast(files):

@@ -36,6 +36,10 @@ def test_quadratic_with_active_constraint():
     assert r.reason.startswith("stationary")
     final = r.history[-1]
     assert 2 in final.active and final.multipliers.size and np.all(final.multipliers >= 0)
+    # iterations count accepted moves only; a rejected line search leaves x and records a zero step
+    steps = np.array([h.step for h in r.history[1:]])
+    assert r.rejected > 0 and r.iterations == np.sum(steps > 0) and r.rejected == np.sum(steps == 0)
+    assert r.iterations + r.rejected == len(r.history) - 1
 
 
 def test_quadratic_with_inactive_constraints():
@@ -111,39 +115,34 @@ def opt_file(tmp_path, extra="max_iter = 2\nmax_step_m = 60.0\nmin_spacing_m = 4
     return p
 
 
-def test_placement_runs_batches_and_keeps_spacing(tmp_path):
-    from wormti.placement import load_problem, optimise
-
-    prob = load_problem(opt_file(tmp_path))
-    out = optimise(prob)
-    r = out.local
-    sizes = np.bincount([rec["call"] for rec in out.evaluator.records])
-    # each call is one engine batch: n+1 gradient points or the line-search candidates
-    assert set(sizes) <= {prob.n + 1, 5}
-    assert out.evaluator.calls == r.calls
-    A_, b_ = prob.linear()
-    for rec in out.evaluator.records:
-        x = rec["x"]
-        assert np.all(np.diff(x) >= 40.0 - 1e-9)  # never closer than D_min, FD points included
-        assert np.all(A_ @ x + b_ >= -1e-9)
-    for h in r.history:
-        assert np.all(np.diff(h.x) >= 40.0 - 1e-9)
-
-
-def test_optimize_cli_json_and_record(tmp_path):
+def test_optimize_cli_runs_batches_keeps_spacing_and_records(tmp_path):
+    """One short CLI optimisation (local search only): batched calls, D_min kept at every evaluated
+    layout (finite-difference points included), and a complete record."""
+    from wormti.placement import load_problem
     from wormti.results import open_optimization
 
     out = tmp_path / "o.h5"
     res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path)), "-o", str(out), "--json", "--no-global"])
     assert res.exit_code == 0, res.output
     s = json.loads(res.stdout)
-    for key in ("start_m", "final_m", "start_delta_wob_n", "final_delta_wob_n", "iterations", "engine_evaluations",
-                "elapsed_s"):
+    for key in ("start_m", "final_m", "start_delta_wob_n", "final_delta_wob_n", "iterations", "rejected_steps",
+                "engine_evaluations", "elapsed_s"):
         assert key in s
     assert s["final_delta_wob_n"] >= s["start_delta_wob_n"]
     tables, attrs, runs = open_optimization(out)
     assert tables["iterate_positions_m"].shape[1] == 3 and runs.n_instances == 3
     np.testing.assert_allclose(tables["iterate_positions_m"][0], [150, 260, 400])
+    # each call is one engine batch: n+1 gradient points or the line-search candidates
+    prob = load_problem(opt_file(tmp_path))
+    sizes = np.bincount(tables["evaluation_call"])
+    assert set(sizes[sizes > 0]) <= {prob.n + 1, 5} and s["engine_calls"] == len(sizes[sizes > 0])
+    A_, b_ = prob.linear()
+    for x in tables["evaluation_positions_m"]:
+        assert np.all(np.diff(x) >= 40.0 - 1e-9)  # never closer than D_min
+        assert np.all(A_ @ x + b_ >= -1e-9)
+    for x in tables["iterate_positions_m"]:
+        assert np.all(np.diff(x) >= 40.0 - 1e-9)
+    assert s["iterations"] == int(np.sum(tables["iterate_step"] > 0))
 
 
 @pytest.mark.parametrize("extra, fragment", [
@@ -214,3 +213,30 @@ def test_nearest_feasible_stays_within_the_bounds():
     y = prob.nearest_feasible([4190.0, 4195.0, 4195.5])
     assert np.all(A @ y + b >= -1e-9), y
     np.testing.assert_allclose(y, [4177.5, 4186.5, 4195.5])
+
+
+def test_global_start_population_is_one_batch_and_recorded(tmp_path):
+    """The Latin-hypercube start: P feasible-by-construction layouts in one engine call, the best feasible
+    `best` of them searched from, every candidate stored with its own objective and feasibility."""
+    from wormti.placement import load_problem, optimise, outcome_tables
+
+    prob = load_problem(opt_file(tmp_path, "max_iter = 1\nmax_step_m = 60.0\nmin_spacing_m = 40.0\n"
+                                           "[optimize.global_start]\nn = 6\nbest = 1\nseed = 3"))
+    out = optimise(prob)
+    assert out.population.shape == (6, 3)
+    lo, hi = prob.lower_upper_m()
+    A_, b_ = prob.linear()
+    for x in out.population:
+        assert np.all(A_ @ x + b_ >= -1e-9) and np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
+    # the population is evaluated in one call, right after the local search
+    calls = np.array([r["call"] for r in out.evaluator.records])
+    first_global = out.local.calls
+    assert np.sum(calls == first_global) == 6
+    assert len(out.globals_) == min(1, int(out.population_feasible.sum()))
+    if out.globals_:  # it starts from the best feasible candidate
+        f_ok = np.where(out.population_feasible, out.population_f, np.inf)
+        np.testing.assert_array_equal(out.globals_[0].history[0].x, out.population[np.argmin(f_ok)])
+    t = outcome_tables(out)
+    np.testing.assert_array_equal(t["candidate_delta_wob_n"][1], -out.population_f)
+    assert np.all(np.isfinite(t["candidate_delta_wob_n"][1]))
+    np.testing.assert_array_equal(t["candidate_feasible"][1], out.population_feasible)

@@ -198,6 +198,24 @@ def test_resume_after_interruption_is_identical(mc_store, tmp_path, monkeypatch)
     assert study.run_sweep(sw, pl, crashed)["batches_run"] == 0
 
 
+def test_dry_run_counts_the_work_and_runs_nothing(tmp_path):
+    p = sweep_file(tmp_path, GRID)
+    out = tmp_path / "dry.h5"
+    r = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out), "--dry-run", "--json", "--batch-size", "4",
+                                 "--threads", "2"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert d["instances"] == 6 and d["baselines"] == 1 and d["batch_sizes"] == [4, 3]
+    # 400 m at the default 5 m cells: 81 nodes; 0.9 s at the default 5e-4 s steps: 1800 steps; 7 instances
+    sw = load_sweep(p)
+    c = plan(sw, 4).cases[0]
+    assert (c.numerics.n_steps, d["node_updates"]) == (1800, 7 * 81 * 1800)
+    assert d["estimated_seconds"] == pytest.approx(d["node_updates"] / (2.0e8 * 2))
+    assert d["peak_batch_bytes"] > 0 and not out.exists() and not glob.glob(str(tmp_path / "dry.h5*"))
+    g = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out), "--dry-run", "--json", "--arch", "vulkan"])
+    assert g.exit_code == 0 and json.loads(g.stdout)["estimated_seconds"] is None  # no GPU rate measured
+
+
 def test_store_of_another_sweep_is_refused(mc_store, tmp_path):
     _, out, _ = mc_store
     other = sweep_file(tmp_path, GRID, "other.toml")
@@ -218,6 +236,22 @@ def test_info_and_table(mc_store):
     assert lines[0].startswith("tools.pressure_amplitude_pa,wob_mean_kn") and len(lines) == 3
     bad = CliRunner().invoke(cli, ["table", str(out), "--by", "nope"])
     assert bad.exit_code == 2 and "not a swept key" in bad.stderr
+    # the library's table: group means are the plain means of their members; the CLI shows them in kN
+    from wormti.analysis import TABLE_SCALARS, scalar_table
+
+    res = open_results(out)
+    head, rows = scalar_table(res, ["tools.pressure_amplitude_pa"])
+    real = res.data["is_baseline"] == 0
+    amp = res.columns["tools.pressure_amplitude_pa"]
+    assert sum(row[-1] for row in rows) == int(real.sum())
+    for row in rows:
+        members = real & (amp == row[0])
+        for j, c in enumerate(TABLE_SCALARS, start=1):
+            np.testing.assert_allclose(row[j], np.nanmean(res.data[c][members]), rtol=1e-15)
+    csv_first = [float(x) for x in lines[1].split(",")]
+    np.testing.assert_allclose(csv_first[1], rows[0][1] * 1e-3, rtol=1e-5)  # printed to 6 digits
+    head_all, rows_all = scalar_table(res, baselines=True)
+    assert head_all[0] == "instance" and len(rows_all) == res.n_instances
 
 
 @pytest.mark.parametrize("body, fragment", [

@@ -326,6 +326,40 @@ def display_values(res: Results, key: str) -> list:
     return out
 
 
+TABLE_SCALARS = ("wob_mean_n", "delta_wob_n", "wob_std_n", "max_tension_fluctuation_n",
+                 "max_acceleration_string_m_s2")
+"""The per-instance scalars of `scalar_table` (SI: N, m/s2)."""
+
+
+def scalar_table(res: Results, by: Sequence[str] = (), baselines: bool = False) -> tuple[list[str], list[list]]:
+    """Per-instance scalars (`TABLE_SCALARS`, in SI) with the swept keys' values -> (header, rows).
+
+    Without `by`: one row per instance (`instance`, every swept key, the scalars). With `by`: one row per
+    distinct combination of those keys, the scalars averaged over its instances (NaN-aware), then `count`.
+    Tools-off baselines are left out unless `baselines`. Layouts show as their positions ("750/1500/2250").
+    """
+    cols = dict(res.columns)
+    keys = list(by) or list(cols)
+    for k in keys:
+        if k not in cols:
+            raise ValueError(f"--by {k!r}: not a swept key of this store (swept: {', '.join(cols) or 'none'})")
+    keep = np.ones(res.n_instances, bool) if baselines else res.data["is_baseline"] == 0
+    values = {k: [("-" if v is None else "/".join(f"{x:g}" for x in v) if isinstance(v, tuple) else v)
+                  for v in display_values(res, k)] for k in keys}
+    groups: dict[tuple, list[int]] = {}
+    for i in np.flatnonzero(keep):
+        groups.setdefault(tuple(values[k][i] for k in keys) if by else (int(i),), []).append(int(i))
+    head = (list(keys) if by else ["instance", *keys]) + list(TABLE_SCALARS) + (["count"] if by else [])
+    rows = []
+    for g, members in groups.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN group stays NaN
+            nums = [float(np.nanmean(res.data[c][members])) for c in TABLE_SCALARS]
+        label = list(g) if by else [g[0], *[values[k][g[0]] for k in keys]]
+        rows.append([*label, *nums] + ([len(members)] if by else []))
+    return head, rows
+
+
 def key_groups(res: Results) -> list[tuple[str, ...]]:
     """Swept keys grouped as they vary: keys zipped in one [[grid]] table form one group (e.g.
     tools.arrangement with tools.shaker_positions_m); every other swept key is a group of its own."""
@@ -795,11 +829,12 @@ def verdict_optimization(tables: Mapping[str, np.ndarray], attrs: Mapping[str, A
     search = np.asarray(tables["iterate_search"])
     pos = np.asarray(tables["iterate_positions_m"])[search == 0]
     dw = np.asarray(tables["iterate_delta_wob_n"])[search == 0]
+    moves = int(np.sum(np.asarray(tables["iterate_step"])[search == 0] > 0))  # accepted steps, not rejected ones
     start, final = pos[0], pos[-1]
     gain = float(dw[-1] - dw[0])
     closer = bool(np.ptp(final) < np.ptp(start))
     nums = {"start_m": np.round(start, 1).tolist(), "final_m": np.round(final, 1).tolist(),
-            "paper_final_m": list(PAPER_OPTIMUM_M), "iterations": int(pos.shape[0] - 1),
+            "paper_final_m": list(PAPER_OPTIMUM_M), "iterations": moves,
             "delta_wob_start_kn": _kn(dw[0]), "delta_wob_final_kn": _kn(dw[-1]), "gain_kn": _kn(gain),
             "paper_gain_kn": 30.0}
     if runs is not None and runs.n_instances >= 2:

@@ -57,18 +57,17 @@ def time_engine(batch: Batch, block_threads: int | None = None) -> float:
     """Seconds the Taichi engine takes for the batch's steps after a one-sample warm-up (compile excluded)."""
     from . import kernels
 
-    B, N, S = batch.n_instances, batch.n_nodes, batch.n_shakers
-    eng = kernels.engine_for(B, N, S)
+    eng = kernels.engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers)
     eng.block_threads = block_threads
     eng.load(batch)
     every = batch.output_every
-    eng.advance(0, every, B, N, S, batch.time_step_s, every, 0)  # compile + warm-up
+    eng.advance(0, every)  # compile + warm-up
     kernels.ti.sync()
     t0 = time.perf_counter()
     # in launches of at most SAMPLES_PER_CHUNK output samples, as a run does (the series fields hold no more)
     chunk = kernels.SAMPLES_PER_CHUNK * every
     for k in range(every, every + batch.n_steps, chunk):
-        eng.advance(k, min(chunk, every + batch.n_steps - k), B, N, S, batch.time_step_s, every, 0)
+        eng.advance(k, min(chunk, every + batch.n_steps - k))
     kernels.ti.sync()
     return time.perf_counter() - t0
 

@@ -181,18 +181,18 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def build_case(res: dict[str, Any], base_dir: Path | None = None) -> Case:
-    """Resolved file-form dict -> Case (units converted to SI here). Raises CaseError."""
+def build_case(res: dict[str, Any]) -> Case:
+    """Resolved file-form dict -> Case (units converted to SI here). Raises CaseError.
+
+    A relative `well.survey_csv` is read from the working directory: `absolute_paths` anchors it first.
+    """
     try:
         w = res["well"]
         survey = None
         if w["profile"] == "survey":
             if not w.get("survey_csv"):
                 raise CaseError('well.survey_csv is required for profile = "survey"; give the CSV path')
-            p = Path(w["survey_csv"])
-            if not p.is_absolute() and base_dir is not None:
-                p = base_dir / p
-            survey = read_survey_csv(p)
+            survey = read_survey_csv(Path(w["survey_csv"]))
         well = Well(
             profile=w["profile"],
             td_m=w["td_m"],
@@ -288,6 +288,29 @@ def read_toml_text(path: str | Path, what: str = "file") -> tuple[str, dict[str,
         raise CaseError(f"{str(path)!r} is not valid TOML: {exc}") from None
 
 
+FILE_KEYS = (("well", "survey_csv"),)
+"""Case keys naming a file: a relative path there is relative to the file that set it."""
+
+
+def absolute_paths(raw: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """Anchor the relative file paths of a (raw or resolved) case dict at `folder`, in place; returns it.
+
+    Called once per layer: a case file (its folder), a sweep's or optimisation file's [overrides] (that
+    file's folder), --set (the working directory). Paths already absolute are left alone.
+    """
+    for section, key in FILE_KEYS:
+        sec = raw.get(section)
+        v = sec.get(key) if isinstance(sec, dict) else None
+        if isinstance(v, str) and v and not Path(v).is_absolute():
+            sec[key] = str((Path(folder) / v).resolve())
+    return raw
+
+
+def read_case_file(path: str | Path) -> dict[str, Any]:
+    """A case file's raw dict, its relative file paths anchored at its folder. Raises CaseError."""
+    return absolute_paths(read_toml(path), Path(path).parent)
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:
@@ -305,14 +328,11 @@ def default_raw() -> dict[str, Any]:
 
 def load_case(path: str | Path | None = None, sets: list[str] | tuple[str, ...] = ()) -> tuple[Case, dict[str, Any]]:
     """Load a case file (None: the built-in default) with overrides -> (Case, resolved dict)."""
-    raw = default_raw() if path is None else read_toml(path)
-    raw = apply_overrides(raw, sets)
+    raw = default_raw() if path is None else read_case_file(path)
+    raw = absolute_paths(apply_overrides(raw, sets), Path.cwd())
     res = resolve(raw)
-    base = None if path is None else Path(path).resolve().parent
-    case = build_case(res, base_dir=base)
+    case = build_case(res)
     check_numerics(case)  # stable (build_case checked); warn here, once, on an under-resolved excitation
-    if res["well"]["survey_csv"] and base is not None and not Path(res["well"]["survey_csv"]).is_absolute():
-        res["well"]["survey_csv"] = str(base / res["well"]["survey_csv"])
     return case, res
 
 

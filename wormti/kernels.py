@@ -403,6 +403,7 @@ class Engine:
 
         self._dims = (B, N, S)
         self._law = law
+        self._tau, self._every = float(batch.time_step_s), int(batch.output_every)
         kon, kev = np.asarray(batch.k_on), np.asarray(batch.k_eval)
         # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
         self._fold = bool(np.all(kev >= kon))
@@ -441,9 +442,10 @@ class Engine:
         cut = min(max(start, k0), k0 + n)
         return [(a, b - a, m) for a, b, m in ((k0, cut, M_MIXED), (cut, k0 + n, M_EVAL)) if b > a]
 
-    def advance(self, k0: int, nsteps: int, B: int, N: int, S: int, tau: float, every: int, law: int) -> None:
+    def advance(self, k0: int, nsteps: int) -> None:
         """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every
         (at most SAMPLES_PER_CHUNK of them: the series fields hold no more, and kernels check no bounds)."""
+        (B, N, S), tau, every, law = self._dims, self._tau, self._every, self._law
         if (k0 + nsteps) // every - k0 // every > SAMPLES_PER_CHUNK:
             raise ValueError(f"advance: {nsteps} steps hold more than {SAMPLES_PER_CHUNK} output samples; "
                              "advance in chunks")
@@ -479,7 +481,7 @@ class Engine:
         k = 0
         while k < batch.n_steps:
             n = min(chunk, batch.n_steps - k)
-            self.advance(k, n, B, N, S, batch.time_step_s, every, self._law)
+            self.advance(k, n)
             s0 = k // every + 1
             ns = (k + n) // every - k // every
             for name in _SERIES:

@@ -39,11 +39,12 @@ class Iterate:
 class Result:
     x: np.ndarray
     f: float
-    iterations: int
+    iterations: int               # accepted moves
     evaluations: int              # points evaluated
     calls: int                    # batched evaluate() calls
     reason: str
     history: list[Iterate] = field(default_factory=list)
+    rejected: int = 0             # line searches that found no improvement (the step was shrunk)
 
 
 class InfeasibleStart(ValueError):
@@ -114,6 +115,7 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
     reason = "iteration limit"
     f_x = np.nan
     last_move = 0.0
+    moves = rejected = 0
     cached: tuple | None = None
     for it in range(max_iter + 1):
         if cached is None or not np.array_equal(cached[0], x):
@@ -177,12 +179,14 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
             # no improvement along d within this step: shrink the trust region, stop when it is tiny
             max_step = 0.25 * min(max_step, alpha_max * np.linalg.norm(d) * line_fractions[0])
             last_move = 0.0
+            rejected += 1
             if max_step < tol_step:
                 reason = "small step (no improvement along the projected direction)"
                 break
             continue
         move = line_fractions[k] * alpha_max
         last_move = float(move)
+        moves += 1
         x = cands[k]
         if np.linalg.norm(move * d) < tol_step:
             reason = "small step"
@@ -191,6 +195,6 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
                                    grad.copy()))
             f_x = float(Fc[k])
             break
-    return Result(x=x, f=f_x, iterations=len(history) - 1, evaluations=evals, calls=calls, reason=reason,
-                  history=history)
+    return Result(x=x, f=f_x, iterations=moves, evaluations=evals, calls=calls, reason=reason,
+                  history=history, rejected=rejected)
 

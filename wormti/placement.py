@@ -20,7 +20,16 @@ import numpy as np
 from . import units
 from .batch import tools_off
 from .case import Case
-from .casefile import CaseError, build_case, default_raw, read_toml, read_toml_text, resolve, set_path
+from .casefile import (
+    CaseError,
+    absolute_paths,
+    build_case,
+    default_raw,
+    read_case_file,
+    read_toml_text,
+    resolve,
+    set_path,
+)
 from .optimize import InfeasibleStart, Result, solve
 
 GRADE_YIELD_PSI = {"E-75": 75_000.0, "X-95": 95_000.0, "G-105": 105_000.0, "S-135": 135_000.0}
@@ -138,20 +147,20 @@ def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) 
     base = raw.get("base", "default")
     base_dir = path.resolve().parent
     if base == "default":
-        case_raw, case_dir = default_raw(), None
+        case_raw = default_raw()
     else:
         p = Path(base) if Path(base).is_absolute() else base_dir / base
         try:
-            case_raw = read_toml(p)
+            case_raw = read_case_file(p)
         except CaseError as exc:
             raise PlacementError(f"base: {exc}") from None
-        case_dir = p.parent
     for k, v in raw.get("overrides", {}).items():
         set_path(case_raw, k.split("."), v)
+    absolute_paths(case_raw, base_dir)  # a file path set in [overrides] is relative to this file
     try:
-        case_raw = apply_overrides(case_raw, list(sets))
+        case_raw = absolute_paths(apply_overrides(case_raw, list(sets)), Path.cwd())
         res = resolve(copy.deepcopy(case_raw))
-        case = build_case(res, case_dir)
+        case = build_case(res)
     except CaseError as exc:
         raise PlacementError(str(exc)) from None
     opt = raw.get("optimize", {})
@@ -296,7 +305,8 @@ class Outcome:
     local: Result                     # the paper's local search from its starting point
     globals_: list[Result]            # searches from the best global-start layouts
     population: np.ndarray            # (P, n) global-start layouts evaluated (may be empty)
-    population_f: np.ndarray
+    population_f: np.ndarray          # (P,) objective F = -delta WOB (N) of each, feasible or not
+    population_feasible: np.ndarray   # (P,) bool: every nonlinear constraint holds there
     evaluator: Evaluator
 
     @property
@@ -326,15 +336,17 @@ def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: 
         progress("local", res_local)
     population = np.zeros((0, prob.n))
     pop_f = np.zeros(0)
+    pop_ok = np.zeros(0, bool)
     globals_ = []
     if starts is not None and len(starts):
         cand = np.asarray(starts, dtype=float)
     elif o.global_n > 0:
         population = latin_layouts(prob, o.global_n, o.global_seed)
         F, G = ev(population)
-        pop_f = np.where(np.all(G >= 0, axis=1), F, np.inf)
-        order = np.argsort(pop_f)[: o.global_best]
-        cand = population[order[np.isfinite(pop_f[order])]]
+        pop_f, pop_ok = np.asarray(F, dtype=float), np.all(G >= 0, axis=1)
+        ranked = np.where(pop_ok, pop_f, np.inf)  # infeasible layouts are never a start
+        order = np.argsort(ranked)[: o.global_best]
+        cand = population[order[np.isfinite(ranked[order])]]
     else:
         cand = np.zeros((0, prob.n))
     for x0 in cand:
@@ -343,7 +355,7 @@ def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: 
         globals_.append(r)
         if progress:
             progress("global", r)
-    return Outcome(prob, res_local, globals_, population, pop_f, ev)
+    return Outcome(prob, res_local, globals_, population, pop_f, pop_ok, ev)
 
 
 def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
@@ -402,6 +414,7 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
     if len(out.population):
         t["candidate_positions_m"] = (("candidate", "shaker"), out.population, "m")
         t["candidate_delta_wob_n"] = (("candidate",), -out.population_f, "N")
+        t["candidate_feasible"] = (("candidate",), out.population_feasible.astype(np.int8), "1")
     return t
 
 
@@ -414,6 +427,7 @@ def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
         "final_m": loc.x.tolist(),
         "final_delta_wob_n": -loc.f,
         "iterations": loc.iterations,
+        "rejected_steps": loc.rejected,
         "reason": loc.reason,
         "best_m": best.x.tolist(),
         "best_delta_wob_n": -best.f,

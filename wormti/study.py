@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import socket
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -50,7 +51,7 @@ def write_shard(path: Path, res: Results, sweep_hash: str, batch_id: int, instan
     try:
         with h5py.File(tmp, "w") as f:
             write_group(f, res, {**res.attrs, "sweep_hash": sweep_hash, "batch_id": batch_id,
-                                 "instances": json.dumps(instances)})
+                                 "instances": json.dumps(instances), "host": socket.gethostname()})
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -229,6 +230,11 @@ def assemble(sdir: Path, sweep: Sweep, pl: Plan) -> Results:
         md = parts[0][1].md_m
     else:
         md = _pad([np.broadcast_to(r.md_m, (r.n_instances, r.md_m.shape[-1])) for _, r in parts], n_node)[order]
-    attrs = {k: v for k, v in parts[0][1].attrs.items() if k not in ("batch_id", "instances", "elapsed_s")}
+    per_batch = ("batch_id", "instances", "elapsed_s", "arch", "host")
+    attrs = {k: v for k, v in parts[0][1].attrs.items() if k not in per_batch}
     attrs["elapsed_s"] = float(sum(r.attrs.get("elapsed_s", 0.0) for _, r in parts))
+    # where and how each batch ran (a resumed or distributed sweep may mix machines and archs)
+    attrs["batch_provenance"] = json.dumps([
+        {"batch": b, "arch": str(r.attrs.get("arch", "")), "host": str(r.attrs.get("host", "")),
+         "elapsed_s": float(r.attrs.get("elapsed_s", 0.0))} for b, (_, r) in enumerate(parts)])
     return Results(time_s=time_s, md_m=md, data=data, strings=strings, attrs=attrs)

@@ -49,11 +49,12 @@ from .casefile import (
     SCHEMA,
     SECTION_SCHEMA,
     CaseError,
+    absolute_paths,
     apply_overrides,
     build_case,
     case_hash,
     default_raw,
-    read_toml,
+    read_case_file,
     read_toml_text,
     resolve,
 )
@@ -113,7 +114,6 @@ class Sweep:
     axes: tuple[Axis, ...] = ()
     monte_carlo: MonteCarlo | None = None
     text: str = ""
-    base_dir: Path | None = None
     description: str = ""
 
     @property
@@ -278,28 +278,24 @@ def parse_sweep(raw: dict, text: str, base_dir: Path | None, sets=()) -> Sweep:
         raise SweepError('base must be a case file path or "default"')
     if base == "default":
         base_raw = default_raw()
-        case_dir = None
     else:
         p = Path(base)
         if not p.is_absolute() and base_dir is not None:
             p = base_dir / p
         try:
-            base_raw = read_toml(p)
+            base_raw = read_case_file(p)
         except CaseError as exc:
             raise SweepError(f"base: {exc}") from None
-        case_dir = p.parent
-        # keep the survey path valid wherever the case is loaded from
-        sv = base_raw.get("well", {}).get("survey_csv")
-        if sv and not Path(sv).is_absolute():
-            base_raw["well"]["survey_csv"] = str(p.parent / sv)
     overrides = raw.get("overrides", {})
     if not isinstance(overrides, dict):
         raise SweepError("[overrides] must be a table of \"section.key\" = value")
     for k, v in overrides.items():
         _check_case_key(k, "overrides")
         base_raw = _set(base_raw, k, v)
+    if base_dir is not None:
+        absolute_paths(base_raw, base_dir)  # a file path set in [overrides] is relative to the sweep file
     try:
-        base_raw = apply_overrides(base_raw, sets)
+        base_raw = absolute_paths(apply_overrides(base_raw, sets), Path.cwd())
     except CaseError as exc:
         raise SweepError(str(exc)) from None
     grid = raw.get("grid", [])
@@ -312,11 +308,11 @@ def parse_sweep(raw: dict, text: str, base_dir: Path | None, sets=()) -> Sweep:
     if dup:
         raise SweepError(f"key(s) {', '.join(sorted(dup))} swept twice; sweep each key in one place")
     name = raw.get("name", "sweep")
-    sweep = Sweep(name=str(name), base_raw=base_raw, axes=axes, monte_carlo=mc, text=text, base_dir=case_dir,
+    sweep = Sweep(name=str(name), base_raw=base_raw, axes=axes, monte_carlo=mc, text=text,
                   description=str(raw.get("description", "")))
     # the base case itself must be valid
     try:
-        build_case(resolve(copy.deepcopy(base_raw)), case_dir)
+        build_case(resolve(copy.deepcopy(base_raw)))
     except CaseError as exc:
         raise SweepError(f"base case: {exc}") from None
     return sweep
@@ -378,7 +374,7 @@ def point_case(sweep: Sweep, point: Point, axes_by_key: dict[str, Axis] | None =
         else:
             set_path(raw, key.split("."), val)
     try:
-        return build_case(resolve(raw), sweep.base_dir)
+        return build_case(resolve(raw))
     except CaseError as exc:
         desc = ", ".join(f"{k}={v!r}" for k, v in point.values)
         raise SweepError(f"sweep point ({desc}): {exc}") from None
@@ -487,6 +483,24 @@ def check_memory(pl: Plan, batch_size: int, fraction: float = 0.5) -> None:
         )
 
 
+ASSUMED_CPU_RATE = 2.0e8
+"""Node-updates/s per CPU thread assumed by `dry_run_estimate` (measured 2.2e8 per core: README, Performance)."""
+
+
+def dry_run_estimate(pl: Plan, arch: str = "cpu", threads: int | None = None) -> dict:
+    """What a sweep would cost: {'node_updates', 'estimated_seconds' (None off the CPU: no GPU rate has been
+    measured), 'threads', 'assumed_rate_per_thread', 'peak_batch_bytes'}."""
+    thr = threads or os.cpu_count() or 1
+    work = node_updates(pl)
+    return {
+        "node_updates": work,
+        "estimated_seconds": work / (ASSUMED_CPU_RATE * thr) if arch == "cpu" else None,
+        "threads": thr if arch == "cpu" else None,
+        "assumed_rate_per_thread": ASSUMED_CPU_RATE if arch == "cpu" else None,
+        "peak_batch_bytes": max(sum(bytes_per_instance(pl.cases[i]) for i in b) for b in pl.batches),
+    }
+
+
 def node_updates(pl: Plan) -> float:
     from .discretise import n_elements
 
@@ -555,6 +569,7 @@ def sweep_summary(sweep: Sweep, pl: Plan) -> dict:
 
 
 __all__ = [
-    "Axis", "Distribution", "MonteCarlo", "Plan", "Point", "Sweep", "SweepError", "check_memory", "expand",
+    "Axis", "Distribution", "MonteCarlo", "Plan", "Point", "Sweep", "SweepError", "check_memory", "dry_run_estimate",
+    "expand",
     "load_sweep", "monte_carlo_samples", "param_columns", "plan", "point_case", "shard_dir", "sweep_summary",
 ]
