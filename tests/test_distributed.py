@@ -79,3 +79,28 @@ def test_unreachable_scheduler_fails_fast(files):
     assert "cannot reach the Dask scheduler" in res.stderr
     assert time.perf_counter() - t0 < 30
     assert not (tmp / "x.h5").exists() and not (tmp / "x.h5.shards").exists()
+
+
+def test_interrupted_distributed_driver_resumes(files, tmp_path):
+    """Ctrl-C in the driver after the first finished batch: the shards the workers finished stay, and the
+    rerun (here on the cluster again) runs only the rest and gives the same store."""
+    from wormti import study
+    from wormti.sweep import load_sweep, plan, shard_dir
+
+    _, p, local = files
+    sw = load_sweep(p)
+    pl = plan(sw, batch_size=3)
+    out = tmp_path / "resumed.h5"
+
+    def interrupt(done, total):
+        if done > 0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        study.run_sweep(sw, pl, out, progress=interrupt, scheduler="local:2")
+    assert not out.exists()
+    kept = sorted(shard_dir(out).glob("batch-*.h5"))
+    assert len(kept) >= 1  # (usually fewer than all: the others were cancelled with the client)
+    info = study.run_sweep(sw, pl, out, scheduler="local:2")
+    assert info["batches_run"] == len(pl.batches) - len(kept)
+    _same(local, out)
