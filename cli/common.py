@@ -47,8 +47,9 @@ def handles_errors(fn):
                 raise UsageProblem(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
             except KeyboardInterrupt:
                 # results files are written atomically, so none is left half-written; a sweep keeps its
-                # finished batches (rerunning the same command resumes)
-                click.echo("interrupted: no partial results file was left; a sweep resumes when rerun", err=True)
+                # finished batches and an optimisation its engine calls (rerunning the same command resumes)
+                click.echo("interrupted: no partial results file was left; a sweep or an optimisation resumes "
+                           "from its finished work when the same command is rerun", err=True)
                 sys.exit(130)
             finally:
                 shown = set()

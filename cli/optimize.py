@@ -73,6 +73,7 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
         better = "better than" if summary["global_start_improved"] else "not better than"
         click.echo(f"global  [{', '.join(f'{v:.0f}' for v in summary['best_m'])}] m   "
                    f"delta WOB {summary['best_delta_wob_n'] * kn:.1f} kN   ({better} the local search)")
-    click.echo(f"engine  {summary['engine_calls']} batched calls, {len(outcome.evaluator.records)} evaluations, "
-               f"{elapsed:.1f} s")
+    replayed = f" ({summary['replayed_calls']} replayed from an interrupted run)" if summary["replayed_calls"] else ""
+    click.echo(f"engine  {summary['engine_calls']} batched calls{replayed}, {len(outcome.evaluator.records)} "
+               f"evaluations, {elapsed:.1f} s")
     click.echo(f"output  {out}")

@@ -240,3 +240,51 @@ def test_global_start_population_is_one_batch_and_recorded(tmp_path):
     np.testing.assert_array_equal(t["candidate_delta_wob_n"][1], -out.population_f)
     assert np.all(np.isfinite(t["candidate_delta_wob_n"][1]))
     np.testing.assert_array_equal(t["candidate_feasible"][1], out.population_feasible)
+
+
+def test_interrupted_optimisation_resumes_from_its_journal(tmp_path):
+    """Ctrl-C after the third engine call keeps the finished calls in the journal; the rerun replays them
+    (no engine run), goes on live, and writes the record an uninterrupted run writes."""
+    from wormti.placement import journal_path, load_problem, optimise_and_record
+    from wormti.results import open_optimization
+
+    prob = load_problem(opt_file(tmp_path))
+    full = tmp_path / "full.h5"
+    _, s_full = optimise_and_record(prob, full, {})
+    assert not journal_path(full).exists()  # removed once the record is written
+
+    out = tmp_path / "cut.h5"
+
+    def stop_after_3(calls, points, best):
+        if calls == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        optimise_and_record(prob, out, {}, on_call=stop_after_3)
+    assert not out.exists()
+    lines = journal_path(out).read_text().splitlines()
+    assert len(lines) == 1 + 3  # the key, then one line per finished call
+    _, s_cut = optimise_and_record(prob, out, {})
+    assert s_cut["replayed_calls"] == 3 and s_cut["engine_calls"] == s_full["engine_calls"]
+    assert not journal_path(out).exists()
+    a, b = open_optimization(full)[0], open_optimization(out)[0]
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)  # deterministic engine: bit-identical
+    for k in ("final_m", "final_delta_wob_n", "iterations", "reason"):
+        assert s_cut[k] == s_full[k]
+
+
+def test_journal_is_cut_where_the_run_differs(tmp_path):
+    from wormti.placement import Journal
+
+    j = Journal(tmp_path / "j", "k1")
+    X = np.array([[1.0, 2.0], [3.0, 4.0]])
+    for c in range(3):
+        j.append({"x": (X + c).tolist(), "v": c})
+    with open(tmp_path / "j", "a") as fh:
+        fh.write('{"x": [[1.0')  # a line torn by the interruption
+    j = Journal(tmp_path / "j", "k1")
+    assert len(j.calls) == 3 and j.replay(0, X)["v"] == 0 and j.replay(1, X + 1)["v"] == 1
+    assert j.replay(2, X + 0.5) is None and len(j.calls) == 2  # differs: cut there, and go on live
+    assert len(Journal(tmp_path / "j", "k1").calls) == 2
+    assert Journal(tmp_path / "j", "another case").calls == []  # another key is not replayed

@@ -10,7 +10,9 @@ Variables: the shaker centres x (m, ascending). Constraints (all as `>= 0`):
 from __future__ import annotations
 
 import copy
+import json
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -236,26 +238,94 @@ def check_start(prob: Problem, x: np.ndarray) -> None:
                          f"[{', '.join(f'{v:.1f}' for v in near)}]")
 
 
+def journal_path(record_path: str | Path) -> Path:
+    """Where `optimise_and_record` journals the engine calls of the record at `record_path`."""
+    p = Path(record_path)
+    return p.with_name(p.name + ".journal")
+
+
+class Journal:
+    """The engine calls of an optimisation, one JSON line each (points and their outputs), appended as
+    they finish, so an interrupted run replays them instead of simulating them again.
+
+    The engine is deterministic and batch-invariant, so the same points of the same case on the same
+    arch give the same outputs: a call is replayed when its points equal the journal's, bit for bit
+    (JSON floats round-trip exactly). From the first call that differs, the journal is cut and the run
+    goes on live. `key` names what the outputs depend on (resolved case, arch, engine, version); a
+    journal with another key, or a torn last line, is not replayed.
+    """
+
+    def __init__(self, path: str | Path, key: str):
+        self.path, self.key = Path(path), key
+        self.calls: list[dict[str, Any]] = []
+        if self.path.exists():
+            try:
+                lines = self.path.read_text().splitlines()
+                head = json.loads(lines[0]) if lines else {}
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+                head = {}
+            if isinstance(head, dict) and head.get("key") == key:
+                for line in lines[1:]:
+                    try:
+                        self.calls.append(json.loads(line))
+                    except json.JSONDecodeError:  # a line torn by the interruption: stop there
+                        break
+        self._rewrite()
+
+    def _rewrite(self) -> None:
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in [{"key": self.key}, *self.calls]))
+        os.replace(tmp, self.path)
+
+    def replay(self, call: int, X: np.ndarray) -> dict[str, Any] | None:
+        """The journalled outputs of call number `call` if it evaluated exactly `X`, else None (and the
+        journal is cut there)."""
+        if call >= len(self.calls):
+            return None
+        rec = self.calls[call]
+        if np.array_equal(np.asarray(rec["x"], dtype=float).reshape(X.shape), X):
+            return rec
+        self.calls = self.calls[:call]
+        self._rewrite()
+        return None
+
+    def append(self, rec: dict[str, Any]) -> None:
+        self.calls.append(rec)
+        with open(self.path, "a") as fh:
+            fh.write(json.dumps(rec) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
 class Evaluator:
-    """Batched objective: points (m, n) -> (-delta_wob (m,), constraint slacks (m, 2)), one engine batch per call."""
+    """Batched objective: points (m, n) -> (-delta_wob (m,), constraint slacks (m, 2)), one engine batch per call.
+
+    With a `journal`, calls it holds are replayed (no engine run) and new ones are appended to it.
+    """
 
     def __init__(self, prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
-                 on_call=None):
+                 on_call=None, journal: Journal | None = None):
         self.prob, self.engine, self.arch, self.threads = prob, engine, arch, threads
         self.on_call = on_call  # on_call(calls, points_evaluated, best delta_wob so far (N)) after each batch
+        self.journal = journal
         self.records: list[dict[str, Any]] = []   # every evaluated point
         self.calls = 0
+        self.replayed = 0                          # calls answered from the journal
         self.seconds = 0.0
         self._baseline_mean: float | None = None
 
-    def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _simulate(self, X: np.ndarray) -> dict[str, Any]:
+        """One engine batch: the points' wob_mean_n, max_tension_n, max_fluctuation_n (lists, N), with the
+        tools-off baseline's mean WOB on the first call."""
         import time
 
         from .batch import build_batch
         from .outputs import reduce_outputs
         from .simulate import run_raw
 
-        X = np.atleast_2d(np.asarray(X, dtype=float))
         cases = [self.prob.with_positions(x) for x in X]
         need_base = self._baseline_mean is None
         if need_base:
@@ -265,12 +335,27 @@ class Evaluator:
         raw = run_raw(batch, self.engine, self.arch, self.threads)
         self.seconds += time.perf_counter() - t0
         red = reduce_outputs(raw, np.arange(len(cases)))
-        if need_base:
-            self._baseline_mean = float(red["wob_mean_n"][-1])
-        wob = red["wob_mean_n"][: len(X)]
+        m = len(X)
+        return {"x": X.tolist(), "wob_mean_n": red["wob_mean_n"][:m].tolist(),
+                "max_tension_n": red["max_tension_string_n"][:m].tolist(),
+                "max_fluctuation_n": red["max_tension_fluctuation_n"][:m].tolist(),
+                "baseline_wob_mean_n": float(red["wob_mean_n"][-1]) if need_base else None}
+
+    def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        rec = self.journal.replay(self.calls, X) if self.journal is not None else None
+        if rec is None:
+            rec = self._simulate(X)
+            if self.journal is not None:
+                self.journal.append(rec)
+        else:
+            self.replayed += 1
+        if self._baseline_mean is None:
+            self._baseline_mean = float(rec["baseline_wob_mean_n"])
+        wob = np.asarray(rec["wob_mean_n"], dtype=float)
         delta = wob - self._baseline_mean
-        tmax = red["max_tension_string_n"][: len(X)]
-        fluct = red["max_tension_fluctuation_n"][: len(X)]
+        tmax = np.asarray(rec["max_tension_n"], dtype=float)
+        fluct = np.asarray(rec["max_fluctuation_n"], dtype=float)
         lim = self.prob.limits
         G = np.column_stack([lim.max_tension_n - tmax, lim.max_fluctuation_n - fluct])
         for k, x in enumerate(X):
@@ -315,11 +400,13 @@ class Outcome:
 
 
 def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
-             starts: np.ndarray | None = None, progress=None, on_call=None) -> Outcome:
+             starts: np.ndarray | None = None, progress=None, on_call=None,
+             journal: Journal | None = None) -> Outcome:
     """Local search from the start layout, plus (optionally) a batched global start and searches from its best.
 
-    progress(kind, Result) after each search; on_call(calls, points, best delta_wob) after each engine batch."""
-    ev = Evaluator(prob, engine, arch, threads, on_call)
+    progress(kind, Result) after each search; on_call(calls, points, best delta_wob) after each engine batch;
+    `journal` replays and records the engine calls (see Journal)."""
+    ev = Evaluator(prob, engine, arch, threads, on_call, journal)
     A, b = prob.linear()
     o = prob.options
 
@@ -435,6 +522,7 @@ def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
         "global_searches": len(out.globals_),
         "engine_evaluations": len(out.evaluator.records),
         "engine_calls": out.evaluator.calls,
+        "replayed_calls": out.evaluator.replayed,
         "baseline_wob_mean_n": out.evaluator.baseline_wob_mean_n,
         "max_tension_limit_n": out.problem.limits.max_tension_n,
         "max_fluctuation_limit_n": out.problem.limits.max_fluctuation_n,
@@ -446,19 +534,32 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
                         starts: np.ndarray | None = None, progress=None,
                         extra_attrs: dict | None = None, on_call=None) -> tuple[Outcome, dict]:
     """Optimise, rerun the start and the best layout with full outputs (WOB before/after), and write the
-    record to `path` (HDF5). Returns (outcome, summary); the summary is also stored as attribute `summary`."""
-    import json
+    record to `path` (HDF5). Returns (outcome, summary); the summary is also stored as attribute `summary`.
+
+    The engine calls are journalled next to the record (`journal_path`) while it runs: rerunning an
+    interrupted optimisation replays the finished calls. The journal is removed once the record is written.
+    """
     import time
 
+    from . import __version__
+    from .casefile import case_hash
     from .results import write_optimization
     from .simulate import simulate
 
     t0 = time.perf_counter()
-    outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress, on_call=on_call)
+    key = f"{case_hash(prob.resolved)}:{arch}:taichi:{__version__}"
+    journal = Journal(journal_path(path), key)
+    try:
+        outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress, on_call=on_call,
+                           journal=journal)
+    except ValueError:  # bad input (e.g. a start beyond the tension limit): nothing worth resuming
+        journal.remove()
+        raise
     runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
                     threads=threads)
     summary = outcome_summary(outcome, time.perf_counter() - t0)
     runs.attrs.update(provenance)
     attrs = {**provenance, "problem_toml": prob.text, "summary": json.dumps(summary), **(extra_attrs or {})}
     write_optimization(path, outcome_tables(outcome), attrs, runs)
+    journal.remove()
     return outcome, summary
