@@ -83,11 +83,36 @@ def test_finite_difference_gradient():
 
 
 def test_fd_points_step_backwards_at_a_bound():
-    pts, signed = fd_points(np.array([1.0, 0.5]), np.array([0.1, 0.1]), A, B)
-    assert signed.tolist() == [0.1, 0.1]  # inside: forward
-    pts, signed = fd_points(np.array([1.5, 0.45]), np.array([0.1, 0.1]), A, B)
-    assert signed.tolist() == [-0.1, -0.1]  # forward would cross x0 + x1 = 2: backward
+    pts, D = fd_points(np.array([1.0, 0.5]), np.array([0.1, 0.1]), A, B)
+    np.testing.assert_array_equal(D, np.diag([0.1, 0.1]))  # inside: forward
+    pts, D = fd_points(np.array([1.5, 0.45]), np.array([0.1, 0.1]), A, B)
+    np.testing.assert_array_equal(D, np.diag([-0.1, -0.1]))  # forward would cross x0 + x1 = 2: backward
     assert np.all(pts @ A.T + B >= -1e-12)
+
+
+def test_fd_points_carry_a_neighbour_when_pinned():
+    """Shakers at the minimum spacing with the deeper one on its bound (found by a review: the backward
+    point was closer than the shaker length, and the case was refused). The pinned shaker's point carries
+    its neighbour along; the gradient is still exact for a linear F."""
+    from types import SimpleNamespace
+
+    from wormti.placement import Problem
+
+    prob = Problem.__new__(Problem)
+    object.__setattr__(prob, "start_m", np.zeros(2))
+    object.__setattr__(prob, "limits", SimpleNamespace(bounds_m=((2.5, 297.5),) * 2, min_spacing_m=9.0))
+    A_, b_ = prob.linear()
+    x = np.array([288.5, 297.5])
+    pts, D = fd_points(x, np.array([5.0, 5.0]), A_, b_)
+    assert np.all(pts @ A_.T + b_ >= -1e-9)  # every point feasible: spacing >= 9 m, inside the bounds
+    np.testing.assert_array_equal(D, [[-5.0, 0.0], [-5.0, -5.0]])  # shaker 2 moves up with shaker 1
+    c = np.array([3.0, -7.0])
+    np.testing.assert_allclose(gradient_from(pts @ c, D), c, rtol=1e-12)
+    # on x0 + x1 = 2 and x1 = 0, x1 moves up only with x0 moving down (the sum is kept)
+    pts, D = fd_points(np.array([2.0, 0.0]), np.array([0.1, 0.1]), A, B)
+    np.testing.assert_array_equal(D, [[-0.1, 0.0], [-0.1, 0.1]])
+    with pytest.raises(ValueError, match="pinned"):  # a feasible set of one point: no room at all
+        fd_points(np.array([0.0]), np.array([0.1]), np.array([[1.0], [-1.0]]), np.zeros(2))
 
 
 def test_infeasible_start():

@@ -66,27 +66,64 @@ def multipliers(M: np.ndarray, grad: np.ndarray) -> np.ndarray:
     return np.linalg.solve(M @ M.T, M @ grad)
 
 
-def fd_points(x: np.ndarray, steps: np.ndarray, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """x and x + s_j e_j (forward; backward where forward leaves the linear feasible set) -> (points, signed steps)."""
+def _fd_direction(x: np.ndarray, j: int, sign: float, step: float, A: np.ndarray, b: np.ndarray,
+                  tol: float = 1e-9) -> np.ndarray | None:
+    """A displacement that moves x_j by sign * step and keeps A x + b >= 0, or None.
+
+    Coordinate j alone first; where that breaks a row, the row's other coordinates are carried along by
+    the same step, each in the direction that grows the row (a shaker pushing its neighbour at the
+    minimum spacing), as often as needed. None when a broken row has nothing left to carry (a bound)."""
     n = x.size
-    pts = [x.copy()]
-    signed = np.empty(n)
+    d = np.zeros(n)
+    d[j] = sign * step
+    for _ in range(n):
+        if not A.size:
+            return d
+        bad = np.flatnonzero(A @ (x + d) + b < -tol)
+        if bad.size == 0:
+            return d
+        free = (A[bad] != 0) & (d == 0)
+        if not free.any():
+            return None
+        rows, cols = np.nonzero(free)
+        d[cols] = np.sign(A[bad][rows, cols]) * step
+    return None
+
+
+def fd_points(x: np.ndarray, steps: np.ndarray, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Finite-difference points inside the linear feasible set -> (points (n+1, n), displacements D (n, n)).
+
+    Point 0 is x; point j+1 is x + D[j], where D[j] is, in order of preference, +s_j e_j (forward), -s_j e_j
+    (backward), or either one carrying the coordinates it would otherwise push through a constraint
+    (so D may be non-diagonal; `gradient_from` solves for the gradient). ValueError when no direction
+    of x_j stays feasible (the layout is pinned)."""
+    n = x.size
+    D = np.zeros((n, n))
+
+    def plain(d):
+        return d is not None and np.count_nonzero(d) == 1
+
     for j in range(n):
-        s = steps[j]
-        p = x.copy()
-        p[j] += s
-        if A.size and np.any(A @ p + b < -1e-9):
-            p[j] = x[j] - s
-            s = -s
-        pts.append(p)
-        signed[j] = s
-    return np.array(pts), signed
+        fwd = _fd_direction(x, j, 1.0, steps[j], A, b)
+        bwd = None if plain(fwd) else _fd_direction(x, j, -1.0, steps[j], A, b)
+        d = fwd if plain(fwd) else bwd if plain(bwd) else fwd if fwd is not None else bwd
+        if d is None:
+            raise ValueError(f"no finite-difference point for coordinate {j} inside the constraints at "
+                             f"{np.round(x, 6).tolist()}: the layout is pinned (loosen the bounds or spacing)")
+        D[j] = d
+    return np.vstack([x, x + D]), D
 
 
-def gradient_from(values: np.ndarray, signed: np.ndarray) -> np.ndarray:
-    """Forward differences (Eq 30) from values at [x, x + s_1 e_1, ...] -> gradient (n,) or Jacobian (q, n)."""
-    v0 = values[0]
-    return ((values[1:] - v0) / signed[:, None]).T if values.ndim == 2 else (values[1:] - v0) / signed
+def gradient_from(values: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Differences (Eq 30) from values at [x, x + D[0], ...] -> gradient (n,) or Jacobian (q, n).
+
+    D diagonal (plain forward / backward steps): (f_j - f_0) / D[j, j]; otherwise D g = f - f_0 is solved."""
+    dv = values[1:] - values[0]
+    if np.count_nonzero(D - np.diag(np.diag(D))) == 0:
+        s = np.diag(D)
+        return (dv / s[:, None]).T if values.ndim == 2 else dv / s
+    g = np.linalg.lstsq(D, dv, rcond=None)[0]  # = solve(D, dv) when D is regular, as it is unless pinned
+    return g.T if values.ndim == 2 else g
 
 
 def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_iter: int = 30,
@@ -119,21 +156,21 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
     cached: tuple | None = None
     for it in range(max_iter + 1):
         if cached is None or not np.array_equal(cached[0], x):
-            pts, signed = fd_points(x, steps, A, b)
+            pts, D = fd_points(x, steps, A, b)
             F, G = evaluate(pts)
             calls += 1
             evals += len(pts)
             F = np.asarray(F, dtype=float)
             G = np.asarray(G, dtype=float).reshape(len(pts), -1)
-            cached = (x.copy(), F, G, signed)
+            cached = (x.copy(), F, G, D)
         else:  # a rejected line search leaves x unchanged: its gradient is still valid
-            _, F, G, signed = cached
+            _, F, G, D = cached
         f_x, g_x = float(F[0]), G[0]
         if it == 0 and np.any(g_x < 0):
             i = int(np.argmin(g_x))
             raise InfeasibleStart(f"nonlinear constraint {i} violated by {-g_x[i]:.6g} at the starting point")
-        grad = gradient_from(F, signed)
-        J = gradient_from(G, signed) if G.shape[1] else np.zeros((0, n))
+        grad = gradient_from(F, D)
+        J = gradient_from(G, D) if G.shape[1] else np.zeros((0, n))
         # the linearised system A_all x + b_all >= 0 at x (Eqs 31-32)
         A_all = np.vstack([A, J]) if J.size else A
         b_all = np.concatenate([b, g_x - J @ x]) if J.size else b

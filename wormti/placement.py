@@ -300,6 +300,10 @@ class Journal:
         self.path.unlink(missing_ok=True)
 
 
+ROUND_OFF_M = 1e-6
+"""Positions this close outside their bounds are simulated on the bound (optimiser round-off)."""
+
+
 class Evaluator:
     """Batched objective: points (m, n) -> (-delta_wob (m,), constraint slacks (m, 2)), one engine batch per call.
 
@@ -326,7 +330,10 @@ class Evaluator:
         from .outputs import reduce_outputs
         from .simulate import run_raw
 
-        cases = [self.prob.with_positions(x) for x in X]
+        # a step to a bound may overshoot it by round-off (1e-13 m), enough for the case to refuse the layout
+        lo, hi = self.prob.lower_upper_m()
+        near = (X > lo - ROUND_OFF_M) & (X < hi + ROUND_OFF_M)
+        cases = [self.prob.with_positions(x) for x in np.where(near, np.clip(X, lo, hi), X)]
         need_base = self._baseline_mean is None
         if need_base:
             cases.append(tools_off(self.prob.case))
