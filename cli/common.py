@@ -6,7 +6,9 @@ import contextlib
 import functools
 import json
 import os
+import signal
 import sys
+import threading
 import warnings
 from collections.abc import Callable, Iterator
 
@@ -26,6 +28,21 @@ def fail(message: str) -> None:
     raise UsageProblem(message)
 
 
+_INTERRUPT = {"seen": False}
+
+
+def _on_sigint(signum, frame) -> None:
+    _INTERRUPT["seen"] = True
+    raise KeyboardInterrupt
+
+
+def check_interrupt() -> None:
+    """Raise KeyboardInterrupt again if Ctrl-C came and was swallowed (Python drops an exception raised
+    while a weakref callback or __del__ runs); progress callbacks call this, so a run still stops."""
+    if _INTERRUPT["seen"]:
+        raise KeyboardInterrupt
+
+
 DEBUG_ENV = "WORMTI_DEBUG"
 """Set (WORMTI_DEBUG=1) to get the traceback of an input error instead of its one-line message."""
 
@@ -39,6 +56,9 @@ def handles_errors(fn):
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
+            _INTERRUPT["seen"] = False
+            main_thread = threading.current_thread() is threading.main_thread()
+            previous = signal.signal(signal.SIGINT, _on_sigint) if main_thread else None
             try:
                 return fn(*args, **kwargs)
             except (ValueError, BackendError) as exc:
@@ -52,6 +72,8 @@ def handles_errors(fn):
                            "from its finished work when the same command is rerun", err=True)
                 sys.exit(130)
             finally:
+                if main_thread:
+                    signal.signal(signal.SIGINT, previous)
                 shown = set()
                 for w in caught:
                     msg = str(w.message)
@@ -120,6 +142,7 @@ def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step"
     state: dict = {}
 
     def update(done: float, total_now: int) -> None:
+        check_interrupt()
         bar = state.get("bar")
         if bar is None:
             bar = state["bar"] = tqdm(

@@ -6,7 +6,11 @@ import click
 
 from wormti.simulate import provenance
 
-from .common import case_options, emit_json, engine_options, handles_errors, json_option
+from .common import case_options, check_interrupt, emit_json, engine_options, handles_errors, json_option
+
+
+def _n(k: int, noun: str) -> str:
+    return f"{k} {noun}{'' if k == 1 else 's'}"
 
 
 @click.command()
@@ -27,12 +31,13 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
 
     from wormti import backend
     from wormti.placement import load_problem, optimise_and_record, starts_from_store
-    from wormti.results import check_writable
+    from wormti.results import check_replaceable, check_writable
 
     prob = load_problem(opt_file, list(sets), max_iter)
     if not use_global:
         prob = replace(prob, options=replace(prob.options, global_n=0))
     out = check_writable(output)
+    check_replaceable(out, "optimization")
     starts = starts_from_store(start_from, prob) if start_from else None
     backend.init(arch, threads)
 
@@ -43,13 +48,14 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
     bar = tqdm(total=None, desc="optimising", unit=" engine batch", file=sys.stderr, disable=as_json, leave=False)
 
     def on_call(calls, points, best):
+        check_interrupt()
         bar.set_postfix_str(f"{points} layouts, best delta WOB {best / 1e3:.1f} kN")
         bar.update(calls - bar.n)
 
     def progress(kind, r):
         if not as_json:
             bar.clear()
-            click.echo(f"{kind:6s} search: {r.iterations} moves ({r.rejected} rejected steps), "
+            click.echo(f"{kind:6s} search: {_n(r.iterations, 'move')} ({_n(r.rejected, 'rejected step')}), "
                        f"delta WOB {-r.f / 1e3:.1f} kN at [{', '.join(f'{v:.0f}' for v in r.x)}] m ({r.reason})",
                        err=True)
 
@@ -67,8 +73,8 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
     click.echo(f"start   [{', '.join(f'{v:.0f}' for v in summary['start_m'])}] m   "
                f"delta WOB {summary['start_delta_wob_n'] * kn:.1f} kN")
     click.echo(f"local   [{', '.join(f'{v:.0f}' for v in summary['final_m'])}] m   "
-               f"delta WOB {summary['final_delta_wob_n'] * kn:.1f} kN   ({summary['iterations']} moves, "
-               f"{summary['rejected_steps']} rejected steps, {summary['reason']})")
+               f"delta WOB {summary['final_delta_wob_n'] * kn:.1f} kN   ({_n(summary['iterations'], 'move')}, "
+               f"{_n(summary['rejected_steps'], 'rejected step')}, {summary['reason']})")
     if summary["global_searches"]:
         better = "better than" if summary["global_start_improved"] else "not better than"
         click.echo(f"global  [{', '.join(f'{v:.0f}' for v in summary['best_m'])}] m   "

@@ -163,12 +163,18 @@ def reproduce(outdir, quick, only, studies_dir, sets, batch_size, force, arch, t
     missing = [s for s in chosen if not (src / f"{s}.toml").is_file()]
     if missing:
         fail(f"{src} lacks {', '.join(m + '.toml' for m in missing)}; give --studies-dir or --only")
+    all_sets = [*(QUICK_SETS if quick else ()), *sets]
+    # every study file with these settings must load before anything is created or run
+    from wormti.placement import load_problem
+    from wormti.sweep import load_sweep
+
+    for s in chosen:
+        (load_problem if s == "optimize_well_4200" else load_sweep)(src / f"{s}.toml", all_sets)
     out = Path(outdir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         fail(f"cannot create {str(out)!r}: {exc.strerror}")
-    all_sets = [*(QUICK_SETS if quick else ()), *sets]
     stores, timings = {}, {}
     t_all = time.perf_counter()
     for s in chosen:

@@ -34,7 +34,7 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     The case runs with its tools-off baseline in the same batch; `delta_wob` is the mean WOB gain
     against it over the evaluation window [start_s + settle_s, duration_s].
     """
-    from wormti.results import check_writable, write_results
+    from wormti.results import check_replaceable, check_writable, write_results
     from wormti.simulate import provenance, simulate
 
     case, res = _load(case_file, sets)
@@ -45,6 +45,12 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
             fail(f"cannot create the results folder {str(DEFAULT_OUT_DIR)!r} ({exc.strerror}); choose a path with -o")
         output = DEFAULT_OUT_DIR / f"{case.name}.h5"
     out = check_writable(output)
+    check_replaceable(out, "run")
+    if plot:
+        try:  # the figure goes next to the results: refuse before running, not after
+            check_writable(out.with_suffix(".png"))
+        except ValueError as exc:
+            fail(f"the figure: {exc}; or run with --no-plot")
     t0 = time.perf_counter()
     with progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json) as update:
         results = simulate(case, arch=arch, threads=threads, progress=update)

@@ -79,7 +79,7 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
 @handles_errors
 def info(store, as_json):
     """What is inside a results file, sweep store or optimisation record."""
-    from wormti.results import OPT_FORMAT, file_format, open_optimization
+    from wormti.results import OPT_FORMAT, file_format, file_kind, open_optimization
 
     if file_format(store) == OPT_FORMAT:
         _, attrs, runs = open_optimization(store)
@@ -97,7 +97,7 @@ def info(store, as_json):
     a = r.attrs
     out = {
         "path": str(store),
-        "kind": "sweep" if "sweep_hash" in a else "run",
+        "kind": file_kind(store),
         "name": a.get("sweep_name", a.get("case_name", "")),
         "instances": int(r.n_instances),
         "baselines": int(np.sum(r.data["is_baseline"])),

@@ -128,6 +128,21 @@ def test_unwritable_output(runner, tmp_path):
     assert res.exit_code == 2 and "does not exist" in res.stderr
 
 
+def test_run_replaces_its_own_results_but_not_other_files(runner, tmp_path):
+    out = tmp_path / "r.h5"
+    assert runner.invoke(cli, ["run", *SHORT, "-o", str(out), "--no-plot"]).exit_code == 0
+    assert runner.invoke(cli, ["run", *SHORT, "-o", str(out), "--no-plot"]).exit_code == 0  # a rerun replaces it
+    foreign = tmp_path / "mine.h5"
+    foreign.write_bytes(b"someone's data")
+    res = runner.invoke(cli, ["run", *SHORT, "-o", str(foreign), "--no-plot"])
+    assert res.exit_code == 2 and "not written by wormti" in res.stderr and foreign.read_bytes() == b"someone's data"
+    blocked = tmp_path / "fig"
+    (blocked.with_suffix(".png")).mkdir()
+    res = runner.invoke(cli, ["run", *SHORT, "-o", str(blocked.with_suffix(".h5"))])
+    assert res.exit_code == 2 and "the figure" in res.stderr and "--no-plot" in res.stderr
+    assert not blocked.with_suffix(".h5").exists()  # refused before running
+
+
 def test_debug_env_shows_the_traceback(runner, tmp_path, monkeypatch):
     from wormti.casefile import CaseError
     from wormti_cli.common import DEBUG_ENV

@@ -177,6 +177,10 @@ def test_optimize_cli_runs_batches_keeps_spacing_and_records(tmp_path):
     ("fd_step_m = 0.0", "fd_step_m must be > 0"),
     ("fd_step_m = 1.0", "below the node spacing"),
     ("bogus = 1", "unknown key optimize.bogus"),
+    ('start_m = "150,260,400"', "optimize.start_m: expected a list of positions"),
+    ('min_spacing_m = "40"', "optimize.min_spacing_m: expected a number, got '40' (write numbers without quotes)"),
+    ("max_iter = 2.5", "optimize.max_iter: expected an integer"),
+    ("[optimize.global_start]\nn = 4\nsize = 2", "unknown key optimize.global_start.size"),
 ])
 def test_bad_optimisation_input(tmp_path, extra, fragment):
     res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path, extra)), "-o", str(tmp_path / "o.h5")])

@@ -256,7 +256,7 @@ def test_write_csv_pads_short_columns():
     (["wob", "{sweep}", "--select", "bogus=1"], "no such key"),
     (["wob", "{sweep}", "--select", "nokey"], "key=value"),
     (["wob", "{dir}/missing.h5"], "does not exist"),
-    (["wob", "{dir}/arr.toml"], "not an HDF5 file"),
+    (["wob", "{dir}/arr.toml"], "not a readable HDF5 file"),
     (["bars", "{run}"], "unknown plot kind"),
     (["wob", "{run}", "-o", "{dir}/no/such/dir/x.png"], "does not exist"),
     (["wob", "{run}", "-o", "{dir}/x.jpg"], "must end in"),

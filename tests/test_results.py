@@ -9,7 +9,7 @@ import xarray as xr
 from conftest import short_case
 
 from wormti import open_results, simulate, write_results
-from wormti.results import SCHEMA, ResultsError
+from wormti.results import SCHEMA, ResultsError, _umask
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +71,25 @@ def test_bad_files(tmp_path):
         f["x"] = 1
     with pytest.raises(ResultsError, match="not a wormti results file"):
         open_results(other)
+
+
+def test_damaged_and_newer_files_are_refused(results, tmp_path):
+    import os
+
+    path = write_results(tmp_path / "r.h5", results)
+    assert os.stat(path).st_mode & 0o777 == 0o666 & ~_umask()  # not mkstemp's private 0600
+    gone = tmp_path / "gone.h5"
+    gone.write_bytes(path.read_bytes())
+    with h5py.File(gone, "a") as f:
+        del f["wob_n"]
+    with pytest.raises(ResultsError, match=r"missing dataset.s. wob_n.; rerun"):
+        open_results(gone)
+    newer = tmp_path / "newer.h5"
+    newer.write_bytes(path.read_bytes())
+    with h5py.File(newer, "a") as f:
+        f.attrs["format_version"] = 999
+    with pytest.raises(ResultsError, match="format version 999, newer.*upgrade wormti"):
+        open_results(newer)
 
 
 def test_failed_write_leaves_nothing(results, tmp_path):

@@ -188,6 +188,9 @@ def test_resume_after_interruption_is_identical(mc_store, tmp_path, monkeypatch)
     assert not crashed.exists()
     shards = sorted(glob.glob(str(crashed) + ".shards/batch-*.h5"))
     assert len(shards) == 1 and not glob.glob(str(crashed) + ".shards/.*tmp")
+    # a damaged index does not cost the finished shard: the shards carry the sweep's hash themselves
+    with open(str(crashed) + ".shards/index.json", "w") as fh:
+        fh.write('{"sweep_ha')
     monkeypatch.delenv(study.KILL_HOOK_ENV)
     info = study.run_sweep(sw, pl, crashed)
     assert info["batches_run"] == len(pl.batches) - 1
@@ -196,6 +199,33 @@ def test_resume_after_interruption_is_identical(mc_store, tmp_path, monkeypatch)
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     # a complete store is not rerun
     assert study.run_sweep(sw, pl, crashed)["batches_run"] == 0
+
+
+def test_a_swallowed_ctrl_c_still_stops_the_sweep(tmp_path, monkeypatch):
+    """Python drops a KeyboardInterrupt raised while a weakref callback runs (seen by a review: the sweep
+    went on to the end). The CLI's SIGINT handler remembers it; the next progress update stops the run,
+    with the finished batch kept and exit code 130."""
+    import signal
+
+    from wormti import study
+
+    real = study.run_batch_results
+
+    def swallowed(*a, **k):
+        res = real(*a, **k)
+        try:
+            signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # Ctrl-C lands where it is swallowed
+        except KeyboardInterrupt:
+            pass
+        return res
+
+    monkeypatch.setattr(study, "run_batch_results", swallowed)
+    p = sweep_file(tmp_path, GRID)
+    out = tmp_path / "int.h5"
+    r = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out), "--batch-size", "4"])
+    assert r.exit_code == 130 and "interrupted" in r.stderr
+    assert not out.exists() and len(glob.glob(str(out) + ".shards/batch-*.h5")) == 1
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
 
 
 def test_dry_run_counts_the_work_and_runs_nothing(tmp_path):

@@ -85,7 +85,8 @@ def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
         target = ti.cpu
     else:
         target = ti.cuda if arch == "cuda" else ti.vulkan
-        kwargs.update(enable_fallback=False)
+        # quiet while probing: a missing driver is reported below in one line, not as Taichi's log lines
+        kwargs.update(enable_fallback=False, log_level=ti.ERROR)
         if arch == "cuda":
             # the GPU kernel runs up to MAX_BLOCK_THREADS = 512 threads per block: capping registers at
             # 65536 / 512 = 128 per thread makes such a block always launchable (spilling, not failing)
@@ -95,10 +96,13 @@ def init(arch: str = "cpu", threads: int | None = None) -> BackendConfig:
             ti.init(arch=target, **kwargs)
             if arch == "vulkan":
                 _check_float64(ti)
+            ti.set_logging_level(ti.WARN)
     except Exception as exc:  # Taichi raises RuntimeError and others when CUDA is missing
         _current = None
-        raise BackendError(f"--arch {arch} is not available here ({str(exc).splitlines()[0][:120]}); "
-                           "use --arch cpu") from None
+        why = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+        if "is not supported" in why:  # Taichi's words when the driver (libcuda / a Vulkan loader) is absent
+            why = f"no {'CUDA driver and GPU' if arch == 'cuda' else 'Vulkan device'} found"
+        raise BackendError(f"--arch {arch} is not available here ({why}); use --arch cpu") from None
     _current = cfg
     return cfg
 

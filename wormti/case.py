@@ -44,7 +44,8 @@ class Friction:
             raise ValueError("friction.static and friction.dynamic must be >= 0")
         if self.dynamic > self.static:
             raise ValueError(
-                f"friction.dynamic ({self.dynamic:g}) must not exceed friction.static ({self.static:g}); swap them"
+                f"friction.dynamic ({self.dynamic:g}) must not exceed friction.static ({self.static:g}); lower it "
+                "(in a sweep: narrow its range below friction.static's)"
             )
         if self.law not in FRICTION_LAWS:
             raise ValueError(f"friction.law: {self.law!r} is not one of {', '.join(FRICTION_LAWS)}")

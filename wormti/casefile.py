@@ -113,8 +113,9 @@ def _closest(name: str, options) -> str:
 
 def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
     if isinstance(value, bool) or not isinstance(value, types):
-        names = " or ".join("number" if t in _NUM else t.__name__ for t in dict.fromkeys(types))
-        raise CaseError(f"{where}: expected {names}, got {value!r}")
+        names = " or ".join(dict.fromkeys("number" if t in _NUM else t.__name__ for t in types))
+        hint = " (write numbers without quotes)" if isinstance(value, str) and "number" in names else ""
+        raise CaseError(f"{where}: expected {names}, got {value!r}{hint}")
     if isinstance(value, float) and not math.isfinite(value):
         raise CaseError(f"{where}: must be finite, got {value!r}")
     return float(value) if (isinstance(value, int) and float in types) else value
@@ -128,6 +129,9 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"name": raw.get("name", "case")}
     if not isinstance(out["name"], str):
         raise CaseError("name: expected a string")
+    if not out["name"] or out["name"] in (".", "..") or any(c in out["name"] for c in "/\\\0"):
+        raise CaseError(f"name {out['name']!r}: it names the results file, so it must be a plain name without "
+                        "path separators (e.g. \"well_4200\"); give the folder with -o")
     for sec, schema in SCHEMA.items():
         given = raw.get(sec, {})
         if not isinstance(given, dict):
@@ -259,7 +263,9 @@ def set_path(d: dict[str, Any], path: list[str], value: Any) -> None:
             try:
                 node = node[int(k)]
             except (ValueError, IndexError):
-                raise CaseError(f"{'.'.join(path)}: {k!r} is not a valid index") from None
+                raise CaseError(f"{'.'.join(path)}: {k!r} is not a valid index; {'.'.join(path[:i])} is a list "
+                                f"of {len(node)}, indexed from 0 (e.g. {'.'.join([*path[:i], '0', *path[i:][1:]])})"
+                                ) from None
             continue
         if k == "sections" and isinstance(node, dict) and k not in node:
             node[k] = [{}]
@@ -271,7 +277,8 @@ def set_path(d: dict[str, Any], path: list[str], value: Any) -> None:
         try:
             node[int(last)] = value
         except (ValueError, IndexError):
-            raise CaseError(f"{'.'.join(path)}: {last!r} is not a valid index") from None
+            raise CaseError(f"{'.'.join(path)}: {last!r} is not a valid index; {'.'.join(path[:-1])} is a list "
+                            f"of {len(node)}, indexed from 0 (e.g. {'.'.join([*path[:-1], '0', last])})") from None
     else:
         node[last] = value
 
@@ -284,6 +291,8 @@ def read_toml_text(path: str | Path, what: str = "file") -> tuple[str, dict[str,
         return text, tomllib.loads(text)
     except OSError as exc:
         raise CaseError(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise CaseError(f"{str(path)!r} is not a text (UTF-8) TOML file; give the {what} itself") from None
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{str(path)!r} is not valid TOML: {exc}") from None
 
@@ -318,6 +327,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except OSError as exc:
         raise CaseError(f"cannot read case file {str(path)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise CaseError(f"{str(path)!r} is not a text (UTF-8) TOML file; give the case file itself") from None
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{str(path)!r} is not valid TOML: {exc}") from None
 

@@ -76,8 +76,16 @@ def check_stability(case: Case) -> None:
 
 
 def check_numerics(case: Case) -> None:
-    """`check_stability`, and a warning on under-resolved excitation."""
+    """`check_stability`, and warnings on under-resolved excitation and on times rounded to whole steps."""
     check_stability(case)
+    num = case.numerics
+    for key, value, steps in (("output_interval_s", num.output_interval_s, num.output_every),
+                              ("duration_s", num.duration_s, num.n_steps)):
+        used = steps * num.time_step_s
+        if abs(used - value) > 1e-9 * value:
+            warnings.warn(f"numerics.{key} = {value:g} s is not a whole number of time steps ({num.time_step_s:g} s): "
+                          f"{used:.6g} s is used ({steps} steps); make it a multiple of time_step_s",
+                          ResolutionWarning, stacklevel=2)
     if case.tools.active:
         c = min(s.bar_wave_speed_m_s for s in case.string.sections)  # the slowest section is the worst resolved
         h = case.length_m / n_elements(case)

@@ -130,6 +130,41 @@ def pipe_yield_n(case: Case, grade: str) -> float:
 OPT_KEYS = {"start_m", "grade", "max_tension_n", "fatigue_fraction", "max_fluctuation_n", "min_spacing_m",
             "bounds_m", "fd_step_m", "max_step_m", "max_iter", "tol_grad_n_per_m", "tol_step_m", "global_start"}
 TOP_KEYS = ("name", "description", "base", "overrides", "optimize")
+_NUMBER_KEYS = {"max_tension_n", "fatigue_fraction", "max_fluctuation_n", "min_spacing_m", "fd_step_m",
+                "max_step_m", "tol_grad_n_per_m", "tol_step_m"}
+GLOBAL_KEYS = ("n", "best", "seed")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_optimize_types(opt: dict[str, Any]) -> None:
+    """PlacementError naming the [optimize] key whose value has the wrong type."""
+    quote = " (write numbers without quotes)"
+    for k in _NUMBER_KEYS & set(opt):
+        if not _is_number(opt[k]):
+            raise PlacementError(f"optimize.{k}: expected a number, got {opt[k]!r}"
+                                 f"{quote if isinstance(opt[k], str) else ''}")
+    if "max_iter" in opt and (not isinstance(opt["max_iter"], int) or isinstance(opt["max_iter"], bool)):
+        raise PlacementError(f"optimize.max_iter: expected an integer, got {opt['max_iter']!r}")
+    if "grade" in opt and not isinstance(opt["grade"], str):
+        raise PlacementError(f"optimize.grade: expected a grade name such as \"G-105\", got {opt['grade']!r}")
+    if "start_m" in opt and not (isinstance(opt["start_m"], list) and opt["start_m"]
+                                 and all(_is_number(v) for v in opt["start_m"])):
+        raise PlacementError(f"optimize.start_m: expected a list of positions in m such as [1740.0, 2945.0], "
+                             f"got {opt['start_m']!r}")
+    if "bounds_m" in opt and not (isinstance(opt["bounds_m"], list) and all(
+            isinstance(b, list) and len(b) == 2 and all(_is_number(v) for v in b) for b in opt["bounds_m"])):
+        raise PlacementError("optimize.bounds_m: expected one pair [low, high] (m) per shaker, from the top")
+    gs = opt.get("global_start", {})
+    if not isinstance(gs, dict):
+        raise PlacementError("optimize.global_start must be a table: [optimize.global_start] with n, best, seed")
+    for k in gs:
+        if k not in GLOBAL_KEYS:
+            raise PlacementError(f"unknown key optimize.global_start.{k}; allowed: {', '.join(GLOBAL_KEYS)}")
+        if not isinstance(gs[k], int) or isinstance(gs[k], bool) or gs[k] < 0:
+            raise PlacementError(f"optimize.global_start.{k}: expected an integer >= 0, got {gs[k]!r}")
 
 
 def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) -> Problem:
@@ -169,6 +204,7 @@ def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) 
     for k in opt:
         if k not in OPT_KEYS:
             raise PlacementError(f"unknown key optimize.{k}; allowed: {', '.join(sorted(OPT_KEYS))}")
+    _check_optimize_types(opt)
     if not case.tools.active:
         raise PlacementError("the base case has no tools: set tools.arrangement and tools.shaker_positions_m")
     start = np.sort(np.asarray(opt.get("start_m", case.tools.shaker_positions_m), dtype=float))

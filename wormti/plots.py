@@ -550,9 +550,22 @@ def well_plot(res: Results, instances: Sequence[int] | None = None, title: str |
 
 
 def save_figure(fig, path: str | Path) -> Path:
+    """Save `fig` at `path` (format from its suffix) via a temporary name, so no half-written image is
+    left; closes the figure. ValueError with the fix when the path cannot be written."""
+    import os
+
     path = Path(path)
-    fig.savefig(path, dpi=120)
-    _pyplot().close(fig)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise ValueError(f"cannot write the figure {str(path)!r} ({exc.strerror or exc}); choose another path"
+                         ) from None
+    finally:
+        _pyplot().close(fig)
+        if tmp.exists():
+            tmp.unlink()
     return path
 
 

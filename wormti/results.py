@@ -148,7 +148,7 @@ def check_writable(path: str | Path) -> Path:
     path = Path(path)
     parent = path.resolve().parent
     if path.is_dir():
-        raise ResultsError(f"output {str(path)!r} is a directory; give a file name such as {str(path / 'run.h5')!r}")
+        raise ResultsError(f"output {str(path)!r} is a directory, not a file; choose a file path (or remove it)")
     if not parent.is_dir():
         raise ResultsError(f"output directory {str(parent)!r} does not exist; create it or choose another -o path")
     try:
@@ -168,6 +168,12 @@ def _write_coord(f: h5py.File, name: str, values: np.ndarray, units: str, long_n
     return ds
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _write_atomic(path: str | Path, fill) -> Path:
     """Create the HDF5 file at `path` via a temporary name in the same folder: `fill(h5py.File)` writes it,
     then it is renamed into place; on any failure (or interrupt) nothing is left behind."""
@@ -177,6 +183,7 @@ def _write_atomic(path: str | Path, fill) -> Path:
     try:
         with h5py.File(tmp, "w") as f:
             fill(f)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; the result gets the usual mode
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -194,11 +201,16 @@ def _read_checked(path: str | Path, fmt: str, what: str, read):
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != fmt:
                 raise ResultsError(f"{str(path)!r} is not a wormti {what} file (no format = {fmt!r} attribute)")
+            version = f.attrs.get("format_version", FORMAT_VERSION)
+            if not isinstance(version, (int, np.integer)) or version > FORMAT_VERSION:
+                raise ResultsError(f"{str(path)!r} has format version {version}, newer than this wormti reads "
+                                   f"({FORMAT_VERSION}); upgrade wormti to open it")
             return read(f)
     except ResultsError:
         raise
     except (OSError, KeyError) as exc:
-        raise ResultsError(f"{str(path)!r} is not a readable wormti {what} file ({exc}); rerun to recreate it"
+        why = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        raise ResultsError(f"{str(path)!r} is not a readable wormti {what} file ({why}); rerun to recreate it"
                            ) from None
 
 
@@ -284,7 +296,10 @@ def open_results(path: str | Path) -> Results:
 
 
 def read_group(f: h5py.Group) -> Results:
-    data = {k: f[k][()] for k in SCHEMA if k in f}
+    missing = [k for k in (*SCHEMA, "time_s") if k not in f] + ([] if "md_m" in f or "node_md_m" in f else ["md_m"])
+    if missing:
+        raise KeyError(f"missing dataset(s) {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}")
+    data = {k: f[k][()] for k in SCHEMA}
     strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     for k in ("format", "format_version", "created"):
@@ -354,9 +369,34 @@ def file_format(path: str | Path) -> str:
         with h5py.File(path, "r") as f:
             fmt = f.attrs.get("format")
     except OSError:
-        raise ResultsError(f"{str(path)!r} is not an HDF5 file written by wormti") from None
+        raise ResultsError(f"{str(path)!r} is not a readable HDF5 file (truncated or not written by wormti); "
+                           "rerun the command that wrote it") from None
     if isinstance(fmt, bytes):
         fmt = fmt.decode()
     if fmt not in (FORMAT, OPT_FORMAT):
         raise ResultsError(f"{str(path)!r} is not a wormti results, sweep or optimisation file")
     return fmt
+
+
+def file_kind(path: str | Path) -> str:
+    """'run', 'sweep' or 'optimization': what a wormti file holds; ResultsError for any other file."""
+    if file_format(path) == OPT_FORMAT:
+        return "optimization"
+    return "sweep" if "sweep_hash" in read_attrs(path) else "run"
+
+
+def check_replaceable(path: str | Path, kind: str) -> None:
+    """Refuse to overwrite an existing file at `path` unless it holds the same kind of wormti output
+    ('run' or 'optimization'): a rerun replaces its own results, never a sweep store or a foreign file."""
+    path = Path(path)
+    if not path.is_file():
+        return
+    try:
+        held = file_kind(path)
+    except ResultsError:
+        held = None
+    if held != kind:
+        what = {"sweep": "a sweep store", "run": "a run's results", "optimization": "an optimisation record",
+                None: "a file not written by wormti (or a damaged one)"}[held]
+        raise ResultsError(f"{str(path)!r} exists and holds {what}; choose another -o or delete it first")
+

@@ -80,6 +80,18 @@ def store_of(store: Path, sweep: Sweep) -> bool:
         return False
 
 
+def _shard_hashes(sdir: Path) -> set[str]:
+    """The sweep hashes of the readable shards in `sdir` (unreadable ones are rerun anyway)."""
+    out = set()
+    for path in sdir.glob("batch-*.h5"):
+        try:
+            with h5py.File(path, "r") as f:
+                out.add(str(f.attrs.get("sweep_hash", "")))
+        except OSError:
+            pass
+    return out
+
+
 def prepare(store: Path, sweep: Sweep, pl: Plan, force: bool = False) -> Path:
     """Check the store and shard folder belong to this sweep (or clear them with `force`); returns the folder."""
     sdir = shard_dir(store)
@@ -92,9 +104,11 @@ def prepare(store: Path, sweep: Sweep, pl: Plan, force: bool = False) -> Path:
     if index.exists():
         try:
             info = json.loads(index.read_text())
+            owner = info.get("sweep_hash") if isinstance(info, dict) else None
         except (OSError, ValueError):
-            info = {}
-        if info.get("sweep_hash") != sweep.sweep_hash:
+            # a damaged index: the shards carry the sweep's hash too, so they tell whose they are
+            owner = sweep.sweep_hash if _shard_hashes(sdir) <= {sweep.sweep_hash} else None
+        if owner != sweep.sweep_hash:
             if not force:
                 raise SweepError(f"{str(sdir)!r} holds shards of a different sweep file; "
                                  "choose another -o or pass --force to discard them")

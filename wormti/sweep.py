@@ -149,7 +149,12 @@ def _check_case_key(key: str, where: str, spacing: bool = False) -> None:
         return
     if len(parts) == 4 and parts[:2] == ["string", "sections"] and parts[2].isdigit() and parts[3] in SECTION_SCHEMA:
         return
-    raise SweepError(f"{where}: {key!r} is not a case key (use section.key, e.g. friction.static, "
+    import difflib
+
+    known = [f"{sec}.{k}" for sec in SCHEMA for k in SCHEMA[sec]] + [f"string.sections.0.{k}" for k in SECTION_SCHEMA]
+    match = difflib.get_close_matches(key, known, n=1)
+    hint = f"did you mean {match[0]!r}? " if match else ""
+    raise SweepError(f"{where}: {key!r} is not a case key ({hint}use section.key, e.g. friction.static, "
                      "or string.sections.0.od_m)")
 
 
@@ -447,16 +452,20 @@ def plan(sweep: Sweep, batch_size: int = BATCH_SIZE["cpu"]) -> Plan:
 # ----------------------------------------------------------------------------- estimates
 
 
+def instance_bytes(n_nodes: int, n_samples: int) -> int:
+    """Memory of one instance of n_nodes nodes and n_samples output samples in a batch: engine fields, host
+    copies, outputs (bytes, an upper estimate)."""
+    cap_n = 1 << (n_nodes - 1).bit_length()
+    engine = 8 * 20 * cap_n
+    host = 8 * (30 * n_nodes + 4 * n_samples) * 2
+    return engine + host
+
+
 def bytes_per_instance(case: Case) -> int:
-    """Memory of one instance in a batch: engine fields, host copies, outputs (bytes, an upper estimate)."""
+    """`instance_bytes` of a case."""
     from .discretise import n_elements
 
-    n = n_elements(case) + 1
-    cap_n = 1 << (n - 1).bit_length()
-    samples = case.numerics.n_steps // case.numerics.output_every + 1
-    engine = 8 * 20 * cap_n
-    host = 8 * (30 * n + 4 * samples) * 2
-    return engine + host
+    return instance_bytes(n_elements(case) + 1, case.numerics.n_steps // case.numerics.output_every + 1)
 
 
 def available_memory_bytes() -> int:
