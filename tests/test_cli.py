@@ -112,6 +112,10 @@ def test_bench_several_batch_sizes(runner):
     (["run", "--set", "friction.dynamic=0.9"], "friction.dynamic"),
     (["run", "missing.toml"], "cannot read case file"),
     (["statics", "--set", "numerics.node_spacing_m=-5"], "node_spacing_m"),
+    (["run", "--set", 'well.td_m="600"'], "expected number, got '600' (write numbers without quotes)"),
+    (["run", "--set", 'name="../x"'], "must be a plain name"),
+    (["run", "--set", "string.sections.od_m=0.13"], "(e.g. string.sections.0.od_m)"),
+    (["bench", "--instances", "100000", "--nodes", "100000", "--steps", "1"], "more than half the available memory"),
 ])
 def test_bad_input_one_line_exit_2_no_file(runner, tmp_path, args, fragment):
     out = tmp_path / "bad.h5"
@@ -121,6 +125,14 @@ def test_bad_input_one_line_exit_2_no_file(runner, tmp_path, args, fragment):
     assert res.stderr.strip().count("\n") == 0 and isinstance(res.exception, SystemExit)  # one line, handled
     assert not out.exists()
     assert not list(tmp_path.iterdir())
+
+
+def test_binary_case_file(runner, tmp_path):
+    case = tmp_path / "b.toml"
+    case.write_bytes(bytes(range(128, 256)))
+    res = runner.invoke(cli, ["run", str(case), "-o", str(tmp_path / "b.h5")])
+    assert res.exit_code == 2 and "is not a text (UTF-8) TOML file" in res.stderr
+    assert res.stderr.strip().count("\n") == 0 and not (tmp_path / "b.h5").exists()
 
 
 def test_unwritable_output(runner, tmp_path):

@@ -353,6 +353,9 @@ def test_reproduce_bad_input(tmp_path):
     assert r.exit_code == 2 and "not a study" in r.stderr
     r = invoke("reproduce", "--studies-dir", tmp_path, "-o", tmp_path / "o")
     assert r.exit_code == 2 and "lacks" in r.stderr
+    # a bad --set is found in every study before the output folder is created
+    r = invoke("reproduce", "--quick", "--only", "arrangements", "--set", "friction.statc=0.3", "-o", tmp_path / "rep")
+    assert r.exit_code == 2 and "did you mean 'static'" in r.stderr and not (tmp_path / "rep").exists()
 
 
 @pytest.mark.slow
