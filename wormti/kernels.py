@@ -141,10 +141,17 @@ def node_velocity(r, v_old, cm, invd, tn, ka, kp, lats, mus, mud, law: ti.templa
 
 
 @ti.func
-def bit_contact(q, nf, mus, mud, vfree, invd, wb, bottom, tau, dirichlet):
-    """The bit node against the hole bottom (spec §5, §8): (velocity, WOB)."""
+def bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, bottom, tau, dirichlet, law: ti.template()):
+    """The bit node against the hole bottom (spec §5, §8): (velocity, WOB).
+
+    Its friction in contact follows the law: stick_slip against the motion the bottom imposes (held by up
+    to mu_s N when that is none); seed_literal as Eq 11/21 print it, from the previous step's motion."""
     vc = (bottom - wb) / tau
-    fc = ti.select(vc == 0.0, ti.min(ti.max(q, -mus * nf), mus * nf), mud * nf * sgn(vc))
+    fc = q  # declared with q's type (lanes on the CPU, a scalar on the GPU)
+    if ti.static(law == 0):
+        fc = ti.select(vc == 0.0, ti.min(ti.max(q, -mus * nf), mus * nf), mud * nf * sgn(vc))
+    else:
+        fc = sgn(v_old) * ti.select(v_old <= 0.0, mus, mud) * nf
     wob_c = q - fc - vc / invd
     contact_on = (dirichlet == 1) | (wb + tau * vfree > bottom)
     v_new = ti.select(contact_on, vc, vfree)
@@ -729,7 +736,8 @@ class Engine:
                 invd = self.ld(g, b, N_INVD)
                 q, nf, vfree = node_velocity(r, v_old, self.ld(g, b, N_CM), invd, tn, self.ld(g, b, N_KA),
                                                  self.ld(g, b, N_KP), self.ld(g, b, N_LATS), mus, mud, law)
-                v_new, wob = bit_contact(q, nf, mus, mud, vfree, invd, wb, rop * ((k + 1) * tau), tau, dirichlet)
+                v_new, wob = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
+                                         dirichlet, law)
                 self.record(g, b, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
                 self.st(g, b, N_V, v_new)
                 self.st(g, b, N_W, wb + tau * v_new)
@@ -873,8 +881,8 @@ class Engine:
                             tn = tn0[j] + d_left
                             q, nf, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
                                                          kp[j], lats[j], mus, mud, law)
-                            v_new, wob = bit_contact(q, nf, mus, mud, vfree, invd[j], w0, rop * ((k + 1) * tau),
-                                                     tau, dirichlet)
+                            v_new, wob = bit_contact(q, nf, mus, mud, vfree, v_old, invd[j], w0,
+                                                     rop * ((k + 1) * tau), tau, dirichlet, law)
                             rec = tn
                         else:
                             ds = d_left + d_right

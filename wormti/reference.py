@@ -91,7 +91,11 @@ class Reference:
         vfree = v_new[:, -1]
         bottom = b.rop_m_s * ((k + 1) * b.time_step_s)
         vc = (bottom - wb) / b.time_step_s
-        fc = np.where(vc == 0, np.clip(qb, -b.mu_s * nb, b.mu_s * nb), b.mu_d * nb * _sgn(vc))
+        if law == 0:  # stick_slip: against the motion the bottom imposes, held by up to mu_s N when none
+            fc = np.where(vc == 0, np.clip(qb, -b.mu_s * nb, b.mu_s * nb), b.mu_d * nb * _sgn(vc))
+        else:  # seed_literal: Eq 11/21 as printed, from the previous step's motion
+            vo = self.v[:, -1]
+            fc = _sgn(vo) * np.where(vo <= 0, b.mu_s, b.mu_d) * nb
         wob_c = qb - fc - vc / b.inv_d[:, -1]
         contact_on = (b.dirichlet == 1) | (wb + b.time_step_s * vfree > bottom)
         v_new[:, -1] = np.where(contact_on, vc, vfree)
