@@ -166,3 +166,27 @@ def test_not_toml(tmp_path):
 def test_every_case_file_loads(name):
     case, _ = load_case(f"{CASES}/{name}.toml")
     assert case.name == name
+
+
+def test_the_readmes_case_and_sweep_examples_load(tmp_path):
+    """Every TOML example in README.md is real input: the case file loads, the sweep file plans (with its
+    base beside it, as in sweeps/), and the spacing axis loads as a sweep of its own."""
+    import re
+    import shutil
+    from pathlib import Path
+
+    from wormti.sweep import load_sweep, plan
+
+    blocks = re.findall(r"```toml\n(.*?)```", Path("README.md").read_text(), flags=re.S)
+    case = next(b for b in blocks if b.startswith('name = "my_well"'))
+    sweep = next(b for b in blocks if b.startswith('name = "amplitude_24hz"'))
+    spacing = next(b for b in blocks if b.startswith("[[grid]]\nkey = \"tools.shaker_spacing_m\""))
+    c, _ = load_case(write(tmp_path, case))
+    assert c.name == "my_well"
+    (tmp_path / "cases").mkdir()
+    (tmp_path / "paper").mkdir()
+    shutil.copy(f"{CASES}/horizontal_3000.toml", tmp_path / "cases")
+    sw = load_sweep(write(tmp_path / "paper", sweep, "s.toml"))
+    assert len(plan(sw, 512).batches) >= 1 and sw.monte_carlo.n == 64
+    sp = load_sweep(write(tmp_path / "paper", 'base = "../cases/horizontal_3000.toml"\n' + spacing, "sp.toml"))
+    assert len(plan(sp, 512).cases) >= 2

@@ -9,11 +9,11 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import tomli_w
-import tomllib
 
 from . import units
 from .case import Case, Drilling, Fluid, Friction, Numerics

@@ -225,7 +225,7 @@ def read_attrs(path: str | Path, optimization: bool = False) -> dict[str, Any]:
 def _stamp(f: h5py.Group, fmt: str, attrs: dict[str, Any]) -> None:
     f.attrs["format"] = fmt
     f.attrs["format_version"] = FORMAT_VERSION
-    f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     for k, v in attrs.items():
         f.attrs[k] = v
 
