@@ -389,3 +389,19 @@ def test_case_level_sweep_over_td_runs_as_separate_batches(tmp_path):
     ds = xr.open_dataset(out, engine="h5netcdf")
     assert ds["max_velocity_m_s"].dims == ("instance", "node") and "node_md_m" in ds
     ds.close()
+
+
+def test_a_damaged_shard_is_not_taken_as_finished(mc_store, tmp_path):
+    import h5py
+
+    from wormti.study import shard_ok, write_shard
+
+    _, out, _ = mc_store
+    res = open_results(out)
+    shard = tmp_path / "batch-0000.h5"
+    write_shard(shard, res, "h", 0, list(range(res.n_instances)))
+    assert shard_ok(shard, "h", list(range(res.n_instances)))
+    assert not shard_ok(shard, "other", list(range(res.n_instances)))
+    with h5py.File(shard, "a") as f:
+        del f["wob_mean_n"]
+    assert not shard_ok(shard, "h", list(range(res.n_instances)))  # rerun, not assembled into a broken store

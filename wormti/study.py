@@ -59,10 +59,14 @@ def write_shard(path: Path, res: Results, sweep_hash: str, batch_id: int, instan
 
 
 def shard_ok(path: Path, sweep_hash: str, instances: list[int]) -> bool:
-    """A finished shard of this sweep for exactly these instances (anything else is rerun)."""
+    """A finished shard of this sweep for exactly these instances, with every dataset (anything else is
+    rerun: shards are renamed into place complete, so only later damage makes one fail here)."""
+    from .results import SCHEMA
+
     try:
         with h5py.File(path, "r") as f:
-            return f.attrs.get("sweep_hash") == sweep_hash and json.loads(f.attrs["instances"]) == instances
+            return (f.attrs.get("sweep_hash") == sweep_hash and json.loads(f.attrs["instances"]) == instances
+                    and all(k in f for k in (*SCHEMA, "time_s")))
     except (OSError, KeyError, ValueError):
         return False
 
