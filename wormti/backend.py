@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import sys
 from dataclasses import dataclass
@@ -33,15 +34,25 @@ _current: BackendConfig | None = None
 _ti = None
 
 
+TAICHI_LOG: list[str] = []
+"""What Taichi printed (its banner, "Starting on arch=..."): kept here, not on the console, so stdout stays
+clean for --json and an error stays one line; printed to stderr too when WORMTI_DEBUG is set."""
+
+
 @contextlib.contextmanager
 def _quiet_stdout():
-    """Taichi prints its banner with plain print: keep stdout clean for --json output."""
+    """Taichi prints its banner with plain print: collect it in TAICHI_LOG instead."""
     saved = sys.stdout
-    sys.stdout = sys.stderr
+    buf = io.StringIO()
+    sys.stdout = buf
     try:
         yield
     finally:
         sys.stdout = saved
+        text = buf.getvalue()
+        TAICHI_LOG.extend(line for line in text.splitlines() if line.strip())
+        if text and os.environ.get("WORMTI_DEBUG"):
+            sys.stderr.write(text)
 
 
 def taichi():
