@@ -54,11 +54,28 @@ def handles_errors(fn):
     def wrapper(*args, **kwargs):
         from wormti.backend import BackendError
 
+        shown: set[str] = set()
+
+        def show_warnings(caught) -> None:
+            for w in caught:
+                msg = str(w.message)
+                # Python 3.12 raises SyntaxWarnings for escapes in Taichi's own sources at import
+                if not issubclass(w.category, (DeprecationWarning, SyntaxWarning)) and msg not in shown:
+                    shown.add(msg)
+                    click.echo(f"warning: {msg}", err=True)
+
+        def unraisable(info) -> None:
+            # a Ctrl-C raised inside a weakref callback or __del__ is dropped by Python: it is remembered
+            # (check_interrupt) rather than printed as a traceback
+            if not issubclass(info.exc_type, KeyboardInterrupt):
+                previous_hook(info)
+
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             _INTERRUPT["seen"] = False
             main_thread = threading.current_thread() is threading.main_thread()
             previous = signal.signal(signal.SIGINT, _on_sigint) if main_thread else None
+            previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
             try:
                 return fn(*args, **kwargs)
             except (ValueError, BackendError) as exc:
@@ -66,21 +83,17 @@ def handles_errors(fn):
                     raise
                 raise UsageProblem(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
             except KeyboardInterrupt:
+                show_warnings(caught)  # before the message, which is the last line
                 # results files are written atomically, so none is left half-written; a sweep keeps its
                 # finished batches and an optimisation its engine calls (rerunning the same command resumes)
                 click.echo("interrupted: no partial results file was left; a sweep or an optimisation resumes "
                            "from its finished work when the same command is rerun", err=True)
                 sys.exit(130)
             finally:
+                sys.unraisablehook = previous_hook
                 if main_thread:
                     signal.signal(signal.SIGINT, previous)
-                shown = set()
-                for w in caught:
-                    msg = str(w.message)
-                    # Python 3.12 raises SyntaxWarnings for escapes in Taichi's own sources at import
-                    if not issubclass(w.category, (DeprecationWarning, SyntaxWarning)) and msg not in shown:
-                        shown.add(msg)
-                        click.echo(f"warning: {msg}", err=True)
+                show_warnings(caught)
 
     return wrapper
 

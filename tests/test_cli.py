@@ -155,6 +155,27 @@ def test_run_replaces_its_own_results_but_not_other_files(runner, tmp_path):
     assert not blocked.with_suffix(".h5").exists()  # refused before running
 
 
+def test_a_ctrl_c_dropped_by_python_prints_no_traceback(capsys):
+    """Python reports an exception raised in __del__ / a weakref callback instead of raising it; for a
+    Ctrl-C that report (a traceback) is suppressed while a command runs: the interrupt is remembered."""
+    import gc
+
+    from wormti_cli import common
+
+    class Dropped:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    @common.handles_errors
+    def command():
+        Dropped()
+        gc.collect()
+        return common._INTERRUPT["seen"]
+
+    command()
+    assert "Traceback" not in capsys.readouterr().err
+
+
 def test_debug_env_shows_the_traceback(runner, tmp_path, monkeypatch):
     from wormti.casefile import CaseError
     from wormti_cli.common import DEBUG_ENV

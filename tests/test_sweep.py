@@ -405,3 +405,26 @@ def test_a_damaged_shard_is_not_taken_as_finished(mc_store, tmp_path):
     with h5py.File(shard, "a") as f:
         del f["wob_mean_n"]
     assert not shard_ok(shard, "h", list(range(res.n_instances)))  # rerun, not assembled into a broken store
+
+
+def test_leftovers_of_an_interrupt_are_cleared(mc_store, tmp_path):
+    """An interrupt between writing the store and removing the shards leaves the folder: the rerun (which
+    finds the store complete) removes it. A shard half-written by a killed worker is removed on resume."""
+    import shutil
+
+    from wormti import study
+    from wormti.sweep import shard_dir
+
+    p, out, _ = mc_store
+    copy = tmp_path / "a.h5"
+    shutil.copy(out, copy)
+    (shard_dir(copy)).mkdir()
+    (shard_dir(copy) / "batch-0000.h5").write_bytes(b"left over")
+    sw = load_sweep(p)
+    assert study.run_sweep(sw, plan(sw, 64), copy)["batches_run"] == 0
+    assert not shard_dir(copy).exists()
+    fresh = tmp_path / "b.h5"
+    sdir = study.prepare(fresh, sw, plan(sw, 64))
+    (sdir / ".batch-0000.h5.123.tmp").write_bytes(b"\x89HDF truncated")
+    study.prepare(fresh, sw, plan(sw, 64))
+    assert not list(sdir.glob(".*.tmp"))

@@ -36,6 +36,25 @@ def _worker_task(cases, baseline_flags, batch_id, shard_path, sweep_hash, instan
     return batch_id, time.perf_counter() - t0, os.getpid()
 
 
+def _local_cluster(LocalCluster, n: int):
+    """n single-threaded worker processes here, quiet on the shared terminal: they ignore Ctrl-C (the
+    driver stops them; an ignored signal stays ignored in the processes they start) and log errors only
+    (the cancelled tasks of an interrupted sweep are expected, not warnings)."""
+    import logging
+    import signal
+    import threading
+
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")  # read by the worker processes at start
+    logging.getLogger("distributed").setLevel(logging.ERROR)      # the scheduler runs in this process
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+
+
 def connect(scheduler: str, timeout_s: float = 5.0):
     """A dask.distributed Client for an address or `local[:N]` (the cluster is closed with the client)."""
     try:
@@ -46,8 +65,7 @@ def connect(scheduler: str, timeout_s: float = 5.0):
         n = scheduler.partition(":")[2] or str(os.cpu_count() or 1)
         if not n.isdigit() or int(n) < 1:
             raise SweepError(f"--scheduler {scheduler!r}: use local:N with N >= 1 workers")
-        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None)
-        return Client(cluster)
+        return Client(_local_cluster(LocalCluster, int(n)))
     try:
         return Client(scheduler, timeout=f"{timeout_s}s")
     except (OSError, TimeoutError) as exc:

@@ -120,6 +120,8 @@ def prepare(store: Path, sweep: Sweep, pl: Plan, force: bool = False) -> Path:
     if force and store.exists() and not same:
         store.unlink()
     sdir.mkdir(exist_ok=True)
+    for tmp in sdir.glob(".batch-*.tmp"):  # a shard half-written by a process killed mid-write
+        tmp.unlink(missing_ok=True)
     _atomic_json(index, {"sweep_hash": sweep.sweep_hash, "batches": len(pl.batches), "done": _done(sdir, sweep, pl)})
     return sdir
 
@@ -141,6 +143,8 @@ def run_sweep(sweep: Sweep, pl: Plan, store: str | Path, engine: str = "taichi",
         try:
             old = read_attrs(store)
             if old.get("sweep_hash") == sweep.sweep_hash and old.get("complete") == 1:
+                # an interrupt between writing the store and removing the shards leaves the folder
+                shutil.rmtree(shard_dir(store), ignore_errors=True)
                 return {**summary, "batches_run": 0, "elapsed_s": 0.0, "resumed": True}
         except ResultsError:
             pass
