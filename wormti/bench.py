@@ -105,18 +105,13 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
         raise ValueError("--block-threads applies to the GPU kernel: use it with --arch cuda or vulkan")
     if min(sizes) < 1:
         raise ValueError("bench needs --instances >= 1")
-    from .sweep import available_memory_bytes, instance_bytes
+    cfg = backend.init(arch, threads)  # an unavailable arch fails here, before the batch is built
+    from .sweep import check_fits, instance_bytes
 
-    need = max(sizes) * instance_bytes(nodes, steps // 20 + 1)  # output every 20 steps (0.01 s at 5e-4 s)
-    avail = available_memory_bytes() // 2
-    if need > avail:
-        fit = max(1, avail // instance_bytes(nodes, steps // 20 + 1))
-        raise ValueError(f"a bench of {max(sizes)} instances x {nodes} nodes needs about {need / 2**30:.1f} GiB, "
-                         f"more than half the available memory ({avail / 2**30:.1f} GiB); use --instances {fit} "
-                         "or fewer nodes")
+    per = instance_bytes(nodes, steps // 20 + 1)  # output every 20 steps (0.01 s at 5e-4 s)
+    check_fits(max(sizes) * per, per, f"a bench of {max(sizes)} instances x {nodes} nodes", "--instances")
     # the distinct instances are built once (discretisation and statics take ~15 ms each); each size takes
     # the first B of them, repeated when B exceeds them
-    cfg = backend.init(arch, threads)  # an unavailable arch fails here, before the batch is built
     base = bench_batch(min(max(sizes), DISTINCT), nodes, steps)
     runs = []
     for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all

@@ -479,17 +479,24 @@ def available_memory_bytes() -> int:
     return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
-def check_memory(pl: Plan, batch_size: int, fraction: float = 0.5) -> None:
-    """Refuse a batch size whose batches would not fit in `fraction` of the available memory."""
+def peak_batch_bytes(pl: Plan) -> int:
+    """`bytes_per_instance` summed over the plan's largest batch."""
+    return max(sum(bytes_per_instance(pl.cases[i]) for i in b) for b in pl.batches)
+
+
+def check_fits(need_bytes: float, per_instance_bytes: float, what: str, option: str, fraction: float = 0.5) -> None:
+    """SweepError when `what` (needing `need_bytes`) exceeds `fraction` of the available memory, naming the
+    value of `option` (instances) that fits."""
     avail = available_memory_bytes() * fraction
-    worst = max(sum(bytes_per_instance(pl.cases[i]) for i in b) for b in pl.batches)
-    if worst > avail:
-        per = max(bytes_per_instance(c) for c in pl.cases)
-        suggest = max(1, int(avail // per))
-        raise SweepError(
-            f"a batch of {batch_size} instances needs about {worst / 2**30:.1f} GiB, more than half the available "
-            f"memory ({avail / 2**30:.1f} GiB); use --batch-size {suggest}"
-        )
+    if need_bytes > avail:
+        raise SweepError(f"{what} needs about {need_bytes / 2**30:.1f} GiB, more than half the available memory "
+                         f"({avail / 2**30:.1f} GiB); use {option} {max(1, int(avail // per_instance_bytes))}")
+
+
+def check_memory(pl: Plan, batch_size: int) -> None:
+    """Refuse a batch size whose batches would not fit in half the available memory."""
+    check_fits(peak_batch_bytes(pl), max(bytes_per_instance(c) for c in pl.cases),
+               f"a batch of {batch_size} instances", "--batch-size")
 
 
 ASSUMED_CPU_RATE = 2.0e8
@@ -506,7 +513,7 @@ def dry_run_estimate(pl: Plan, arch: str = "cpu", threads: int | None = None) ->
         "estimated_seconds": work / (ASSUMED_CPU_RATE * thr) if arch == "cpu" else None,
         "threads": thr if arch == "cpu" else None,
         "assumed_rate_per_thread": ASSUMED_CPU_RATE if arch == "cpu" else None,
-        "peak_batch_bytes": max(sum(bytes_per_instance(pl.cases[i]) for i in b) for b in pl.batches),
+        "peak_batch_bytes": peak_batch_bytes(pl),
     }
 
 
