@@ -146,24 +146,27 @@ def _jsonable(x):
 
 @contextlib.contextmanager
 def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step") -> Iterator[Callable]:
-    """A tqdm bar on stderr (done, rate, time left) for the `with` block; yields callback(done, total).
+    """A tqdm bar on stderr (done, rate, time left) for the `with` block; yields callback(done, total[, note]).
 
-    The bar is drawn from the first update on (so an early error prints alone) and closed on any exit.
+    The bar is drawn from the first update on (so an early error prints alone) and closed on any exit;
+    `note` is shown after the rate. Print lines above it with `echo_above`.
     """
     from tqdm import tqdm
 
     state: dict = {}
 
-    def update(done: float, total_now: int) -> None:
+    def update(done: float, total_now: int | None, note: str | None = None) -> None:
         check_interrupt()
         bar = state.get("bar")
         if bar is None:
             bar = state["bar"] = tqdm(
-                total=total_now or total, desc=desc, unit=unit, unit_scale=unit == "step", file=sys.stderr,
-                disable=not enabled, leave=False, dynamic_ncols=True,
-                bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} {unit}s [{elapsed}<{remaining}, {rate_fmt}]")
+                total=total_now or total or None, desc=desc, unit=unit, unit_scale=unit == "step",
+                file=sys.stderr, disable=not enabled, leave=False, dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} {unit}s [{elapsed}<{remaining}, {rate_fmt}{postfix}]")
         if total_now and bar.total != total_now:  # the total may only be known once work starts
             bar.total = total_now
+        if note:
+            bar.set_postfix_str(note, refresh=False)
         bar.update(done - bar.n)
 
     try:
@@ -171,3 +174,10 @@ def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "step"
     finally:
         if "bar" in state:
             state["bar"].close()
+
+
+def echo_above(message: str) -> None:
+    """A line on stderr above any progress bar (which is redrawn below it)."""
+    from tqdm import tqdm
+
+    tqdm.write(message, file=sys.stderr)

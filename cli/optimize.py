@@ -6,7 +6,7 @@ import click
 
 from wormti.simulate import provenance
 
-from .common import case_options, check_interrupt, emit_json, engine_options, handles_errors, json_option
+from .common import case_options, echo_above, emit_json, engine_options, handles_errors, json_option, progress_bar
 
 
 def _n(k: int, noun: str) -> str:
@@ -41,29 +41,19 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
     starts = starts_from_store(start_from, prob) if start_from else None
     backend.init(arch, threads)
 
-    import sys
+    with progress_bar(0, "optimising", enabled=not as_json, unit="engine call") as update:
 
-    from tqdm import tqdm
+        def on_call(calls, points, best):
+            update(calls, 0, f"{points} layouts, best delta WOB {best / 1e3:.1f} kN")
 
-    bar = tqdm(total=None, desc="optimising", unit=" engine batch", file=sys.stderr, disable=as_json, leave=False)
+        def progress(kind, r):
+            if not as_json:
+                echo_above(f"{kind:6s} search: {_n(r.iterations, 'move')} ({_n(r.rejected, 'rejected step')}), "
+                           f"delta WOB {-r.f / 1e3:.1f} kN at [{', '.join(f'{v:.0f}' for v in r.x)}] m "
+                           f"({r.reason})")
 
-    def on_call(calls, points, best):
-        check_interrupt()
-        bar.set_postfix_str(f"{points} layouts, best delta WOB {best / 1e3:.1f} kN")
-        bar.update(calls - bar.n)
-
-    def progress(kind, r):
-        if not as_json:
-            bar.clear()
-            click.echo(f"{kind:6s} search: {_n(r.iterations, 'move')} ({_n(r.rejected, 'rejected step')}), "
-                       f"delta WOB {-r.f / 1e3:.1f} kN at [{', '.join(f'{v:.0f}' for v in r.x)}] m ({r.reason})",
-                       err=True)
-
-    try:
         outcome, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
                                                starts=starts, progress=progress, on_call=on_call)
-    finally:
-        bar.close()
     elapsed = summary["elapsed_s"]
     summary["output"] = str(out)
     if as_json:

@@ -117,11 +117,6 @@ QUICK_SETS = ("numerics.duration_s=3.5", "numerics.settle_s=1.0")
 QUICK_MAX_ITER = 2
 
 
-def _study_sweep(path, store, sets, quick, arch, threads, batch_size, show, force):
-    from wormti.reproduce import run_study_sweep
-
-    with progress_bar(0, path.stem, enabled=show, unit="instance") as update:
-        return run_study_sweep(path, store, sets, quick, arch, threads, batch_size, force, update)
 
 
 @click.command()
@@ -156,7 +151,7 @@ def reproduce(outdir, quick, only, studies_dir, sets, batch_size, force, arch, t
     for s in only:
         if s not in STUDIES:
             fail(f"--only {s!r}: not a study; choose from {', '.join(STUDIES)}")
-    from wormti.reproduce import find_studies, run_study_optimization
+    from wormti.reproduce import OPTIMIZATION_STUDY, find_studies, load_study, run_study_optimization, run_study_sweep
 
     src = find_studies(studies_dir)
     chosen = [s for s in STUDIES if not only or s in only]
@@ -164,12 +159,8 @@ def reproduce(outdir, quick, only, studies_dir, sets, batch_size, force, arch, t
     if missing:
         fail(f"{src} lacks {', '.join(m + '.toml' for m in missing)}; give --studies-dir or --only")
     all_sets = [*(QUICK_SETS if quick else ()), *sets]
-    # every study file with these settings must load before anything is created or run
-    from wormti.placement import load_problem
-    from wormti.sweep import load_sweep
-
-    for s in chosen:
-        (load_problem if s == "optimize_well_4200" else load_sweep)(src / f"{s}.toml", all_sets)
+    # every study file with these settings loads before anything is created or run
+    loaded = {s: load_study(src / f"{s}.toml", all_sets, quick, QUICK_MAX_ITER) for s in chosen}
     out = Path(outdir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -180,11 +171,12 @@ def reproduce(outdir, quick, only, studies_dir, sets, batch_size, force, arch, t
     for s in chosen:
         t0 = time.perf_counter()
         store = out / f"{s}{'-quick' if quick else ''}.h5"
-        if s == "optimize_well_4200":
-            run_study_optimization(src / f"{s}.toml", store, all_sets, quick, arch, threads, force, QUICK_MAX_ITER)
+        if s == OPTIMIZATION_STUDY:
+            run_study_optimization(loaded[s], store, all_sets, quick, arch, threads, force)
             stores[s] = open_optimization(store)
         else:
-            _study_sweep(src / f"{s}.toml", store, all_sets, quick, arch, threads, batch_size, not as_json, force)
+            with progress_bar(0, s, enabled=not as_json, unit="instance") as update:
+                run_study_sweep(loaded[s], store, arch, threads, batch_size, force, update)
             stores[s] = open_store(store)
         timings[s] = time.perf_counter() - t0
         if not as_json:

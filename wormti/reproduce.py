@@ -54,18 +54,33 @@ def _refuse_other(out: Path, same: bool, force: bool) -> None:
                              "or pass --force to overwrite it")
 
 
-def run_study_sweep(path: Path, out: Path, sets, quick: bool, arch: str = "cpu", threads: int | None = None,
+OPTIMIZATION_STUDY = "optimize_well_4200"
+"""The placement study; every other study file is a sweep."""
+
+
+def load_study(path: Path, sets, quick: bool, quick_max_iter: int = 2):
+    """The study file at `path` with the overrides `sets`: a Sweep (with --quick, its drag axis cut to the
+    default), or for OPTIMIZATION_STUDY a placement Problem (with --quick, `quick_max_iter` iterations and
+    no global start). Raises the loaders' one-line errors."""
+    from .placement import load_problem
+    from .sweep import load_sweep
+
+    if Path(path).stem == OPTIMIZATION_STUDY:
+        prob = load_problem(path, list(sets), quick_max_iter if quick else None)
+        return replace(prob, options=replace(prob.options, global_n=0)) if quick else prob
+    sw = load_sweep(path, list(sets))
+    return only_default_drag(sw) if quick else sw
+
+
+def run_study_sweep(sw, out: Path, arch: str = "cpu", threads: int | None = None,
                     batch_size: int | None = None, force: bool = False,
                     progress: Callable[[float, int], None] | None = None) -> dict:
-    """Run (or reuse, when `out` holds the same sweep) one sweep study into `out`."""
+    """Run (or reuse, when `out` holds the same sweep) one sweep study (from `load_study`) into `out`."""
     from . import backend
     from .simulate import sweep_provenance
     from .study import run_sweep, store_of
-    from .sweep import default_batch_size, load_sweep, plan
+    from .sweep import default_batch_size, plan
 
-    sw = load_sweep(path, list(sets))
-    if quick:
-        sw = only_default_drag(sw)
     pl = plan(sw, batch_size or default_batch_size(arch))
     _refuse_other(out, store_of(out, sw), force)
     backend.init(arch, threads)
@@ -73,17 +88,15 @@ def run_study_sweep(path: Path, out: Path, sets, quick: bool, arch: str = "cpu",
                      provenance=sweep_provenance(sw, arch))
 
 
-def run_study_optimization(path: Path, out: Path, sets, quick: bool, arch: str = "cpu",
-                           threads: int | None = None, force: bool = False, quick_max_iter: int = 2) -> dict:
-    """Run (or reuse, when `out` holds the same problem and settings) the placement study."""
+def run_study_optimization(prob, out: Path, sets, quick: bool, arch: str = "cpu",
+                           threads: int | None = None, force: bool = False) -> dict:
+    """Run (or reuse, when `out` holds the same problem and settings) the placement study (from
+    `load_study` with the same `sets` and `quick`)."""
     from . import backend
-    from .placement import load_problem, optimise_and_record
+    from .placement import optimise_and_record
     from .results import ResultsError, read_attrs
     from .simulate import provenance
 
-    prob = load_problem(path, list(sets), quick_max_iter if quick else None)
-    if quick:
-        prob = replace(prob, options=replace(prob.options, global_n=0))
     settings = json.dumps({"sets": list(sets), "quick": bool(quick)})
     same = False
     if out.exists():
