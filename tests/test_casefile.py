@@ -190,3 +190,24 @@ def test_the_readmes_case_and_sweep_examples_load(tmp_path):
     assert len(plan(sw, 512).batches) >= 1 and sw.monte_carlo.n == 64
     sp = load_sweep(write(tmp_path / "paper", 'base = "../cases/horizontal_3000.toml"\n' + spacing, "sp.toml"))
     assert len(plan(sp, 512).cases) >= 2
+
+
+def test_numerics_warnings_come_once_with_the_run():
+    """An under-resolved excitation and an output interval that is not a whole number of steps are each
+    warned about once per run (by the batch; loading the case only refuses what cannot run)."""
+    import warnings
+
+    from wormti.discretise import ResolutionWarning
+    from wormti.simulate import simulate
+
+    sets = ["well.td_m=300", "tools.shaker_positions_m=[100.0, 200.0]", "tools.frequency_hz=200",
+            "numerics.time_step_s=3e-4", "numerics.duration_s=0.06", "numerics.settle_s=0", "tools.start_s=0.01"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        case, _ = load_case(None, sets)
+        assert not caught  # loading warns about nothing
+        simulate(case)
+    msgs = [str(w.message) for w in caught if issubclass(w.category, ResolutionWarning)]
+    assert sum("nodes per wavelength" in m for m in msgs) == 1
+    assert sum("output_interval_s = 0.01 s is not a whole number of time steps" in m for m in msgs) == 1
+    assert not any("duration_s" in m for m in msgs)  # 0.06 s is 200 steps of 3e-4 s

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .case import Case, Fluid
-from .discretise import Grid, check_numerics, discretise, shaker_table
+from .discretise import Grid, discretise, shaker_table, warn_resolution, warn_rounding
 from .statics import StaticState, solve_statics
 from .tools import PULSE_SHAPES, Tools
 
@@ -127,9 +127,12 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         g = grid_cache[key]
         if skey not in stat_cache:
             stat_cache[skey] = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, c.friction.sign)
-        if (key, c.tools.active, c.tools.frequency_hz) not in checked:  # the resolution warning, per frequency
-            check_numerics(c)
-            checked.add((key, c.tools.active, c.tools.frequency_hz))
+        # each warning once per batch: rounding per numerics, resolution per grid and frequency
+        for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
+                                ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c)):
+            if what not in checked:
+                warn(arg)
+                checked.add(what)
         grids.append(g)
         stats.append(stat_cache[skey])
         tables.append(shaker_table(c, g))

@@ -18,6 +18,8 @@ from .casefile import load_case
 
 DISTINCT = 1024
 """Distinct instances built (discretised, statics solved); a larger batch repeats them (same work per node)."""
+OUTPUT_INTERVAL_S = 0.01
+"""The bench batch's output interval (as a run's default): its samples count in memory and in the work."""
 GPU_INSTANCES = (1024, 8192, 32768)
 GPU_NODES = 841
 """`wormti bench --arch cuda` defaults: the 4200 m well at 5 m, from a GPU-filling batch down."""
@@ -37,7 +39,7 @@ def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000) -> B
         "well.landing_inc_deg=90", 'tools.arrangement="earthworm"',
         f"tools.shaker_positions_m=[{0.25 * td:.1f}, {0.5 * td:.1f}, {0.75 * td:.1f}]",
         "tools.start_s=0", "numerics.settle_s=0", f"numerics.duration_s={steps * Numerics.time_step_s}",
-        "numerics.output_interval_s=0.01",
+        f"numerics.output_interval_s={OUTPUT_INTERVAL_S}",
     ]
     base, _ = load_case(None, sets)
     from dataclasses import replace
@@ -58,18 +60,22 @@ def time_engine(batch: Batch, block_threads: int | None = None) -> float:
     from . import kernels
 
     eng = kernels.engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers)
-    eng.block_threads = block_threads
-    eng.load(batch)
-    every = batch.output_every
-    eng.advance(0, every)  # compile + warm-up
-    kernels.ti.sync()
-    t0 = time.perf_counter()
-    # in launches of at most SAMPLES_PER_CHUNK output samples, as a run does (the series fields hold no more)
-    chunk = kernels.SAMPLES_PER_CHUNK * every
-    for k in range(every, every + batch.n_steps, chunk):
-        eng.advance(k, min(chunk, every + batch.n_steps - k))
-    kernels.ti.sync()
-    return time.perf_counter() - t0
+    shared = eng.block_threads
+    eng.block_threads = block_threads  # the engine is shared with later runs: its own setting is restored
+    try:
+        eng.load(batch)
+        every = batch.output_every
+        eng.advance(0, every)  # compile + warm-up
+        kernels.ti.sync()
+        t0 = time.perf_counter()
+        # in launches of at most SAMPLES_PER_CHUNK output samples, as a run does (the series fields hold no more)
+        chunk = kernels.SAMPLES_PER_CHUNK * every
+        for k in range(every, every + batch.n_steps, chunk):
+            eng.advance(k, min(chunk, every + batch.n_steps - k))
+        kernels.ti.sync()
+        return time.perf_counter() - t0
+    finally:
+        eng.block_threads = shared
 
 
 def time_reference(batch: Batch, steps: int) -> tuple[float, int]:
@@ -96,7 +102,8 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
     batch size the figures are top-level keys; with several, `runs` lists one entry per size and the
     top-level figures are those of the largest.
     """
-    from .kernels import GPU_ARCHS, block_shape
+    from .backend import GPU_ARCHS
+    from .kernels import block_shape
 
     gpu = arch in GPU_ARCHS
     sizes = (instances,) if isinstance(instances, int) else tuple(instances or (GPU_INSTANCES if gpu else (1024,)))
@@ -108,7 +115,7 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
     cfg = backend.init(arch, threads)  # an unavailable arch fails here, before the batch is built
     from .sweep import check_fits, instance_bytes
 
-    per = instance_bytes(nodes, steps // 20 + 1)  # output every 20 steps (0.01 s at 5e-4 s)
+    per = instance_bytes(nodes, steps // round(OUTPUT_INTERVAL_S / Numerics.time_step_s) + 1)
     check_fits(max(sizes) * per, per, f"a bench of {max(sizes)} instances x {nodes} nodes", "--instances")
     # the distinct instances are built once (discretisation and statics take ~15 ms each); each size takes
     # the first B of them, repeated when B exceeds them

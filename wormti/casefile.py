@@ -17,7 +17,7 @@ import tomli_w
 
 from . import units
 from .case import Case, Drilling, Fluid, Friction, Numerics
-from .discretise import check_numerics, check_stability
+from .discretise import check_stability
 from .drillstring import DrillString, Section
 from .tools import Tools
 from .well import Well, read_survey_csv
@@ -342,9 +342,7 @@ def load_case(path: str | Path | None = None, sets: list[str] | tuple[str, ...] 
     raw = default_raw() if path is None else read_case_file(path)
     raw = absolute_paths(apply_overrides(raw, sets), Path.cwd())
     res = resolve(raw)
-    case = build_case(res)
-    check_numerics(case)  # stable (build_case checked); warn here, once, on an under-resolved excitation
-    return case, res
+    return build_case(res), res  # stable (build_case checks); the numerics warnings come with the batch
 
 
 def resolved_toml(res: dict[str, Any]) -> str:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .case import Case
+from .case import Case, Numerics
 from .tools import attenuation_per_m
 from .units import G_M_S2
 
@@ -75,10 +75,8 @@ def check_stability(case: Case) -> None:
         )
 
 
-def check_numerics(case: Case) -> None:
-    """`check_stability`, and warnings on under-resolved excitation and on times rounded to whole steps."""
-    check_stability(case)
-    num = case.numerics
+def warn_rounding(num: Numerics) -> None:
+    """Warn when the output interval or the duration is not a whole number of time steps (it is rounded)."""
     for key, value, steps in (("output_interval_s", num.output_interval_s, num.output_every),
                               ("duration_s", num.duration_s, num.n_steps)):
         used = steps * num.time_step_s
@@ -86,6 +84,10 @@ def check_numerics(case: Case) -> None:
             warnings.warn(f"numerics.{key} = {value:g} s is not a whole number of time steps ({num.time_step_s:g} s): "
                           f"{used:.6g} s is used ({steps} steps); make it a multiple of time_step_s",
                           ResolutionWarning, stacklevel=2)
+
+
+def warn_resolution(case: Case) -> None:
+    """Warn when the tools' frequency has fewer than 10 nodes per wavelength (none without tools)."""
     if case.tools.active:
         c = min(s.bar_wave_speed_m_s for s in case.string.sections)  # the slowest section is the worst resolved
         h = case.length_m / n_elements(case)

@@ -295,8 +295,13 @@ def open_results(path: str | Path) -> Results:
     return _read_checked(path, FORMAT, "results", read_group)
 
 
+def missing_datasets(f: h5py.Group) -> list[str]:
+    """The datasets a results group must hold (every SCHEMA entry, time_s, md_m) that `f` lacks."""
+    return [k for k in (*SCHEMA, "time_s") if k not in f] + ([] if "md_m" in f or "node_md_m" in f else ["md_m"])
+
+
 def read_group(f: h5py.Group) -> Results:
-    missing = [k for k in (*SCHEMA, "time_s") if k not in f] + ([] if "md_m" in f or "node_md_m" in f else ["md_m"])
+    missing = missing_datasets(f)
     if missing:
         raise KeyError(f"missing dataset(s) {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}")
     data = {k: f[k][()] for k in SCHEMA}

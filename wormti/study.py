@@ -20,7 +20,7 @@ import h5py
 import numpy as np
 
 from .batch import build_batch
-from .results import Results, ResultsError, read_attrs, read_group, write_group, write_results
+from .results import Results, ResultsError, missing_datasets, read_attrs, read_group, write_group, write_results
 from .simulate import run_raw
 from .sweep import Plan, Sweep, SweepError, _atomic_json, param_columns, shard_dir
 
@@ -61,12 +61,10 @@ def write_shard(path: Path, res: Results, sweep_hash: str, batch_id: int, instan
 def shard_ok(path: Path, sweep_hash: str, instances: list[int]) -> bool:
     """A finished shard of this sweep for exactly these instances, with every dataset (anything else is
     rerun: shards are renamed into place complete, so only later damage makes one fail here)."""
-    from .results import SCHEMA
-
     try:
         with h5py.File(path, "r") as f:
             return (f.attrs.get("sweep_hash") == sweep_hash and json.loads(f.attrs["instances"]) == instances
-                    and all(k in f for k in (*SCHEMA, "time_s")))
+                    and not missing_datasets(f))
     except (OSError, KeyError, ValueError):
         return False
 

@@ -33,6 +33,7 @@ output interval, friction law); tools-off baselines are added once per distinct 
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 import os
@@ -116,7 +117,7 @@ class Sweep:
     text: str = ""
     description: str = ""
 
-    @property
+    @functools.cached_property  # read per batch while a sweep runs; resolving and hashing the case is not free
     def sweep_hash(self) -> str:
         """sha256 of the sweep file's text and of the resolved base case (its file and --set overrides), so a
         store or its shards are only reused for the same study of the same case."""
