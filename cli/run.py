@@ -141,7 +141,9 @@ def bench(instances, nodes, steps, reference_steps, block_threads, arch, threads
     """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch."""
     from wormti.bench import run_bench
 
-    r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads)
+    # stages: building the batch, each batch size, the reference
+    with progress_bar(0, "bench", enabled=not as_json, unit="stage") as update:
+        r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads, update)
     if as_json:
         emit_json(r)
         return

@@ -8,6 +8,7 @@ advance the same batch in the same process; compile time is excluded (a warm-up 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -95,8 +96,10 @@ def time_reference(batch: Batch, steps: int) -> tuple[float, int]:
 
 def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None = None, steps: int = 2000,
               arch: str = "cpu", threads: int | None = None, reference_steps: int | None = None,
-              block_threads: int | None = None) -> dict:
+              block_threads: int | None = None, progress: Callable[[int, int], None] | None = None) -> dict:
     """Measure the engine on one or several batch sizes and the reference once; `wormti bench --json`.
+
+    progress(done, total) after building the batch, after each size and after the reference.
 
     Defaults: B = 1024, N = 601 on the CPU; B in GPU_INSTANCES, N = GPU_NODES on a GPU arch. With one
     batch size the figures are top-level keys; with several, `runs` lists one entry per size and the
@@ -119,15 +122,24 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
     check_fits(max(sizes) * per, per, f"a bench of {max(sizes)} instances x {nodes} nodes", "--instances")
     # the distinct instances are built once (discretisation and statics take ~15 ms each); each size takes
     # the first B of them, repeated when B exceeds them
+    total = len(set(sizes)) + 2
+
+    def done(k: int) -> None:
+        if progress is not None:
+            progress(k, total)
+
     base = bench_batch(min(max(sizes), DISTINCT), nodes, steps)
+    done(1)
     runs = []
     for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all
         batch = base if B == base.n_instances else base.select(np.arange(B) % base.n_instances)
         t_engine = time_engine(batch, block_threads)
         runs.append({"instances": B, "node_updates_per_s": B * nodes * steps / t_engine, "engine_seconds": t_engine})
+        done(1 + len(runs))
     runs.sort(key=lambda r: r["instances"])
     k_ref = reference_steps or max(5, min(steps, 200))
     t_ref, b_ref = time_reference(base, k_ref)
+    done(total)
     rate_ref = b_ref * nodes * k_ref / t_ref
     for r in runs:
         r["speedup"] = r["node_updates_per_s"] / rate_ref
