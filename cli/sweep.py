@@ -9,7 +9,7 @@ import numpy as np
 
 from wormti.results import open_results
 
-from .common import case_options, emit_json, engine_options, handles_errors, json_option, progress_bar
+from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
 
 
 @click.command()
@@ -21,12 +21,14 @@ from .common import case_options, emit_json, engine_options, handles_errors, jso
 @engine_options
 @click.option("--dry-run", is_flag=True, help="Print instances, batches and estimates; run nothing.")
 @click.option("--force", is_flag=True, help="Overwrite a store or shards written by a different sweep file.")
+@click.option("--plot/--no-plot", default=True, show_default=True,
+              help="Also draw the default sweep figure next to the store (STUDY-sweep.png, as `wormti plot sweep`).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run the batches on a Dask cluster: a scheduler address (tcp://host:8786) or local[:N] "
                    "(N single-threaded worker processes here).")
 @json_option
 @handles_errors
-def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, scheduler, as_json):
+def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, plot, scheduler, as_json):
     """Run the grid / Monte-Carlo study SWEEP_FILE into one results store (resumes an interrupted run)."""
     from wormti import backend
     from wormti.results import check_writable
@@ -55,6 +57,12 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     from wormti.study import run_sweep
 
     out = check_writable(output)
+    fig_path = out.with_name(f"{out.stem}-sweep.png")
+    if plot:
+        try:  # refuse before running, not after
+            check_writable(fig_path)
+        except ValueError as exc:
+            fail(f"the figure: {exc}; or run with --no-plot")
     # the bar counts every instance run, tools-off baselines included (len(pl.cases))
     with progress_bar(len(pl.cases), f"sweep {sw.name}", enabled=not as_json, unit="instance") as update:
         if not scheduler:
@@ -64,6 +72,15 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
         prov = sweep_provenance(sw, arch)
         info = run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=update,
                          provenance=prov, scheduler=scheduler)
+    info["figure"] = None
+    if plot:
+        from wormti.analysis import open_store
+        from wormti.plots import save_figure, sweep_plot
+
+        try:
+            info["figure"] = str(save_figure(sweep_plot(open_store(out))[0], fig_path))
+        except ValueError as exc:  # the store is complete whatever the figure does
+            click.echo(f"warning: no figure ({str(exc).splitlines()[0]}); try `wormti plot sweep {out}`", err=True)
     if as_json:
         emit_json(info)
         return
@@ -71,6 +88,8 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, s
     click.echo(f"sweep       {sw.name}: {info['instances']} instances + {summary['baselines']} baselines ({how})")
     click.echo(f"elapsed     {info['elapsed_s']:.1f} s")
     click.echo(f"store       {info['output']}")
+    if info["figure"]:
+        click.echo(f"figure      {info['figure']}  (others: wormti plot sweep {out} --x KEY --hue KEY)")
 
 
 @click.command()

@@ -428,3 +428,13 @@ def test_leftovers_of_an_interrupt_are_cleared(mc_store, tmp_path):
     (sdir / ".batch-0000.h5.123.tmp").write_bytes(b"\x89HDF truncated")
     study.prepare(fresh, sw, plan(sw, 64))
     assert not list(sdir.glob(".*.tmp"))
+
+
+def test_a_sweep_draws_its_default_figure(mc_store, tmp_path):
+    from pathlib import Path
+
+    _, out, summary = mc_store
+    assert summary["figure"] == str(out.with_name("a-sweep.png")) and Path(summary["figure"]).stat().st_size > 0
+    p = sweep_file(tmp_path, GRID)
+    r = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(tmp_path / "g.h5"), "--no-plot", "--json"])
+    assert r.exit_code == 0 and json.loads(r.stdout)["figure"] is None and not (tmp_path / "g-sweep.png").exists()
