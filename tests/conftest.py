@@ -13,7 +13,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 @pytest.fixture(scope="session", autouse=True)
 def taichi_cpu():
     """Initialise the Taichi CPU backend once (two threads, float64)."""
-    from wormti import backend
+    from wormti.engine import backend
 
     backend.init("cpu", 2)
     yield
@@ -21,7 +21,7 @@ def taichi_cpu():
 
 def short_case(*sets: str, base: str | None = None):
     """The built-in default (or a case file) shortened for tests, with extra `--set` overrides."""
-    from wormti.casefile import load_case
+    from wormti.model.casefile import load_case
 
     case, _ = load_case(base, ["numerics.duration_s=2", "numerics.settle_s=0.5", *sets])
     return case

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from wormti import analysis as an
-from wormti.results import Results
+from wormti.io.results import Results
+from wormti_paper import claims as pc
 
 # ----------------------------------------------------------------------------- series
 
@@ -203,18 +204,18 @@ NSH = [1, 3, 3, 5, 0]
 
 def test_verdict_arrangements_order():
     good = fake(5, arrangement=ARR, n_shakers=NSH, wob_mean=[10e3, 20e3, 30e3, 40e3, 0], baseline=[0, 0, 0, 0, 1])
-    claims = an.verdict_arrangements(good)
-    assert claims[0].figure == "Fig 4" and claims[0].verdict == an.AGREES
+    claims = pc.verdict_arrangements(good)
+    assert claims[0].figure == "Fig 4" and claims[0].verdict == pc.AGREES
     assert claims[0].numbers["drag (n/a)"]["order_worst_to_best"][0] == "BHA-1 single"
-    assert claims[1].verdict == an.AGREES                  # stuck fraction 0.5 < baseline's 1.0
+    assert claims[1].verdict == pc.AGREES                  # stuck fraction 0.5 < baseline's 1.0
     bad = fake(5, arrangement=ARR, n_shakers=NSH, wob_mean=[40e3, 30e3, 20e3, 10e3, 0], baseline=[0, 0, 0, 0, 1])
-    assert an.verdict_arrangements(bad)[0].verdict == an.DISAGREES
+    assert pc.verdict_arrangements(bad)[0].verdict == pc.DISAGREES
     # per drag: one drag in order, one not -> partly
     two = fake(10, arrangement=ARR * 2, n_shakers=NSH * 2, baseline=[0, 0, 0, 0, 1] * 2,
                wob_mean=[10e3, 20e3, 30e3, 40e3, 0, 40e3, 30e3, 20e3, 10e3, 0],
                columns={"fluid.drag_n_s_m2": [1.0] * 4 + [np.nan] + [50.0] * 4 + [np.nan]},
                drag=[1.0] * 5 + [50.0] * 5)
-    assert an.verdict_arrangements(two)[0].verdict == an.PARTLY
+    assert pc.verdict_arrangements(two)[0].verdict == pc.PARTLY
 
 
 def test_verdict_amplitude_monotonic():
@@ -223,21 +224,21 @@ def test_verdict_amplitude_monotonic():
     for k, fl in enumerate([0.3, 0.2, 0.1]):
         r.data["wob_n"][k] = r.data["wob_mean_n"][k] * (1 + fl * np.sign(np.sin(np.arange(41))))
         r.data["stuck_fraction"][k] = 0.5 - 0.1 * k
-    c = an.verdict_amplitude(r)[0]
-    assert c.verdict == an.AGREES and c.numbers["drag (n/a)"]["amplitude_mpa"] == [1, 2, 4]
+    c = pc.verdict_amplitude(r)[0]
+    assert c.verdict == pc.AGREES and c.numbers["drag (n/a)"]["amplitude_mpa"] == [1, 2, 4]
     assert "fall at 1 of 1" in c.finding
     r = fake(3, columns={"tools.pressure_amplitude_pa": amps}, wob_mean=[10e3, 30e3, 20e3])
-    assert an.verdict_amplitude(r)[0].verdict == an.DISAGREES
+    assert pc.verdict_amplitude(r)[0].verdict == pc.DISAGREES
 
 
 def test_verdict_frequency_interior_optimum():
     f = [12.0, 48.0, 96.0, 192.0]
     r = fake(4, columns={"tools.frequency_hz": f}, wob_mean=[1e3, 3e3, 4e3, 2e3])
-    c = an.verdict_frequency(r)[0]
-    assert c.verdict == an.AGREES and c.numbers["drag (n/a)"]["optimum_hz"] == 96.0
+    c = pc.verdict_frequency(r)[0]
+    assert c.verdict == pc.AGREES and c.numbers["drag (n/a)"]["optimum_hz"] == 96.0
     r = fake(4, columns={"tools.frequency_hz": f}, wob_mean=[1e3, 2e3, 3e3, 4e3])
-    c = an.verdict_frequency(r)[0]
-    assert c.verdict == an.DISAGREES and "192 Hz" in c.finding
+    c = pc.verdict_frequency(r)[0]
+    assert c.verdict == pc.DISAGREES and "192 Hz" in c.finding
 
 
 def test_verdict_wriggle():
@@ -245,39 +246,39 @@ def test_verdict_wriggle():
     F, A = np.meshgrid(fs, amps, indexing="ij")
     r = fake(6, columns={"tools.frequency_hz": F.ravel(), "tools.pressure_amplitude_pa": A.ravel()},
              delta=(F * A * 1e-3).ravel())
-    assert an.verdict_wriggle(r)[0].verdict == an.AGREES
+    assert pc.verdict_wriggle(r)[0].verdict == pc.AGREES
     r.data["delta_wob_n"] = (A / F * 1e-3).ravel()        # rises with amplitude, falls with frequency
-    assert an.verdict_wriggle(r)[0].verdict == an.PARTLY
+    assert pc.verdict_wriggle(r)[0].verdict == pc.PARTLY
 
 
 def test_verdict_spacing_and_action_distance():
     r = fake(3, columns={"tools.shaker_spacing_m": [10.0, 20.0, 30.0]}, wob_max=[30e3, 20e3, 10e3],
              wob_std=[3e3, 2e3, 1e3], positions=[[80, 70, 60], [80, 60, 40], [80, 50, 20]])
-    c, act = an.verdict_spacing(r)
-    assert c.verdict == an.AGREES
+    c, act = pc.verdict_spacing(r)
+    assert c.verdict == pc.AGREES
     # RMS v above the ROP everywhere: each range is the whole string, no finite action distance
-    assert act.verdict == an.DISAGREES and act.numbers["drag (n/a)"]["10 m"]["action_ranges_m"][0] == [0, 100]
+    assert act.verdict == pc.DISAGREES and act.numbers["drag (n/a)"]["10 m"]["action_ranges_m"][0] == [0, 100]
     md = r.md_m
     for k, pos in enumerate(r.data["shaker_positions_m"]):
         near = np.min(np.abs(md[:, None] - pos[None, :]), axis=1) <= 5.0
         r.data["rms_velocity_m_s"][k] = np.where(near, 0.01, 0.0)
         r.data["rms_acceleration_m_s2"][k] = np.where(near, 2.0, 0.5)
-    c, act = an.verdict_spacing(r)
-    assert act.verdict == an.AGREES
+    c, act = pc.verdict_spacing(r)
+    assert act.verdict == pc.AGREES
     n = act.numbers["drag (n/a)"]
     assert n["30 m"]["action_ranges_m"] == [[75, 85], [45, 55], [15, 25]]
     assert n["30 m"]["rms_acceleration_half_ranges_m"] == [[75, 85], [45, 55], [15, 25]]
     assert n["30 m"]["friction_released_kn"] == pytest.approx(0.1 * 200 * 45 * 1e-3, abs=0.01)  # 9 nodes of 5 m
     r.data["wob_std_n"] = np.array([1e3, 2e3, 3e3])
-    assert an.verdict_spacing(r)[0].verdict == an.DISAGREES
+    assert pc.verdict_spacing(r)[0].verdict == pc.DISAGREES
 
 
 def test_verdict_phase_lag_little_effect():
     r = fake(4, columns={"fluid.pulse_speed_m_s": [1171.875, 1153.8, 1136.4, 1119.4]},
              wob_mean=[50e3, 50.5e3, 49.8e3, 50.2e3])
-    assert an.verdict_phase_lag(r)[0].verdict == an.AGREES
+    assert pc.verdict_phase_lag(r)[0].verdict == pc.AGREES
     r.data["wob_mean_n"] = np.array([50e3, 60e3, 50e3, 40e3])
-    assert an.verdict_phase_lag(r)[0].verdict == an.DISAGREES
+    assert pc.verdict_phase_lag(r)[0].verdict == pc.DISAGREES
 
 
 def test_verdict_optimization():
@@ -286,19 +287,19 @@ def test_verdict_optimization():
                                                [100, 200, 300.0]]),
               "iterate_delta_wob_n": np.array([40e3, 60e3, 70e3, 0.0]),
               "iterate_step": np.array([0.0, 0.5, 0.25, 0.0])}
-    gain, close = an.verdict_optimization(tables, {"summary": json.dumps({"reason": "stationary"})})
-    assert gain.verdict == an.AGREES and gain.numbers["gain_kn"] == 30.0
+    gain, close = pc.verdict_optimization(tables, {"summary": json.dumps({"reason": "stationary"})})
+    assert gain.verdict == pc.AGREES and gain.numbers["gain_kn"] == 30.0
     assert gain.numbers["iterations"] == 2  # accepted moves of search 0
     assert gain.numbers["final_m"] == [2684, 3300, 3921]
-    assert close.verdict == an.AGREES
+    assert close.verdict == pc.AGREES
     tables["iterate_positions_m"][2] = [1000, 2000, 3800]
-    gain, close = an.verdict_optimization(tables, {})
-    assert gain.verdict == an.PARTLY and close.verdict == an.DISAGREES
+    gain, close = pc.verdict_optimization(tables, {})
+    assert gain.verdict == pc.PARTLY and close.verdict == pc.DISAGREES
 
 
 def test_verdict_needs_the_swept_key():
     with pytest.raises(an.AnalysisError, match="does not sweep"):
-        an.verdict_frequency(fake(2))
+        pc.verdict_frequency(fake(2))
 
 
 def _paper_text() -> str | None:
@@ -315,5 +316,5 @@ def test_quotes_are_the_papers_sentences():
     if text is None:
         pytest.skip("the paper's text is not available here")
     flat = re.sub(r"\s+", " ", text)
-    for name, q in an.QUOTES.items():
+    for name, q in pc.QUOTES.items():
         assert re.sub(r"\s+", " ", q) in flat, name

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 import textwrap
+from pathlib import Path
 
 import pytest
 
-from wormti.casefile import CaseError, case_hash, load_case, resolved_toml
+from wormti.model.casefile import CaseError, case_hash, load_case, resolved_toml
 
 CASES = "sweeps/cases"
+PAPER_CASES = "wormti_paper/data/cases"
 
 
 def write(tmp_path, text, name="case.toml"):
@@ -56,7 +58,7 @@ def test_overrides_and_resolved_roundtrip(tmp_path):
 
 
 def test_build_rate_converted_at_the_edge():
-    case, _ = load_case(f"{CASES}/well_4200.toml")
+    case, _ = load_case(f"{PAPER_CASES}/well_4200.toml")
     assert math.isclose(case.well.build_rate_rad_per_m * 30, 0.0524, rel_tol=1e-4)
 
 
@@ -117,8 +119,8 @@ def test_relative_survey_paths_follow_the_file_that_set_them(tmp_path, monkeypat
     results file) holds the absolute path, so it loads from anywhere."""
     from pathlib import Path
 
-    from wormti.placement import load_problem
-    from wormti.sweep import load_sweep
+    from wormti.placement.problem import load_problem
+    from wormti.studies.sweepfile import load_sweep
 
     src = (Path(CASES) / "survey_example.csv").read_text()
     (tmp_path / "cases").mkdir()
@@ -162,10 +164,11 @@ def test_not_toml(tmp_path):
         load_case(tmp_path / "nope.toml")
 
 
-@pytest.mark.parametrize("name", ["horizontal_3000", "well_4200", "survey_example"])
-def test_every_case_file_loads(name):
-    case, _ = load_case(f"{CASES}/{name}.toml")
-    assert case.name == name
+@pytest.mark.parametrize("path", [f"{PAPER_CASES}/horizontal_3000.toml", f"{PAPER_CASES}/well_4200.toml",
+                                  f"{CASES}/survey_example.toml"])
+def test_every_case_file_loads(path):
+    case, _ = load_case(path)
+    assert case.name == Path(path).stem
 
 
 def test_the_readmes_case_and_sweep_examples_load(tmp_path):
@@ -175,7 +178,8 @@ def test_the_readmes_case_and_sweep_examples_load(tmp_path):
     import shutil
     from pathlib import Path
 
-    from wormti.sweep import load_sweep, plan
+    from wormti.studies.plan import plan
+    from wormti.studies.sweepfile import load_sweep
 
     blocks = re.findall(r"```toml\n(.*?)```", Path("README.md").read_text(), flags=re.S)
     case = next(b for b in blocks if b.startswith('name = "my_well"'))
@@ -185,7 +189,7 @@ def test_the_readmes_case_and_sweep_examples_load(tmp_path):
     assert c.name == "my_well"
     (tmp_path / "cases").mkdir()
     (tmp_path / "paper").mkdir()
-    shutil.copy(f"{CASES}/horizontal_3000.toml", tmp_path / "cases")
+    shutil.copy(f"{PAPER_CASES}/horizontal_3000.toml", tmp_path / "cases")
     sw = load_sweep(write(tmp_path / "paper", sweep, "s.toml"))
     assert len(plan(sw, 512).batches) >= 1 and sw.monte_carlo.n == 64
     sp = load_sweep(write(tmp_path / "paper", 'base = "../cases/horizontal_3000.toml"\n' + spacing, "sp.toml"))
@@ -197,7 +201,7 @@ def test_numerics_warnings_come_once_with_the_run():
     warned about once per run (by the batch; loading the case only refuses what cannot run)."""
     import warnings
 
-    from wormti.discretise import ResolutionWarning
+    from wormti.numerics.discretise import ResolutionWarning
     from wormti.simulate import simulate
 
     sets = ["well.td_m=300", "tools.shaker_positions_m=[100.0, 200.0]", "tools.frequency_hz=200",

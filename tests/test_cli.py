@@ -46,7 +46,7 @@ def test_run_json_is_the_only_stdout(runner, tmp_path):
 
 
 def test_run_case_file(runner, tmp_path):
-    res = runner.invoke(cli, ["run", "sweeps/cases/well_4200.toml", "--set", "numerics.duration_s=0.8",
+    res = runner.invoke(cli, ["run", "wormti_paper/data/cases/well_4200.toml", "--set", "numerics.duration_s=0.8",
                               "--set", "numerics.settle_s=0.1", "-o", str(tmp_path / "w.h5"), "--json",
                               "--no-plot"])
     assert res.exit_code == 0, res.output
@@ -81,8 +81,8 @@ def test_bench_longer_than_one_launch(runner):
 
 
 def test_engine_refuses_a_launch_with_more_samples_than_its_fields_hold():
-    from wormti import kernels
-    from wormti.bench import bench_batch
+    from wormti.engine import engine as kernels
+    from wormti.studies.bench import bench_batch
 
     b = bench_batch(4, 41, 10)
     eng = kernels.engine_for(4, 41, b.n_shakers)
@@ -177,7 +177,7 @@ def test_a_ctrl_c_dropped_by_python_prints_no_traceback(capsys):
 
 
 def test_debug_env_shows_the_traceback(runner, tmp_path, monkeypatch):
-    from wormti.casefile import CaseError
+    from wormti.model.casefile import CaseError
     from wormti_cli.common import DEBUG_ENV
 
     monkeypatch.setenv(DEBUG_ENV, "1")
@@ -186,7 +186,7 @@ def test_debug_env_shows_the_traceback(runner, tmp_path, monkeypatch):
 
 
 def test_cuda_refused_without_gpu(runner, tmp_path):
-    from wormti import backend
+    from wormti.engine import backend
 
     try:
         res = runner.invoke(cli, ["run", *SHORT, "--arch", "cuda", "-o", str(tmp_path / "c.h5")])

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import sys
 import time
 
 import numpy as np
@@ -13,6 +15,8 @@ from wormti import open_results
 from wormti_cli.main import cli
 
 pytest.importorskip("dask.distributed")
+import cloudpickle  # noqa: E402 (dask's own dependency)
+from distributed import WorkerPlugin  # noqa: E402
 
 SWEEP = """
 name = "dist"
@@ -50,18 +54,40 @@ def _same(a, b):
         np.testing.assert_array_equal(ra.columns[k], rb.columns[k], err_msg=k)
 
 
+class KillOnce(WorkerPlugin):
+    """A test plugin on every worker: the worker that starts executing the task `key_suffix` first dies at once
+    (os._exit: a crash, no cleanup), after leaving `marker` to say it fired."""
+
+    def __init__(self, key_suffix: str, marker: str):
+        self.key_suffix, self.marker = key_suffix, marker
+
+    def transition(self, key, start, finish, **kwargs):
+        if finish == "executing" and str(key).endswith(self.key_suffix) and not os.path.exists(self.marker):
+            with open(self.marker, "w") as fh:
+                fh.write(str(os.getpid()))
+            os._exit(1)
+
+
 def test_local_cluster_equals_local_and_survives_a_killed_worker(files, monkeypatch):
-    from wormti.distributed import KILL_BATCH_ENV
+    from wormti.studies import dask as dask_runner
 
     tmp, p, local = files
     marker = tmp / "killed"
     # the worker that first takes batch 1 dies mid-task; Dask reruns the batch on another worker
-    monkeypatch.setenv(KILL_BATCH_ENV, f"1:{marker}")
+    connect = dask_runner.connect
+
+    def connect_with_killer(scheduler, *a, **kw):
+        client = connect(scheduler, *a, **kw)
+        client.register_plugin(KillOnce("-batch-1", str(marker)))
+        return client
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import this test module
+    monkeypatch.setattr(dask_runner, "connect", connect_with_killer)
     out = tmp / "dist.h5"
     res = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out), "--batch-size", "3", "--scheduler", "local:2",
                                    "--json"])
     assert res.exit_code == 0, res.output
-    assert marker.exists(), "the kill hook did not fire"
+    assert marker.exists(), "the worker was not killed"
     _same(local, out)
     attrs = open_results(out).attrs
     assert attrs["complete"] == 1
@@ -84,8 +110,10 @@ def test_unreachable_scheduler_fails_fast(files):
 def test_interrupted_distributed_driver_resumes(files, tmp_path):
     """Ctrl-C in the driver after the first finished batch: the shards the workers finished stay, and the
     rerun (here on the cluster again) runs only the rest and gives the same store."""
-    from wormti import study
-    from wormti.sweep import load_sweep, plan, shard_dir
+    from wormti.io.shards import shard_dir
+    from wormti.studies import runner as study
+    from wormti.studies.plan import plan
+    from wormti.studies.sweepfile import load_sweep
 
     _, p, local = files
     sw = load_sweep(p)

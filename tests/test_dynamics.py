@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from wormti.batch import build_batch, tools_off
-from wormti.casefile import load_case
-from wormti.discretise import max_stable_time_step_s
-from wormti.reference import Reference
+from wormti.engine.reference import Reference
+from wormti.model.case import max_stable_time_step_s
+from wormti.model.casefile import load_case
+from wormti.model.tools import pulse_shape_value
+from wormti.numerics.batch import build_batch, tools_off
 from wormti.simulate import run_raw
-from wormti.tools import pulse_shape_value
 
 C_BAR = math.sqrt(210e9 / 7850)
 NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")

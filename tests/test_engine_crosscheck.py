@@ -11,9 +11,9 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from wormti.batch import build_batch
-from wormti.casefile import load_case
-from wormti.outputs import BIG, RawOutputs
+from wormti.model.casefile import load_case
+from wormti.numerics.batch import build_batch
+from wormti.numerics.outputs import BIG, RawOutputs
 from wormti.simulate import run_raw
 
 BASE = ("well.td_m=1000", "numerics.duration_s=1.0", "numerics.settle_s=0.2", "tools.start_s=0.1",

@@ -40,7 +40,8 @@ SCRIPT = textwrap.dedent("""
     import numpy as np
     sys.path.insert(0, {tests!r})
     from dataclasses import fields
-    from wormti import backend, kernels
+    from wormti.engine import backend
+    from wormti.engine import engine as kernels
     from wormti.simulate import run_raw
     from test_engine_crosscheck import VARIANTS, batch_for
     arch = {arch!r}
@@ -76,8 +77,8 @@ SCRIPT = textwrap.dedent("""
     # `wormti run` end to end on this arch (results file, provenance), against the reference's summary
     import tempfile
     from click.testing import CliRunner
-    from wormti.casefile import load_case
-    from wormti.results import open_results
+    from wormti.model.casefile import load_case
+    from wormti.io.results import open_results
     from wormti.simulate import simulate
     from wormti_cli.main import cli
     from test_engine_crosscheck import BASE
@@ -143,8 +144,8 @@ def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
 
 def test_float64_sine_of_the_vulkan_path_is_within_one_ulp():
     """`sin_f64` (fdlibm's reduction and kernels) against the C library's sine, on the CPU backend."""
-    from wormti import backend
-    from wormti.kernels import sin_f64
+    from wormti.engine import backend
+    from wormti.engine.physics import sin_f64
 
     ti = backend.taichi()
     rng = np.random.default_rng(5)
@@ -169,7 +170,7 @@ def test_float64_sine_of_the_vulkan_path_is_within_one_ulp():
 
 
 def test_block_shape_covers_the_nodes_in_whole_warps():
-    from wormti.kernels import block_shape
+    from wormti.engine.layout import block_shape
 
     for N in (8, 41, 201, 601, 841, 1024, 1025, 3001, 6001):
         for cap in (None, 32, 100, 256, 512, 1000, 1024):
@@ -183,7 +184,7 @@ def test_block_shape_covers_the_nodes_in_whole_warps():
 
 
 def test_bench_batch_repeats_its_distinct_instances():
-    from wormti.bench import DISTINCT, bench_batch
+    from wormti.studies.bench import DISTINCT, bench_batch
 
     small = bench_batch(3, 41, 10)
     big = bench_batch(DISTINCT + 5, 41, 10)

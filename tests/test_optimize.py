@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from wormti.optimize import InfeasibleStart, fd_points, gradient_from, multipliers, projector, solve
+from wormti.placement.solver import InfeasibleStart, fd_points, gradient_from, multipliers, projector, solve
 from wormti_cli.main import cli
 
 # x >= 0, x0 + x1 <= 2
@@ -96,7 +96,7 @@ def test_fd_points_carry_a_neighbour_when_pinned():
     its neighbour along; the gradient is still exact for a linear F."""
     from types import SimpleNamespace
 
-    from wormti.placement import Problem
+    from wormti.placement.problem import Problem
 
     prob = Problem.__new__(Problem)
     object.__setattr__(prob, "start_m", np.zeros(2))
@@ -143,8 +143,8 @@ def opt_file(tmp_path, extra="max_iter = 2\nmax_step_m = 60.0\nmin_spacing_m = 4
 def test_optimize_cli_runs_batches_keeps_spacing_and_records(tmp_path):
     """One short CLI optimisation (local search only): batched calls, D_min kept at every evaluated
     layout (finite-difference points included), and a complete record."""
-    from wormti.placement import load_problem
-    from wormti.results import open_optimization
+    from wormti.io.results import open_optimization
+    from wormti.placement.problem import load_problem
 
     out = tmp_path / "o.h5"
     res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path)), "-o", str(out), "--json", "--no-global"])
@@ -190,9 +190,9 @@ def test_bad_optimisation_input(tmp_path, extra, fragment):
 
 
 def test_paper_optimisation_file_loads():
-    from wormti.placement import load_problem
+    from wormti.placement.problem import load_problem
 
-    prob = load_problem("sweeps/paper/optimize_well_4200.toml")
+    prob = load_problem("wormti_paper/data/optimize_well_4200.toml")
     np.testing.assert_array_equal(prob.start_m, [1740, 2945, 3700])
     assert prob.limits.min_spacing_m == 9.0
     assert np.isclose(prob.limits.max_fluctuation_n, 0.3 * prob.limits.max_tension_n)
@@ -200,7 +200,8 @@ def test_paper_optimisation_file_loads():
 
 def test_start_from_a_sweep_store(tmp_path):
     """A spacing sweep feeds the optimiser: its best feasible layouts become extra starting points."""
-    from wormti.placement import load_problem, starts_from_store
+    from wormti.placement.problem import load_problem
+    from wormti.placement.record import starts_from_store
 
     sweep = tmp_path / "sp.toml"
     sweep.write_text('name = "sp"' + SHORT_CASE + textwrap.dedent('''
@@ -230,7 +231,7 @@ def test_nearest_feasible_stays_within_the_bounds():
     """Pushing shakers apart must not leave the bounds when a feasible layout exists (was: [-12, -3, 6])."""
     from types import SimpleNamespace
 
-    from wormti.placement import Problem
+    from wormti.placement.problem import Problem
 
     prob = Problem.__new__(Problem)
     object.__setattr__(prob, "start_m", np.zeros(3))
@@ -247,7 +248,8 @@ def test_nearest_feasible_stays_within_the_bounds():
 def test_global_start_population_is_one_batch_and_recorded(tmp_path):
     """The Latin-hypercube start: P feasible-by-construction layouts in one engine call, the best feasible
     `best` of them searched from, every candidate stored with its own objective and feasibility."""
-    from wormti.placement import load_problem, optimise, outcome_tables
+    from wormti.placement.problem import load_problem
+    from wormti.placement.record import optimise, outcome_tables
 
     prob = load_problem(opt_file(tmp_path, "max_iter = 1\nmax_step_m = 60.0\nmin_spacing_m = 40.0\n"
                                            "[optimize.global_start]\nn = 6\nbest = 1\nseed = 3"))
@@ -274,8 +276,10 @@ def test_global_start_population_is_one_batch_and_recorded(tmp_path):
 def test_interrupted_optimisation_resumes_from_its_journal(tmp_path):
     """Ctrl-C after the third engine call keeps the finished calls in the journal; the rerun replays them
     (no engine run), goes on live, and writes the record an uninterrupted run writes."""
-    from wormti.placement import journal_path, load_problem, optimise_and_record
-    from wormti.results import open_optimization
+    from wormti.io.results import open_optimization
+    from wormti.placement.journal import journal_path
+    from wormti.placement.problem import load_problem
+    from wormti.placement.record import optimise_and_record
 
     prob = load_problem(opt_file(tmp_path))
     full = tmp_path / "full.h5"
@@ -304,7 +308,7 @@ def test_interrupted_optimisation_resumes_from_its_journal(tmp_path):
 
 
 def test_journal_is_cut_where_the_run_differs(tmp_path):
-    from wormti.placement import Journal
+    from wormti.placement.journal import Journal
 
     j = Journal(tmp_path / "j", "k1")
     X = np.array([[1.0, 2.0], [3.0, 4.0]])

@@ -13,9 +13,10 @@ import pytest
 from click.testing import CliRunner
 
 from wormti import analysis as an
-from wormti import plots
-from wormti.results import open_optimization
+from wormti.io.results import open_optimization
+from wormti.viz import figures as plots
 from wormti_cli.main import cli
+from wormti_paper import claims as pc
 
 SHORT = {"well.td_m": 500.0, "numerics.duration_s": 1.0, "numerics.settle_s": 0.3}
 ARR_GRID = """
@@ -329,7 +330,7 @@ def test_reproduce_smoke_on_tiny_studies(tmp_path):
         assert (out / f).stat().st_size > 5000
     md = (out / "report.md").read_text()
     html = (out / "report.html").read_text()
-    for q in (an.QUOTES["fig4"], an.QUOTES["fig7b"], an.QUOTES["fig11"]):
+    for q in (pc.QUOTES["fig4"], pc.QUOTES["fig7b"], pc.QUOTES["fig11"]):
         assert q in md
     assert html.count("data:image/png;base64,") == len(s["figures"])
     assert "quick" in md

@@ -9,7 +9,8 @@ import xarray as xr
 from conftest import short_case
 
 from wormti import open_results, simulate, write_results
-from wormti.results import SCHEMA, ResultsError, _umask
+from wormti.io.files import umask as _umask
+from wormti.io.results import SCHEMA, ResultsError
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +26,7 @@ def test_roundtrip_and_xarray(results, tmp_path):
     for k, v in results.data.items():
         np.testing.assert_array_equal(back[k], v, err_msg=k)
     assert back.attrs["case_hash"] == "abc"
-    from wormti.results import read_attrs
+    from wormti.io.results import read_attrs
 
     attrs = read_attrs(path)  # the attributes alone, without reading the datasets
     assert attrs["case_hash"] == "abc" and attrs["format"] == "wormti-results"

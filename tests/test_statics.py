@@ -10,10 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from wormti.casefile import load_case
-from wormti.discretise import discretise, max_stable_time_step_s, shaker_table
-from wormti.statics import solve_statics
-from wormti.tools import attenuation_per_m
+from wormti.model.case import max_stable_time_step_s
+from wormti.model.casefile import load_case
+from wormti.model.tools import attenuation_per_m
+from wormti.numerics.discretise import discretise, shaker_table
+from wormti.numerics.statics import solve_statics
 from wormti.units import G_M_S2
 
 NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")

@@ -12,7 +12,8 @@ import xarray as xr
 from click.testing import CliRunner
 
 from wormti import open_results
-from wormti.sweep import expand, load_sweep, monte_carlo_samples, plan
+from wormti.studies.plan import plan
+from wormti.studies.sweepfile import expand, load_sweep, monte_carlo_samples
 from wormti_cli.main import cli
 
 SHORT = """
@@ -167,8 +168,8 @@ def test_store_opens_in_xarray_and_unstacks(mc_store):
     ds.close()
 
 
-def test_resume_after_interruption_is_identical(mc_store, tmp_path, monkeypatch):
-    from wormti import study
+def test_resume_after_interruption_is_identical(mc_store, tmp_path):
+    from wormti.studies import runner as study
 
     p, out, _ = mc_store
     crashed = tmp_path / "c.h5"
@@ -176,22 +177,20 @@ def test_resume_after_interruption_is_identical(mc_store, tmp_path, monkeypatch)
     class Killed(Exception):
         pass
 
-    def die(code):
-        raise Killed(code)
+    def die_after_first_batch(done, total):  # an interrupt in the second batch, the first one's shard written
+        if done > 3:
+            raise Killed
 
-    monkeypatch.setenv(study.KILL_HOOK_ENV, "1")
-    monkeypatch.setattr(study.os, "_exit", die)
     sw = load_sweep(p)
     pl = plan(sw, batch_size=3)
     with pytest.raises(Killed):
-        study.run_sweep(sw, pl, crashed)
+        study.run_sweep(sw, pl, crashed, progress=die_after_first_batch)
     assert not crashed.exists()
     shards = sorted(glob.glob(str(crashed) + ".shards/batch-*.h5"))
     assert len(shards) == 1 and not glob.glob(str(crashed) + ".shards/.*tmp")
     # a damaged index does not cost the finished shard: the shards carry the sweep's hash themselves
     with open(str(crashed) + ".shards/index.json", "w") as fh:
         fh.write('{"sweep_ha')
-    monkeypatch.delenv(study.KILL_HOOK_ENV)
     info = study.run_sweep(sw, pl, crashed)
     assert info["batches_run"] == len(pl.batches) - 1
     a, b = open_results(out), open_results(crashed)
@@ -207,7 +206,7 @@ def test_a_swallowed_ctrl_c_still_stops_the_sweep(tmp_path, monkeypatch):
     with the finished batch kept and exit code 130."""
     import signal
 
-    from wormti import study
+    from wormti.studies import runner as study
 
     real = study.run_batch_results
 
@@ -319,7 +318,7 @@ def test_sweep_tables_of_the_wrong_type(tmp_path, top, fragment):
 
 
 def test_units_of_swept_keys():
-    from wormti.sweep import _units_of
+    from wormti.units import unit_of_key as _units_of
 
     assert _units_of("fluid.plastic_viscosity_pa_s") == "Pa s" and _units_of("fluid.drag_n_s_m2") == "N s/m2"
     assert _units_of("well.build_rate_deg_per_30m") == "deg/30m" and _units_of("tools.carrying_area_m2") == "m2"
@@ -327,7 +326,7 @@ def test_units_of_swept_keys():
 
 
 def test_memory_refusal_suggests_batch_size(tmp_path, monkeypatch):
-    from wormti import sweep as sweep_mod
+    from wormti.studies import plan as sweep_mod
 
     monkeypatch.setattr(sweep_mod, "available_memory_bytes", lambda: 100_000)
     p = sweep_file(tmp_path, GRID)
@@ -335,13 +334,17 @@ def test_memory_refusal_suggests_batch_size(tmp_path, monkeypatch):
     assert res.exit_code == 2 and "--batch-size" in res.stderr
 
 
-@pytest.mark.parametrize("path", sorted(glob.glob("sweeps/**/*.toml", recursive=True)))
-def test_every_file_in_sweeps_loads(path):
+STUDY_FILES = sorted(glob.glob("sweeps/**/*.toml", recursive=True)
+                     + glob.glob("wormti_paper/data/**/*.toml", recursive=True))
+
+
+@pytest.mark.parametrize("path", STUDY_FILES)
+def test_every_study_and_case_file_loads(path):
     """Case files load as cases, optimisation files as problems, the rest as sweeps."""
     from pathlib import Path
 
-    from wormti.casefile import load_case
-    from wormti.placement import load_problem
+    from wormti.model.casefile import load_case
+    from wormti.placement.problem import load_problem
 
     name = Path(path).name
     if "/cases/" in path:
@@ -357,7 +360,7 @@ def test_every_file_in_sweeps_loads(path):
 
 def test_a_paper_sweep_runs_shortened(tmp_path):
     out = tmp_path / "arr.h5"
-    res = CliRunner().invoke(cli, ["sweep", "sweeps/paper/arrangements.toml", "-o", str(out), "--set",
+    res = CliRunner().invoke(cli, ["sweep", "wormti_paper/data/arrangements.toml", "-o", str(out), "--set",
                                    "numerics.duration_s=0.8", "--set", "numerics.settle_s=0.1", "--json"])
     assert res.exit_code == 0, res.output
     r = open_results(out)
@@ -394,7 +397,7 @@ def test_case_level_sweep_over_td_runs_as_separate_batches(tmp_path):
 def test_a_damaged_shard_is_not_taken_as_finished(mc_store, tmp_path):
     import h5py
 
-    from wormti.study import shard_ok, write_shard
+    from wormti.io.shards import shard_ok, write_shard
 
     _, out, _ = mc_store
     res = open_results(out)
@@ -412,8 +415,8 @@ def test_leftovers_of_an_interrupt_are_cleared(mc_store, tmp_path):
     finds the store complete) removes it. A shard half-written by a killed worker is removed on resume."""
     import shutil
 
-    from wormti import study
-    from wormti.sweep import shard_dir
+    from wormti.io.shards import shard_dir
+    from wormti.studies import runner as study
 
     p, out, _ = mc_store
     copy = tmp_path / "a.h5"

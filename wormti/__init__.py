@@ -1,23 +1,26 @@
 """wormti: friction-reduction vibration drilling (earthworm-like arrangement), batched on Taichi.
 
-Data flow: case file -> Case -> discretise/statics -> Batch -> engine (Taichi or NumPy reference)
--> Results -> HDF5 / analysis / plots.
+Data flow, one folder per step: a case is described (`model`), discretised (`numerics`), advanced
+(`engine`), stored (`io`), and used (`studies`, `placement`, `analysis`, `viz`). `simulate` runs cases
+end to end. The paper's reproduction is the separate package `wormti_paper`.
 """
 
-from .case import Case, Drilling, Fluid, Friction, Numerics
-from .casefile import CaseError, case_hash, load_case, resolved_toml
-from .discretise import discretise, max_stable_time_step_s
-from .drillstring import DrillString, Section
-from .results import Results, open_results, write_results
+from .errors import EngineError, FileError, InputError, WormtiError
+from .io.results import Results, open_results, write_results
+from .model.case import Case, Drilling, Fluid, Friction, Numerics, max_stable_time_step_s
+from .model.casefile import CaseError, case_hash, load_case, resolved_toml
+from .model.drillstring import DrillString, Section
+from .model.tools import Tools
+from .model.well import Well
+from .numerics.discretise import discretise
+from .numerics.statics import solve_statics
 from .simulate import simulate
-from .statics import solve_statics
-from .tools import Tools
-from .well import Well
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "Case", "CaseError", "DrillString", "Drilling", "Fluid", "Friction", "Numerics", "Results", "Section",
-    "Tools", "Well", "case_hash", "discretise", "load_case", "max_stable_time_step_s", "open_results",
-    "resolved_toml", "simulate", "solve_statics", "write_results", "__version__",
+    "Case", "CaseError", "DrillString", "Drilling", "EngineError", "FileError", "Fluid", "Friction", "InputError",
+    "Numerics", "Results", "Section", "Tools", "Well", "WormtiError", "case_hash", "discretise", "load_case",
+    "max_stable_time_step_s", "open_results", "resolved_toml", "simulate", "solve_statics", "write_results",
+    "__version__",
 ]

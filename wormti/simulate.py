@@ -1,4 +1,6 @@
-"""Run cases: build the batch (each case with its tools-off baseline), advance it, reduce to Results."""
+"""Run cases end to end: build the batch (each case with its tools-off baseline), advance it, reduce to Results.
+
+The layer between the engine and the studies: it imports the model, numerics, engine and io."""
 
 from __future__ import annotations
 
@@ -7,34 +9,15 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from . import backend
-from .batch import Batch, build_batch, tools_off
-from .case import Case
-from .outputs import RawOutputs
-from .results import Results
+from .engine import backend
+from .errors import InputError
+from .io.results import Results
+from .model.case import Case
+from .numerics.batch import Batch, build_batch, with_baselines
+from .numerics.outputs import RawOutputs
 
 ProgressFn = Callable[[int, int], None]
 """progress(steps_done, steps_total)."""
-
-
-def with_baselines(cases: Sequence[Case]) -> tuple[list[Case], list[bool], np.ndarray]:
-    """Append one tools-off baseline per distinct tools-off configuration.
-
-    Returns (all cases, is_baseline flags, baseline index of every instance).
-    """
-    allc = list(cases)
-    flags = [False] * len(allc)
-    index = np.zeros(len(allc), dtype=np.int64)
-    seen: dict[Case, int] = {}
-    for i, c in enumerate(cases):
-        off = tools_off(c)
-        if off not in seen:
-            seen[off] = len(allc)
-            allc.append(off)
-            flags.append(True)
-        index[i] = seen[off]
-    index = np.concatenate([index, np.arange(len(cases), len(allc))])
-    return allc, flags, index
 
 
 def run_raw(batch: Batch, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
@@ -42,15 +25,15 @@ def run_raw(batch: Batch, engine: str = "taichi", arch: str = "cpu", threads: in
     """Advance a batch on the Taichi engine or the NumPy reference."""
     cb = None if progress is None else (lambda k: progress(k, batch.n_steps))
     if engine == "reference":
-        from .reference import Reference
+        from .engine.reference import Reference
 
         return Reference(batch).run(cb)
     if engine != "taichi":
-        raise ValueError(f"engine {engine!r}: choose taichi or reference")
+        raise InputError(f"engine {engine!r}: choose taichi or reference")
     backend.init(arch, threads)
-    from . import kernels
+    from .engine.engine import run_batch
 
-    return kernels.run_batch(batch, cb)
+    return run_batch(batch, cb)
 
 
 def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
@@ -72,7 +55,7 @@ def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "
 def provenance(res: dict, arch: str) -> dict:
     """Attributes stored with every results file: the resolved case (TOML), its hash, versions, arch."""
     from . import __version__
-    from .casefile import case_hash, resolved_toml
+    from .model.casefile import case_hash, resolved_toml
 
     ti = backend.taichi()
     return {

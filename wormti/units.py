@@ -23,3 +23,16 @@ ANGLE_SUFFIXES = {"deg": DEG_TO_RAD, "rad": 1.0}
 def deg_per_30m_to_rad_per_m(rate_deg_per_30m: float) -> float:
     """Build rate in deg/30 m (oilfield habit) -> rad/m."""
     return rate_deg_per_30m * DEG_TO_RAD / 30.0
+
+
+def unit_of_key(key: str) -> str:
+    """The unit of a dotted case key, read off its name's suffix ("tools.frequency_hz" -> "Hz"; "1" if none)."""
+    name = key.split(".")[-1]
+    # longer suffixes first (_pa_s before _s, _n_s_m2 before _m2)
+    for suffix, unit in (("_deg_per_30m", "deg/30m"), ("_n_s_m2", "N s/m2"), ("_pa_s", "Pa s"),
+                         ("_kg_m3", "kg/m3"), ("_m_s", "m/s"),
+                         ("_pa", "Pa"), ("_hz", "Hz"), ("_deg", "deg"), ("_m2", "m2"), ("_m", "m"), ("_s", "s"),
+                         ("_n", "N")):
+        if name.endswith(suffix):
+            return unit
+    return "1"

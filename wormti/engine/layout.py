@@ -1,0 +1,119 @@
+"""The engine's data layout, in plain Python: slots, lanes, block shape, capacities, memory (no Taichi).
+
+The engine keeps B instances in groups of LANES (one SIMD vector per quantity on the CPU); each node holds
+N_SLOTS float64 slots per lane, each instance I_SLOTS float64 and J_SLOTS int32 slots, each shaker slot 4
+float64 and 2 int32. The memory estimate of a batch is derived from these numbers, not written apart.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..numerics.batch import STICK_TOLERANCE
+
+SAMPLES_PER_CHUNK = 256
+"""Output samples held on the device between two read-backs (one kernel launch advances at most these)."""
+LANES = 4
+"""Instances per SIMD group (4 doubles = one AVX2 register)."""
+MAX_BLOCK_THREADS = 512
+"""Default cap on threads per block: each thread holds ~21 float64 per node in registers (65536 32-bit
+registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA)."""
+STICK_FACTOR = 1.0 + STICK_TOLERANCE
+MIN_CAPACITY = (32, 1024, 8)
+"""An engine's smallest (instances, nodes, shakers): generous, so one engine (one set of compiled kernels)
+serves most batches."""
+
+# per-node slots (each an L-vector): hot ones first
+(N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
+ N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN,
+ N_KA, N_KP, N_LATS, N_NF0) = range(22)
+N_SLOTS = 22
+ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2}
+BLOCK_LOADED = (N_W, N_V, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_KA, N_KP, N_LATS,
+                N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN)
+"""Node slots the GPU kernel holds in registers, and those it writes back."""
+BLOCK_SAVED = BLOCK_LOADED[:2] + BLOCK_LOADED[-8:]
+# per-instance slots
+I_MUS, I_MUD, I_ROP, I_FREQ, I_U0, I_WSUM, I_WSUM2, I_WMIN, I_WMAX = range(9)
+I_SLOTS = 9
+J_KON, J_KEV, J_DIR, J_SHAPE = range(4)
+J_SLOTS = 4
+# per-shaker slots
+H_FU, H_FL, H_AMP, H_DELAY = range(4)
+K_JU, K_JL = range(2)
+SERIES = ("wob_n", "top_velocity_m_s", "top_displacement_m", "stuck_fraction")
+# node-run kinds: bit 0 curved hole (contact-force sqrt), bit 1 tool force present
+RUN_CURVED, RUN_TOOL = 1, 2
+# accumulator phases
+M_EVAL, M_MIXED = range(2)
+
+
+def block_shape(N: int, max_threads: int | None = None) -> tuple[int, int]:
+    """GPU kernel shape for N nodes: (threads per block T, nodes per thread NPT), T a multiple of 32."""
+    cap = max_threads or MAX_BLOCK_THREADS
+    if cap < 32 or cap > 1024:
+        raise ValueError(f"block threads {cap}: choose 32 ... 1024")
+    cap = cap // 32 * 32  # whole warps, so rounding T up to a warp stays within the cap
+    npt = math.ceil(N / cap)
+    T = 32 * math.ceil(math.ceil(N / npt) / 32)
+    return T, npt
+
+
+def runs(curved: np.ndarray, tool: np.ndarray, N: int):
+    """Run starts and kinds over the interior nodes 1..N-2 of one group."""
+    # a tool node takes the curved body (exact in straight hole too: sqrt(lat^2) = |lat|): three bodies, not four
+    kind = (curved[1:N - 1] | tool[1:N - 1]).astype(np.int32) * RUN_CURVED | tool[1:N - 1].astype(np.int32) * RUN_TOOL
+    if kind.size == 0:
+        return np.array([1, 1], np.int32), np.zeros(0, np.int32)
+    cut = np.flatnonzero(np.diff(kind)) + 1
+    starts = np.concatenate([[0], cut, [kind.size]]) + 1
+    return starts.astype(np.int32), kind[starts[:-1] - 1].astype(np.int32)
+
+
+def to_lanes(a, pad: np.ndarray, G: int) -> np.ndarray:
+    """(B, ...) -> (G, ..., LANES): instances padded to whole groups (`pad` indexes them), lanes innermost."""
+    a = np.asarray(a)[pad]
+    return np.moveaxis(a.reshape(G, LANES, *a.shape[1:]), 1, -1)
+
+
+def tension_extreme(x: np.ndarray, tn0: np.ndarray, B: int, init: float) -> np.ndarray:
+    """A tension extreme (B, N) from its slot (G, N, L): the interior nodes hold the extreme of
+    ds = d_left + d_right, whose tension tn0 + 0.5 ds (the kernel's arithmetic, monotone in ds) is the
+    extreme tension bit for bit; the end nodes hold the tension itself; `init` marks no step recorded."""
+    G, N, L = x.shape
+    x = np.ascontiguousarray(np.moveaxis(x, -1, 1).reshape(G * L, N)[:B])
+    inner = x[:, 1:N - 1]
+    x[:, 1:N - 1] = np.where(inner == init, init, tn0[:, 1:N - 1] + 0.5 * inner)
+    return x
+
+
+def capacity(n: int, lo: int) -> int:
+    """The engine capacity that holds n: the next power of two, at least lo."""
+    return max(lo, 1 << max(0, (n - 1)).bit_length())
+
+
+def engine_capacity(B: int, N: int, S: int) -> tuple[int, int, int]:
+    """(instances, nodes, shakers) of the engine built for a batch of this size."""
+    return tuple(capacity(n, lo) for n, lo in zip((B, N, S), MIN_CAPACITY))
+
+
+HOST_NODE_ARRAYS = 30
+"""Float64 arrays of one node per instance on the host while a batch runs: the batch's inputs (9), the raw
+outputs (10), the reduced profiles (8), and slack for the grid and temporaries."""
+HOST_SERIES_COPIES = 2
+"""Each output series is held twice on the host: the raw outputs and the results."""
+
+
+def batch_bytes(n_instances: int, n_nodes: int, n_samples: int, n_shakers: int = 8) -> int:
+    """Memory (bytes, an upper estimate) of a batch: the engine's fields at its capacity, the host's staging
+    copies of the node slots (load and read-back), and the host's arrays of inputs and outputs."""
+    cap_b, cap_n, cap_s = engine_capacity(n_instances, n_nodes, n_shakers)
+    groups = -(-cap_b // LANES) * LANES
+    # node slots, the CPU kernel's node runs (2 int32 ~ 1 float64 per node), instance and shaker slots, series
+    per_instance = N_SLOTS * cap_n + cap_n + I_SLOTS + J_SLOTS + 7 * cap_s + len(SERIES) * SAMPLES_PER_CHUNK
+    engine = 8 * groups * per_instance
+    staging = 2 * 8 * N_SLOTS * n_nodes
+    host = 8 * (HOST_NODE_ARRAYS * n_nodes + HOST_SERIES_COPIES * len(SERIES) * n_samples)
+    return engine + n_instances * (staging + host)

@@ -1,0 +1,148 @@
+"""The engine's update in plain NumPy, vectorised over (instance, node): the cross-check and the baseline.
+
+Same arithmetic, in the same order, as `kernels.py` (spec §4-§8), one Python step per time step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.tools import pulse_of
+from ..numerics.batch import LAWS, STICK_TOLERANCE, Batch
+from ..numerics.outputs import RawOutputs
+
+TWO_PI = 2.0 * np.pi
+
+
+def _sgn(x):
+    return (x > 0).astype(float) - (x < 0).astype(float)
+
+
+def contact(tn, ka, kp, lat, sign):
+    return np.sqrt((tn * ka - sign * lat) ** 2 + (tn * kp) ** 2)
+
+
+def friction_update(q, nf, mus, mud, v_old, invd, law: int):
+    """Velocity after the friction decision of spec §4 (stick_slip) or Eq 11/21 (seed_literal)."""
+    if law == 0:
+        so = _sgn(v_old)
+        vs = (q - mud * nf * so) * invd
+        keep = (so != 0) & (vs * so > 0)
+        vb = (q - mud * nf * _sgn(q)) * invd
+        stick = np.abs(q) <= mus * nf * (1.0 + STICK_TOLERANCE)
+        return np.where(keep, vs, np.where(stick, 0.0, vb))
+    mu = np.where(v_old <= 0, mus, mud)
+    return (q - _sgn(v_old) * mu * nf) * invd
+
+
+
+
+class Reference:
+    """State of a batch advanced step by step. `w` is the deviation from the static state, `v` = v^{k-1/2}."""
+
+    def __init__(self, batch: Batch):
+        self.b = batch
+        B, N = batch.n_instances, batch.n_nodes
+        self.w = np.zeros((B, N))
+        self.v = np.zeros((B, N))
+        self.k = 0
+
+    def tool_forces(self, t: float) -> np.ndarray:
+        """Nodal tool forces (B, N) at time t: each shaker's pair spread by linear interpolation."""
+        b = self.b
+        f = np.zeros((b.n_instances, b.n_nodes))
+        tl = t - b.sh_delay_s
+        val = pulse_of(b.shape[:, None], np.sin(TWO_PI * b.freq_hz[:, None] * tl))
+        force = np.where((tl >= 0) & (b.sh_amp_n != 0), b.sh_amp_n * val, 0.0)
+        rows = np.broadcast_to(np.arange(b.n_instances)[:, None], force.shape)
+        np.add.at(f, (rows, b.sh_ju), -force * (1 - b.sh_fu))
+        np.add.at(f, (rows, b.sh_ju + 1), -force * b.sh_fu)
+        np.add.at(f, (rows, b.sh_jl), force * (1 - b.sh_fl))
+        np.add.at(f, (rows, b.sh_jl + 1), force * b.sh_fl)
+        return f
+
+    def element_dtension(self):
+        return self.b.ea_h[:, :-1] * (self.w[:, 1:] - self.w[:, :-1])
+
+    def step(self):
+        """Advance one step; returns (v_new, v_old, node tension used, wob)."""
+        b = self.b
+        k = self.k
+        t = k * b.time_step_s
+        fext = self.tool_forces(t)
+        dte = self.element_dtension()
+        B, N = self.w.shape
+        dl = np.zeros((B, N))
+        dr = np.zeros((B, N))
+        dl[:, 1:] = dte
+        dr[:, :-1] = dte
+        r = b.r0_n + dr - dl + fext
+        tn = b.tn0_n + 0.5 * (dl + dr)
+        tn[:, 0] = b.tn0_n[:, 0] + dr[:, 0]
+        tn[:, -1] = b.tn0_n[:, -1] + dl[:, -1]
+        nf = contact(tn, b.ka, b.kp, b.lat, b.sign[:, None])
+        q = r + b.c_minus * self.v
+        law = LAWS[b.law]
+        v_new = friction_update(q, nf, b.mu_s[:, None], b.mu_d[:, None], self.v, b.inv_d, law)
+        # the bit node against the hole bottom
+        qb, nb, wb = q[:, -1], nf[:, -1], self.w[:, -1]
+        vfree = v_new[:, -1]
+        bottom = b.rop_m_s * ((k + 1) * b.time_step_s)
+        vc = (bottom - wb) / b.time_step_s
+        if law == 0:  # stick_slip: against the motion the bottom imposes, held by up to mu_s N when none
+            fc = np.where(vc == 0, np.clip(qb, -b.mu_s * nb, b.mu_s * nb), b.mu_d * nb * _sgn(vc))
+        else:  # seed_literal: Eq 11/21 as printed, from the previous step's motion
+            vo = self.v[:, -1]
+            fc = _sgn(vo) * np.where(vo <= 0, b.mu_s, b.mu_d) * nb
+        wob_c = qb - fc - vc / b.inv_d[:, -1]
+        contact_on = (b.dirichlet == 1) | (wb + b.time_step_s * vfree > bottom)
+        v_new[:, -1] = np.where(contact_on, vc, vfree)
+        wob = np.where(contact_on, np.where(b.dirichlet == 1, wob_c, np.maximum(wob_c, 0.0)), 0.0)
+        self.w = self.w + b.time_step_s * v_new
+        v_old = self.v
+        self.v = v_new
+        self.k += 1
+        return v_new, v_old, tn, wob
+
+    def run(self, progress=None) -> RawOutputs:
+        """Run the whole batch and reduce exactly as the Taichi engine does."""
+        b = self.b
+        B, N = self.w.shape
+        out = RawOutputs.empty(B, N, b.n_samples)
+        out.wob_n[:, 0] = b.initial_wob_n
+        out.top_displacement_m[:, 0] = b.u0_top_m
+        out.stuck_fraction[:, 0] = 1.0
+        tau = b.time_step_s
+        s = 1
+        for k in range(b.n_steps):
+            v_new, v_old, tn, wob = self.step()
+            acc = (v_new - v_old) * (1.0 / tau)
+            on = (k >= b.k_on)[:, None]
+            ev = (k >= b.k_eval)[:, None]
+            out.max_velocity_m_s = np.where(on, np.maximum(out.max_velocity_m_s, np.abs(v_new)), out.max_velocity_m_s)
+            out.sum_v2 += np.where(on, v_new * v_new, 0.0)
+            out.max_acceleration_m_s2 = np.where(on, np.maximum(out.max_acceleration_m_s2, np.abs(acc)),
+                                                 out.max_acceleration_m_s2)
+            out.sum_a2 += np.where(on, acc * acc, 0.0)
+            out.max_tension_n = np.where(on, np.maximum(out.max_tension_n, tn), out.max_tension_n)
+            out.min_tension_n = np.where(on, np.minimum(out.min_tension_n, tn), out.min_tension_n)
+            out.max_tension_eval_n = np.where(ev, np.maximum(out.max_tension_eval_n, tn), out.max_tension_eval_n)
+            out.min_tension_eval_n = np.where(ev, np.minimum(out.min_tension_eval_n, tn), out.min_tension_eval_n)
+            e1 = ev[:, 0]
+            out.wob_sum += np.where(e1, wob, 0.0)
+            out.wob_sum2 += np.where(e1, wob * wob, 0.0)
+            out.wob_min = np.where(e1, np.minimum(out.wob_min, wob), out.wob_min)
+            out.wob_max = np.where(e1, np.maximum(out.wob_max, wob), out.wob_max)
+            if (k + 1) % b.output_every == 0:
+                out.wob_n[:, s] = wob
+                out.top_velocity_m_s[:, s] = v_new[:, 0]
+                out.top_displacement_m[:, s] = b.u0_top_m + self.w[:, 0]
+                out.stuck_fraction[:, s] = np.count_nonzero(v_new == 0, axis=1) / N
+                s += 1
+                if progress is not None:
+                    progress(k + 1)
+        out.n_on = np.maximum(b.n_steps - b.k_on, 0)
+        out.n_eval = np.maximum(b.n_steps - b.k_eval, 0)
+        out.final_w = self.w.copy()
+        out.final_v = self.v.copy()
+        return out

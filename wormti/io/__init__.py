@@ -1,0 +1,1 @@
+"""Files: results and optimisation records (HDF5), sweep shards, atomic writes and locks."""

@@ -1,0 +1,376 @@
+"""Results of a batch and their HDF5 form (dimension scales, `units` on every dataset, provenance).
+
+`write_results` / `open_results` are symmetric; the file opens as it is with
+`xarray.open_dataset(path, engine="h5netcdf")`. Files are written to a temporary name and renamed into
+place, so a failed or interrupted write never leaves a damaged results file.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from ..errors import FileError
+from .files import atomic_path, check_writable
+
+FORMAT = "wormti-results"
+FORMAT_VERSION = 1
+
+# dataset -> (dims, units, long name)
+SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
+    "wob_n": (("instance", "time_s"), "N", "weight on bit"),
+    "top_velocity_m_s": (("instance", "time_s"), "m/s", "velocity of the top of the string (positive downhole)"),
+    "top_displacement_m": (("instance", "time_s"), "m", "displacement of the top of the string (positive downhole)"),
+    "stuck_fraction": (("instance", "time_s"), "1", "fraction of nodes stuck (v = 0)"),
+    "max_velocity_m_s": (("instance", "md_m"), "m/s", "max |v| over [t_on, t_end]"),
+    "rms_velocity_m_s": (("instance", "md_m"), "m/s", "RMS velocity over [t_on, t_end]"),
+    "max_acceleration_m_s2": (("instance", "md_m"), "m/s2", "max |a| over [t_on, t_end]"),
+    "rms_acceleration_m_s2": (("instance", "md_m"), "m/s2", "RMS acceleration over [t_on, t_end]"),
+    "max_tension_n": (("instance", "md_m"), "N", "max node tension over [t_on, t_end]"),
+    "min_tension_n": (("instance", "md_m"), "N", "min node tension over [t_on, t_end]"),
+    "tension_fluctuation_n": (("instance", "md_m"), "N", "max T - min T over the evaluation window"),
+    "static_tension_n": (("instance", "md_m"), "N", "initial static node tension"),
+    "static_normal_force_n_per_m": (("instance", "md_m"), "N/m", "initial static contact force per length"),
+    "wob_mean_n": (("instance",), "N", "mean WOB over the evaluation window"),
+    "wob_std_n": (("instance",), "N", "standard deviation of WOB over the evaluation window"),
+    "wob_min_n": (("instance",), "N", "min WOB over the evaluation window"),
+    "wob_max_n": (("instance",), "N", "max WOB over the evaluation window"),
+    "delta_wob_n": (("instance",), "N", "mean WOB gain against the instance's tools-off baseline"),
+    "baseline_wob_mean_n": (("instance",), "N", "mean WOB of the instance's tools-off baseline"),
+    "max_tension_string_n": (("instance",), "N", "max tension anywhere along the string"),
+    "max_tension_fluctuation_n": (("instance",), "N", "largest tension fluctuation along the string"),
+    "max_acceleration_string_m_s2": (("instance",), "m/s2", "largest |a| along the string"),
+    "hook_load_n": (("instance",), "N", "static hook load of the initial state (negative = a push)"),
+    "top_force_n": (("instance",), "N", "top force applied (positive pulls)"),
+    "top_displacement_initial_m": (("instance",), "m", "initial static top displacement"),
+    "is_baseline": (("instance",), "1", "1 for a tools-off baseline instance"),
+    "baseline_index": (("instance",), "1", "instance index of this instance's tools-off baseline"),
+    "friction_static": (("instance",), "1", "static friction coefficient"),
+    "friction_dynamic": (("instance",), "1", "dynamic friction coefficient"),
+    "pressure_amplitude_pa": (("instance",), "Pa", "pulse pressure amplitude P0"),
+    "frequency_hz": (("instance",), "Hz", "pulse frequency"),
+    "drag_n_s_m2": (("instance",), "N s/m2", "viscous mud drag c"),
+    "pulse_speed_m_s": (("instance",), "m/s", "pressure-wave speed in the pipe"),
+    "start_s": (("instance",), "s", "pulse generator start t_on"),
+    "eval_start_s": (("instance",), "s", "start of the evaluation window (t_on + settle)"),
+    "n_shakers": (("instance",), "1", "number of shakers"),
+    "shaker_positions_m": (("instance", "shaker"), "m", "shaker centre measured depths (NaN = none)"),
+}
+STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
+               "case_name": "case name"}
+SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n")
+
+
+class ResultsError(FileError):
+    """A results file that cannot be read; the message says what is wrong."""
+
+
+@dataclass
+class Results:
+    """Coordinates `instance` (B,), `time_s` (S,), `md_m` (N,); `data` maps names of SCHEMA to arrays."""
+
+    time_s: np.ndarray
+    md_m: np.ndarray
+    data: dict[str, np.ndarray]
+    strings: dict[str, list[str]]
+    attrs: dict[str, Any] = field(default_factory=dict)
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+    """Swept keys along `instance` (sweep stores only)."""
+    column_values: dict[str, list] = field(default_factory=dict)
+    """For list-valued swept keys (stored as indices): the lists the indices point into."""
+
+    @property
+    def n_instances(self) -> int:
+        return int(self.data["wob_n"].shape[0])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    @classmethod
+    def from_raw(cls, batch, raw, baseline_index, elapsed_s: float = float("nan"), arch: str = "cpu") -> Results:
+        from ..numerics.outputs import reduce_outputs
+
+        red = reduce_outputs(raw, np.asarray(baseline_index))
+        cases = batch.cases
+        B = len(cases)
+        S = max([len(c.tools.shaker_positions_m) for c in cases] + [1])
+        pos = np.full((B, S), np.nan)
+        for i, c in enumerate(cases):
+            pos[i, : len(c.tools.shaker_positions_m)] = c.tools.shaker_positions_m
+        cells = np.stack([g.cell_m for g in batch.grids])
+        data = {
+            "wob_n": raw.wob_n, "top_velocity_m_s": raw.top_velocity_m_s,
+            "top_displacement_m": raw.top_displacement_m, "stuck_fraction": raw.stuck_fraction,
+            **{k: v for k, v in red.items()},
+            "static_tension_n": np.stack([s.node_tension_n for s in batch.statics]),
+            "static_normal_force_n_per_m": np.stack([s.normal_force_n for s in batch.statics]) / cells,
+            "hook_load_n": batch.hook_load_n, "top_force_n": batch.top_force_n,
+            "top_displacement_initial_m": batch.u0_top_m,
+            "is_baseline": batch.is_baseline.astype(np.int8), "baseline_index": np.asarray(baseline_index),
+            "friction_static": batch.mu_s, "friction_dynamic": batch.mu_d,
+            "pressure_amplitude_pa": np.array([c.tools.pressure_amplitude_pa if c.tools.active else 0.0
+                                               for c in cases]),
+            "frequency_hz": np.array([c.tools.frequency_hz for c in cases]),
+            "drag_n_s_m2": np.array([c.fluid.drag_n_s_m2 for c in cases]),
+            "pulse_speed_m_s": np.array([c.fluid.pulse_speed_m_s for c in cases]),
+            "start_s": np.array([c.tools.start_s for c in cases]),
+            "eval_start_s": np.array([c.eval_start_s for c in cases]),
+            "n_shakers": np.array([len(c.tools.shaker_positions_m) for c in cases], dtype=np.int32),
+            "shaker_positions_m": pos,
+        }
+        strings = {
+            "arrangement": [c.tools.arrangement for c in cases],
+            "normal_force_sign": [c.friction.normal_force_sign for c in cases],
+            "case_name": [c.name for c in cases],
+        }
+        time_s = np.arange(batch.n_samples) * batch.output_every * batch.time_step_s
+        attrs = {"arch": arch, "elapsed_s": float(elapsed_s), "time_step_s": batch.time_step_s,
+                 "friction_law": batch.law}
+        grids = [g.s_m for g in batch.grids]
+        md = grids[0].copy() if all(np.array_equal(g, grids[0]) for g in grids) else np.stack(grids)
+        return cls(time_s=time_s, md_m=md, data=data, strings=strings, attrs=attrs)
+
+    def summary(self, instance: int = 0) -> dict[str, float]:
+        """Scalars of one instance (N), plus the hook load."""
+        out = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
+        out["hook_load_n"] = float(self.data["hook_load_n"][instance])
+        return out
+
+
+
+def _write_coord(f: h5py.File, name: str, values: np.ndarray, units: str, long_name: str) -> h5py.Dataset:
+    ds = f.create_dataset(name, data=values)
+    ds.attrs["units"] = units
+    ds.attrs["long_name"] = long_name
+    ds.make_scale(name)
+    return ds
+
+
+def _write_atomic(path: str | Path, fill) -> Path:
+    """Create the HDF5 file at `path` whole or not at all: `fill(h5py.File)` writes a temporary file that is
+    then renamed into place (`files.atomic_path`)."""
+    path = check_writable(path)
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        fill(f)
+    return path
+
+
+def _read_checked(path: str | Path, fmt: str, what: str, read):
+    """`read(h5py.File)` of a wormti file of format `fmt`; ResultsError naming the file otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"{what} file {str(path)!r} does not exist")
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != fmt:
+                raise ResultsError(f"{str(path)!r} is not a wormti {what} file (no format = {fmt!r} attribute)")
+            version = f.attrs.get("format_version", FORMAT_VERSION)
+            if not isinstance(version, (int, np.integer)) or version > FORMAT_VERSION:
+                raise ResultsError(f"{str(path)!r} has format version {version}, newer than this wormti reads "
+                                   f"({FORMAT_VERSION}); upgrade wormti to open it")
+            return read(f)
+    except ResultsError:
+        raise
+    except (OSError, KeyError) as exc:
+        why = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        raise ResultsError(f"{str(path)!r} is not a readable wormti {what} file ({why}); rerun to recreate it"
+                           ) from None
+
+
+def read_attrs(path: str | Path, optimization: bool = False) -> dict[str, Any]:
+    """The attributes of a results / sweep store (or, with `optimization`, an optimisation record), without
+    reading its datasets. Raises ResultsError as `open_results` does."""
+    fmt, what = (OPT_FORMAT, "optimization") if optimization else (FORMAT, "results")
+    return _read_checked(path, fmt, what, lambda f: {k: (v.decode() if isinstance(v, bytes) else v)
+                                                     for k, v in f.attrs.items()})
+
+
+def _stamp(f: h5py.Group, fmt: str, attrs: dict[str, Any]) -> None:
+    f.attrs["format"] = fmt
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    for k, v in attrs.items():
+        f.attrs[k] = v
+
+
+def write_results(path: str | Path, results: Results, extra_attrs: dict[str, Any] | None = None,
+                  columns: dict[str, tuple[np.ndarray, str, dict]] | None = None) -> Path:
+    """Write `results` to HDF5 at `path` atomically (temporary name, then rename).
+
+    `columns`: extra 1-D datasets along `instance` (name -> (values, units, attrs)), e.g. swept keys.
+    """
+    attrs = {**results.attrs, **(extra_attrs or {})}
+    return _write_atomic(path, lambda f: write_group(f, results, attrs, columns))
+
+
+def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any],
+                columns: dict[str, tuple[np.ndarray, str, dict]] | None = None) -> None:
+    """Write the datasets and attributes of `results` into an open HDF5 file or group.
+
+    A 1-D `md_m` (shared grid) becomes the `md_m` dimension scale; a 2-D one (instances on different
+    grids, NaN-padded) becomes dataset `node_md_m` (instance, node) on a `node` index scale.
+    """
+    shared_grid = np.ndim(results.md_m) == 1
+    scales = {
+        "instance": _write_coord(f, "instance", np.arange(results.n_instances), "1", "instance index"),
+        "time_s": _write_coord(f, "time_s", results.time_s, "s", "time"),
+        "shaker": _write_coord(f, "shaker", np.arange(results.data["shaker_positions_m"].shape[1]), "1",
+                               "shaker slot"),
+    }
+    if shared_grid:
+        scales["md_m"] = _write_coord(f, "md_m", results.md_m, "m", "measured depth of the node")
+    else:
+        scales["md_m"] = _write_coord(f, "node", np.arange(results.md_m.shape[1]), "1", "node index")
+        ds = f.create_dataset("node_md_m", data=results.md_m)
+        ds.attrs["units"] = "m"
+        ds.attrs["long_name"] = "measured depth of the node (NaN = beyond this instance's string)"
+        ds.dims[0].attach_scale(scales["instance"])
+        ds.dims[1].attach_scale(scales["md_m"])
+    for name, arr in results.data.items():
+        dims, units, long_name = SCHEMA[name]
+        ds = f.create_dataset(name, data=arr, compression="gzip" if np.ndim(arr) == 2 and arr.size > 4096 else None)
+        ds.attrs["units"] = units
+        ds.attrs["long_name"] = long_name
+        for axis, dim in enumerate(dims):
+            ds.dims[axis].attach_scale(scales[dim])
+    for name, vals in results.strings.items():
+        ds = f.create_dataset(name, data=np.array(vals, dtype=object), dtype=h5py.string_dtype())
+        ds.attrs["units"] = "1"
+        ds.attrs["long_name"] = STRING_VARS[name]
+        ds.dims[0].attach_scale(scales["instance"])
+    for name, (vals, units, cattrs) in (columns or {}).items():
+        if vals.dtype == object:
+            ds = f.create_dataset(name, data=vals, dtype=h5py.string_dtype())
+        else:
+            ds = f.create_dataset(name, data=vals)
+        ds.attrs["units"] = units
+        ds.attrs["long_name"] = cattrs.get("long_name", f"swept case key {name}")
+        for k, v in cattrs.items():
+            if k != "long_name":
+                ds.attrs[k] = v
+        ds.attrs["swept_key"] = 1
+        ds.dims[0].attach_scale(scales["instance"])
+    _stamp(f, FORMAT, attrs)
+
+
+def open_results(path: str | Path) -> Results:
+    """Read a results file written by `write_results`. Raises ResultsError with a clear message."""
+    return _read_checked(path, FORMAT, "results", read_group)
+
+
+def missing_datasets(f: h5py.Group) -> list[str]:
+    """The datasets a results group must hold (every SCHEMA entry, time_s, md_m) that `f` lacks."""
+    return [k for k in (*SCHEMA, "time_s") if k not in f] + ([] if "md_m" in f or "node_md_m" in f else ["md_m"])
+
+
+def read_group(f: h5py.Group) -> Results:
+    missing = missing_datasets(f)
+    if missing:
+        raise KeyError(f"missing dataset(s) {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}")
+    data = {k: f[k][()] for k in SCHEMA}
+    strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
+    attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    for k in ("format", "format_version", "created"):
+        attrs.pop(k, None)
+    md = f["md_m"][()] if "md_m" in f else f["node_md_m"][()]
+    res = Results(time_s=f["time_s"][()], md_m=md, data=data, strings=strings, attrs=attrs)
+    res.columns = {k: f[k][()] for k in f if f[k].attrs.get("swept_key", 0) == 1}
+    res.columns = {k: (np.array([x.decode() if isinstance(x, bytes) else x for x in v], dtype=object)
+                       if v.dtype == object else v) for k, v in res.columns.items()}
+    for k in res.columns:
+        v = f[k].attrs.get("values")
+        if v is not None:
+            res.column_values[k] = json.loads(v.decode() if isinstance(v, bytes) else v)
+    return res
+
+
+# ----------------------------------------------------------------------------- optimisation files
+
+OPT_FORMAT = "wormti-optimization"
+
+
+def write_optimization(path: str | Path, tables: dict[str, tuple[tuple[str, ...], np.ndarray, str]],
+                       attrs: dict[str, Any], runs: Results | None = None) -> Path:
+    """Write an optimisation record atomically: `tables` name -> (dims, values, units) on dimension scales
+    named by the dims (created as index scales), `attrs` as file attributes, and the WOB runs of the start
+    and best layouts (a Results) in group `runs`."""
+
+    def fill(f: h5py.File) -> None:
+        sizes: dict[str, int] = {}
+        for dims, vals, _ in tables.values():
+            for ax, dim in enumerate(dims):
+                sizes[dim] = max(sizes.get(dim, 0), np.shape(vals)[ax])
+        scales = {d: _write_coord(f, d, np.arange(n), "1", f"{d} index") for d, n in sizes.items()}
+        for name, (dims, vals, units) in tables.items():
+            vals = np.asarray(vals)
+            if vals.dtype == object or vals.dtype.kind == "U":
+                ds = f.create_dataset(name, data=vals.astype(object), dtype=h5py.string_dtype())
+            else:
+                ds = f.create_dataset(name, data=vals)
+            ds.attrs["units"] = units
+            for ax, dim in enumerate(dims):
+                ds.dims[ax].attach_scale(scales[dim])
+        if runs is not None:
+            write_group(f.create_group("runs"), runs, runs.attrs)
+        _stamp(f, OPT_FORMAT, attrs)
+
+    return _write_atomic(path, fill)
+
+
+def open_optimization(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any], Results | None]:
+    """(tables, attrs, runs) of an optimisation file written by `write_optimization`."""
+
+    def read(f: h5py.File):
+        tables = {k: f[k][()] for k in f if isinstance(f[k], h5py.Dataset)}
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        return tables, attrs, (read_group(f["runs"]) if "runs" in f else None)
+
+    return _read_checked(path, OPT_FORMAT, "optimisation", read)
+
+
+def file_format(path: str | Path) -> str:
+    """The wormti format of a file ('wormti-results' or 'wormti-optimization'); ResultsError otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"{str(path)!r} does not exist")
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+    except OSError:
+        raise ResultsError(f"{str(path)!r} is not a readable HDF5 file (truncated or not written by wormti); "
+                           "rerun the command that wrote it") from None
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if fmt not in (FORMAT, OPT_FORMAT):
+        raise ResultsError(f"{str(path)!r} is not a wormti results, sweep or optimisation file")
+    return fmt
+
+
+def file_kind(path: str | Path) -> str:
+    """'run', 'sweep' or 'optimization': what a wormti file holds; ResultsError for any other file."""
+    if file_format(path) == OPT_FORMAT:
+        return "optimization"
+    return "sweep" if "sweep_hash" in read_attrs(path) else "run"
+
+
+def check_replaceable(path: str | Path, kind: str) -> None:
+    """Refuse to overwrite an existing file at `path` unless it holds the same kind of wormti output
+    ('run' or 'optimization'): a rerun replaces its own results, never a sweep store or a foreign file."""
+    path = Path(path)
+    if not path.is_file():
+        return
+    try:
+        held = file_kind(path)
+    except ResultsError:
+        held = None
+    if held != kind:
+        what = {"sweep": "a sweep store", "run": "a run's results", "optimization": "an optimisation record",
+                None: "a file not written by wormti (or a damaged one)"}[held]
+        raise ResultsError(f"{str(path)!r} exists and holds {what}; choose another -o or delete it first")
+

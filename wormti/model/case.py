@@ -1,0 +1,175 @@
+"""Case = well + string + fluid + friction + drilling + tools + numerics (all SI, frozen, validated)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ..errors import InputError
+from .drillstring import DrillString
+from .tools import Tools
+from .well import Well
+
+FRICTION_LAWS = ("stick_slip", "seed_literal")
+NORMAL_FORCE_SIGNS = ("physical", "seed")
+BIT_BCS = ("unilateral", "dirichlet")
+
+
+@dataclass(frozen=True)
+class Fluid:
+    density_kg_m3: float = 1200.0
+    plastic_viscosity_pa_s: float = 0.02
+    pulse_speed_m_s: float = 1200.0
+    drag_n_s_m2: float = 50.0
+
+    def __post_init__(self) -> None:
+        if not (self.density_kg_m3 >= 0):
+            raise InputError("fluid.density_kg_m3 must be >= 0 (mud density, e.g. 1200)")
+        if not (self.plastic_viscosity_pa_s >= 0):
+            raise InputError("fluid.plastic_viscosity_pa_s must be >= 0 Pa s")
+        if not (self.pulse_speed_m_s > 0):
+            raise InputError("fluid.pulse_speed_m_s must be > 0 m/s (pressure-wave speed in the pipe, e.g. 1200)")
+        if not (self.drag_n_s_m2 >= 0):
+            raise InputError("fluid.drag_n_s_m2 must be >= 0 N s/m2")
+
+
+@dataclass(frozen=True)
+class Friction:
+    static: float = 0.35
+    dynamic: float = 0.25
+    law: str = "stick_slip"
+    normal_force_sign: str = "physical"
+
+    def __post_init__(self) -> None:
+        if not (self.static >= 0 and self.dynamic >= 0):
+            raise InputError("friction.static and friction.dynamic must be >= 0")
+        if self.dynamic > self.static:
+            raise InputError(
+                f"friction.dynamic ({self.dynamic:g}) must not exceed friction.static ({self.static:g}); lower it "
+                "(in a sweep: narrow its range below friction.static's)"
+            )
+        if self.law not in FRICTION_LAWS:
+            raise InputError(f"friction.law: {self.law!r} is not one of {', '.join(FRICTION_LAWS)}")
+        if self.normal_force_sign not in NORMAL_FORCE_SIGNS:
+            raise InputError(
+                f"friction.normal_force_sign: {self.normal_force_sign!r} is not one of {', '.join(NORMAL_FORCE_SIGNS)}"
+            )
+
+    @property
+    def sign(self) -> float:
+        """+1 for the physical contact-force reading, -1 for the paper's printed sign (spec §3)."""
+        return 1.0 if self.normal_force_sign == "physical" else -1.0
+
+
+@dataclass(frozen=True)
+class Drilling:
+    rop_m_s: float = 0.001
+    bit_bc: str = "unilateral"
+    initial_wob_n: float = 0.0
+    top_force_n: float | str = "static"
+
+    def __post_init__(self) -> None:
+        if not (self.rop_m_s >= 0):
+            raise InputError("drilling.rop_m_s must be >= 0 m/s (e.g. 0.001)")
+        if self.bit_bc not in BIT_BCS:
+            raise InputError(f"drilling.bit_bc: {self.bit_bc!r} is not one of {', '.join(BIT_BCS)}")
+        if not (self.initial_wob_n >= 0):
+            raise InputError("drilling.initial_wob_n must be >= 0 N")
+        if isinstance(self.top_force_n, str):
+            if self.top_force_n != "static":
+                raise InputError('drilling.top_force_n must be "static" or a number in N (positive pulls)')
+        elif not math.isfinite(self.top_force_n):
+            raise InputError("drilling.top_force_n must be finite")
+
+
+@dataclass(frozen=True)
+class Numerics:
+    node_spacing_m: float = 5.0
+    time_step_s: float = 5e-4
+    duration_s: float = 50.0
+    output_interval_s: float = 0.01
+    settle_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("node_spacing_m", "time_step_s", "duration_s", "output_interval_s"):
+            if not (getattr(self, name) > 0):
+                raise InputError(f"numerics.{name} must be > 0 (got {getattr(self, name):g})")
+        if not (self.settle_s >= 0):
+            raise InputError("numerics.settle_s must be >= 0 s")
+        if self.output_interval_s < self.time_step_s:
+            raise InputError(
+                f"numerics.output_interval_s ({self.output_interval_s:g} s) is shorter than the time step "
+                f"({self.time_step_s:g} s); make it a multiple of time_step_s"
+            )
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s / self.time_step_s))
+
+    @property
+    def output_every(self) -> int:
+        """Steps between output samples."""
+        return max(1, int(round(self.output_interval_s / self.time_step_s)))
+
+
+@dataclass(frozen=True)
+class Case:
+    """Everything one simulation needs. Build from a case file with `wormti.load_case`."""
+
+    well: Well
+    string: DrillString = field(default_factory=DrillString)
+    fluid: Fluid = field(default_factory=Fluid)
+    friction: Friction = field(default_factory=Friction)
+    drilling: Drilling = field(default_factory=Drilling)
+    tools: Tools = field(default_factory=Tools)
+    numerics: Numerics = field(default_factory=Numerics)
+    name: str = "case"
+
+    def __post_init__(self) -> None:
+        self.string.boundaries_m(self.well.td_m)  # raises on lengths that do not fit TD
+        self.tools.check_inside(self.well.td_m)
+        if self.numerics.node_spacing_m > self.well.td_m:
+            raise InputError(
+                f"numerics.node_spacing_m ({self.numerics.node_spacing_m:g} m) exceeds the string length "
+                f"({self.well.td_m:g} m); make it smaller"
+            )
+        if self.numerics.duration_s <= self.eval_start_s:
+            raise InputError(
+                f"numerics.duration_s ({self.numerics.duration_s:g} s) leaves no evaluation window: it must exceed "
+                f"tools.start_s + numerics.settle_s = {self.eval_start_s:g} s; lengthen it or shorten settle_s"
+            )
+
+    @property
+    def length_m(self) -> float:
+        return self.well.td_m
+
+    @property
+    def eval_start_s(self) -> float:
+        """Start of the evaluation window: generator start + settle time."""
+        return self.tools.start_s + self.numerics.settle_s
+
+
+class StabilityError(InputError):
+    """The time step breaks the CFL limit (Eq 26)."""
+
+
+def n_elements(case: Case) -> int:
+    """Elements of the case's grid: ceil(L / h) (spec §2)."""
+    return max(1, math.ceil(case.length_m / case.numerics.node_spacing_m - 1e-9))
+
+
+def max_stable_time_step_s(case: Case) -> float:
+    """Largest tau allowed by Eq 26 on this case's grid: h_eff / max sqrt(E/rho)."""
+    c = max(s.bar_wave_speed_m_s for s in case.string.sections)
+    return case.length_m / n_elements(case) / c
+
+
+def check_stability(case: Case) -> None:
+    """Refuse an unstable time step, naming the largest allowed."""
+    tau_max = max_stable_time_step_s(case)
+    tau = case.numerics.time_step_s
+    if tau > tau_max * (1 + 1e-12):
+        raise StabilityError(
+            f"numerics.time_step_s = {tau:g} s is beyond the stability limit sqrt(E/rho) tau / h <= 1; "
+            f"the largest allowed at node_spacing_m = {case.numerics.node_spacing_m:g} is {tau_max:.4g} s"
+        )

@@ -1,0 +1,81 @@
+"""Drill-string sections, top to bit (drill pipe, heavy-weight pipe, collars)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class Section:
+    """One pipe section. `length_m = None` on the last section fills the string to TD."""
+
+    od_m: float = 0.127
+    id_m: float = 0.1086
+    density_kg_m3: float = 7850.0
+    youngs_modulus_pa: float = 210e9
+    length_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.length_m is not None and not (self.length_m > 0):
+            raise InputError(
+                f"string.sections.length_m must be > 0 m (got {self.length_m:g}); or omit it on the last section"
+            )
+        if not (self.od_m > 0):
+            raise InputError(f"string.sections.od_m must be > 0 m (got {self.od_m:g}); give the OD in metres")
+        if not (0 <= self.id_m < self.od_m):
+            raise InputError(
+                f"string.sections.id_m must satisfy 0 <= id_m < od_m (got id {self.id_m:g} m, od {self.od_m:g} m)"
+            )
+        if not (self.density_kg_m3 > 0):
+            raise InputError("string.sections.density_kg_m3 must be > 0")
+        if not (self.youngs_modulus_pa > 0):
+            raise InputError("string.sections.youngs_modulus_pa must be > 0 (in Pa, e.g. 210e9 for steel)")
+
+    @property
+    def area_m2(self) -> float:
+        return math.pi / 4 * (self.od_m**2 - self.id_m**2)
+
+    @property
+    def bore_area_m2(self) -> float:
+        return math.pi / 4 * self.id_m**2
+
+    @property
+    def bar_wave_speed_m_s(self) -> float:
+        return math.sqrt(self.youngs_modulus_pa / self.density_kg_m3)
+
+
+@dataclass(frozen=True)
+class DrillString:
+    """Ordered sections, top (surface) to bit."""
+
+    sections: tuple[Section, ...] = (Section(),)
+
+    def __post_init__(self) -> None:
+        if not self.sections:
+            raise InputError("string.sections: give at least one section")
+        for i, sec in enumerate(self.sections[:-1]):
+            if sec.length_m is None:
+                raise InputError(f"string.sections[{i}].length_m is required (only the last section may omit it)")
+
+    def boundaries_m(self, td_m: float) -> list[tuple[float, float, Section]]:
+        """(top_md, bottom_md, section) for each section, the last filled or cut to `td_m`."""
+        out = []
+        top = 0.0
+        for i, sec in enumerate(self.sections):
+            last = i == len(self.sections) - 1
+            bottom = td_m if last else top + float(sec.length_m)  # type: ignore[arg-type]
+            if last and sec.length_m is not None and abs(top + sec.length_m - td_m) > 1e-6:
+                raise InputError(
+                    f"string.sections: lengths add up to {top + sec.length_m:g} m but well.td_m is {td_m:g} m; "
+                    "omit length_m on the last section to fill to TD"
+                )
+            if bottom > td_m + 1e-9 or (not last and bottom >= td_m):
+                raise InputError(
+                    f"string.sections: section {i} ends at {bottom:g} m, at or beyond TD {td_m:g} m; shorten it"
+                )
+            out.append((top, bottom, sec))
+            top = bottom
+        return out

@@ -1,0 +1,216 @@
+"""Many discretised cases -> one struct-of-arrays with an instance axis (NumPy only).
+
+Static choices shared by the batch: node count N, time step, step count, output interval, friction
+law. Everything else is per instance: arrays of shape (B,), (B, N) or (B, S).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import InputError
+from ..model.case import Case, Fluid, n_elements
+from ..model.tools import PULSE_SHAPES, Tools
+from .discretise import Grid, discretise, shaker_table, warn_resolution, warn_rounding
+from .statics import StaticState, solve_statics
+
+LAWS = {"stick_slip": 0, "seed_literal": 1}
+STICK_TOLERANCE = 1e-9
+"""Relative tolerance of the stick test |Q| <= mu_s N (1 + tol): the initial state sits exactly on the limit."""
+
+
+@dataclass
+class Batch:
+    """Inputs of one engine launch. B instances, N nodes, S shaker slots."""
+
+    cases: list[Case]
+    is_baseline: np.ndarray         # (B,) bool
+    n_nodes: int
+    time_step_s: float
+    n_steps: int
+    output_every: int
+    law: str
+    # (B, N) per node
+    inv_d: np.ndarray               # 1 / (m/tau + C/2)
+    c_minus: np.ndarray             # m/tau - C/2
+    r0_n: np.ndarray                # constant force part: T0_e - T0_{e-1} + g^p (- F_top at node 0)
+    ea_h: np.ndarray                # (B, N): element p's EA/h in column p (last column unused, 0)
+    tn0_n: np.ndarray               # initial node tension
+    ka: np.ndarray
+    kp: np.ndarray
+    lat: np.ndarray
+    mass_kg: np.ndarray
+    # (B,) per instance
+    mu_s: np.ndarray
+    mu_d: np.ndarray
+    sign: np.ndarray                # +1 physical, -1 seed reading of the contact force
+    dirichlet: np.ndarray           # int32: 1 = bit forced to ROP t
+    rop_m_s: np.ndarray
+    k_on: np.ndarray                # int32: first step of the [t_on, t_end] window
+    k_eval: np.ndarray              # int32: first step of the evaluation window
+    freq_hz: np.ndarray
+    shape: np.ndarray               # int32 index into PULSE_SHAPES
+    u0_top_m: np.ndarray            # initial top displacement
+    hook_load_n: np.ndarray         # static hook load (the default top force)
+    top_force_n: np.ndarray         # the top force actually applied
+    initial_wob_n: np.ndarray
+    # (B, S) per shaker slot (amplitude 0 = unused)
+    sh_ju: np.ndarray
+    sh_fu: np.ndarray
+    sh_jl: np.ndarray
+    sh_fl: np.ndarray
+    sh_amp_n: np.ndarray
+    sh_delay_s: np.ndarray
+    grids: list[Grid] = field(default_factory=list)
+    statics: list[StaticState] = field(default_factory=list)
+
+    @property
+    def n_instances(self) -> int:
+        return len(self.cases)
+
+    @property
+    def n_shakers(self) -> int:
+        return self.sh_amp_n.shape[1]
+
+    @property
+    def n_samples(self) -> int:
+        """Output samples including t = 0."""
+        return self.n_steps // self.output_every + 1
+
+    def select(self, idx) -> Batch:
+        """A sub-batch of the instances `idx` (same static choices)."""
+        idx = np.asarray(idx)
+        kw = {}
+        for name, val in self.__dict__.items():
+            if isinstance(val, np.ndarray):
+                kw[name] = val[idx]
+            elif name in ("cases", "grids", "statics"):
+                kw[name] = [val[int(i)] for i in idx] if val else []
+            else:
+                kw[name] = val
+        return Batch(**kw)
+
+
+def tools_off(case: Case) -> Case:
+    """The same case with the tools switched off (the delta_wob baseline); windows unchanged.
+
+    Keys that only shape the pulse (frequency, amplitude, pulse speed, mud viscosity) are reset to their
+    defaults, so cases differing only in those share one baseline.
+    """
+    return replace(case, tools=Tools(arrangement="none", start_s=case.tools.start_s),
+                   fluid=replace(case.fluid, pulse_speed_m_s=Fluid.pulse_speed_m_s,
+                                 plastic_viscosity_pa_s=Fluid.plastic_viscosity_pa_s))
+
+
+def batch_key(case: Case) -> tuple:
+    """What instances of one batch must share (the static choices): node count, time step, step count,
+    output interval and friction law. Cases with equal keys can run together."""
+    n = case.numerics
+    return (n_elements(case) + 1, n.time_step_s, n.n_steps, n.output_every, case.friction.law)
+
+
+def with_baselines(cases: Sequence[Case]) -> tuple[list[Case], list[bool], np.ndarray]:
+    """The cases followed by one tools-off baseline per distinct `tools_off` case.
+
+    Returns (all cases, is_baseline flags, baseline index of every instance: a baseline is its own).
+    """
+    allc = list(cases)
+    index = np.zeros(len(allc), dtype=np.int64)
+    seen: dict[Case, int] = {}
+    for i, c in enumerate(cases):
+        off = tools_off(c)
+        if off not in seen:
+            seen[off] = len(allc)
+            allc.append(off)
+        index[i] = seen[off]
+    index = np.concatenate([index, np.arange(len(cases), len(allc))])
+    return allc, [False] * len(cases) + [True] * (len(allc) - len(cases)), index
+
+
+def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
+    """Discretise `cases` (all sharing node count, time step, duration, output interval and law)."""
+    if not cases:
+        raise InputError("a batch needs at least one case")
+    baseline = baseline or [False] * len(cases)
+    grids, tables, stats = [], [], []
+    # a grid depends on the geometry and numerics only; its static state also on friction and initial WOB
+    grid_cache: dict[tuple, Grid] = {}
+    stat_cache: dict[tuple, StaticState] = {}
+    checked: set[tuple] = set()
+    for c in cases:
+        key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
+        skey = (key, c.friction.static, c.drilling.initial_wob_n, c.friction.normal_force_sign)
+        if key not in grid_cache:
+            grid_cache[key] = discretise(c)
+        g = grid_cache[key]
+        if skey not in stat_cache:
+            stat_cache[skey] = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, c.friction.sign)
+        # each warning once per batch: rounding per numerics, resolution per grid and frequency
+        for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
+                                ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c)):
+            if what not in checked:
+                warn(arg)
+                checked.add(what)
+        grids.append(g)
+        stats.append(stat_cache[skey])
+        tables.append(shaker_table(c, g))
+    if len({batch_key(c) for c in cases}) != 1:
+        raise InputError("instances of one batch must share node count, time step, duration, output interval "
+                         "and friction law; split them into separate batches")
+    N = grids[0].n_nodes
+    B = len(cases)
+    S = max([len(t.force_amplitude_n) for t in tables] + [1])
+    tau = cases[0].numerics.time_step_s
+
+    def arr(fn, dtype=float):
+        return np.ascontiguousarray(np.stack([fn(i) for i in range(B)]).astype(dtype))
+
+    mass = arr(lambda i: grids[i].mass_kg)
+    damp = arr(lambda i: cases[i].fluid.drag_n_s_m2 * grids[i].cell_m)
+    top = np.array([st.hook_load_n if isinstance(c.drilling.top_force_n, str) else c.drilling.top_force_n
+                    for c, st in zip(cases, stats)])
+
+    def r0(i):
+        te = stats[i].element_tension_n
+        r = grids[i].gravity_n.copy()
+        r[:-1] += te
+        r[1:] -= te
+        r[0] -= top[i]
+        return r
+
+    def ea(i):
+        out = np.zeros(N)
+        out[:-1] = grids[i].ea_per_h_n_m
+        return out
+
+    sh = np.zeros((6, B, S))
+    for i, t in enumerate(tables):
+        n = len(t.force_amplitude_n)
+        sh[:, i, :n] = [t.upper_node, t.upper_frac, t.lower_node, t.lower_frac, t.force_amplitude_n, t.delay_s]
+    steps = lambda t_s: math.ceil(t_s / tau - 1e-9)  # noqa: E731
+    return Batch(
+        cases=list(cases), is_baseline=np.array(baseline, dtype=bool), n_nodes=N, time_step_s=tau,
+        n_steps=cases[0].numerics.n_steps, output_every=cases[0].numerics.output_every,
+        law=cases[0].friction.law,
+        inv_d=1.0 / (mass / tau + damp / 2), c_minus=mass / tau - damp / 2, r0_n=arr(r0), ea_h=arr(ea),
+        tn0_n=arr(lambda i: stats[i].node_tension_n), ka=arr(lambda i: grids[i].ka_cell),
+        kp=arr(lambda i: grids[i].kp_cell), lat=arr(lambda i: grids[i].lateral_weight_n), mass_kg=mass,
+        mu_s=np.array([c.friction.static for c in cases]), mu_d=np.array([c.friction.dynamic for c in cases]),
+        sign=np.array([c.friction.sign for c in cases]),
+        dirichlet=np.array([c.drilling.bit_bc == "dirichlet" for c in cases], dtype=np.int32),
+        rop_m_s=np.array([c.drilling.rop_m_s for c in cases]),
+        k_on=np.array([steps(c.tools.start_s) for c in cases], dtype=np.int32),
+        k_eval=np.array([steps(c.eval_start_s) for c in cases], dtype=np.int32),
+        freq_hz=np.array([c.tools.frequency_hz for c in cases]),
+        shape=np.array([PULSE_SHAPES.index(c.tools.pulse_shape) for c in cases], dtype=np.int32),
+        u0_top_m=np.array([st.top_displacement_m for st in stats]),
+        hook_load_n=np.array([st.hook_load_n for st in stats]), top_force_n=top,
+        initial_wob_n=np.array([c.drilling.initial_wob_n for c in cases]),
+        sh_ju=sh[0].astype(np.int32), sh_fu=sh[1], sh_jl=sh[2].astype(np.int32), sh_fl=sh[3],
+        sh_amp_n=sh[4], sh_delay_s=sh[5], grids=grids, statics=stats,
+    )
+

@@ -1,0 +1,194 @@
+"""Case -> per-node arrays of the grid (NumPy only, deterministic; spec §2, §3, §6, §7).
+
+Grid: `n_el = ceil(L / h)` equal elements of length `h_eff = L / n_el <= h`, nodes p = 0..N-1 at
+`s_p = p h_eff` (0 = top, N-1 = bit). Node p owns the control volume `[s_p - h/2, s_p + h/2]` cut to
+the string; element e joins nodes e and e+1.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.case import Case, Numerics, check_stability, n_elements
+from ..model.tools import attenuation_per_m
+from ..units import G_M_S2
+
+
+class ResolutionWarning(UserWarning):
+    """Fewer than 10 nodes per wavelength at the excitation frequency."""
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Per-node and per-element arrays of one case. Units in names; shapes (N,) or (N-1,)."""
+
+    s_m: np.ndarray            # (N,) node measured depths
+    h_m: float                 # element length
+    cell_m: np.ndarray         # (N,) control-volume lengths
+    mass_kg: np.ndarray        # (N,) lumped mass
+    gravity_n: np.ndarray      # (N,) g^p: buoyant weight component along the axis, per cell
+    ea_per_h_n_m: np.ndarray   # (N-1,) element stiffness EA/h
+    ka_cell: np.ndarray        # (N,) k_alpha * cell length
+    kp_cell: np.ndarray        # (N,) k_phi sin(alpha) * cell length
+    lateral_weight_n: np.ndarray  # (N,) g_s sin(alpha) * cell length
+    inc_rad: np.ndarray        # (N,) inclination at nodes
+    bore_area_m2: np.ndarray   # (N-1,) bore of each element
+    inner_diameter_m: np.ndarray  # (N-1,)
+    wave_speed_m_s: float      # the fastest section's bar wave speed
+
+    @property
+    def n_nodes(self) -> int:
+        return self.s_m.size
+
+    @property
+    def curved(self) -> np.ndarray:
+        return (self.ka_cell != 0) | (self.kp_cell != 0)
+
+
+def warn_rounding(num: Numerics) -> None:
+    """Warn when the output interval or the duration is not a whole number of time steps (it is rounded)."""
+    for key, value, steps in (("output_interval_s", num.output_interval_s, num.output_every),
+                              ("duration_s", num.duration_s, num.n_steps)):
+        used = steps * num.time_step_s
+        if abs(used - value) > 1e-9 * value:
+            warnings.warn(f"numerics.{key} = {value:g} s is not a whole number of time steps ({num.time_step_s:g} s): "
+                          f"{used:.6g} s is used ({steps} steps); make it a multiple of time_step_s",
+                          ResolutionWarning, stacklevel=2)
+
+
+def warn_resolution(case: Case) -> None:
+    """Warn when the tools' frequency has fewer than 10 nodes per wavelength (none without tools)."""
+    if case.tools.active:
+        c = min(s.bar_wave_speed_m_s for s in case.string.sections)  # the slowest section is the worst resolved
+        h = case.length_m / n_elements(case)
+        per_wave = c / case.tools.frequency_hz / h
+        if per_wave < 10:
+            warnings.warn(
+                f"{case.tools.frequency_hz:g} Hz is resolved by only {per_wave:.1f} nodes per wavelength "
+                f"(want >= 10); reduce numerics.node_spacing_m below {c / case.tools.frequency_hz / 10:.3g} m",
+                ResolutionWarning,
+                stacklevel=2,
+            )
+
+
+def _overlaps(bounds, a: np.ndarray, b: np.ndarray):
+    """Yield (section, lo, hi, length) of each section's overlap with the intervals [a, b]."""
+    for top, bottom, sec in bounds:
+        lo = np.clip(a, top, bottom)
+        hi = np.clip(b, top, bottom)
+        yield sec, lo, hi, hi - lo
+
+
+def discretise(case: Case) -> Grid:
+    """Build the grid of `case` (raises StabilityError on an unstable time step). It depends on the well,
+    string, mud density, node spacing and time step only (see `batch.build_batch`'s cache)."""
+    check_stability(case)
+    length = case.length_m
+    n_el = n_elements(case)
+    h = length / n_el
+    s = np.arange(n_el + 1) * h
+    s[-1] = length
+    bounds = case.string.boundaries_m(length)
+    rho_mud = case.fluid.density_kg_m3
+    well = case.well
+
+    lo_cell = np.clip(s - h / 2, 0.0, length)
+    hi_cell = np.clip(s + h / 2, 0.0, length)
+    cell = hi_cell - lo_cell
+    mass = np.zeros_like(s)
+    grav = np.zeros_like(s)
+    gs_int = np.zeros_like(s)
+    for sec, lo, hi, ln in _overlaps(bounds, lo_cell, hi_cell):
+        g_s = sec.density_kg_m3 * sec.area_m2 * G_M_S2 * (1 - rho_mud / sec.density_kg_m3)
+        mass += sec.density_kg_m3 * sec.area_m2 * ln
+        gs_int += g_s * ln
+        sel = ln > 0
+        if np.any(sel):
+            dtvd = np.zeros_like(s)
+            dtvd[sel] = well.tvd(hi[sel]) - well.tvd(lo[sel])
+            grav += g_s * dtvd
+    gs_mean = gs_int / cell
+
+    a_el, b_el = s[:-1], s[1:]
+    compliance = np.zeros(n_el)
+    bore = np.zeros(n_el)
+    idm = np.zeros(n_el)
+    for sec, _lo, _hi, ln in _overlaps(bounds, a_el, b_el):
+        compliance += ln / (sec.youngs_modulus_pa * sec.area_m2)
+        bore += sec.bore_area_m2 * ln / h
+        idm += sec.id_m * ln / h
+    ea_per_h = 1.0 / compliance
+
+    # control-volume mean curvature vector, projected on the inclination and azimuth directions
+    t_node = well.tangent(s)
+    dt = well.tangent(hi_cell) - well.tangent(lo_cell)
+    inc = np.arccos(np.clip(t_node[:, 2], -1.0, 1.0))
+    sin_inc = np.sin(inc)
+    azi = np.arctan2(t_node[:, 1], t_node[:, 0])
+    vertical = sin_inc < 1e-12
+    # in vertical hole the azimuth is undefined: take the curvature's own horizontal direction (F is
+    # independent of that choice there since sin(alpha) = 0)
+    azi = np.where(vertical, np.arctan2(dt[:, 1], dt[:, 0]), azi)
+    e_alpha = np.stack([np.cos(inc) * np.cos(azi), np.cos(inc) * np.sin(azi), -sin_inc], axis=-1)
+    e_phi = np.stack([-np.sin(azi), np.cos(azi), np.zeros_like(azi)], axis=-1)
+    ka_cell = np.einsum("ij,ij->i", dt, e_alpha)
+    kp_cell = np.einsum("ij,ij->i", dt, e_phi)
+    # a straight hole gives exactly zero (no spurious sqrt / 0-0 noise)
+    straight = np.linalg.norm(dt, axis=1) < 1e-14
+    ka_cell[straight] = 0.0
+    kp_cell[straight] = 0.0
+    lateral = gs_mean * sin_inc * cell
+    c = max(sec.bar_wave_speed_m_s for sec in case.string.sections)
+    return Grid(
+        s_m=s, h_m=h, cell_m=cell, mass_kg=mass, gravity_n=grav, ea_per_h_n_m=ea_per_h,
+        ka_cell=ka_cell, kp_cell=kp_cell, lateral_weight_n=lateral, inc_rad=inc,
+        bore_area_m2=bore, inner_diameter_m=idm, wave_speed_m_s=c,
+    )
+
+
+@dataclass(frozen=True)
+class ShakerTable:
+    """Per-shaker arrays, shape (S,): where each end's force goes and the pulse that reaches it."""
+
+    upper_node: np.ndarray    # int: node j of the upper end; the force splits to j and j+1
+    upper_frac: np.ndarray    # weight of node j+1
+    lower_node: np.ndarray
+    lower_frac: np.ndarray
+    force_amplitude_n: np.ndarray  # A_e P0 exp(-beta z)
+    delay_s: np.ndarray            # t_on + z / a
+    distance_m: np.ndarray         # z, uphole from the generator
+
+
+def _split(y: float, h: float, n_nodes: int) -> tuple[int, float]:
+    j = min(int(math.floor(y / h)), n_nodes - 2)
+    return j, y / h - j
+
+
+def shaker_table(case: Case, grid: Grid) -> ShakerTable:
+    """Shakers of `case` on `grid` (empty arrays when the tools are off)."""
+    tools = case.tools
+    xs = tools.shaker_positions_m if tools.active else ()
+    zs = tools.generator_distances_m() if tools.active else ()
+    n = grid.n_nodes
+    rows = []
+    for x, z in zip(xs, zs):
+        e = min(int(x / grid.h_m), n - 2)
+        area = grid.bore_area_m2[e] if tools.carrying_area_m2 == "bore" else float(tools.carrying_area_m2)
+        d_gen = grid.inner_diameter_m[min(int((x + z) / grid.h_m), n - 2)]
+        beta = attenuation_per_m(tools.frequency_hz, case.fluid.pulse_speed_m_s, d_gen,
+                                 case.fluid.plastic_viscosity_pa_s, case.fluid.density_kg_m3)
+        ju, fu = _split(x - tools.shaker_length_m / 2, grid.h_m, n)
+        jl, fl = _split(x + tools.shaker_length_m / 2, grid.h_m, n)
+        amp = area * tools.pressure_amplitude_pa * math.exp(-beta * z)
+        rows.append((ju, fu, jl, fl, amp, tools.start_s + z / case.fluid.pulse_speed_m_s, z))
+    cols = list(zip(*rows)) if rows else [()] * 7
+    return ShakerTable(
+        upper_node=np.array(cols[0], dtype=np.int32), upper_frac=np.array(cols[1], dtype=float),
+        lower_node=np.array(cols[2], dtype=np.int32), lower_frac=np.array(cols[3], dtype=float),
+        force_amplitude_n=np.array(cols[4], dtype=float), delay_s=np.array(cols[5], dtype=float),
+        distance_m=np.array(cols[6], dtype=float),
+    )

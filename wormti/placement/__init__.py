@@ -1,0 +1,1 @@
+"""Shaker placement: the gradient-projection solver (simulator-free), the problem, evaluation, the record."""

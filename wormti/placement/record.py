@@ -1,0 +1,209 @@
+"""An optimisation run and its record: the local search, the batched global start, the HDF5 record."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import WormtiError
+from ..io.files import exclusive
+from .evaluate import Evaluator
+from .journal import Journal, journal_path
+from .problem import PlacementError, Problem, check_start
+from .solver import InfeasibleStart, Result, solve
+
+
+def latin_layouts(prob: Problem, n: int, seed: int) -> np.ndarray:
+    """n feasible layouts from a Latin hypercube over the bounds (sorted, pushed apart to D_min)."""
+    from scipy.stats import qmc
+
+    lo, hi = prob.lower_upper_m()
+    u = qmc.LatinHypercube(d=prob.n, seed=np.random.default_rng(seed)).random(n)
+    pts = np.sort(lo + u * (hi - lo), axis=1)  # each shaker within its own bounds
+    return np.array([prob.nearest_feasible(p) for p in pts])
+
+
+@dataclass
+class Outcome:
+    """Everything `wormti optimize` reports and stores."""
+
+    problem: Problem
+    local: Result                     # the paper's local search from its starting point
+    globals_: list[Result]            # searches from the best global-start layouts
+    population: np.ndarray            # (P, n) global-start layouts evaluated (may be empty)
+    population_f: np.ndarray          # (P,) objective F = -delta WOB (N) of each, feasible or not
+    population_feasible: np.ndarray   # (P,) bool: every nonlinear constraint holds there
+    evaluator: Evaluator
+
+    @property
+    def best(self) -> Result:
+        return min([self.local, *self.globals_], key=lambda r: r.f)
+
+
+def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+             starts: np.ndarray | None = None, progress=None, on_call=None,
+             journal: Journal | None = None) -> Outcome:
+    """Local search from the start layout, plus (optionally) a batched global start and searches from its best.
+
+    progress(kind, Result) after each search; on_call(calls, points, best delta_wob) after each engine batch;
+    `journal` replays and records the engine calls (see Journal)."""
+    ev = Evaluator(prob, engine, arch, threads, on_call, journal)
+    A, b = prob.linear()
+    o = prob.options
+
+    def local(x0):
+        try:
+            return solve(ev, x0, A, b, fd_step=o.fd_step_m, max_iter=o.max_iter, tol_grad=o.tol_grad_n_per_m,
+                         tol_step=o.tol_step_m, max_step=o.max_step_m, n_nonlinear=2)
+        except InfeasibleStart as exc:
+            raise PlacementError(f"infeasible start {np.round(x0, 1).tolist()}: {exc} "
+                                 "(a tension limit is exceeded there)") from None
+
+    res_local = local(prob.start_m)
+    if progress:
+        progress("local", res_local)
+    population = np.zeros((0, prob.n))
+    pop_f = np.zeros(0)
+    pop_ok = np.zeros(0, bool)
+    globals_ = []
+    if starts is not None and len(starts):
+        cand = np.asarray(starts, dtype=float)
+    elif o.global_n > 0:
+        population = latin_layouts(prob, o.global_n, o.global_seed)
+        F, G = ev(population)
+        pop_f, pop_ok = np.asarray(F, dtype=float), np.all(G >= 0, axis=1)
+        ranked = np.where(pop_ok, pop_f, np.inf)  # infeasible layouts are never a start
+        order = np.argsort(ranked)[: o.global_best]
+        cand = population[order[np.isfinite(ranked[order])]]
+    else:
+        cand = np.zeros((0, prob.n))
+    for x0 in cand:
+        check_start(prob, x0)
+        r = local(x0)
+        globals_.append(r)
+        if progress:
+            progress("global", r)
+    return Outcome(prob, res_local, globals_, population, pop_f, pop_ok, ev)
+
+
+def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
+    """The best feasible layouts (by delta_wob) of a sweep store with this problem's number of shakers."""
+    from ..io.results import open_results
+
+    r = open_results(path)
+    d = r.data
+    ok = (d["is_baseline"] == 0) & (d["n_shakers"] == prob.n)
+    ok &= (d["max_tension_string_n"] <= prob.limits.max_tension_n)
+    ok &= (d["max_tension_fluctuation_n"] <= prob.limits.max_fluctuation_n)
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        raise PlacementError(f"{str(path)!r} holds no feasible layout with {prob.n} shakers")
+    idx = idx[np.argsort(-d["delta_wob_n"][idx])]
+    out = []
+    A, b = prob.linear()
+    for i in idx:
+        x = np.sort(d["shaker_positions_m"][i][: prob.n])
+        if np.all(A @ x + b >= -1e-9) and not any(np.allclose(x, y) for y in out):
+            out.append(x)
+        if len(out) == k:
+            break
+    if not out:
+        raise PlacementError(f"no layout in {str(path)!r} satisfies this problem's bounds and spacing")
+    return np.array(out)
+
+
+def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray, str]]:
+    """The optimisation record as named tables (dims, values, units) for `write_optimization`."""
+    import json
+
+    searches = [out.local, *out.globals_]
+    its = [(s, h) for s, r in enumerate(searches) for h in r.history]
+    n = out.problem.n
+    recs = out.evaluator.records
+    t = {
+        "iterate_search": (("iterate",), np.array([s for s, _ in its], dtype=np.int32), "1"),
+        "iterate_positions_m": (("iterate", "shaker"), np.array([h.x for _, h in its]).reshape(-1, n), "m"),
+        "iterate_delta_wob_n": (("iterate",), np.array([-h.f for _, h in its]), "N"),
+        "iterate_constraint_slack_n": (("iterate", "constraint"),
+                                       np.array([h.g for _, h in its]).reshape(len(its), -1), "N"),
+        "iterate_step": (("iterate",), np.array([h.step for _, h in its]), "m2/N"),  # alpha: m per N/m of d
+        "iterate_active": (("iterate",), np.array([json.dumps(h.active) for _, h in its], dtype=object), "1"),
+        "iterate_released": (("iterate",), np.array([json.dumps(h.released) for _, h in its], dtype=object), "1"),
+        "iterate_multipliers": (("iterate",), np.array([json.dumps(np.asarray(h.multipliers).tolist())
+                                                        for _, h in its], dtype=object), "1"),
+        "iterate_gradient_n_per_m": (("iterate", "shaker"), np.array([-h.gradient for _, h in its]).reshape(-1, n),
+                                     "N/m"),
+        "evaluation_call": (("evaluation",), np.array([r["call"] for r in recs], dtype=np.int32), "1"),
+        "evaluation_positions_m": (("evaluation", "shaker"), np.array([r["x"] for r in recs]).reshape(-1, n), "m"),
+        "evaluation_delta_wob_n": (("evaluation",), np.array([r["delta_wob_n"] for r in recs]), "N"),
+        "evaluation_max_tension_n": (("evaluation",), np.array([r["max_tension_n"] for r in recs]), "N"),
+        "evaluation_max_fluctuation_n": (("evaluation",), np.array([r["max_fluctuation_n"] for r in recs]), "N"),
+    }
+    if len(out.population):
+        t["candidate_positions_m"] = (("candidate", "shaker"), out.population, "m")
+        t["candidate_delta_wob_n"] = (("candidate",), -out.population_f, "N")
+        t["candidate_feasible"] = (("candidate",), out.population_feasible.astype(np.int8), "1")
+    return t
+
+
+def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
+    best = out.best
+    loc = out.local
+    return {
+        "start_m": out.problem.start_m.tolist(),
+        "start_delta_wob_n": -loc.history[0].f,
+        "final_m": loc.x.tolist(),
+        "final_delta_wob_n": -loc.f,
+        "iterations": loc.iterations,
+        "rejected_steps": loc.rejected,
+        "reason": loc.reason,
+        "best_m": best.x.tolist(),
+        "best_delta_wob_n": -best.f,
+        "global_start_improved": bool(best is not loc and best.f < loc.f),
+        "global_searches": len(out.globals_),
+        "engine_evaluations": len(out.evaluator.records),
+        "engine_calls": out.evaluator.calls,
+        "replayed_calls": out.evaluator.replayed,
+        "baseline_wob_mean_n": out.evaluator.baseline_wob_mean_n,
+        "max_tension_limit_n": out.problem.limits.max_tension_n,
+        "max_fluctuation_limit_n": out.problem.limits.max_fluctuation_n,
+        "elapsed_s": elapsed_s,
+    }
+
+
+def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu", threads: int | None = None,
+                        starts: np.ndarray | None = None, progress=None,
+                        extra_attrs: dict | None = None, on_call=None) -> tuple[Outcome, dict]:
+    """Optimise, rerun the start and the best layout with full outputs (WOB before/after), and write the
+    record to `path` (HDF5). Returns (outcome, summary); the summary is also stored as attribute `summary`.
+
+    The engine calls are journalled next to the record (`journal_path`) while it runs: rerunning an
+    interrupted optimisation replays the finished calls. The journal is removed once the record is written.
+    """
+    import time
+
+    from .. import __version__
+    from ..io.results import write_optimization
+    from ..model.casefile import case_hash
+    from ..simulate import simulate
+
+    with exclusive(path, "optimisation record"):
+        t0 = time.perf_counter()
+        key = f"{case_hash(prob.resolved)}:{arch}:taichi:{__version__}"
+        journal = Journal(journal_path(path), key)
+        try:
+            outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress, on_call=on_call,
+                               journal=journal)
+        except WormtiError:  # bad input (e.g. a start beyond the tension limit): nothing worth resuming
+            journal.remove()
+            raise
+        runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
+                        threads=threads)
+        summary = outcome_summary(outcome, time.perf_counter() - t0)
+        runs.attrs.update(provenance)
+        attrs = {**provenance, "problem_toml": prob.text, "summary": json.dumps(summary), **(extra_attrs or {})}
+        write_optimization(path, outcome_tables(outcome), attrs, runs)
+        journal.remove()
+    return outcome, summary

@@ -1,0 +1,1 @@
+"""Many runs: sweep files, planning into batches, shards, local and Dask runners, the benchmark."""

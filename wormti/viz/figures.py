@@ -1,0 +1,616 @@
+"""Matplotlib figures from Results (headless, Agg). Each `*_plot` function returns (Figure, data): `data` maps
+column names to 1-D arrays in SI units (the numbers behind the figure, for `--csv`); axes are in display
+units (kN, MPa, m, s, Hz). Tests inspect the Figure objects (lines, markers), not pixels.
+
+`reproduce_report` draws the paper's figures 4-11 from the study stores and writes report.md / report.html.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import analysis as an
+from ..errors import FileError, InputError
+from ..io.results import SCHEMA, Results
+from ..units import N_TO_KN, PA_TO_MPA, unit_of_key
+
+FIG_SUFFIXES = (".png", ".svg", ".pdf")
+SWEEP_Y = ("wob_mean_n", "delta_wob_n", "wob_std_n", "max_tension_fluctuation_n")
+
+
+class PlotError(InputError):
+    """A figure that cannot be drawn from this file; the message says why and what to do."""
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+# ----------------------------------------------------------------------------- labels and units
+
+KEY_LABELS: dict[str, tuple[str, str, float]] = {
+    "tools.pressure_amplitude_pa": ("pulse amplitude P0", "MPa", PA_TO_MPA),
+    "tools.frequency_hz": ("frequency f", "Hz", 1.0),
+    "fluid.drag_n_s_m2": ("mud drag c", "N s/m2", 1.0),
+    "tools.shaker_spacing_m": ("shaker spacing", "m", 1.0),
+    "fluid.pulse_speed_m_s": ("pulse speed a", "m/s", 1.0),
+    "friction.static": ("static friction mu_s", "", 1.0),
+    "friction.dynamic": ("dynamic friction mu_d", "", 1.0),
+    "tools.arrangement": ("arrangement", "", 1.0),
+    "tools.shaker_positions_m": ("shaker layout", "m", 1.0),
+}
+
+
+SHORT = {"tools.pressure_amplitude_pa": "P0", "tools.frequency_hz": "f", "fluid.drag_n_s_m2": "c",
+         "tools.shaker_spacing_m": "spacing", "fluid.pulse_speed_m_s": "a", "friction.static": "mu_s",
+         "friction.dynamic": "mu_d", "tools.arrangement": "arrangement", "tools.shaker_positions_m": "layout"}
+
+
+def key_label(key: str) -> tuple[str, str, float]:
+    """(name, display unit, factor SI -> display) of a swept key."""
+    if key in KEY_LABELS:
+        return KEY_LABELS[key]
+
+    unit = unit_of_key(key)
+    name = key.split(".")[-1]
+    if unit == "Pa":
+        return name, "MPa", PA_TO_MPA
+    if unit == "N":
+        return name, "kN", N_TO_KN
+    return name, "" if unit == "1" else unit, 1.0
+
+
+def _axis_text(name: str, unit: str) -> str:
+    return f"{name} ({unit})" if unit else name
+
+
+def scalar_label(name: str) -> tuple[str, float]:
+    """Axis label and factor SI -> display of a per-instance dataset."""
+    unit, long = SCHEMA[name][1], SCHEMA[name][2]
+    short = {"wob_mean_n": "mean WOB", "delta_wob_n": "WOB gain delta WOB", "wob_std_n": "WOB standard deviation",
+             "max_tension_fluctuation_n": "max tension fluctuation"}.get(name, long)
+    if unit == "N":
+        return f"{short} (kN)", N_TO_KN
+    if unit == "Pa":
+        return f"{short} (MPa)", PA_TO_MPA
+    return _axis_text(short, "" if unit == "1" else unit), 1.0
+
+
+def _fmt(v: Any, key: str | None = None) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, tuple):
+        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+    if isinstance(v, str):
+        return v
+    if key is not None:
+        _, unit, f = key_label(key)
+        return f"{v * f:g}{(' ' + unit) if unit else ''}"
+    return f"{v:g}"
+
+
+def instance_label(res: Results, i: int) -> str:
+    """A legend label: the swept values (sweep stores) or the tools (single runs)."""
+    d = res.data
+    if d["is_baseline"][i]:
+        return f"#{i} tools off (baseline)"
+    if res.columns:
+        parts = []
+        for k in an.swept_keys(res):
+            if k == "tools.shaker_positions_m" and "tools.arrangement" in res.columns:
+                continue
+            if k == "tools.arrangement":
+                parts.append(f"{res.strings['arrangement'][i]}-{int(d['n_shakers'][i])}")
+                continue
+            v = an.display_values(res, k)[i]
+            parts.append(f"{SHORT.get(k, k.split('.')[-1])}={_fmt(v, k if not isinstance(v, (str, tuple)) else None)}")
+        return f"#{i} " + ", ".join(parts)
+    arr = res.strings.get("arrangement", ["?"] * res.n_instances)[i]
+    pos = d["shaker_positions_m"][i]
+    pos = ", ".join(f"{x:g}" for x in pos[np.isfinite(pos)])
+    return f"#{i} {arr} [{pos}] m, {d['pressure_amplitude_pa'][i] * PA_TO_MPA:g} MPa, {d['frequency_hz'][i]:g} Hz"
+
+
+def _instances(res: Results, instances) -> list[int]:
+    if instances is None:
+        return list(range(res.n_instances))
+    out = [int(i) for i in instances]
+    for i in out:
+        if not 0 <= i < res.n_instances:
+            raise PlotError(f"instance {i} does not exist (the file holds 0..{res.n_instances - 1})")
+    if not out:
+        raise PlotError("no instance to plot")
+    return out
+
+
+def _title(ax_or_fig, what: str, attrs: Mapping[str, Any], title: str | None, fig: bool = False) -> None:
+    text = title or f"{what} — {an.source_title(attrs)}"
+    if fig:
+        ax_or_fig.suptitle(text, fontsize=10)
+    else:
+        ax_or_fig.set_title(text, fontsize=10)
+
+
+def _legend(ax, n: int) -> None:
+    if n <= 16:
+        ax.legend(fontsize=7 if n > 6 else 8, loc="best")
+    else:
+        ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5), ncol=max(1, n // 24))
+
+
+# ----------------------------------------------------------------------------- WOB against time
+
+
+def wob_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None,
+             labels: Sequence[str] | None = None):
+    """WOB (kN) against time (s), one line per instance; baselines dashed, the evaluation window shaded."""
+    plt = _pyplot()
+    inst = _instances(res, instances)
+    fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
+    t = res.time_s
+    data: dict[str, np.ndarray] = {"time_s": t}
+    for k, i in enumerate(inst):
+        base = bool(res.data["is_baseline"][i])
+        ax.plot(t, res.data["wob_n"][i] * N_TO_KN, ls="--" if base else "-", lw=1.0 if base else 0.8,
+                label=labels[k] if labels is not None else instance_label(res, i))
+        data[f"wob_n[{i}]"] = res.data["wob_n"][i]
+    t0 = float(np.nanmin(res.data["eval_start_s"][inst]))
+    ax.axvspan(t0, t[-1], color="0.9", zorder=0, label="evaluation window")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("weight on bit (kN)")
+    ax.set_xlim(t[0], t[-1])
+    ax.grid(alpha=0.3)
+    _legend(ax, len(inst) + 1)
+    _title(ax, "WOB", res.attrs, title)
+    return fig, data
+
+
+def wob_figure(results: Results, instances: list[int] | None = None, title: str | None = None):
+    """WOB (kN) against time (s); baselines dashed, the evaluation window shaded. Returns the Figure."""
+    return wob_plot(results, instances, title)[0]
+
+
+# ----------------------------------------------------------------------------- along the string
+
+PROFILE = {"velocity": ("max_velocity_m_s", "rms_velocity_m_s", "velocity", "m/s"),
+           "acceleration": ("max_acceleration_m_s2", "rms_acceleration_m_s2", "acceleration", "m/s2")}
+
+
+def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity: str = "velocity",
+                 title: str | None = None, labels: Sequence[str] | None = None):
+    """Max and RMS velocity or acceleration along measured depth (two panels), shaker positions marked
+    (one marker line per instance and panel); baselines dashed."""
+    if quantity not in PROFILE:
+        raise PlotError(f"--quantity {quantity!r}: choose velocity or acceleration")
+    plt = _pyplot()
+    inst = _instances(res, instances)
+    kmax, krms, word, unit = PROFILE[quantity]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True, layout="constrained")
+    data: dict[str, np.ndarray] = {}
+    shared = np.ndim(res.md_m) == 1
+    if shared:
+        data["md_m"] = np.asarray(res.md_m)
+    for k, i in enumerate(inst):
+        md = an.md_of(res, i)
+        if not shared:
+            data[f"md_m[{i}]"] = md
+        base = bool(res.data["is_baseline"][i])
+        pos = res.data["shaker_positions_m"][i]
+        pos = pos[np.isfinite(pos)]
+        lab = labels[k] if labels is not None else instance_label(res, i)
+        for ax, name in ((axes[0], kmax), (axes[1], krms)):
+            y = res.data[name][i]
+            (ln,) = ax.plot(md, y, ls="--" if base else "-", lw=0.9, label=lab)
+            if pos.size:
+                ok = np.isfinite(md)
+                ax.plot(pos, np.interp(pos, md[ok], y[ok]), ls="none", marker="v", ms=6, color=ln.get_color(),
+                        markeredgecolor="k", markeredgewidth=0.5)
+            data[f"{name}[{i}]"] = y
+        if pos.size:
+            data[f"shaker_positions_m[{i}]"] = pos
+    axes[0].set_ylabel(f"max |{'v' if quantity == 'velocity' else 'a'}| ({unit})")
+    axes[1].set_ylabel(f"RMS {'v' if quantity == 'velocity' else 'a'} ({unit})")
+    axes[1].set_xlabel("measured depth (m)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _legend(axes[0], len(inst))
+    axes[0].set_title("triangles: shaker positions", fontsize=8, loc="right")
+    _title(fig, f"{word.capitalize()} along the string", res.attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- sweep scalars
+
+
+def _numeric(res: Results, group: Sequence[str]) -> bool:
+    return len(group) == 1 and res.columns[group[0]].dtype != object and group[0] not in an.column_values(res)
+
+
+def _determined(vals: dict, by: Sequence[tuple], g: tuple, idx) -> bool:
+    """Group g takes one value for each combination of the groups `by` over the instances idx."""
+    seen: dict[tuple, Any] = {}
+    for i in idx:
+        c = tuple(vals[b][i] for b in by)
+        if seen.setdefault(c, vals[g][i]) != vals[g][i]:
+            return False
+    return True
+
+
+def _group_label(group: Sequence[str]) -> tuple[str, str, float]:
+    if len(group) == 1:
+        return key_label(group[0])
+    return " / ".join(key_label(k)[0] for k in group), "", 1.0
+
+
+def _cat_key(v):
+    return (0, float(v)) if isinstance(v, (int, float)) else (1, str(v))
+
+
+def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: str | None = None,
+               heatmap: bool = False, instances: Sequence[int] | None = None, title: str | None = None):
+    """A per-instance scalar against a swept key (one line per value of `hue`), or a heatmap over two
+    keys; Monte-Carlo stores (x not given): histogram of the scalar and a scatter against each sampled key.
+    Baselines are left out; other varying keys are averaged (the title says which)."""
+    if not res.columns:
+        raise PlotError("this is a single-run file, not a sweep store: `wormti plot sweep` needs the output of "
+                        "`wormti sweep`")
+    if y not in res.data or SCHEMA[y][0] != ("instance",):
+        raise PlotError(f"--y {y!r}: choose a per-instance scalar such as {', '.join(SWEEP_Y)}")
+    idx = np.flatnonzero(res.data["is_baseline"] == 0)
+    if instances is not None:
+        idx = np.intersect1d(idx, np.asarray(instances, int))
+    if idx.size == 0:
+        raise PlotError("the selection holds only tools-off baselines; a sweep plot needs tools-on instances")
+    keys = an.swept_keys(res)
+    for name, k in (("--x", x), ("--hue", hue)):
+        if k is not None and k not in res.columns:
+            raise PlotError(f"{name} {k!r}: not a swept key of this store (swept: {', '.join(keys)})")
+    mc = an.monte_carlo_keys(res)
+    if x is None and mc and not heatmap:
+        return _monte_carlo_plot(res, y, mc, idx, title)
+    groups = an.key_groups(res)
+    vals = {g: an.group_values(res, g) for g in groups}
+    varying = [g for g in groups if len({vals[g][i] for i in idx}) > 1]
+    if x is None:
+        cand = [g for g in varying if not set(g) & set(mc)]
+        if not cand:
+            raise PlotError("no swept key varies over the selected instances; drop a --select or give --x")
+        gx = next((g for g in cand if _numeric(res, g)), cand[0])
+    else:
+        gx = an.group_of(res, x)
+    gh = an.group_of(res, hue) if hue else None
+    if gh == gx:
+        raise PlotError(f"--hue {hue!r} varies together with --x (one [[grid]] table); choose another key")
+    free = [g for g in varying if g != gx and not _determined(vals, [gx], g, idx)]
+    if gh is None and free:
+        gh = free[0]
+    if heatmap and gh is None:
+        raise PlotError("--heatmap needs two varying keys: give --x and --hue")
+    by = [gx] + ([gh] if gh else [])
+    averaged = [g for g in varying if g not in by and not _determined(vals, by, g, idx)]
+    x, hue = gx[0], (gh[0] if gh else None)
+    xv, hv = vals[gx], vals[gh] if gh else [None] * res.n_instances
+    cells: dict[tuple, list[int]] = {}
+    for i in idx:
+        cells.setdefault((xv[i], hv[i]), []).append(int(i))
+    xs = sorted({c[0] for c in cells}, key=_cat_key)
+    hs = sorted({c[1] for c in cells}, key=lambda v: _cat_key(v) if v is not None else (2, ""))
+    ylab, yf = scalar_label(y)
+    plt = _pyplot()
+    numeric_x = all(isinstance(v, (int, float)) for v in xs) and _numeric(res, gx)
+    numeric_h = gh is not None and _numeric(res, gh)
+    xname, xunit, xf = _group_label(gx)
+    rows = [(xval, hval, float(np.mean(res.data[y][m])), len(m))
+            for hval in hs for xval in xs if (m := cells.get((xval, hval)))]
+    data = {"+".join(gx): np.array([_csv_value(r[0]) for r in rows], dtype=object)}
+    if hue:
+        data["+".join(gh)] = np.array([_csv_value(r[1]) for r in rows], dtype=object)
+    data[y] = np.array([r[2] for r in rows])
+    data["count"] = np.array([r[3] for r in rows])
+    if heatmap:
+        fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
+        grid = np.full((len(hs), len(xs)), np.nan)
+        for xval, hval, val, _ in rows:
+            grid[hs.index(hval), xs.index(xval)] = val * yf
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(xs)), [_fmt(v, x if numeric_x else None) for v in xs], rotation=30, fontsize=8)
+        ax.set_yticks(range(len(hs)), [_fmt(v, hue if numeric_h else None) for v in hs], fontsize=8)
+        for (r, c), val in np.ndenumerate(grid):
+            if np.isfinite(val):
+                ax.text(c, r, f"{val:.3g}", ha="center", va="center", fontsize=7, color="w")
+        fig.colorbar(im, ax=ax, label=ylab)
+        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
+        hname, hunit, _ = _group_label(gh)
+        ax.set_ylabel(_axis_text(hname, hunit if numeric_h else ""))
+    else:
+        fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+        for hval in hs:
+            pts = [(xs.index(r[0]) if not numeric_x else r[0], r[2]) for r in rows if r[1] == hval]
+            px = np.array([p[0] for p in pts], float) * (xf if numeric_x else 1.0)
+            py = np.array([p[1] for p in pts]) * yf
+            lab = None
+            if gh is not None:
+                lab = f"{_group_label(gh)[0]} = {_fmt(hval, hue if numeric_h else None)}"
+            ax.plot(px, py, marker="o", ms=4, label=lab)
+        if not numeric_x:
+            ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=20, fontsize=8)
+        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
+        ax.set_ylabel(ylab)
+        ax.grid(alpha=0.3)
+        if hue:
+            _legend(ax, len(hs))
+    note = f"\n(mean over {', '.join(_group_label(g)[0] for g in averaged)})" if averaged else ""
+    ax.set_title(title or f"{ylab.split(' (')[0]} against {xname} — {an.source_title(res.attrs)}{note}", fontsize=10)
+    return fig, data
+
+
+def _csv_value(v):
+    if isinstance(v, tuple):
+        return json.dumps(list(v))
+    return v
+
+
+def _monte_carlo_plot(res: Results, y: str, keys: Sequence[str], idx: np.ndarray, title: str | None):
+    plt = _pyplot()
+    ylab, yf = scalar_label(y)
+    n = 1 + len(keys)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2), layout="constrained", squeeze=False)
+    axes = axes[0]
+    vals = res.data[y][idx]
+    axes[0].hist(vals * yf, bins=max(5, min(30, int(np.sqrt(idx.size)) + 3)), color="C0", alpha=0.8)
+    axes[0].set_xlabel(ylab)
+    axes[0].set_ylabel("instances")
+    axes[0].set_title(f"n = {idx.size}, mean {np.mean(vals) * yf:.4g}, std {np.std(vals) * yf:.3g}", fontsize=8)
+    data: dict[str, np.ndarray] = {"instance": idx, y: vals}
+    for ax, k in zip(axes[1:], keys):
+        name, unit, f = key_label(k)
+        kv = res.columns[k][idx].astype(float)
+        ax.scatter(kv * f, vals * yf, s=12)
+        ax.set_xlabel(_axis_text(name, unit))
+        ax.set_ylabel(ylab)
+        data[k] = kv
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _title(fig, f"Monte-Carlo: {ylab.split(' (')[0]}", res.attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- optimisation
+
+
+def optimization_plot(tables: Mapping[str, np.ndarray], attrs: Mapping[str, Any], runs: Results | None = None,
+                      title: str | None = None, paper_positions_m: Sequence[float] | None = None):
+    """The paper's Fig 11: (A) WOB against time of the start layout, the best layout of all searches and the
+    tools-off baseline (runs 0, 1, 2), (B) shaker positions against iteration, (C) objective delta WOB
+    against iteration."""
+    for k in ("iterate_search", "iterate_positions_m", "iterate_delta_wob_n"):
+        if k not in tables:
+            raise PlotError(f"the optimisation record has no {k} table; rerun `wormti optimize`")
+    plt = _pyplot()
+    n_panels = 3 if runs is not None else 2
+    fig, axes = plt.subplots(1, n_panels, figsize=(5 * n_panels, 4.4), layout="constrained")
+    search = np.asarray(tables["iterate_search"])
+    pos = np.asarray(tables["iterate_positions_m"])
+    dw = np.asarray(tables["iterate_delta_wob_n"])
+    it = np.concatenate([np.arange(np.sum(search == s)) for s in np.unique(search)]) if search.size else search
+    data: dict[str, np.ndarray] = {"iterate_search": search, "iteration": it}
+    k = 0
+    if runs is not None:
+        ax = axes[0]
+        names = {0: "start layout", 1: "best layout", 2: "tools off (baseline)"}
+        data["time_s"] = runs.time_s
+        for i in range(runs.n_instances):
+            base = bool(runs.data["is_baseline"][i])
+            p = runs.data["shaker_positions_m"][i]
+            p = p[np.isfinite(p)]
+            lab = names.get(i, f"#{i}") + ("" if base else f" [{', '.join(f'{v:.0f}' for v in p)}] m")
+            ax.plot(runs.time_s, runs.data["wob_n"][i] * N_TO_KN, ls="--" if base else "-", lw=0.9, label=lab)
+            data[f"wob_n[{i}]"] = runs.data["wob_n"][i]
+        t0 = float(np.nanmin(runs.data["eval_start_s"]))
+        ax.axvspan(t0, runs.time_s[-1], color="0.9", zorder=0, label="evaluation window")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("weight on bit (kN)")
+        ax.set_title("(A) WOB before and after", fontsize=9)
+        ax.legend(fontsize=7)
+        k = 1
+    ax = axes[k]
+    for s in np.unique(search):
+        m = search == s
+        for j in range(pos.shape[1]):
+            ax.plot(np.arange(m.sum()), pos[m, j], marker="o", ms=3, ls="-" if s == 0 else ":",
+                    color=f"C{j}", label=f"shaker {j + 1}" + ("" if s == 0 else f" (search {s})"))
+    if paper_positions_m is not None:
+        for j, v in enumerate(paper_positions_m):
+            ax.axhline(v, color=f"C{j}", ls="--", lw=0.7, alpha=0.6, label="paper's optimum" if j == 0 else None)
+    for j in range(pos.shape[1]):
+        data[f"iterate_positions_m[{j}]"] = pos[:, j]
+    ax.set_xlabel("iteration")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_ylabel("shaker position, measured depth (m)")
+    ax.set_title("(B) shaker positions", fontsize=9)
+    ax.legend(fontsize=7)
+    ax = axes[k + 1]
+    for s in np.unique(search):
+        m = search == s
+        ax.plot(np.arange(m.sum()), dw[m] * N_TO_KN, marker="o", ms=3, ls="-" if s == 0 else ":",
+                label="local search" if s == 0 else f"search {s}")
+    data["iterate_delta_wob_n"] = dw
+    ax.set_xlabel("iteration")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_ylabel("objective delta WOB (kN)")
+    ax.set_title("(C) objective", fontsize=9)
+    ax.legend(fontsize=7)
+    for a in axes:
+        a.grid(alpha=0.3)
+    _title(fig, "Shaker placement", attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- the well
+
+
+def case_of(res: Results):
+    """The Case stored with a results file (a sweep store: its base case)."""
+    from ..model.casefile import CaseError, build_case
+
+    raw = an.case_raw(res)
+    try:
+        return build_case(raw)
+    except CaseError as exc:
+        raise PlotError(f"the stored case cannot be rebuilt ({exc})") from None
+
+
+def well_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None):
+    """Trajectory (vertical section, plan view) with the static tension and contact force along depth;
+    shakers marked (one marker line per instance and panel). Default instance: the first with tools."""
+    plt = _pyplot()
+    if instances is None:
+        tools = np.flatnonzero(res.data["is_baseline"] == 0)
+        instances = [int(tools[0]) if tools.size else 0]
+    inst = _instances(res, instances)
+    case = case_of(res)
+    md_all = np.linspace(0.0, case.well.td_m, max(200, int(case.well.td_m / 5) + 1))
+    xyz = case.well.position(md_all)
+    north, east, tvd = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    az = float(np.arctan2(east[-1], north[-1])) if np.hypot(east[-1], north[-1]) > 1e-6 else case.well.azimuth_rad
+    vs = north * np.cos(az) + east * np.sin(az)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), layout="constrained")
+    (a_vs, a_plan), (a_t, a_f) = axes
+    a_vs.plot(vs, tvd, color="k", lw=1.2, label="well")
+    a_plan.plot(east, north, color="k", lw=1.2, label="well")
+    data: dict[str, np.ndarray] = {"trajectory_md_m": md_all, "north_m": north, "east_m": east, "tvd_m": tvd,
+                                   "vertical_section_m": vs}
+    shared = np.ndim(res.md_m) == 1
+    if shared:
+        data["md_m"] = np.asarray(res.md_m)
+    for i in inst:
+        md = an.md_of(res, i)
+        lab = instance_label(res, i)
+        (ln,) = a_t.plot(md, res.data["static_tension_n"][i] * N_TO_KN, lw=1.0, label=lab)
+        a_f.plot(md, res.data["static_normal_force_n_per_m"][i], lw=1.0, color=ln.get_color(), label=lab)
+        if not shared:
+            data[f"md_m[{i}]"] = md
+        data[f"static_tension_n[{i}]"] = res.data["static_tension_n"][i]
+        data[f"static_normal_force_n_per_m[{i}]"] = res.data["static_normal_force_n_per_m"][i]
+        pos = res.data["shaker_positions_m"][i]
+        pos = pos[np.isfinite(pos)]
+        if pos.size:
+            p = case.well.position(pos)
+            pvs = p[..., 0] * np.cos(az) + p[..., 1] * np.sin(az)
+            ok = np.isfinite(md)
+            mk = dict(ls="none", marker="v", ms=7, color=ln.get_color(), markeredgecolor="k", markeredgewidth=0.5)
+            a_vs.plot(pvs, p[..., 2], **mk, label=f"shakers #{i}")
+            a_plan.plot(p[..., 1], p[..., 0], **mk, label=f"shakers #{i}")
+            a_t.plot(pos, np.interp(pos, md[ok], res.data["static_tension_n"][i][ok]) * N_TO_KN, **mk)
+            a_f.plot(pos, np.interp(pos, md[ok], res.data["static_normal_force_n_per_m"][i][ok]), **mk)
+            data[f"shaker_positions_m[{i}]"] = pos
+    a_vs.invert_yaxis()
+    a_vs.set_xlabel(f"vertical section along {np.degrees(az) % 360:.0f} deg azimuth (m)")
+    a_vs.set_ylabel("true vertical depth (m)")
+    a_vs.set_title("vertical section", fontsize=9)
+    a_plan.set_xlabel("east (m)")
+    a_plan.set_ylabel("north (m)")
+    a_plan.set_title("plan view", fontsize=9)
+    if np.ptp(east) < 1e-6 and np.ptp(north) < 1e-6:
+        a_plan.text(0.5, 0.5, "vertical well: no horizontal departure", transform=a_plan.transAxes, ha="center")
+    for a in (a_vs, a_plan):
+        a.set_aspect("equal", adjustable="datalim")
+        a.legend(fontsize=7)
+    a_t.set_xlabel("measured depth (m)")
+    a_t.set_ylabel("static tension (kN)")
+    a_t.axhline(0, color="0.5", lw=0.6)
+    a_t.set_title("initial static tension (negative = compression)", fontsize=9)
+    a_f.set_xlabel("measured depth (m)")
+    a_f.set_ylabel("static contact force (N/m)")
+    a_f.set_title("initial contact force per length", fontsize=9)
+    if len(inst) <= 8:
+        a_t.legend(fontsize=7)
+    for a in axes.flat:
+        a.grid(alpha=0.3)
+    note = " — trajectory of the base case" if res.columns else ""
+    _title(fig, f"Well {case.name}{note}", res.attrs, title, fig=True)
+    return fig, data
+
+
+# ----------------------------------------------------------------------------- output
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Save `fig` at `path` (format from its suffix) via a temporary name, so no half-written image is
+    left; closes the figure. FileError with the fix when the path cannot be written."""
+    import os
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise FileError(f"cannot write the figure {str(path)!r} ({exc.strerror or exc}); choose another path"
+                         ) from None
+    finally:
+        _pyplot().close(fig)
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def close(fig) -> None:
+    _pyplot().close(fig)
+
+
+def write_csv(data: Mapping[str, np.ndarray], out) -> None:
+    """The data behind a figure as CSV: one column per entry (shorter columns padded with empty cells);
+    `out` is a path or a text stream. Floats in full precision (repr)."""
+    cols = {k: np.asarray(v).reshape(-1) for k, v in data.items()}
+    n = max((c.size for c in cols.values()), default=0)
+
+    def cell(c, r):
+        if r >= c.size:
+            return ""
+        v = c[r]
+        if isinstance(v, (float, np.floating)):
+            return "" if np.isnan(v) else repr(float(v))
+        if isinstance(v, (np.integer,)):
+            return str(int(v))
+        return str(v)
+
+    def emit(fh):
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(list(cols))
+        for r in range(n):
+            w.writerow([cell(c, r) for c in cols.values()])
+
+    if isinstance(out, (str, Path)):
+        with open(out, "w", newline="") as fh:
+            emit(fh)
+    else:
+        emit(out)
+
+
+def read_csv(path_or_text: str | Path) -> dict[str, np.ndarray]:
+    """Read a CSV written by `write_csv` back into float columns (empty cells -> NaN, text kept as str)."""
+    p = Path(path_or_text) if not str(path_or_text).count("\n") else None
+    text = p.read_text() if p is not None else str(path_or_text)
+    rows = list(csv.reader(io.StringIO(text)))
+    head, body = rows[0], rows[1:]
+    out = {}
+    for j, h in enumerate(head):
+        vals = [r[j] if j < len(r) else "" for r in body]
+        try:
+            out[h] = np.array([float(v) if v != "" else np.nan for v in vals])
+        except ValueError:
+            out[h] = np.array(vals, dtype=object)
+    return out

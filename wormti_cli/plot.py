@@ -1,0 +1,110 @@
+"""`wormti plot`: figures from results, sweep stores and optimisation records."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from .common import fail, handles_errors
+
+KINDS = ("wob", "profile", "sweep", "optimization", "well")
+KIND_OPTIONS = {"quantity": ("profile",), "x": ("sweep",), "y": ("sweep",), "hue": ("sweep",),
+                "heatmap": ("sweep",)}
+
+
+def _given(name: str) -> bool:
+    from click.core import ParameterSource
+
+    return click.get_current_context().get_parameter_source(name) == ParameterSource.COMMANDLINE
+
+
+@click.command()
+@click.argument("kind", metavar="KIND")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="Figure file (.png, .svg or .pdf). Default: FILE-KIND.png next to FILE "
+                   "(with --csv and no -o: the CSV goes to stdout and no figure is drawn).")
+@click.option("--select", "selects", multiple=True, metavar="KEY=VALUE",
+              help="Keep the instances with KEY=VALUE (repeatable; different keys: all must match, the same key "
+                   "twice: either). KEY: a swept key (e.g. fluid.drag_n_s_m2), instance, arrangement, is_baseline.")
+@click.option("--csv", "as_csv", is_flag=True, help="Also write the data behind the figure: FIG.csv, or stdout.")
+@click.option("--quantity", type=click.Choice(["velocity", "acceleration"]), default="velocity", show_default=True,
+              help="profile: velocity or acceleration along the string.")
+@click.option("--x", "x_key", default=None, metavar="KEY", help="sweep: swept key on the x axis.")
+@click.option("--y", "y_key", default="wob_mean_n", show_default=True, metavar="SCALAR",
+              help="sweep: wob_mean_n, delta_wob_n, wob_std_n, max_tension_fluctuation_n (or another "
+                   "per-instance scalar).")
+@click.option("--hue", "hue_key", default=None, metavar="KEY", help="sweep: one line per value of this key.")
+@click.option("--heatmap", is_flag=True, help="sweep: a heatmap over --x and --hue.")
+@handles_errors
+def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, heatmap):
+    """Draw KIND from FILE: wob, profile, sweep, optimization or well.
+
+    \b
+    wob           WOB (kN) against time, baselines dashed, evaluation window shaded
+    profile       max and RMS velocity/acceleration along measured depth, shakers marked
+    sweep         a scalar against a swept key (--x, --hue, --heatmap); Monte-Carlo: histogram + scatter
+    optimization  WOB before/after, positions and objective against iteration (paper Fig 11)
+    well          trajectory (vertical section, plan) with static tension and contact force
+    """
+    from wormti import analysis as an
+    from wormti.io.files import check_writable
+    from wormti.io.results import OPT_FORMAT, file_format, open_optimization
+    from wormti.viz import figures as plots
+
+    if kind not in KINDS:
+        fail(f"unknown plot kind {kind!r}; choose one of {', '.join(KINDS)}")
+    for opt, kinds in KIND_OPTIONS.items():
+        if kind not in kinds and _given({"x": "x_key", "y": "y_key", "hue": "hue_key"}.get(opt, opt)):
+            fail(f"--{opt} belongs to `wormti plot {kinds[0]}`, not to {kind}")
+    fmt = file_format(file)
+    fig_path = None
+    if output is not None:
+        fig_path = Path(output)
+        if fig_path.suffix.lower() not in plots.FIG_SUFFIXES:
+            fail(f"-o {output!r}: the figure must end in {', '.join(plots.FIG_SUFFIXES)}")
+    elif not as_csv:
+        p = Path(file)
+        fig_path = p.with_name(f"{p.stem}-{kind}.png")
+    if fig_path is not None:
+        check_writable(fig_path)
+        if as_csv:
+            check_writable(fig_path.with_suffix(".csv"))
+
+    if kind == "optimization":
+        if fmt != OPT_FORMAT:
+            fail(f"{file!r} is a results/sweep file, not an optimisation record; `wormti plot optimization` needs "
+                 "the output of `wormti optimize` (try wob, profile, sweep or well)")
+        if selects:
+            fail("--select does not apply to optimization plots")
+        tables, attrs, runs = open_optimization(file)
+        fig, data = plots.optimization_plot(tables, attrs, runs)
+    else:
+        if fmt == OPT_FORMAT:
+            if kind == "sweep":
+                fail(f"{file!r} is an optimisation record, not a sweep store; try `wormti plot optimization`")
+            _, _, res = open_optimization(file)
+            if res is None:
+                fail(f"{file!r} holds no WOB runs; try `wormti plot optimization`")
+        else:
+            res = an.open_store(file)
+        inst = list(an.select_instances(res, list(selects))) if selects else None
+        if kind == "wob":
+            fig, data = plots.wob_plot(res, inst)
+        elif kind == "profile":
+            fig, data = plots.profile_plot(res, inst, quantity)
+        elif kind == "well":
+            fig, data = plots.well_plot(res, inst)
+        else:
+            fig, data = plots.sweep_plot(res, y_key, x_key, hue_key, heatmap, inst)
+    if fig_path is None:
+        plots.close(fig)
+        plots.write_csv(data, sys.stdout)
+        return
+    plots.save_figure(fig, fig_path)
+    click.echo(f"figure  {fig_path}")
+    if as_csv:
+        plots.write_csv(data, fig_path.with_suffix(".csv"))
+        click.echo(f"data    {fig_path.with_suffix('.csv')}")

@@ -1,0 +1,162 @@
+"""`wormti run`, `wormti statics`, `wormti bench`."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
+
+DEFAULT_OUT_DIR = Path("wormti-results")
+
+
+def _load(case_path, sets):
+    from wormti.model.casefile import load_case
+
+    return load_case(case_path, list(sets))
+
+
+@click.command()
+@click.argument("case_file", required=False, type=click.Path(dir_okay=False))
+@case_options
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="Results file (HDF5). Default: wormti-results/<case name>.h5")
+@engine_options
+@click.option("--plot/--no-plot", default=True, show_default=True,
+              help="Also draw WOB against time next to the results (.png).")
+@json_option
+@handles_errors
+def run(case_file, sets, output, arch, threads, plot, as_json):
+    """Simulate CASE_FILE (TOML; default: the built-in 3000 m horizontal earthworm case) and write HDF5 results.
+
+    The case runs with its tools-off baseline in the same batch; `delta_wob` is the mean WOB gain
+    against it over the evaluation window [start_s + settle_s, duration_s].
+    """
+    from wormti.errors import WormtiError
+    from wormti.io.files import check_writable, exclusive
+    from wormti.io.results import check_replaceable, write_results
+    from wormti.simulate import provenance, simulate
+
+    case, res = _load(case_file, sets)
+    if output is None:
+        try:
+            DEFAULT_OUT_DIR.mkdir(exist_ok=True)
+        except OSError as exc:
+            fail(f"cannot create the results folder {str(DEFAULT_OUT_DIR)!r} ({exc.strerror}); choose a path with -o")
+        output = DEFAULT_OUT_DIR / f"{case.name}.h5"
+    out = check_writable(output)
+    check_replaceable(out, "run")
+    if plot:
+        try:  # the figure goes next to the results: refuse before running, not after
+            check_writable(out.with_suffix(".png"))
+        except WormtiError as exc:
+            fail(f"the figure: {exc}; or run with --no-plot")
+    t0 = time.perf_counter()
+    with exclusive(out, "results file"):  # a second run writing the same file is refused, not interleaved
+        with progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json) as update:
+            results = simulate(case, arch=arch, threads=threads, progress=update)
+        elapsed = time.perf_counter() - t0
+        prov = provenance(res, arch)
+        write_results(out, results, prov)
+        fig_path = None
+        if plot:
+            from wormti.viz.figures import save_figure, wob_figure
+
+            results.attrs.update(prov)
+            fig_path = save_figure(wob_figure(results), out.with_suffix(".png"))
+    s = results.summary(0)
+    summary = {
+        **s,
+        "elapsed_s": elapsed,
+        "engine_s": results.attrs["elapsed_s"],
+        "arch": arch,
+        "output": str(out),
+        "figure": str(fig_path) if fig_path else None,
+        "case_hash": prov["case_hash"],
+    }
+    if as_json:
+        emit_json(summary)
+        return
+    kn = 1e-3
+    click.echo(f"case        {case.name}  ({res['tools']['arrangement']}, "
+               f"{len(case.tools.shaker_positions_m)} shaker(s))")
+    click.echo(f"hook load   {s['hook_load_n'] * kn:10.1f} kN   (static, negative = push at the top)")
+    window = f"{case.eval_start_s:g}-{case.numerics.duration_s:g} s"
+    click.echo(f"WOB mean    {s['wob_mean_n'] * kn:10.1f} kN   over {window}")
+    click.echo(f"WOB min/max {s['wob_min_n'] * kn:10.1f} / {s['wob_max_n'] * kn:.1f} kN   "
+               f"std {s['wob_std_n'] * kn:.1f} kN")
+    click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} kN   (tools off, same initial state)")
+    click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} kN")
+    click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "
+               "cached for later runs)")
+    click.echo(f"results     {out}")
+    if fig_path:
+        click.echo(f"figure      {fig_path}")
+
+
+@click.command()
+@click.argument("case_file", required=False, type=click.Path(dir_okay=False))
+@case_options
+@json_option
+@handles_errors
+def statics(case_file, sets, as_json):
+    """The static initial state (impending slack-off, friction at its static limit) of CASE_FILE."""
+    from wormti.numerics.discretise import discretise
+    from wormti.numerics.statics import solve_statics
+    from wormti.units import RAD_TO_DEG
+
+    case, res = _load(case_file, sets)
+    grid = discretise(case)
+    st = solve_statics(grid, case.friction.static, case.drilling.initial_wob_n, case.friction.sign)
+    fn = st.normal_force_n / grid.cell_m
+    if as_json:
+        emit_json({
+            "hook_load_n": st.hook_load_n, "top_displacement_m": st.top_displacement_m,
+            "md_m": grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": fn,
+        })
+        return
+    click.echo(f"case              {case.name}: {grid.n_nodes} nodes every {grid.h_m:g} m")
+    click.echo(f"hook load         {st.hook_load_n * 1e-3:10.1f} kN  (negative = push at the top)")
+    click.echo(f"top displacement  {st.top_displacement_m:10.4f} m   (positive downhole)")
+    click.echo("   md (m)   tension (kN)   contact force (N/m)   inclination (deg)")
+    for p in sorted(set(list(range(0, grid.n_nodes, max(1, grid.n_nodes // 12))) + [grid.n_nodes - 1])):
+        click.echo(f"{grid.s_m[p]:9.1f}   {st.node_tension_n[p] * 1e-3:12.2f}   {fn[p]:19.2f}   "
+                   f"{grid.inc_rad[p] * RAD_TO_DEG:17.2f}")
+
+
+@click.command()
+@click.option("--instances", type=click.IntRange(min=1), multiple=True,
+              help="Batch size B (repeatable: one timing each). Default 1024 on the CPU; 1024, 8192 and 32768 "
+                   "on a GPU arch.")
+@click.option("--nodes", type=click.IntRange(min=8), default=None,
+              help="Nodes N. Default 601 on the CPU, 841 (the 4200 m well at 5 m) on a GPU arch.")
+@click.option("--steps", type=click.IntRange(min=1), default=2000, show_default=True)
+@click.option("--reference-steps", type=click.IntRange(min=1), default=None,
+              help="Steps timed on the NumPy reference (default: min(steps, 200)), on at most 1024 instances.")
+@click.option("--block-threads", type=click.IntRange(32, 1024), default=None,
+              help="GPU kernel: threads per block (one block per instance) at most; default 512.")
+@engine_options
+@json_option
+@handles_errors
+def bench(instances, nodes, steps, reference_steps, block_threads, arch, threads, as_json):
+    """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch."""
+    from wormti.studies.bench import run_bench
+
+    # stages: building the batch, each batch size, the reference
+    with progress_bar(0, "bench", enabled=not as_json, unit="stage") as update:
+        r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads, update)
+    if as_json:
+        emit_json(r)
+        return
+    where = f"{r['threads']} threads" if r["threads"] else f"{r['block_threads']} threads x {r['nodes_per_thread']} " \
+        "nodes per instance block"
+    click.echo(f"batch      B x {r['nodes']} nodes, curved well, stick-slip, 3 shakers, {r['steps']} steps, "
+               f"{r['arch']} ({where})")
+    for run in r.get("runs", [r]):
+        click.echo(f"engine     B = {run['instances']:6d}: {run['node_updates_per_s']:.3e} node-updates/s  "
+                   f"({run['speedup']:.1f}x the reference)")
+    click.echo(f"reference  {r['reference_node_updates_per_s']:.3e} node-updates/s  "
+               f"({r['reference_steps']} steps on {r['reference_instances']} instances, NumPy)")
+    click.echo(f"device     {r['device']}")
