@@ -5,6 +5,7 @@ Data flow, one folder per step: a case is described (`model`), discretised (`num
 end to end. The paper's reproduction is the separate package `wormti_paper`.
 """
 
+from ._version import __version__
 from .errors import EngineError, FileError, InputError, WormtiError
 from .io.results import Results, open_results, write_results
 from .model.case import Case, Drilling, Fluid, Friction, Numerics, max_stable_time_step_s
@@ -16,7 +17,6 @@ from .numerics.discretise import discretise
 from .numerics.statics import solve_statics
 from .simulate import simulate
 
-__version__ = "0.1.0"
 
 __all__ = [
     "Case", "CaseError", "DrillString", "Drilling", "EngineError", "FileError", "Fluid", "Friction", "InputError",

@@ -54,7 +54,7 @@ def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "
 
 def provenance(res: dict, arch: str) -> dict:
     """Attributes stored with every results file: the resolved case (TOML), its hash, versions, arch."""
-    from . import __version__
+    from ._version import __version__
     from .model.casefile import case_hash, resolved_toml
 
     ti = backend.taichi()

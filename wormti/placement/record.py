@@ -184,7 +184,7 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
     """
     import time
 
-    from .. import __version__
+    from .._version import __version__
     from ..io.results import write_optimization
     from ..model.casefile import case_hash
     from ..simulate import simulate
