@@ -33,10 +33,7 @@ cat > /tmp/wormti-bin/wormti <<'PY'
 #!/bin/sh
 exec python3 -c "import sys
 sys.argv[0] = 'wormti'
-try:
-    from wormti_cli.main import main
-except ImportError:
-    from cli.main import main
+from wormti_cli.main import main
 main()" "$@"
 PY
 chmod +x /tmp/wormti-bin/wormti

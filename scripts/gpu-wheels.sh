@@ -6,5 +6,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
     --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
-    --platform manylinux2014_x86_64 -d .whl taichi==1.7.4 dill tomli-w h5netcdf
+    --platform manylinux2014_x86_64 -d .whl taichi==1.7.4 dill tomli-w h5netcdf filelock
 ls -la .whl

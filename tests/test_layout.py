@@ -179,3 +179,44 @@ def test_study_files_ship_with_the_package(tmp_path):
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "7"
+
+
+def test_no_import_cycles():
+    """No two modules import each other, directly or through others (lazy imports inside functions included)."""
+    mods = _modules()
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for mod, path in mods.items():
+        for target, _ in _imports(mod, path):
+            while target not in mods and "." in target:
+                target = target.rpartition(".")[0]
+            # a package's __init__ re-exporting its own modules is not a cycle of theirs
+            if target in mods and target != mod and not mod.startswith(target + "."):
+                graph[mod].add(target)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles = []
+
+    def visit(v: str) -> None:  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    assert not cycles, cycles

@@ -17,7 +17,6 @@ from .numerics.discretise import discretise
 from .numerics.statics import solve_statics
 from .simulate import simulate
 
-
 __all__ = [
     "Case", "CaseError", "DrillString", "Drilling", "EngineError", "FileError", "Fluid", "Friction", "InputError",
     "Numerics", "Results", "Section", "Tools", "Well", "WormtiError", "case_hash", "discretise", "load_case",

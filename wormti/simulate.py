@@ -76,3 +76,13 @@ def sweep_provenance(sweep, arch: str) -> dict:
     prov["base_case_toml"] = prov.pop("case_toml")
     prov["base_case_hash"] = prov.pop("case_hash")
     return prov
+
+
+def run_cases(cases, baseline_flags, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+              progress: Callable[[int, int], None] | None = None) -> Results:
+    """Results of one batch of cases as given, baselines flagged (a sweep's batch, here or in a Dask worker);
+    `delta_wob` is filled in when the sweep's store is assembled (baselines may sit in other batches)."""
+    batch = build_batch(list(cases), list(baseline_flags))
+    t0 = time.perf_counter()
+    raw = run_raw(batch, engine, arch, threads, progress)
+    return Results.from_raw(batch, raw, np.arange(len(cases)), elapsed_s=time.perf_counter() - t0, arch=arch)

@@ -128,6 +128,48 @@ def gradient_from(values: np.ndarray, D: np.ndarray) -> np.ndarray:
     return g.T if values.ndim == 2 else g
 
 
+def projected_direction(grad: np.ndarray, A_all: np.ndarray, slack: np.ndarray, active_tol: float,
+                        tol_grad: float) -> tuple[np.ndarray, list[int], np.ndarray, list[int]]:
+    """The descent direction d = -P grad on the active constraints (Eqs 29-30), after releasing those with
+    negative multipliers (moving off them lowers F at first order). Returns (d (zero when |d| <= tol_grad),
+    the active set, the multipliers of the touching set, the released constraints)."""
+    n = grad.size
+    norms = np.linalg.norm(A_all, axis=1) if A_all.size else np.zeros(0)
+    active = [i for i in range(len(slack)) if norms[i] > 0 and slack[i] <= active_tol * max(1.0, norms[i])]
+    lam0 = multipliers(A_all[active], grad) if active else np.zeros(0)
+    touching = list(active)
+    while True:
+        M = A_all[active] if active else np.zeros((0, n))
+        lam = multipliers(M, grad)
+        if lam.size == 0 or lam.min() >= -1e-12 * max(1.0, np.abs(lam).max()):
+            break
+        active.pop(int(np.argmin(lam)))
+    d = -projector(M) @ grad
+    if np.linalg.norm(d) <= tol_grad:
+        d = np.zeros(n)
+    return d, active, lam0, [i for i in touching if i not in active]
+
+
+def step_limit(d: np.ndarray, A_all: np.ndarray, slack: np.ndarray, active: list[int], max_step: float) -> float:
+    """The longest alpha before an inactive linearised constraint becomes active, at most max_step / |d|."""
+    ad = A_all @ d if A_all.size else np.zeros(0)
+    inactive = [i for i in range(len(slack)) if i not in active and ad[i] < 0]
+    alpha_max = min([slack[i] / -ad[i] for i in inactive], default=np.inf)
+    return min(alpha_max, max_step / np.linalg.norm(d))
+
+
+def line_search(evaluate: Evaluate, x: np.ndarray, d: np.ndarray, alpha_max: float, A: np.ndarray, b: np.ndarray,
+                line_fractions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The candidates x + f alpha_max d (one batched call) -> (candidates, F (inf where infeasible), G)."""
+    cands = np.array([x + a * alpha_max * d for a in line_fractions])
+    Fc, Gc = evaluate(cands)
+    Fc = np.asarray(Fc, dtype=float)
+    Gc = np.asarray(Gc, dtype=float).reshape(len(cands), -1)
+    feas = np.all(Gc >= 0, axis=1) if Gc.shape[1] else np.ones(len(cands), bool)
+    feas &= np.all(cands @ A.T + b >= -1e-9, axis=1) if A.size else True
+    return cands, np.where(feas, Fc, np.inf), Gc
+
+
 def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_iter: int = 30,
           tol_grad: float = 1e-6, tol_step: float = 1e-3, max_step: float = 1.0,
           line_fractions=(0.0625, 0.125, 0.25, 0.5, 1.0), active_tol: float = 1e-7,
@@ -177,21 +219,7 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
         A_all = np.vstack([A, J]) if J.size else A
         b_all = np.concatenate([b, g_x - J @ x]) if J.size else b
         slack = A_all @ x + b_all
-        norms = np.linalg.norm(A_all, axis=1) if A_all.size else np.zeros(0)
-        active = [i for i in range(len(slack)) if norms[i] > 0 and slack[i] <= active_tol * max(1.0, norms[i])]
-        # release active constraints with negative multipliers (moving off them lowers F at first order)
-        lam0 = multipliers(A_all[active], grad) if active else np.zeros(0)
-        touching = list(active)
-        while True:
-            M = A_all[active] if active else np.zeros((0, n))
-            lam = multipliers(M, grad)
-            if lam.size == 0 or lam.min() >= -1e-12 * max(1.0, np.abs(lam).max()):
-                break
-            active.pop(int(np.argmin(lam)))
-        d = -projector(M) @ grad
-        if np.linalg.norm(d) <= tol_grad:
-            d = np.zeros(n)
-        released = [i for i in touching if i not in active]
+        d, active, lam0, released = projected_direction(grad, A_all, slack, active_tol, tol_grad)
         history.append(Iterate(x.copy(), f_x, g_x.copy(), list(active), lam0, released, last_move, d.copy(),
                                grad.copy()))
         if not np.any(d):
@@ -199,20 +227,10 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
             break
         if it == max_iter:
             break
-        # longest step before an inactive linearised constraint becomes active
-        ad = A_all @ d if A_all.size else np.zeros(0)
-        inactive = [i for i in range(len(slack)) if i not in active and ad[i] < 0]
-        alpha_max = min([slack[i] / -ad[i] for i in inactive], default=np.inf)
-        alpha_max = min(alpha_max, max_step / np.linalg.norm(d))
-        cands = np.array([x + a * alpha_max * d for a in line_fractions])
-        Fc, Gc = evaluate(cands)
+        alpha_max = step_limit(d, A_all, slack, active, max_step)
+        cands, Fc, Gc = line_search(evaluate, x, d, alpha_max, A, b, line_fractions)
         calls += 1
         evals += len(cands)
-        Fc = np.asarray(Fc, dtype=float)
-        Gc = np.asarray(Gc, dtype=float).reshape(len(cands), -1)
-        feas = np.all(Gc >= 0, axis=1) if Gc.shape[1] else np.ones(len(cands), bool)
-        feas &= np.all(cands @ A.T + b >= -1e-9, axis=1) if A.size else True
-        Fc = np.where(feas, Fc, np.inf)
         k = int(np.argmin(Fc))
         if not Fc[k] < f_x:
             # no improvement along d within this step: shrink the trust region, stop when it is tiny

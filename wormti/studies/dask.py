@@ -22,7 +22,7 @@ from .sweepfile import SweepError
 def _worker_task(cases, baseline_flags, batch_id, shard_path, sweep_hash, instances, arch, threads):
     """Runs in a worker process: one batch -> one shard. Returns (batch_id, seconds, pid)."""
     from ..io.shards import write_shard
-    from .runner import run_cases
+    from ..simulate import run_cases
 
     t0 = time.perf_counter()
     res = run_cases(cases, baseline_flags, "taichi", arch, threads)

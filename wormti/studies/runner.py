@@ -28,20 +28,9 @@ from ..io.shards import (
     write_index,
     write_shard,
 )
-from ..numerics.batch import build_batch
-from ..simulate import run_raw
+from ..simulate import run_cases
 from .plan import Plan, param_columns
 from .sweepfile import Sweep, SweepError
-
-
-def run_cases(cases, baseline_flags, engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
-              progress: Callable[[int, int], None] | None = None) -> Results:
-    """Results of one batch of cases (here or in a Dask worker); `delta_wob` is filled in at assembly
-    (baselines may sit in other batches)."""
-    batch = build_batch(list(cases), list(baseline_flags))
-    t0 = time.perf_counter()
-    raw = run_raw(batch, engine, arch, threads, progress)
-    return Results.from_raw(batch, raw, np.arange(len(cases)), elapsed_s=time.perf_counter() - t0, arch=arch)
 
 
 def run_batch_results(pl: Plan, batch_id: int, engine: str = "taichi", arch: str = "cpu",

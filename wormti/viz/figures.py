@@ -263,6 +263,59 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
     """A per-instance scalar against a swept key (one line per value of `hue`), or a heatmap over two
     keys; Monte-Carlo stores (x not given): histogram of the scalar and a scatter against each sampled key.
     Baselines are left out; other varying keys are averaged (the title says which)."""
+    idx = _sweep_instances(res, y, x, hue, instances)
+    mc = an.monte_carlo_keys(res)
+    if x is None and mc and not heatmap:
+        return _monte_carlo_plot(res, y, mc, idx, title)
+    gx, gh, averaged = _sweep_groups(res, x, hue, heatmap, idx, mc)
+    rows, data = _sweep_rows(res, y, gx, gh, idx)
+    ylab, yf = scalar_label(y)
+    plt = _pyplot()
+    xs = sorted({r[0] for r in rows}, key=_cat_key)
+    hs = sorted({r[1] for r in rows}, key=lambda v: _cat_key(v) if v is not None else (2, ""))
+    numeric_x = all(isinstance(v, (int, float)) for v in xs) and _numeric(res, gx)
+    numeric_h = gh is not None and _numeric(res, gh)
+    xname, xunit, xf = _group_label(gx)
+    x_key, hue_key = gx[0], (gh[0] if gh else None)
+    if heatmap:
+        fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
+        grid = np.full((len(hs), len(xs)), np.nan)
+        for xval, hval, val, _ in rows:
+            grid[hs.index(hval), xs.index(xval)] = val * yf
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(xs)), [_fmt(v, x_key if numeric_x else None) for v in xs], rotation=30, fontsize=8)
+        ax.set_yticks(range(len(hs)), [_fmt(v, hue_key if numeric_h else None) for v in hs], fontsize=8)
+        for (r, c), val in np.ndenumerate(grid):
+            if np.isfinite(val):
+                ax.text(c, r, f"{val:.3g}", ha="center", va="center", fontsize=7, color="w")
+        fig.colorbar(im, ax=ax, label=ylab)
+        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
+        hname, hunit, _ = _group_label(gh)
+        ax.set_ylabel(_axis_text(hname, hunit if numeric_h else ""))
+    else:
+        fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+        for hval in hs:
+            pts = [(xs.index(r[0]) if not numeric_x else r[0], r[2]) for r in rows if r[1] == hval]
+            px = np.array([p[0] for p in pts], float) * (xf if numeric_x else 1.0)
+            py = np.array([p[1] for p in pts]) * yf
+            lab = None
+            if gh is not None:
+                lab = f"{_group_label(gh)[0]} = {_fmt(hval, hue_key if numeric_h else None)}"
+            ax.plot(px, py, marker="o", ms=4, label=lab)
+        if not numeric_x:
+            ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=20, fontsize=8)
+        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
+        ax.set_ylabel(ylab)
+        ax.grid(alpha=0.3)
+        if hue_key:
+            _legend(ax, len(hs))
+    note = f"\n(mean over {', '.join(_group_label(g)[0] for g in averaged)})" if averaged else ""
+    ax.set_title(title or f"{ylab.split(' (')[0]} against {xname} — {an.source_title(res.attrs)}{note}", fontsize=10)
+    return fig, data
+
+
+def _sweep_instances(res: Results, y: str, x: str | None, hue: str | None, instances) -> np.ndarray:
+    """The tools-on instances a sweep plot draws, after checking the store, --y, --x and --hue."""
     if not res.columns:
         raise PlotError("this is a single-run file, not a sweep store: `wormti plot sweep` needs the output of "
                         "`wormti sweep`")
@@ -277,9 +330,12 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
     for name, k in (("--x", x), ("--hue", hue)):
         if k is not None and k not in res.columns:
             raise PlotError(f"{name} {k!r}: not a swept key of this store (swept: {', '.join(keys)})")
-    mc = an.monte_carlo_keys(res)
-    if x is None and mc and not heatmap:
-        return _monte_carlo_plot(res, y, mc, idx, title)
+    return idx
+
+
+def _sweep_groups(res: Results, x: str | None, hue: str | None, heatmap: bool, idx: np.ndarray, mc: Sequence[str]):
+    """(x key group, hue key group or None, the varying groups averaged over): --x or the first numeric
+    varying key, --hue or the first other key not determined by x."""
     groups = an.key_groups(res)
     vals = {g: an.group_values(res, g) for g in groups}
     varying = [g for g in groups if len({vals[g][i] for i in idx}) > 1]
@@ -299,61 +355,26 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
     if heatmap and gh is None:
         raise PlotError("--heatmap needs two varying keys: give --x and --hue")
     by = [gx] + ([gh] if gh else [])
-    averaged = [g for g in varying if g not in by and not _determined(vals, by, g, idx)]
-    x, hue = gx[0], (gh[0] if gh else None)
-    xv, hv = vals[gx], vals[gh] if gh else [None] * res.n_instances
+    return gx, gh, [g for g in varying if g not in by and not _determined(vals, by, g, idx)]
+
+
+def _sweep_rows(res: Results, y: str, gx, gh, idx: np.ndarray) -> tuple[list[tuple], dict[str, np.ndarray]]:
+    """The mean of y in each (x, hue) cell: rows (x, hue, mean, count) and the figure's data for --csv."""
+    xv = an.group_values(res, gx)
+    hv = an.group_values(res, gh) if gh else [None] * res.n_instances
     cells: dict[tuple, list[int]] = {}
     for i in idx:
         cells.setdefault((xv[i], hv[i]), []).append(int(i))
     xs = sorted({c[0] for c in cells}, key=_cat_key)
     hs = sorted({c[1] for c in cells}, key=lambda v: _cat_key(v) if v is not None else (2, ""))
-    ylab, yf = scalar_label(y)
-    plt = _pyplot()
-    numeric_x = all(isinstance(v, (int, float)) for v in xs) and _numeric(res, gx)
-    numeric_h = gh is not None and _numeric(res, gh)
-    xname, xunit, xf = _group_label(gx)
     rows = [(xval, hval, float(np.mean(res.data[y][m])), len(m))
             for hval in hs for xval in xs if (m := cells.get((xval, hval)))]
     data = {"+".join(gx): np.array([_csv_value(r[0]) for r in rows], dtype=object)}
-    if hue:
+    if gh:
         data["+".join(gh)] = np.array([_csv_value(r[1]) for r in rows], dtype=object)
     data[y] = np.array([r[2] for r in rows])
     data["count"] = np.array([r[3] for r in rows])
-    if heatmap:
-        fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
-        grid = np.full((len(hs), len(xs)), np.nan)
-        for xval, hval, val, _ in rows:
-            grid[hs.index(hval), xs.index(xval)] = val * yf
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(xs)), [_fmt(v, x if numeric_x else None) for v in xs], rotation=30, fontsize=8)
-        ax.set_yticks(range(len(hs)), [_fmt(v, hue if numeric_h else None) for v in hs], fontsize=8)
-        for (r, c), val in np.ndenumerate(grid):
-            if np.isfinite(val):
-                ax.text(c, r, f"{val:.3g}", ha="center", va="center", fontsize=7, color="w")
-        fig.colorbar(im, ax=ax, label=ylab)
-        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
-        hname, hunit, _ = _group_label(gh)
-        ax.set_ylabel(_axis_text(hname, hunit if numeric_h else ""))
-    else:
-        fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
-        for hval in hs:
-            pts = [(xs.index(r[0]) if not numeric_x else r[0], r[2]) for r in rows if r[1] == hval]
-            px = np.array([p[0] for p in pts], float) * (xf if numeric_x else 1.0)
-            py = np.array([p[1] for p in pts]) * yf
-            lab = None
-            if gh is not None:
-                lab = f"{_group_label(gh)[0]} = {_fmt(hval, hue if numeric_h else None)}"
-            ax.plot(px, py, marker="o", ms=4, label=lab)
-        if not numeric_x:
-            ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=20, fontsize=8)
-        ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
-        ax.set_ylabel(ylab)
-        ax.grid(alpha=0.3)
-        if hue:
-            _legend(ax, len(hs))
-    note = f"\n(mean over {', '.join(_group_label(g)[0] for g in averaged)})" if averaged else ""
-    ax.set_title(title or f"{ylab.split(' (')[0]} against {xname} — {an.source_title(res.attrs)}{note}", fontsize=10)
-    return fig, data
+    return rows, data
 
 
 def _csv_value(v):
