@@ -118,6 +118,25 @@ def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
     return float(value) if (isinstance(value, int) and float in types) else value
 
 
+def _resolve_table(where: str, table: str, given: dict[str, Any], schema: dict[str, tuple[tuple[type, ...], Any]],
+                   required: tuple[str, ...] = ()) -> dict[str, Any]:
+    """One table of a case file checked against its schema (keys, types) with its defaults filled in; a
+    key without a default is required when listed in `required`, else optional (left out)."""
+    for key in given:
+        if key not in schema:
+            raise CaseError(f"unknown key {where}.{key}{_closest(key, schema)}; "
+                            f"allowed in {table}: {', '.join(schema)}")
+    res = {}
+    for key, (types, default) in schema.items():
+        if key in given:
+            res[key] = _check_type(f"{where}.{key}", given[key], types)
+        elif key in required:
+            raise CaseError(f"{where}.{key} is required; add it to {table}")
+        elif default is not None:
+            res[key] = copy.copy(default)
+    return res
+
+
 def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     """Fill defaults and check keys and types. Returns the file-form dict with every key present."""
     for key in raw:
@@ -133,21 +152,7 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
         given = raw.get(sec, {})
         if not isinstance(given, dict):
             raise CaseError(f"[{sec}] must be a table")
-        for key in given:
-            if key not in schema:
-                raise CaseError(
-                    f"unknown key {sec}.{key}{_closest(key, schema)}; allowed in [{sec}]: {', '.join(schema)}"
-                )
-        res = {}
-        for key, (types, default) in schema.items():
-            if key in given:
-                res[key] = _check_type(f"{sec}.{key}", given[key], types)
-            elif default is None:
-                if sec == "well":
-                    raise CaseError(f"{sec}.{key} is required; add it to [{sec}]")
-            else:
-                res[key] = copy.copy(default)
-        out[sec] = res
+        out[sec] = _resolve_table(sec, f"[{sec}]", given, schema, REQUIRED.get(sec, ()))
     string = raw.get("string", {})
     if not isinstance(string, dict):
         raise CaseError("[string] must be a table with [[string.sections]]")
@@ -161,19 +166,7 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     for i, s in enumerate(sections):
         if not isinstance(s, dict):
             raise CaseError(f"string.sections[{i}] must be a table")
-        for key in s:
-            if key not in SECTION_SCHEMA:
-                raise CaseError(
-                    f"unknown key string.sections[{i}].{key}{_closest(key, SECTION_SCHEMA)}; "
-                    f"allowed: {', '.join(SECTION_SCHEMA)}"
-                )
-        rs = {}
-        for key, (types, default) in SECTION_SCHEMA.items():
-            if key in s:
-                rs[key] = _check_type(f"string.sections[{i}].{key}", s[key], types)
-            elif default is not None:
-                rs[key] = default
-        res_secs.append(rs)
+        res_secs.append(_resolve_table(f"string.sections[{i}]", "a section", s, SECTION_SCHEMA))
     out["string"] = {"sections": res_secs}
     pos = out["tools"]["shaker_positions_m"]
     out["tools"]["shaker_positions_m"] = [
