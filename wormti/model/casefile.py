@@ -10,6 +10,7 @@ import copy
 import dataclasses
 import hashlib
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -109,6 +110,10 @@ def _closest(name: str, options) -> str:
 
 
 def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
+    """The value of the file key at `where` (dotted), a quantity string converted to the key's unit, its type
+    checked. Keys taking words as well as numbers ("bore", "static") keep a word for their dataclass to check."""
+    if isinstance(value, str) and (str not in types or _numeric(value)):
+        value = units.key_value(where, value)
     if isinstance(value, bool) or not isinstance(value, types):
         names = " or ".join(dict.fromkeys("number" if t in _NUM else t.__name__ for t in types))
         hint = " (write numbers without quotes)" if isinstance(value, str) and "number" in names else ""
@@ -116,6 +121,10 @@ def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         raise CaseError(f"{where}: must be finite, got {value!r}")
     return float(value) if (isinstance(value, int) and float in types) else value
+
+
+def _numeric(text: str) -> bool:
+    return bool(re.match(r"\s*[-+]?(\d|\.\d)", text))
 
 
 def resolve(raw: dict[str, Any]) -> dict[str, Any]:
@@ -249,6 +258,9 @@ def apply_overrides(raw: dict[str, Any], sets: list[str] | tuple[str, ...]) -> d
     out = copy.deepcopy(raw)
     for assignment in sets:
         path, value = parse_set(assignment)
+        if path[0] not in TOP_KEYS:  # e.g. frequency_hz for tools.frequency_hz
+            raise CaseError(f"--set {assignment}: unknown case key {path[0]!r} ({_suggest_key('.'.join(path))}"
+                            "use section.key, e.g. --set tools.frequency_hz=18)")
         set_path(out, path, value)
     return out
 
@@ -374,13 +386,19 @@ def check_case_key(key: str, where: str) -> None:
         return
     if len(parts) == 4 and parts[:2] == ["string", "sections"] and parts[2].isdigit() and parts[3] in SECTION_SCHEMA:
         return
+    raise CaseError(f"{where}: {key!r} is not a case key ({_suggest_key(key)}use section.key, e.g. friction.static, "
+                    "or string.sections.0.od_m)")
+
+
+def _suggest_key(key: str) -> str:
+    """"did you mean 'tools.frequency_hz'? " for a dotted key that is not one ("" when nothing is close): a key
+    whose name is the same comes first (frequency_hz -> tools.frequency_hz), then the closest spelling."""
     import difflib
 
     known = [f"{sec}.{k}" for sec in SCHEMA for k in SCHEMA[sec]] + [f"string.sections.0.{k}" for k in SECTION_SCHEMA]
-    match = difflib.get_close_matches(key, known, n=1)
-    hint = f"did you mean {match[0]!r}? " if match else ""
-    raise CaseError(f"{where}: {key!r} is not a case key ({hint}use section.key, e.g. friction.static, "
-                    "or string.sections.0.od_m)")
+    name = key.split(".")[-1]
+    match = [k for k in known if k.split(".")[-1] == name] or difflib.get_close_matches(key, known, n=1)
+    return f"did you mean {match[0]!r}? " if match else ""
 
 
 def study_base(raw: dict[str, Any], base_dir: Path | None, sets: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:

@@ -5,7 +5,6 @@ All lengths in m, angles in rad. Measured depth `s` is 0 at the surface, positiv
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +25,8 @@ class Survey:
     inc_rad: tuple[float, ...]
     azi_rad: tuple[float, ...]
     source: str = ""
+    md_unit: str = "m"
+    """The measured-depth unit of the source file, for messages."""
 
     def __post_init__(self) -> None:
         n = len(self.md_m)
@@ -48,39 +49,64 @@ class Survey:
             raise InputError(f"survey {self.source!r}: inclination must lie in 0..180 deg")
 
 
+SURVEY_COLUMNS = {"md": ("md", "measured depth", "depth"), "inc": ("inc", "inclination", "incl"),
+                  "azi": ("azi", "azimuth", "az", "azim")}
+"""Survey CSV column -> the header names it may go by (any case), each with its unit: `md_ft`, `MD (ft)`."""
+
+
 def read_survey_csv(path: str | Path) -> Survey:
-    """Read a survey CSV whose header names carry units: md_m|md_ft, inc_deg|inc_rad, azi_deg|azi_rad."""
+    """Read a survey CSV (tab, semicolon or comma separated) whose headers carry units in the case files'
+    vocabulary: `md_m`, `md_ft`, `MD (ft)`, `Inc (deg)`, `azi_rad`, `Azimuth [deg]`. Messages speak the
+    file's own units."""
     path = Path(path)
+    where = f"well.survey_csv: {str(path)!r}"
     try:
         text = path.read_text()
     except OSError as exc:
         raise InputError(f"well.survey_csv: cannot read {str(path)!r} ({exc.strerror}); check the path") from None
-    rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#")))
+    except UnicodeDecodeError:
+        raise InputError(f"{where} is not a text (UTF-8) CSV file") from None
+    rows = units.split_rows(text)
     if not rows:
-        raise InputError(f"well.survey_csv: {str(path)!r} is empty; it needs a header md_m,inc_deg,azi_deg")
-    header = [h.strip().lower() for h in rows[0]]
-    cols: dict[str, tuple[int, float]] = {}
+        raise InputError(f"{where} is empty; it needs a header md_m,inc_deg,azi_deg")
+    header = rows[0]
+    cols: dict[str, tuple[int, str, float]] = {}  # column -> (index, file unit, factor to SI)
     for idx, name in enumerate(header):
-        base, _, suffix = name.partition("_")
-        table = units.LENGTH_SUFFIXES if base == "md" else units.ANGLE_SUFFIXES
-        if base in ("md", "inc", "azi") and suffix in table:
-            cols[base] = (idx, table[suffix])
-    missing = [b for b in ("md", "inc", "azi") if b not in cols]
+        base, unit = units.header_unit(name)
+        col = next((c for c, names in SURVEY_COLUMNS.items() if base in names), None)
+        if col is None or unit is None or col in cols:
+            continue
+        kind, si = ("length", "m") if col == "md" else ("angle", "rad")
+        try:
+            cols[col] = (idx, unit, units.factor(_pint(unit), si))
+        except Exception:  # pint: an unknown unit or another dimension
+            raise InputError(f"{where}: column {name!r}: {unit!r} is not a unit of {kind}; use e.g. "
+                             f"{'md_m or md_ft' if col == 'md' else 'inc_deg'}") from None
+    missing = [b for b in SURVEY_COLUMNS if b not in cols]
     if missing:
         raise InputError(
-            f"well.survey_csv: {str(path)!r} lacks column(s) {', '.join(missing)} with units "
-            f"(header is {','.join(header)}); use a header like md_m,inc_deg,azi_deg or md_ft,inc_deg,azi_deg"
+            f"{where} lacks column(s) {', '.join(missing)} with units (header is {','.join(header)}); "
+            "use a header like md_m,inc_deg,azi_deg or MD (ft),Inc (deg),Azi (deg)"
         )
     out: dict[str, list[float]] = {b: [] for b in cols}
     for lineno, row in enumerate(rows[1:], start=2):
-        for base, (idx, factor) in cols.items():
+        for base, (idx, _, _) in cols.items():
             try:
-                out[base].append(float(row[idx]) * factor)
+                out[base].append(float(row[idx]))
             except (IndexError, ValueError):
-                raise InputError(
-                    f"well.survey_csv: {str(path)!r} line {lineno}: column {header[idx]!r} is not a number; fix the row"
-                ) from None
-    return Survey(tuple(out["md"]), tuple(out["inc"]), tuple(out["azi"]), source=str(path))
+                raise InputError(f"{where} row {lineno}: column {header[idx]!r} is not a number; fix the row") from None
+    md_unit = cols["md"][1]
+    md = out["md"]
+    for i in range(1, len(md)):  # in the file's units, before converting
+        if md[i] <= md[i - 1]:
+            raise InputError(f"{where}: measured depth must increase strictly (station {i + 1}: {md[i]:g} "
+                             f"{md_unit} after {md[i - 1]:g} {md_unit}); sort or remove duplicates")
+    si = {b: tuple(x * cols[b][2] for x in v) for b, v in out.items()}
+    return Survey(si["md"], si["inc"], si["azi"], source=str(path), md_unit=md_unit)
+
+
+def _pint(unit: str) -> str:
+    return {"°": "deg", "degrees": "deg"}.get(unit, unit)
 
 
 @dataclass(frozen=True)
@@ -113,9 +139,12 @@ class Well:
             if self.survey is None:
                 raise InputError("well.survey_csv is required for profile = \"survey\"")
             if self.td_m > self.survey.md_m[-1] + 1e-9:
+                last = self.survey.md_m[-1]
+                in_file = "" if self.survey.md_unit == "m" else \
+                    f" = {last * units.factor('m', self.survey.md_unit):g} {self.survey.md_unit}"
                 raise InputError(
                     f"well.td_m ({self.td_m:g} m) is beyond the last survey station "
-                    f"({self.survey.md_m[-1]:g} m); extend the survey or lower td_m"
+                    f"({last:g} m{in_file}); extend the survey or lower td_m"
                 )
 
     # -- trajectory ---------------------------------------------------------------------------

@@ -161,6 +161,12 @@ def _check_optimize_types(opt: dict[str, Any]) -> None:
             raise PlacementError(f"optimize.global_start.{k}: expected an integer >= 0, got {gs[k]!r}")
 
 
+def _opt_value(key: str, v: Any, where: str) -> Any:
+    if isinstance(v, list):  # a bounds_m pair
+        return [units.key_value(key, x, f"{where}[{j}]") for j, x in enumerate(v)]
+    return units.key_value(key, v, where)
+
+
 def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) -> Problem:
     """Read an optimisation file (TOML: base, [overrides], [optimize]); `sets` override the base case."""
     if path is None:
@@ -184,6 +190,11 @@ def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) 
     for k in opt:
         if k not in OPT_KEYS:
             raise PlacementError(f"unknown key optimize.{k}; allowed: {', '.join(sorted(OPT_KEYS))}")
+    try:  # quantity strings ("40 ft", "500 klbf") -> the keys' units, once, here
+        opt = {k: ([_opt_value(k, b, f"optimize.{k}[{i}]") for i, b in enumerate(v)] if isinstance(v, list)
+                   else _opt_value(k, v, f"optimize.{k}")) for k, v in opt.items()}
+    except InputError as exc:
+        raise PlacementError(str(exc)) from None
     _check_optimize_types(opt)
     if not case.tools.active:
         raise PlacementError("the base case has no tools: set tools.arrangement and tools.shaker_positions_m")

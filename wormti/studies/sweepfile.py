@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import units
 from ..errors import InputError
 from ..model.case import Case
 from ..model.casefile import (
@@ -143,6 +144,16 @@ def _check_case_key(key: str, where: str, spacing: bool = False) -> None:
         raise SweepError(str(exc)) from None
 
 
+def _value(key: str, value: Any, where: str) -> Any:
+    """A value for case key `key` (lists element-wise) with its quantity strings converted to the key's unit."""
+    try:
+        if isinstance(value, list):
+            return [units.key_value(key, x, f"{where}[{j}]") for j, x in enumerate(value)]
+        return units.key_value(key, value, where)
+    except InputError as exc:
+        raise SweepError(str(exc)) from None
+
+
 def _axis(i: int, t: dict) -> Axis:
     where = f"grid[{i}]"
     if not isinstance(t, dict):
@@ -167,12 +178,15 @@ def _axis(i: int, t: dict) -> Axis:
         if len(keys) > 1:
             if not all(isinstance(v, list) and len(v) == len(keys) for v in vals):
                 raise SweepError(f"{where}.values: each entry must be a list of {len(keys)} values, one per key")
-            values = tuple(tuple(v) for v in vals)
+            values = tuple(tuple(_value(k, x, f"{where}.values[{j}]") for k, x in zip(keys, v))
+                           for j, v in enumerate(vals))
         else:
-            values = tuple((v,) for v in vals)
+            values = tuple((_value(keys[0], v, f"{where}.values[{j}]"),) for j, v in enumerate(vals))
     else:
         try:
-            start, stop, num = float(t["start"]), float(t["stop"]), int(t["num"])
+            start = float(_value(keys[0], t["start"], f"{where}.start"))
+            stop = float(_value(keys[0], t["stop"], f"{where}.stop"))
+            num = int(t["num"])
         except (KeyError, TypeError, ValueError):
             raise SweepError(f"{where}: give values = [...] or numbers start, stop and num") from None
         if num < 1:
@@ -189,7 +203,7 @@ def _axis(i: int, t: dict) -> Axis:
         if len(keys) > 1:
             raise SweepError(f"{where}: start/stop/num takes a single key")
         values = tuple((float(v),) for v in arr)
-    bit, count = t.get("bit_nearest_m"), t.get("count")
+    bit, count = _value("bit_nearest_m", t.get("bit_nearest_m"), f"{where}.bit_nearest_m"), t.get("count")
     if SPACING_KEY in keys:
         if not isinstance(bit, (int, float)) or not isinstance(count, int) or count < 1:
             raise SweepError(f"{where}: a {SPACING_KEY} axis needs bit_nearest_m (m) and count (>= 1)")
@@ -233,7 +247,8 @@ def _monte_carlo(t: dict) -> MonteCarlo:
             if k != "distribution" and k not in need + opt:
                 raise SweepError(f"unknown key {where}.{k}; {kind} takes {', '.join(need + opt)}")
         try:
-            p = {k: float(d[k]) for k in need + opt if k in d}
+            # every parameter is in the key's unit but lognormal's sigma (of the log, dimensionless)
+            p = {k: float(_value(key if k != "sigma" else "", d[k], f"{where}.{k}")) for k in need + opt if k in d}
         except (TypeError, ValueError):
             raise SweepError(f"{where}: parameters must be numbers") from None
         missing = [k for k in need if k not in p]
