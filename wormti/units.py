@@ -27,9 +27,6 @@ PA_TO_MPA = 1e-6
 G_M_S2 = 9.81
 """Gravity used throughout the model (spec §2)."""
 
-STEEL_DENSITY_KG_M3 = 7850.0
-"""Steel density used to turn a pipe's nominal weight per length into its bore (`Section.weight_kg_per_m`)."""
-
 
 def deg_per_30m_to_rad_per_m(rate_deg_per_30m: float) -> float:
     """Build rate in deg/30 m (oilfield habit) -> rad/m."""

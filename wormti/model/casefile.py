@@ -35,14 +35,15 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
     "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM},
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,)},
     "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR},
-    "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_length_m": _NUM,
+    "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_above_bit_m": (list,),
+              "shaker_length_m": _NUM,
               "carrying_area_m2": _NUMSTR, "pressure_amplitude_pa": _NUM, "frequency_hz": _NUM, "start_s": _NUM,
               "pulse_shape": (str,)},
     "numerics": {"node_spacing_m": _NUM, "time_step_s": _NUM, "duration_s": _NUM, "output_interval_s": _NUM,
                  "settle_s": _NUM},
 }
-SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "density_kg_m3": _NUM,
-                                              "youngs_modulus_pa": _NUM}
+SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "weight_kg_per_m": _NUM,
+                                              "density_kg_m3": _NUM, "youngs_modulus_pa": _NUM}
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,
            "numerics": Numerics}
 FILE_UNITS: dict[str, tuple[str, float]] = {
@@ -52,8 +53,15 @@ FILE_UNITS: dict[str, tuple[str, float]] = {
 }
 """File key -> (dataclass field, SI value of one file unit)."""
 REQUIRED = {"well": ("profile", "td_m")}
-FILE_ONLY_DEFAULTS = {("well", "survey_csv"): ""}
-"""Keys with no dataclass field of their own (the survey file is read into `Well.survey`)."""
+FILE_ONLY_DEFAULTS = {("well", "survey_csv"): "", ("tools", "shaker_above_bit_m"): None,
+                      ("section", "weight_kg_per_m"): None}
+"""Keys with no dataclass field of their own (the survey file is read into `Well.survey`; above-bit distances
+and a weight per length become `Tools.shaker_positions_m` and `Section.id_m` in `build_case`). None: optional,
+left out of the resolved case when not given (so the hashes of the files without them do not change)."""
+EXCLUSIVE = {"shaker_above_bit_m": "shaker_positions_m", "shaker_positions_m": "shaker_above_bit_m",
+             "weight_kg_per_m": "id_m", "id_m": "weight_kg_per_m"}
+"""Pairs of keys saying the same thing two ways: a file gives one; a later layer (--set, [overrides], a sweep
+point) setting one replaces the other."""
 
 
 def _file_default(sec: str, key: str, defaults: dict[str, Any]) -> Any:
@@ -156,6 +164,9 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
                     raise CaseError(f"{sec}.{key} is required; add it to [{sec}]")
             else:
                 res[key] = copy.copy(default)
+        if sec == "tools" and given.get("shaker_above_bit_m") and given.get("shaker_positions_m"):
+            raise CaseError("tools.shaker_positions_m (measured depths) and tools.shaker_above_bit_m (distances "
+                            "above the bit) say the same thing; give one of them")
         out[sec] = res
     string = raw.get("string", {})
     if not isinstance(string, dict):
@@ -176,18 +187,20 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
                     f"unknown key string.sections[{i}].{key}{_closest(key, SECTION_SCHEMA)}; "
                     f"allowed: {', '.join(SECTION_SCHEMA)}"
                 )
+        if "weight_kg_per_m" in s and "id_m" in s:
+            raise CaseError(f"string.sections[{i}]: give id_m or weight_kg_per_m (the ID is derived from the "
+                            "weight), not both")
         rs = {}
         for key, (types, default) in SECTION_SCHEMA.items():
             if key in s:
                 rs[key] = _check_type(f"string.sections[{i}].{key}", s[key], types)
-            elif default is not None:
+            elif default is not None and not (key == "id_m" and "weight_kg_per_m" in s):
                 rs[key] = default
         res_secs.append(rs)
     out["string"] = {"sections": res_secs}
-    pos = out["tools"]["shaker_positions_m"]
-    out["tools"]["shaker_positions_m"] = [
-        _check_type(f"tools.shaker_positions_m[{i}]", x, _NUM) for i, x in enumerate(pos)
-    ]
+    for key in ("shaker_positions_m", "shaker_above_bit_m"):
+        if key in out["tools"]:
+            out["tools"][key] = [_check_type(f"tools.{key}[{i}]", x, _NUM) for i, x in enumerate(out["tools"][key])]
     return out
 
 
@@ -213,7 +226,16 @@ def build_case(res: dict[str, Any]) -> Case:
             survey=survey,
         )
         t = dict(res["tools"])
-        t["shaker_positions_m"] = tuple(t["shaker_positions_m"])
+        above = t.pop("shaker_above_bit_m", None)
+        # distances above the bit -> measured depths, once, here (the string reaches TD)
+        t["shaker_positions_m"] = tuple(t["shaker_positions_m"]) if not above else \
+            tuple(w["td_m"] - a for a in above)
+        sections = []
+        for s in res["string"]["sections"]:
+            s = dict(s)
+            if "weight_kg_per_m" in s:
+                s["id_m"] = Section.id_from_weight_m(s["od_m"], s.pop("weight_kg_per_m"), s["density_kg_m3"])
+            sections.append(Section(**s))
         if not isinstance(t["carrying_area_m2"], str):
             t["carrying_area_m2"] = float(t["carrying_area_m2"])
         d = dict(res["drilling"])
@@ -222,7 +244,7 @@ def build_case(res: dict[str, Any]) -> Case:
         case = Case(
             name=res["name"],
             well=well,
-            string=DrillString(tuple(Section(**s) for s in res["string"]["sections"])),
+            string=DrillString(tuple(sections)),
             fluid=Fluid(**res["fluid"]),
             friction=Friction(**res["friction"]),
             drilling=Drilling(**d),
@@ -282,6 +304,8 @@ def set_path(d: dict[str, Any], path: list[str], value: Any) -> None:
         if not isinstance(node, (dict, list)):
             raise CaseError(f"{'.'.join(path[: i + 1])} is not a table; cannot set {'.'.join(path)}")
     last = path[-1]
+    if isinstance(node, dict) and last in EXCLUSIVE:  # a later layer's way of saying it replaces the earlier's
+        node.pop(EXCLUSIVE[last], None)
     if isinstance(node, list):
         try:
             node[int(last)] = value

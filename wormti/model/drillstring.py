@@ -10,7 +10,7 @@ from ..errors import InputError
 
 @dataclass(frozen=True)
 class Section:
-    """One pipe section. `length_m = None` on the last section fills the string to TD."""
+    """One pipe section. `length_m = None` (on one section of the string) fills the string to TD."""
 
     od_m: float = 0.127
     id_m: float = 0.1086
@@ -21,7 +21,8 @@ class Section:
     def __post_init__(self) -> None:
         if self.length_m is not None and not (self.length_m > 0):
             raise InputError(
-                f"string.sections.length_m must be > 0 m (got {self.length_m:g}); or omit it on the last section"
+                f"string.sections.length_m must be > 0 m (got {self.length_m:g}); or omit it on one section to fill "
+                "to TD"
             )
         if not (self.od_m > 0):
             raise InputError(f"string.sections.od_m must be > 0 m (got {self.od_m:g}); give the OD in metres")
@@ -33,6 +34,21 @@ class Section:
             raise InputError("string.sections.density_kg_m3 must be > 0")
         if not (self.youngs_modulus_pa > 0):
             raise InputError("string.sections.youngs_modulus_pa must be > 0 (in Pa, e.g. 210e9 for steel)")
+
+    @staticmethod
+    def id_from_weight_m(od_m: float, weight_kg_per_m: float, density_kg_m3: float) -> float:
+        """The bore (m) of a pipe given by OD and weight per length w (kg/m, e.g. "19.5 lb/ft"), so that the
+        section's steel (density rho) weighs w: area = w / rho, ID = sqrt(OD^2 - 4 w / (pi rho)).
+
+        A catalogue's nominal weight includes upsets and tool joints, so the ID derived from it is a little
+        smaller than the pipe body's (5 in 19.5 lb/ft at 7850 kg/m3: 4.21 in against API's 4.276 in) and the
+        string a little heavier, as the nominal weight says; give id_m for the body's bore instead."""
+        inner = od_m**2 - 4.0 * weight_kg_per_m / (math.pi * density_kg_m3)
+        if not (weight_kg_per_m > 0 and inner >= 0):
+            raise InputError(f"string.sections.weight_kg_per_m must be > 0 and at most the weight of a solid bar "
+                             f"of od_m {od_m:g} m ({math.pi / 4 * od_m**2 * density_kg_m3:.4g} kg/m); "
+                             f"got {weight_kg_per_m:g} kg/m")
+        return math.sqrt(inner)
 
     @property
     def area_m2(self) -> float:
@@ -56,26 +72,27 @@ class DrillString:
     def __post_init__(self) -> None:
         if not self.sections:
             raise InputError("string.sections: give at least one section")
-        for i, sec in enumerate(self.sections[:-1]):
-            if sec.length_m is None:
-                raise InputError(f"string.sections[{i}].length_m is required (only the last section may omit it)")
+        free = [i for i, sec in enumerate(self.sections) if sec.length_m is None]
+        if len(free) > 1:
+            raise InputError(f"string.sections {', '.join(map(str, free))} omit length_m; only one section may "
+                             "(it fills the string to TD): give the others' lengths")
 
     def boundaries_m(self, td_m: float) -> list[tuple[float, float, Section]]:
-        """(top_md, bottom_md, section) for each section, the last filled or cut to `td_m`."""
+        """(top_md, bottom_md, section) for each section, top to bit; the one section without a length (any,
+        usually the drill pipe at the top) takes what the others leave of `td_m`."""
+        given = sum(float(sec.length_m) for sec in self.sections if sec.length_m is not None)
+        free = [i for i, sec in enumerate(self.sections) if sec.length_m is None]
+        if not free and abs(given - td_m) > 1e-6:
+            raise InputError(f"string.sections: lengths add up to {given:g} m but well.td_m is {td_m:g} m; "
+                             "omit length_m on one section (usually the top one) to fill to TD")
+        if free and given >= td_m - 1e-9:
+            raise InputError(f"string.sections: the sections with a length add up to {given:g} m, at or beyond TD "
+                             f"{td_m:g} m, leaving nothing for section {free[0]}; shorten them")
         out = []
         top = 0.0
         for i, sec in enumerate(self.sections):
             last = i == len(self.sections) - 1
-            bottom = td_m if last else top + float(sec.length_m)  # type: ignore[arg-type]
-            if last and sec.length_m is not None and abs(top + sec.length_m - td_m) > 1e-6:
-                raise InputError(
-                    f"string.sections: lengths add up to {top + sec.length_m:g} m but well.td_m is {td_m:g} m; "
-                    "omit length_m on the last section to fill to TD"
-                )
-            if bottom > td_m + 1e-9 or (not last and bottom >= td_m):
-                raise InputError(
-                    f"string.sections: section {i} ends at {bottom:g} m, at or beyond TD {td_m:g} m; shorten it"
-                )
+            bottom = td_m if last else top + (td_m - given if sec.length_m is None else float(sec.length_m))
             out.append((top, bottom, sec))
             top = bottom
         return out
