@@ -230,6 +230,26 @@ def display_unit(si_unit: str, system: str = "si", key: str = "") -> tuple[str, 
     return unit, factor(kind.pint, _pint_unit(unit))
 
 
+def display(value, si_unit: str, system: str = "si", key: str = ""):
+    """(value in display units, display unit) of a value (number or array) in `si_unit`."""
+    unit, f = display_unit(si_unit, system, key)
+    return value * f if f != 1.0 else value, unit
+
+
+def display_key(key: str, value, system: str = "si"):
+    """(label, value) of a value under a unit-suffixed key: ("delta_wob (klbf)", 2.1) for ("delta_wob_n", 9341.0)
+    in field units; a key without a unit, or a value that is not a number or a list of numbers, is unchanged."""
+    kind = kind_of_key(key)
+    numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
+    numbers = isinstance(value, list) and value and all(isinstance(v, (int, float)) for v in value)
+    if kind is None or not (numeric or numbers):
+        return key, value
+    unit, f = display_unit(kind.unit, system, key)
+    suffix = next(s for s, k in KEY_SUFFIXES if k == kind.name and re.sub(r"\[\d+\]$", "", key).endswith(s))
+    name = key[: len(key) - len(suffix)] if key.endswith(suffix) else key
+    return f"{name} ({unit})", [v * f for v in value] if numbers else value * f
+
+
 # ----------------------------------------------------------------------------- CSV headers with units
 
 _HEADER = re.compile(r"^\s*([A-Za-z][A-Za-z ]*?)\s*(?:[\[(]\s*([^\])]+?)\s*[\])])?\s*$")

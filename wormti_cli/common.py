@@ -49,6 +49,8 @@ DEBUG_ENV = "WORMTI_DEBUG"
 ARRANGEMENT_HELP = ("none (tools off), single (one shaker with its own generator), multi (one generator per "
                     "shaker, all in phase), earthworm (one generator at the bit-nearest shaker; the pulse travels "
                     "up the string and fades)")
+ARRANGEMENTS_EPILOG = f"tools.arrangement: {ARRANGEMENT_HELP}. Tool positions are measured depths of the " \
+    "shaker centres (tools.shaker_positions_m) or distances above the bit (tools.shaker_above_bit_m)."
 
 
 def handles_errors(fn):
@@ -118,6 +120,14 @@ def engine_options(fn):
                       help="Taichi backend: cpu; cuda (NVIDIA GPU); vulkan (the GPU kernel through Vulkan, needs "
                            "float64 shaders). A GPU arch refuses (no silent fallback) when it is not present.")(fn)
     return fn
+
+
+def units_option(fn):
+    from wormti.units import SYSTEMS
+
+    return click.option("--units", "unit_system", type=click.Choice(SYSTEMS), default="si", show_default=True,
+                        help="Units of what is printed, tabled and plotted: si (m, kN, MPa, kg/m3) or field (ft, "
+                             "klbf, psi, ppg, deg/100ft, ft/h). --json stays SI, the unit in each key.")(fn)
 
 
 def json_option(fn):

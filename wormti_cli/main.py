@@ -8,6 +8,7 @@ import click
 
 from wormti import __version__
 
+from .common import ARRANGEMENTS_EPILOG
 from .optimize import optimize
 from .plot import plot
 from .reproduce import reproduce
@@ -15,7 +16,7 @@ from .run import bench, run, statics
 from .sweep import info, sweep, table
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"]}, epilog=ARRANGEMENTS_EPILOG)
 @click.version_option(__version__, prog_name="wormti")
 def cli() -> None:
     """wormti: friction-reduction vibration drilling, simulated in batches (Taichi engine).

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .common import fail, handles_errors
+from .common import fail, handles_errors, units_option
 
 KINDS = ("wob", "profile", "sweep", "optimization", "well")
 KIND_OPTIONS = {"quantity": ("profile",), "x": ("sweep",), "y": ("sweep",), "hue": ("sweep",),
@@ -38,8 +38,9 @@ def _given(name: str) -> bool:
                    "per-instance scalar).")
 @click.option("--hue", "hue_key", default=None, metavar="KEY", help="sweep: one line per value of this key.")
 @click.option("--heatmap", is_flag=True, help="sweep: a heatmap over --x and --hue.")
+@units_option
 @handles_errors
-def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, heatmap):
+def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, heatmap, unit_system):
     """Draw KIND from FILE: wob, profile, sweep, optimization or well.
 
     \b
@@ -48,6 +49,9 @@ def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, h
     sweep         a scalar against a swept key (--x, --hue, --heatmap); Monte-Carlo: histogram + scatter
     optimization  WOB before/after, positions and objective against iteration (paper Fig 11)
     well          trajectory (vertical section, plan) with static tension and contact force
+
+    Positions are measured depths of the shaker centres. With --units field the axes (and --csv) are in ft,
+    klbf, psi, lbf/ft.
     """
     from wormti import analysis as an
     from wormti.io.files import check_writable
@@ -80,7 +84,7 @@ def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, h
         if selects:
             fail("--select does not apply to optimization plots")
         tables, attrs, runs = open_optimization(file)
-        fig, data = plots.optimization_plot(tables, attrs, runs)
+        fig, data = plots.optimization_plot(tables, attrs, runs, units=unit_system)
     else:
         if fmt == OPT_FORMAT:
             if kind == "sweep":
@@ -92,13 +96,14 @@ def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, h
             res = an.open_store(file)
         inst = list(an.select_instances(res, list(selects))) if selects else None
         if kind == "wob":
-            fig, data = plots.wob_plot(res, inst)
+            fig, data = plots.wob_plot(res, inst, units=unit_system)
         elif kind == "profile":
-            fig, data = plots.profile_plot(res, inst, quantity)
+            fig, data = plots.profile_plot(res, inst, quantity, units=unit_system)
         elif kind == "well":
-            fig, data = plots.well_plot(res, inst)
+            fig, data = plots.well_plot(res, inst, units=unit_system)
         else:
-            fig, data = plots.sweep_plot(res, y_key, x_key, hue_key, heatmap, inst)
+            fig, data = plots.sweep_plot(res, y_key, x_key, hue_key, heatmap, inst, units=unit_system)
+    data = plots.data_in_units(data, unit_system)
     if fig_path is None:
         plots.close(fig)
         plots.write_csv(data, sys.stdout)

@@ -7,7 +7,17 @@ from pathlib import Path
 
 import click
 
-from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
+from .common import (
+    ARRANGEMENTS_EPILOG,
+    case_options,
+    emit_json,
+    engine_options,
+    fail,
+    handles_errors,
+    json_option,
+    progress_bar,
+    units_option,
+)
 
 DEFAULT_OUT_DIR = Path("wormti-results")
 
@@ -18,7 +28,7 @@ def _load(case_path, sets):
     return load_case(case_path, list(sets))
 
 
-@click.command()
+@click.command(epilog=ARRANGEMENTS_EPILOG)
 @click.argument("case_file", required=False, type=click.Path(dir_okay=False))
 @case_options
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
@@ -26,9 +36,10 @@ def _load(case_path, sets):
 @engine_options
 @click.option("--plot/--no-plot", default=True, show_default=True,
               help="Also draw WOB against time next to the results (.png).")
+@units_option
 @json_option
 @handles_errors
-def run(case_file, sets, output, arch, threads, plot, as_json):
+def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
     """Simulate CASE_FILE (TOML; default: the built-in 3000 m horizontal earthworm case) and write HDF5 results.
 
     The case runs with its tools-off baseline in the same batch; `delta_wob` is the mean WOB gain
@@ -38,6 +49,7 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     from wormti.io.files import check_writable, exclusive
     from wormti.io.results import check_replaceable, write_results
     from wormti.simulate import provenance, simulate
+    from wormti.units import display_unit
 
     case, res = _load(case_file, sets)
     if output is None:
@@ -65,7 +77,7 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
             from wormti.viz.figures import save_figure, wob_figure
 
             results.attrs.update(prov)
-            fig_path = save_figure(wob_figure(results), out.with_suffix(".png"))
+            fig_path = save_figure(wob_figure(results, units=unit_system), out.with_suffix(".png"))
     s = results.summary(0)
     summary = {
         **s,
@@ -79,16 +91,16 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     if as_json:
         emit_json(summary)
         return
-    kn = 1e-3
+    f_unit, kn = display_unit("N", unit_system)
     click.echo(f"case        {case.name}  ({res['tools']['arrangement']}, "
                f"{len(case.tools.shaker_positions_m)} shaker(s))")
-    click.echo(f"hook load   {s['hook_load_n'] * kn:10.1f} kN   (static, negative = push at the top)")
+    click.echo(f"hook load   {s['hook_load_n'] * kn:10.1f} {f_unit}   (static, negative = push at the top)")
     window = f"{case.eval_start_s:g}-{case.numerics.duration_s:g} s"
-    click.echo(f"WOB mean    {s['wob_mean_n'] * kn:10.1f} kN   over {window}")
-    click.echo(f"WOB min/max {s['wob_min_n'] * kn:10.1f} / {s['wob_max_n'] * kn:.1f} kN   "
-               f"std {s['wob_std_n'] * kn:.1f} kN")
-    click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} kN   (tools off, same initial state)")
-    click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} kN")
+    click.echo(f"WOB mean    {s['wob_mean_n'] * kn:10.1f} {f_unit}   over {window}")
+    click.echo(f"WOB min/max {s['wob_min_n'] * kn:10.1f} / {s['wob_max_n'] * kn:.1f} {f_unit}   "
+               f"std {s['wob_std_n'] * kn:.1f} {f_unit}")
+    click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} {f_unit}   (tools off, same initial state)")
+    click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} {f_unit}")
     click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "
                "cached for later runs)")
     click.echo(f"results     {out}")
@@ -96,16 +108,17 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
         click.echo(f"figure      {fig_path}")
 
 
-@click.command()
+@click.command(epilog=ARRANGEMENTS_EPILOG)
 @click.argument("case_file", required=False, type=click.Path(dir_okay=False))
 @case_options
+@units_option
 @json_option
 @handles_errors
-def statics(case_file, sets, as_json):
+def statics(case_file, sets, unit_system, as_json):
     """The static initial state (impending slack-off, friction at its static limit) of CASE_FILE."""
     from wormti.numerics.discretise import discretise
     from wormti.numerics.statics import solve_statics
-    from wormti.units import RAD_TO_DEG
+    from wormti.units import RAD_TO_DEG, display_unit
 
     case, res = _load(case_file, sets)
     grid = discretise(case)
@@ -117,12 +130,14 @@ def statics(case_file, sets, as_json):
             "md_m": grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": fn,
         })
         return
-    click.echo(f"case              {case.name}: {grid.n_nodes} nodes every {grid.h_m:g} m")
-    click.echo(f"hook load         {st.hook_load_n * 1e-3:10.1f} kN  (negative = push at the top)")
-    click.echo(f"top displacement  {st.top_displacement_m:10.4f} m   (positive downhole)")
-    click.echo("   md (m)   tension (kN)   contact force (N/m)   inclination (deg)")
+    (lu, lf), (fu, ff), (cu, cf) = (display_unit(u, unit_system) for u in ("m", "N", "N/m"))
+    click.echo(f"case              {case.name}: {grid.n_nodes} nodes every {grid.h_m * lf:g} {lu}")
+    click.echo(f"hook load         {st.hook_load_n * ff:10.1f} {fu:{max(4, len(fu) + 1)}s}(negative = push at the top)")
+    click.echo(f"top displacement  {st.top_displacement_m * lf:10.4f} {lu:{max(4, len(lu) + 1)}s}(positive downhole)")
+    click.echo(f"{'md (' + lu + ')':>9s}   {'tension (' + fu + ')':>12s}   {'contact force (' + cu + ')':>19s}   "
+               "inclination (deg)")
     for p in sorted(set(list(range(0, grid.n_nodes, max(1, grid.n_nodes // 12))) + [grid.n_nodes - 1])):
-        click.echo(f"{grid.s_m[p]:9.1f}   {st.node_tension_n[p] * 1e-3:12.2f}   {fn[p]:19.2f}   "
+        click.echo(f"{grid.s_m[p] * lf:9.1f}   {st.node_tension_n[p] * ff:12.2f}   {fn[p] * cf:19.2f}   "
                    f"{grid.inc_rad[p] * RAD_TO_DEG:17.2f}")
 
 

@@ -9,10 +9,20 @@ import numpy as np
 
 from wormti.io.results import open_results
 
-from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
+from .common import (
+    ARRANGEMENTS_EPILOG,
+    case_options,
+    emit_json,
+    engine_options,
+    fail,
+    handles_errors,
+    json_option,
+    progress_bar,
+    units_option,
+)
 
 
-@click.command()
+@click.command(epilog=ARRANGEMENTS_EPILOG)
 @click.argument("sweep_file", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True, help="The results store (HDF5).")
 @case_options
@@ -26,9 +36,10 @@ from .common import case_options, emit_json, engine_options, fail, handles_error
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run the batches on a Dask cluster: a scheduler address (tcp://host:8786) or local[:N] "
                    "(N single-threaded worker processes here).")
+@units_option
 @json_option
 @handles_errors
-def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, plot, scheduler, as_json):
+def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, plot, scheduler, unit_system, as_json):
     """Run the grid / Monte-Carlo study SWEEP_FILE into one results store (resumes an interrupted run)."""
     from wormti.engine import backend
     from wormti.errors import WormtiError
@@ -82,7 +93,7 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, p
         from wormti.viz.figures import save_figure, sweep_plot
 
         try:
-            info["figure"] = str(save_figure(sweep_plot(open_store(out))[0], fig_path))
+            info["figure"] = str(save_figure(sweep_plot(open_store(out), units=unit_system)[0], fig_path))
         except WormtiError as exc:  # the store is complete whatever the figure does
             click.echo(f"warning: no figure ({str(exc).splitlines()[0]}); try `wormti plot sweep {out}`", err=True)
     if as_json:
@@ -98,11 +109,14 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, p
 
 @click.command()
 @click.argument("store", type=click.Path(dir_okay=False))
+@units_option
 @json_option
 @handles_errors
-def info(store, as_json):
-    """What is inside a results file, sweep store or optimisation record."""
+def info(store, unit_system, as_json):
+    """What is inside a results file, sweep store or optimisation record (the resolved case is shown as
+    stored, in SI)."""
     from wormti.io.results import OPT_FORMAT, file_format, file_kind, open_optimization
+    from wormti.units import display_key
 
     if file_format(store) == OPT_FORMAT:
         _, attrs, runs = open_optimization(store)
@@ -114,6 +128,9 @@ def info(store, as_json):
             emit_json(out)
         else:
             for k, v in out.items():
+                if unit_system != "si":
+                    k, v = display_key(k, v, unit_system)
+                    v = _shown(v)
                 click.echo(f"{k:24s} {v}")
         return
     r = open_results(store)
@@ -139,6 +156,9 @@ def info(store, as_json):
         emit_json(out)
         return
     for k, v in out.items():
+        if unit_system != "si":
+            k, v = display_key(k, v, unit_system)
+            v = _shown(v)
         click.echo(f"{k:15s} {v}")
     if "case_toml" in a:
         click.echo("\n# resolved case\n" + a["case_toml"])
@@ -146,24 +166,46 @@ def info(store, as_json):
         click.echo("\n# sweep file\n" + a["sweep_toml"])
 
 
+def _shown(v):
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list) and v and all(isinstance(x, float) for x in v):
+        return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+    return v
+
+
 @click.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @click.option("--by", "by", multiple=True, help="Swept key(s) to group by (repeatable); default: all swept keys.")
 @click.option("--csv", "as_csv", is_flag=True, help="Comma-separated output.")
 @click.option("--baselines", is_flag=True, help="Include the tools-off baseline instances.")
+@units_option
 @handles_errors
-def table(store, by, as_csv, baselines):
+def table(store, by, as_csv, baselines, unit_system):
     """Per-instance scalars (mean WOB, delta WOB, fluctuation, max acceleration), grouped by swept keys.
 
-    Values in kN and m/s2. With --by, rows with equal values of those keys are averaged.
+    Values in kN and m/s2 (--units field: klbf and ft/s2, the swept keys' numbers in field units too). With
+    --by, rows with equal values of those keys are averaged.
     """
     from wormti.analysis import TABLE_SCALARS, scalar_table
+    from wormti.units import display_unit, kind_of_key
 
     head, rows = scalar_table(open_results(store), by, baselines)
-    # forces shown in kN (the library's table is SI)
-    kn = {i for i, c in enumerate(head) if c in TABLE_SCALARS and c.endswith("_n")}
-    head = [c[:-2] + "_kn" if i in kn else c for i, c in enumerate(head)]
-    rows = [[x * 1e-3 if i in kn else x for i, x in enumerate(row)] for row in rows]
+    # the library's table is SI: the scalars' unit suffix becomes the display unit's (wob_mean_n -> wob_mean_kn),
+    # and in field units a numeric swept key's values are converted, its header naming the unit
+    scale: dict[int, float] = {}
+    for i, c in enumerate(head):
+        kind = kind_of_key(c)
+        if kind is None or (c not in TABLE_SCALARS and unit_system == "si"):
+            continue
+        unit, f = display_unit(kind.unit, unit_system, c)
+        if unit == kind.unit:
+            continue
+        scale[i] = f
+        tag = unit.replace("/", "_per_").replace(" ", "_").lower()
+        head[i] = f"{c.rsplit('_', 2 if kind.unit == 'm/s2' else 1)[0]}_{tag}" if c in TABLE_SCALARS \
+            else f"{c} [{unit}]"
+    rows = [[x * scale[i] if i in scale and isinstance(x, float) else x for i, x in enumerate(row)] for row in rows]
     if as_csv:
         import csv
         import sys

@@ -218,10 +218,10 @@ def select_instances(res: Results, selection: Mapping[str, Sequence[str]] | Sequ
 
 
 def source_title(attrs: Mapping[str, Any]) -> str:
-    """'sweep NAME (hash)' or 'case NAME (hash)' for figure titles."""
+    """'sweep NAME' or 'case NAME' for figure titles (the hash stays in the file's metadata: `wormti info`)."""
     if attrs.get("sweep_name"):
-        return f"sweep {attrs['sweep_name']} ({str(attrs.get('sweep_hash', ''))[:10]})"
-    return f"case {attrs.get('case_name', '?')} ({str(attrs.get('case_hash', ''))[:10]})"
+        return f"sweep {attrs['sweep_name']}"
+    return f"case {attrs.get('case_name', '?')}"
 
 
 def arrangement_label(res: Results, i: int) -> str:

@@ -1,6 +1,7 @@
 """Matplotlib figures from Results (headless, Agg). Each `*_plot` function returns (Figure, data): `data` maps
 column names to 1-D arrays in SI units (the numbers behind the figure, for `--csv`); axes are in display
-units (kN, MPa, m, s, Hz). Tests inspect the Figure objects (lines, markers), not pixels.
+units of the unit system `units` ("si": kN, MPa, m; "field": klbf, psi, ft; `wormti.units.DISPLAY`). Tests
+inspect the Figure objects (lines, markers), not pixels.
 
 `reproduce_report` draws the paper's figures 4-11 from the study stores and writes report.md / report.html.
 """
@@ -19,7 +20,7 @@ import numpy as np
 from .. import analysis as an
 from ..errors import FileError, InputError
 from ..io.results import SCHEMA, Results
-from ..units import N_TO_KN, PA_TO_MPA, unit_of_key
+from ..units import display_unit, kind_of_key, unit_of_key
 
 FIG_SUFFIXES = (".png", ".svg", ".pdf")
 SWEEP_Y = ("wob_mean_n", "delta_wob_n", "wob_std_n", "max_tension_fluctuation_n")
@@ -40,17 +41,19 @@ def _pyplot():
 
 # ----------------------------------------------------------------------------- labels and units
 
-KEY_LABELS: dict[str, tuple[str, str, float]] = {
-    "tools.pressure_amplitude_pa": ("pulse amplitude P0", "MPa", PA_TO_MPA),
-    "tools.frequency_hz": ("frequency f", "Hz", 1.0),
-    "fluid.drag_n_s_m2": ("mud drag c", "N s/m2", 1.0),
-    "tools.shaker_spacing_m": ("shaker spacing", "m", 1.0),
-    "fluid.pulse_speed_m_s": ("pulse speed a", "m/s", 1.0),
-    "friction.static": ("static friction mu_s", "", 1.0),
-    "friction.dynamic": ("dynamic friction mu_d", "", 1.0),
-    "tools.arrangement": ("arrangement", "", 1.0),
-    "tools.shaker_positions_m": ("shaker layout", "m", 1.0),
+KEY_LABELS: dict[str, str] = {
+    "tools.pressure_amplitude_pa": "pulse amplitude P0",
+    "tools.frequency_hz": "frequency f",
+    "fluid.drag_n_s_m2": "mud drag c",
+    "tools.shaker_spacing_m": "shaker spacing",
+    "fluid.pulse_speed_m_s": "pulse speed a",
+    "friction.static": "static friction mu_s",
+    "friction.dynamic": "dynamic friction mu_d",
+    "tools.arrangement": "arrangement",
+    "tools.shaker_positions_m": "shaker layout (measured depth)",
+    "tools.shaker_above_bit_m": "shaker layout (above the bit)",
 }
+"""Axis names of swept keys; their units come from the key and the unit system."""
 
 
 SHORT = {"tools.pressure_amplitude_pa": "P0", "tools.frequency_hz": "f", "fluid.drag_n_s_m2": "c",
@@ -58,51 +61,53 @@ SHORT = {"tools.pressure_amplitude_pa": "P0", "tools.frequency_hz": "f", "fluid.
          "friction.dynamic": "mu_d", "tools.arrangement": "arrangement", "tools.shaker_positions_m": "layout"}
 
 
-def key_label(key: str) -> tuple[str, str, float]:
-    """(name, display unit, factor SI -> display) of a swept key."""
-    if key in KEY_LABELS:
-        return KEY_LABELS[key]
-
+def key_label(key: str, units: str = "si") -> tuple[str, str, float]:
+    """(name, display unit, factor SI -> display) of a swept key in a unit system."""
+    name = KEY_LABELS.get(key, key.split(".")[-1])
     unit = unit_of_key(key)
-    name = key.split(".")[-1]
-    if unit == "Pa":
-        return name, "MPa", PA_TO_MPA
-    if unit == "N":
-        return name, "kN", N_TO_KN
-    return name, "" if unit == "1" else unit, 1.0
+    if unit == "1" or key == "tools.arrangement":
+        return name, "", 1.0
+    return (name, *display_unit(unit, units, key))
+
+
+def _u(si_unit: str, units: str) -> tuple[str, float]:
+    return display_unit(si_unit, units)
 
 
 def _axis_text(name: str, unit: str) -> str:
     return f"{name} ({unit})" if unit else name
 
 
-def scalar_label(name: str) -> tuple[str, float]:
-    """Axis label and factor SI -> display of a per-instance dataset."""
+def scalar_label(name: str, units: str = "si") -> tuple[str, float]:
+    """Axis label and factor SI -> display of a per-instance dataset in a unit system."""
     unit, long = SCHEMA[name][1], SCHEMA[name][2]
     short = {"wob_mean_n": "mean WOB", "delta_wob_n": "WOB gain delta WOB", "wob_std_n": "WOB standard deviation",
              "max_tension_fluctuation_n": "max tension fluctuation"}.get(name, long)
-    if unit == "N":
-        return f"{short} (kN)", N_TO_KN
-    if unit == "Pa":
-        return f"{short} (MPa)", PA_TO_MPA
-    return _axis_text(short, "" if unit == "1" else unit), 1.0
+    if unit == "1":
+        return short, 1.0
+    shown, f = display_unit(unit, units, name)
+    return _axis_text(short, shown), f
 
 
-def _fmt(v: Any, key: str | None = None) -> str:
+def _fmt(v: Any, key: str | None = None, units: str = "si") -> str:
     if v is None:
         return "-"
     if isinstance(v, tuple):
+        if key is not None and kind_of_key(key) is not None and all(isinstance(x, (int, float)) for x in v):
+            _, unit, f = key_label(key, units)  # a layout in the display unit
+            return "[" + ", ".join(f"{x * f:.6g}" for x in v) + f"] {unit}"
         return "[" + ", ".join(f"{x:g}" for x in v) + "]"
     if isinstance(v, str):
         return v
     if key is not None:
-        _, unit, f = key_label(key)
-        return f"{v * f:g}{(' ' + unit) if unit else ''}"
+        _, unit, f = key_label(key, units)
+        return f"{v * f:.6g}{(' ' + unit) if unit else ''}"
     return f"{v:g}"
 
 
-def instance_label(res: Results, i: int) -> str:
-    """A legend label: the swept values (sweep stores) or the tools (single runs)."""
+def instance_label(res: Results, i: int, units: str = "si") -> str:
+    """A legend label: the swept values (sweep stores) or the tools (single runs; positions are measured
+    depths of the shaker centres)."""
     d = res.data
     if d["is_baseline"][i]:
         return f"#{i} tools off (baseline)"
@@ -115,12 +120,17 @@ def instance_label(res: Results, i: int) -> str:
                 parts.append(f"{res.strings['arrangement'][i]}-{int(d['n_shakers'][i])}")
                 continue
             v = an.display_values(res, k)[i]
-            parts.append(f"{SHORT.get(k, k.split('.')[-1])}={_fmt(v, k if not isinstance(v, (str, tuple)) else None)}")
+            if isinstance(v, tuple) and kind_of_key(k) is not None:  # a layout, in the display unit
+                lu, lf = _u(unit_of_key(k), units)
+                v = "[" + ", ".join(f"{x * lf:.6g}" for x in v) + f"] {lu}"
+            parts.append(f"{SHORT.get(k, k.split('.')[-1])}="
+                         f"{_fmt(v, k if not isinstance(v, (str, tuple)) else None, units)}")
         return f"#{i} " + ", ".join(parts)
     arr = res.strings.get("arrangement", ["?"] * res.n_instances)[i]
     pos = d["shaker_positions_m"][i]
-    pos = ", ".join(f"{x:g}" for x in pos[np.isfinite(pos)])
-    return f"#{i} {arr} [{pos}] m, {d['pressure_amplitude_pa'][i] * PA_TO_MPA:g} MPa, {d['frequency_hz'][i]:g} Hz"
+    (lu, lf), (pu, pf) = _u("m", units), _u("Pa", units)
+    pos = ", ".join(f"{x * lf:.6g}" for x in pos[np.isfinite(pos)])
+    return f"#{i} {arr} at MD [{pos}] {lu}, {d['pressure_amplitude_pa'][i] * pf:.6g} {pu}, {d['frequency_hz'][i]:g} Hz"
 
 
 def _instances(res: Results, instances) -> list[int]:
@@ -154,22 +164,23 @@ def _legend(ax, n: int) -> None:
 
 
 def wob_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None,
-             labels: Sequence[str] | None = None):
-    """WOB (kN) against time (s), one line per instance; baselines dashed, the evaluation window shaded."""
+             labels: Sequence[str] | None = None, units: str = "si"):
+    """WOB (kN or klbf) against time (s), one line per instance; baselines dashed, the evaluation window shaded."""
     plt = _pyplot()
+    fu, ff = _u("N", units)
     inst = _instances(res, instances)
     fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
     t = res.time_s
     data: dict[str, np.ndarray] = {"time_s": t}
     for k, i in enumerate(inst):
         base = bool(res.data["is_baseline"][i])
-        ax.plot(t, res.data["wob_n"][i] * N_TO_KN, ls="--" if base else "-", lw=1.0 if base else 0.8,
-                label=labels[k] if labels is not None else instance_label(res, i))
+        ax.plot(t, res.data["wob_n"][i] * ff, ls="--" if base else "-", lw=1.0 if base else 0.8,
+                label=labels[k] if labels is not None else instance_label(res, i, units))
         data[f"wob_n[{i}]"] = res.data["wob_n"][i]
     t0 = float(np.nanmin(res.data["eval_start_s"][inst]))
     ax.axvspan(t0, t[-1], color="0.9", zorder=0, label="evaluation window")
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("weight on bit (kN)")
+    ax.set_ylabel(f"weight on bit ({fu})")
     ax.set_xlim(t[0], t[-1])
     ax.grid(alpha=0.3)
     _legend(ax, len(inst) + 1)
@@ -177,9 +188,10 @@ def wob_plot(res: Results, instances: Sequence[int] | None = None, title: str | 
     return fig, data
 
 
-def wob_figure(results: Results, instances: list[int] | None = None, title: str | None = None):
-    """WOB (kN) against time (s); baselines dashed, the evaluation window shaded. Returns the Figure."""
-    return wob_plot(results, instances, title)[0]
+def wob_figure(results: Results, instances: list[int] | None = None, title: str | None = None,
+               units: str = "si"):
+    """WOB against time (s); baselines dashed, the evaluation window shaded. Returns the Figure."""
+    return wob_plot(results, instances, title, units=units)[0]
 
 
 # ----------------------------------------------------------------------------- along the string
@@ -189,7 +201,7 @@ PROFILE = {"velocity": ("max_velocity_m_s", "rms_velocity_m_s", "velocity", "m/s
 
 
 def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity: str = "velocity",
-                 title: str | None = None, labels: Sequence[str] | None = None):
+                 title: str | None = None, labels: Sequence[str] | None = None, units: str = "si"):
     """Max and RMS velocity or acceleration along measured depth (two panels), shaker positions marked
     (one marker line per instance and panel); baselines dashed."""
     if quantity not in PROFILE:
@@ -197,6 +209,8 @@ def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity:
     plt = _pyplot()
     inst = _instances(res, instances)
     kmax, krms, word, unit = PROFILE[quantity]
+    unit, yf = _u(unit, units)
+    lu, lf = _u("m", units)
     fig, axes = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True, layout="constrained")
     data: dict[str, np.ndarray] = {}
     shared = np.ndim(res.md_m) == 1
@@ -209,24 +223,24 @@ def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity:
         base = bool(res.data["is_baseline"][i])
         pos = res.data["shaker_positions_m"][i]
         pos = pos[np.isfinite(pos)]
-        lab = labels[k] if labels is not None else instance_label(res, i)
+        lab = labels[k] if labels is not None else instance_label(res, i, units)
         for ax, name in ((axes[0], kmax), (axes[1], krms)):
             y = res.data[name][i]
-            (ln,) = ax.plot(md, y, ls="--" if base else "-", lw=0.9, label=lab)
+            (ln,) = ax.plot(md * lf, y * yf, ls="--" if base else "-", lw=0.9, label=lab)
             if pos.size:
                 ok = np.isfinite(md)
-                ax.plot(pos, np.interp(pos, md[ok], y[ok]), ls="none", marker="v", ms=6, color=ln.get_color(),
-                        markeredgecolor="k", markeredgewidth=0.5)
+                ax.plot(pos * lf, np.interp(pos, md[ok], y[ok]) * yf, ls="none", marker="v", ms=6,
+                        color=ln.get_color(), markeredgecolor="k", markeredgewidth=0.5)
             data[f"{name}[{i}]"] = y
         if pos.size:
             data[f"shaker_positions_m[{i}]"] = pos
     axes[0].set_ylabel(f"max |{'v' if quantity == 'velocity' else 'a'}| ({unit})")
     axes[1].set_ylabel(f"RMS {'v' if quantity == 'velocity' else 'a'} ({unit})")
-    axes[1].set_xlabel("measured depth (m)")
+    axes[1].set_xlabel(f"measured depth ({lu})")
     for ax in axes:
         ax.grid(alpha=0.3)
     _legend(axes[0], len(inst))
-    axes[0].set_title("triangles: shaker positions", fontsize=8, loc="right")
+    axes[0].set_title("triangles: shaker positions (measured depth)", fontsize=8, loc="right")
     _title(fig, f"{word.capitalize()} along the string", res.attrs, title, fig=True)
     return fig, data
 
@@ -248,10 +262,10 @@ def _determined(vals: dict, by: Sequence[tuple], g: tuple, idx) -> bool:
     return True
 
 
-def _group_label(group: Sequence[str]) -> tuple[str, str, float]:
+def _group_label(group: Sequence[str], units: str = "si") -> tuple[str, str, float]:
     if len(group) == 1:
-        return key_label(group[0])
-    return " / ".join(key_label(k)[0] for k in group), "", 1.0
+        return key_label(group[0], units)
+    return " / ".join(key_label(k, units)[0] for k in group), "", 1.0
 
 
 def _cat_key(v):
@@ -259,7 +273,8 @@ def _cat_key(v):
 
 
 def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: str | None = None,
-               heatmap: bool = False, instances: Sequence[int] | None = None, title: str | None = None):
+               heatmap: bool = False, instances: Sequence[int] | None = None, title: str | None = None,
+               units: str = "si"):
     """A per-instance scalar against a swept key (one line per value of `hue`), or a heatmap over two
     keys; Monte-Carlo stores (x not given): histogram of the scalar and a scatter against each sampled key.
     Baselines are left out; other varying keys are averaged (the title says which)."""
@@ -279,7 +294,7 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
             raise PlotError(f"{name} {k!r}: not a swept key of this store (swept: {', '.join(keys)})")
     mc = an.monte_carlo_keys(res)
     if x is None and mc and not heatmap:
-        return _monte_carlo_plot(res, y, mc, idx, title)
+        return _monte_carlo_plot(res, y, mc, idx, title, units)
     groups = an.key_groups(res)
     vals = {g: an.group_values(res, g) for g in groups}
     varying = [g for g in groups if len({vals[g][i] for i in idx}) > 1]
@@ -307,11 +322,11 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
         cells.setdefault((xv[i], hv[i]), []).append(int(i))
     xs = sorted({c[0] for c in cells}, key=_cat_key)
     hs = sorted({c[1] for c in cells}, key=lambda v: _cat_key(v) if v is not None else (2, ""))
-    ylab, yf = scalar_label(y)
+    ylab, yf = scalar_label(y, units)
     plt = _pyplot()
     numeric_x = all(isinstance(v, (int, float)) for v in xs) and _numeric(res, gx)
     numeric_h = gh is not None and _numeric(res, gh)
-    xname, xunit, xf = _group_label(gx)
+    xname, xunit, xf = _group_label(gx, units)
     rows = [(xval, hval, float(np.mean(res.data[y][m])), len(m))
             for hval in hs for xval in xs if (m := cells.get((xval, hval)))]
     data = {"+".join(gx): np.array([_csv_value(r[0]) for r in rows], dtype=object)}
@@ -325,14 +340,14 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
         for xval, hval, val, _ in rows:
             grid[hs.index(hval), xs.index(xval)] = val * yf
         im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(xs)), [_fmt(v, x if numeric_x else None) for v in xs], rotation=30, fontsize=8)
-        ax.set_yticks(range(len(hs)), [_fmt(v, hue if numeric_h else None) for v in hs], fontsize=8)
+        ax.set_xticks(range(len(xs)), [_fmt(v, x, units) for v in xs], rotation=30, fontsize=8)
+        ax.set_yticks(range(len(hs)), [_fmt(v, hue, units) for v in hs], fontsize=8)
         for (r, c), val in np.ndenumerate(grid):
             if np.isfinite(val):
                 ax.text(c, r, f"{val:.3g}", ha="center", va="center", fontsize=7, color="w")
         fig.colorbar(im, ax=ax, label=ylab)
         ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
-        hname, hunit, _ = _group_label(gh)
+        hname, hunit, _ = _group_label(gh, units)
         ax.set_ylabel(_axis_text(hname, hunit if numeric_h else ""))
     else:
         fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
@@ -342,16 +357,16 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
             py = np.array([p[1] for p in pts]) * yf
             lab = None
             if gh is not None:
-                lab = f"{_group_label(gh)[0]} = {_fmt(hval, hue if numeric_h else None)}"
+                lab = f"{_group_label(gh, units)[0]} = {_fmt(hval, hue, units)}"
             ax.plot(px, py, marker="o", ms=4, label=lab)
         if not numeric_x:
-            ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=20, fontsize=8)
+            ax.set_xticks(range(len(xs)), [_fmt(v, x, units) for v in xs], rotation=20, fontsize=8)
         ax.set_xlabel(_axis_text(xname, xunit if numeric_x else ""))
         ax.set_ylabel(ylab)
         ax.grid(alpha=0.3)
         if hue:
             _legend(ax, len(hs))
-    note = f"\n(mean over {', '.join(_group_label(g)[0] for g in averaged)})" if averaged else ""
+    note = f"\n(mean over {', '.join(_group_label(g, units)[0] for g in averaged)})" if averaged else ""
     ax.set_title(title or f"{ylab.split(' (')[0]} against {xname} — {an.source_title(res.attrs)}{note}", fontsize=10)
     return fig, data
 
@@ -362,9 +377,10 @@ def _csv_value(v):
     return v
 
 
-def _monte_carlo_plot(res: Results, y: str, keys: Sequence[str], idx: np.ndarray, title: str | None):
+def _monte_carlo_plot(res: Results, y: str, keys: Sequence[str], idx: np.ndarray, title: str | None,
+                      units: str = "si"):
     plt = _pyplot()
-    ylab, yf = scalar_label(y)
+    ylab, yf = scalar_label(y, units)
     n = 1 + len(keys)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2), layout="constrained", squeeze=False)
     axes = axes[0]
@@ -375,7 +391,7 @@ def _monte_carlo_plot(res: Results, y: str, keys: Sequence[str], idx: np.ndarray
     axes[0].set_title(f"n = {idx.size}, mean {np.mean(vals) * yf:.4g}, std {np.std(vals) * yf:.3g}", fontsize=8)
     data: dict[str, np.ndarray] = {"instance": idx, y: vals}
     for ax, k in zip(axes[1:], keys):
-        name, unit, f = key_label(k)
+        name, unit, f = key_label(k, units)
         kv = res.columns[k][idx].astype(float)
         ax.scatter(kv * f, vals * yf, s=12)
         ax.set_xlabel(_axis_text(name, unit))
@@ -391,7 +407,7 @@ def _monte_carlo_plot(res: Results, y: str, keys: Sequence[str], idx: np.ndarray
 
 
 def optimization_plot(tables: Mapping[str, np.ndarray], attrs: Mapping[str, Any], runs: Results | None = None,
-                      title: str | None = None, paper_positions_m: Sequence[float] | None = None):
+                      title: str | None = None, paper_positions_m: Sequence[float] | None = None, units: str = "si"):
     """The paper's Fig 11: (A) WOB against time of the start layout, the best layout of all searches and the
     tools-off baseline (runs 0, 1, 2), (B) shaker positions against iteration, (C) objective delta WOB
     against iteration."""
@@ -399,6 +415,7 @@ def optimization_plot(tables: Mapping[str, np.ndarray], attrs: Mapping[str, Any]
         if k not in tables:
             raise PlotError(f"the optimisation record has no {k} table; rerun `wormti optimize`")
     plt = _pyplot()
+    (fu, ff), (lu, lf) = _u("N", units), _u("m", units)
     n_panels = 3 if runs is not None else 2
     fig, axes = plt.subplots(1, n_panels, figsize=(5 * n_panels, 4.4), layout="constrained")
     search = np.asarray(tables["iterate_search"])
@@ -415,13 +432,13 @@ def optimization_plot(tables: Mapping[str, np.ndarray], attrs: Mapping[str, Any]
             base = bool(runs.data["is_baseline"][i])
             p = runs.data["shaker_positions_m"][i]
             p = p[np.isfinite(p)]
-            lab = names.get(i, f"#{i}") + ("" if base else f" [{', '.join(f'{v:.0f}' for v in p)}] m")
-            ax.plot(runs.time_s, runs.data["wob_n"][i] * N_TO_KN, ls="--" if base else "-", lw=0.9, label=lab)
+            lab = names.get(i, f"#{i}") + ("" if base else f" at MD [{', '.join(f'{v * lf:.0f}' for v in p)}] {lu}")
+            ax.plot(runs.time_s, runs.data["wob_n"][i] * ff, ls="--" if base else "-", lw=0.9, label=lab)
             data[f"wob_n[{i}]"] = runs.data["wob_n"][i]
         t0 = float(np.nanmin(runs.data["eval_start_s"]))
         ax.axvspan(t0, runs.time_s[-1], color="0.9", zorder=0, label="evaluation window")
         ax.set_xlabel("time (s)")
-        ax.set_ylabel("weight on bit (kN)")
+        ax.set_ylabel(f"weight on bit ({fu})")
         ax.set_title("(A) WOB before and after", fontsize=9)
         ax.legend(fontsize=7)
         k = 1
@@ -429,27 +446,27 @@ def optimization_plot(tables: Mapping[str, np.ndarray], attrs: Mapping[str, Any]
     for s in np.unique(search):
         m = search == s
         for j in range(pos.shape[1]):
-            ax.plot(np.arange(m.sum()), pos[m, j], marker="o", ms=3, ls="-" if s == 0 else ":",
+            ax.plot(np.arange(m.sum()), pos[m, j] * lf, marker="o", ms=3, ls="-" if s == 0 else ":",
                     color=f"C{j}", label=f"shaker {j + 1}" + ("" if s == 0 else f" (search {s})"))
     if paper_positions_m is not None:
         for j, v in enumerate(paper_positions_m):
-            ax.axhline(v, color=f"C{j}", ls="--", lw=0.7, alpha=0.6, label="paper's optimum" if j == 0 else None)
+            ax.axhline(v * lf, color=f"C{j}", ls="--", lw=0.7, alpha=0.6, label="paper's optimum" if j == 0 else None)
     for j in range(pos.shape[1]):
         data[f"iterate_positions_m[{j}]"] = pos[:, j]
     ax.set_xlabel("iteration")
     ax.xaxis.get_major_locator().set_params(integer=True)
-    ax.set_ylabel("shaker position, measured depth (m)")
+    ax.set_ylabel(f"shaker position, measured depth ({lu})")
     ax.set_title("(B) shaker positions", fontsize=9)
     ax.legend(fontsize=7)
     ax = axes[k + 1]
     for s in np.unique(search):
         m = search == s
-        ax.plot(np.arange(m.sum()), dw[m] * N_TO_KN, marker="o", ms=3, ls="-" if s == 0 else ":",
+        ax.plot(np.arange(m.sum()), dw[m] * ff, marker="o", ms=3, ls="-" if s == 0 else ":",
                 label="local search" if s == 0 else f"search {s}")
     data["iterate_delta_wob_n"] = dw
     ax.set_xlabel("iteration")
     ax.xaxis.get_major_locator().set_params(integer=True)
-    ax.set_ylabel("objective delta WOB (kN)")
+    ax.set_ylabel(f"objective delta WOB ({fu})")
     ax.set_title("(C) objective", fontsize=9)
     ax.legend(fontsize=7)
     for a in axes:
@@ -472,7 +489,7 @@ def case_of(res: Results):
         raise PlotError(f"the stored case cannot be rebuilt ({exc})") from None
 
 
-def well_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None):
+def well_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None, units: str = "si"):
     """Trajectory (vertical section, plan view) with the static tension and contact force along depth;
     shakers marked (one marker line per instance and panel). Default instance: the first with tools."""
     plt = _pyplot()
@@ -486,10 +503,11 @@ def well_plot(res: Results, instances: Sequence[int] | None = None, title: str |
     north, east, tvd = xyz[..., 0], xyz[..., 1], xyz[..., 2]
     az = float(np.arctan2(east[-1], north[-1])) if np.hypot(east[-1], north[-1]) > 1e-6 else case.well.azimuth_rad
     vs = north * np.cos(az) + east * np.sin(az)
+    (lu, lf), (fu, ff), (cu, cf) = _u("m", units), _u("N", units), _u("N/m", units)
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), layout="constrained")
     (a_vs, a_plan), (a_t, a_f) = axes
-    a_vs.plot(vs, tvd, color="k", lw=1.2, label="well")
-    a_plan.plot(east, north, color="k", lw=1.2, label="well")
+    a_vs.plot(vs * lf, tvd * lf, color="k", lw=1.2, label="well")
+    a_plan.plot(east * lf, north * lf, color="k", lw=1.2, label="well")
     data: dict[str, np.ndarray] = {"trajectory_md_m": md_all, "north_m": north, "east_m": east, "tvd_m": tvd,
                                    "vertical_section_m": vs}
     shared = np.ndim(res.md_m) == 1
@@ -497,9 +515,9 @@ def well_plot(res: Results, instances: Sequence[int] | None = None, title: str |
         data["md_m"] = np.asarray(res.md_m)
     for i in inst:
         md = an.md_of(res, i)
-        lab = instance_label(res, i)
-        (ln,) = a_t.plot(md, res.data["static_tension_n"][i] * N_TO_KN, lw=1.0, label=lab)
-        a_f.plot(md, res.data["static_normal_force_n_per_m"][i], lw=1.0, color=ln.get_color(), label=lab)
+        lab = instance_label(res, i, units)
+        (ln,) = a_t.plot(md * lf, res.data["static_tension_n"][i] * ff, lw=1.0, label=lab)
+        a_f.plot(md * lf, res.data["static_normal_force_n_per_m"][i] * cf, lw=1.0, color=ln.get_color(), label=lab)
         if not shared:
             data[f"md_m[{i}]"] = md
         data[f"static_tension_n[{i}]"] = res.data["static_tension_n"][i]
@@ -511,29 +529,29 @@ def well_plot(res: Results, instances: Sequence[int] | None = None, title: str |
             pvs = p[..., 0] * np.cos(az) + p[..., 1] * np.sin(az)
             ok = np.isfinite(md)
             mk = dict(ls="none", marker="v", ms=7, color=ln.get_color(), markeredgecolor="k", markeredgewidth=0.5)
-            a_vs.plot(pvs, p[..., 2], **mk, label=f"shakers #{i}")
-            a_plan.plot(p[..., 1], p[..., 0], **mk, label=f"shakers #{i}")
-            a_t.plot(pos, np.interp(pos, md[ok], res.data["static_tension_n"][i][ok]) * N_TO_KN, **mk)
-            a_f.plot(pos, np.interp(pos, md[ok], res.data["static_normal_force_n_per_m"][i][ok]), **mk)
+            a_vs.plot(pvs * lf, p[..., 2] * lf, **mk, label=f"shakers #{i}")
+            a_plan.plot(p[..., 1] * lf, p[..., 0] * lf, **mk, label=f"shakers #{i}")
+            a_t.plot(pos * lf, np.interp(pos, md[ok], res.data["static_tension_n"][i][ok]) * ff, **mk)
+            a_f.plot(pos * lf, np.interp(pos, md[ok], res.data["static_normal_force_n_per_m"][i][ok]) * cf, **mk)
             data[f"shaker_positions_m[{i}]"] = pos
     a_vs.invert_yaxis()
-    a_vs.set_xlabel(f"vertical section along {np.degrees(az) % 360:.0f} deg azimuth (m)")
-    a_vs.set_ylabel("true vertical depth (m)")
+    a_vs.set_xlabel(f"vertical section along {np.degrees(az) % 360:.0f} deg azimuth ({lu})")
+    a_vs.set_ylabel(f"true vertical depth ({lu})")
     a_vs.set_title("vertical section", fontsize=9)
-    a_plan.set_xlabel("east (m)")
-    a_plan.set_ylabel("north (m)")
+    a_plan.set_xlabel(f"east ({lu})")
+    a_plan.set_ylabel(f"north ({lu})")
     a_plan.set_title("plan view", fontsize=9)
     if np.ptp(east) < 1e-6 and np.ptp(north) < 1e-6:
         a_plan.text(0.5, 0.5, "vertical well: no horizontal departure", transform=a_plan.transAxes, ha="center")
     for a in (a_vs, a_plan):
         a.set_aspect("equal", adjustable="datalim")
         a.legend(fontsize=7)
-    a_t.set_xlabel("measured depth (m)")
-    a_t.set_ylabel("static tension (kN)")
+    a_t.set_xlabel(f"measured depth ({lu})")
+    a_t.set_ylabel(f"static tension ({fu})")
     a_t.axhline(0, color="0.5", lw=0.6)
     a_t.set_title("initial static tension (negative = compression)", fontsize=9)
-    a_f.set_xlabel("measured depth (m)")
-    a_f.set_ylabel("static contact force (N/m)")
+    a_f.set_xlabel(f"measured depth ({lu})")
+    a_f.set_ylabel(f"static contact force ({cu})")
     a_f.set_title("initial contact force per length", fontsize=9)
     if len(inst) <= 8:
         a_t.legend(fontsize=7)
@@ -569,6 +587,28 @@ def save_figure(fig, path: str | Path) -> Path:
 
 def close(fig) -> None:
     _pyplot().close(fig)
+
+
+def data_in_units(data: Mapping[str, np.ndarray], units: str = "si") -> dict[str, np.ndarray]:
+    """The data behind a figure in a unit system: in "field", each column with a unit suffix converted and
+    renamed for its display unit (`md_m` -> `md_ft`, `wob_n[3]` -> `wob_klbf[3]`); "si" returns it as it is."""
+    if units == "si":
+        return dict(data)
+    from ..units import KEY_SUFFIXES
+
+    out = {}
+    for name, col in data.items():
+        base, _, index = name.partition("[")
+        kind = kind_of_key(base)
+        col = np.asarray(col)
+        if kind is None or col.dtype.kind not in "fiu":
+            out[name] = col
+            continue
+        unit, f = display_unit(kind.unit, units, base)
+        suffix = next(s for s, k in KEY_SUFFIXES if k == kind.name and base.endswith(s))
+        tag = unit.replace("/", "_per_").replace(" ", "_")
+        out[f"{base[: -len(suffix)]}_{tag}" + (f"[{index}" if index else "")] = col * f
+    return out
 
 
 def write_csv(data: Mapping[str, np.ndarray], out) -> None:
