@@ -121,7 +121,10 @@ def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
     """The value of the file key at `where` (dotted), a quantity string converted to the key's unit, its type
     checked. Keys taking words as well as numbers ("bore", "static") keep a word for their dataclass to check."""
     if isinstance(value, str) and (str not in types or _numeric(value)):
-        value = units.key_value(where, value)
+        try:
+            value = units.key_value(where, value)
+        except InputError as exc:
+            raise CaseError(str(exc)) from None
     if isinstance(value, bool) or not isinstance(value, types):
         names = " or ".join(dict.fromkeys("number" if t in _NUM else t.__name__ for t in types))
         hint = " (write numbers without quotes)" if isinstance(value, str) and "number" in names else ""
