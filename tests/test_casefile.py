@@ -194,6 +194,18 @@ def test_the_readmes_case_and_sweep_examples_load(tmp_path):
     assert len(plan(sw, 512).batches) >= 1 and sw.monte_carlo.n == 64
     sp = load_sweep(write(tmp_path / "paper", 'base = "../cases/horizontal_3000.toml"\n' + spacing, "sp.toml"))
     assert len(plan(sp, 512).cases) >= 2
+    # the field-unit case (units section) and the optimisation file
+    from wormti.placement.problem import load_problem
+
+    field = next(b for b in blocks if b.startswith('name = "erd_field"'))
+    fc, fres = load_case(write(tmp_path, field, "field.toml"))
+    assert fres["well"]["td_m"] == 4572.0 and fc.tools.shaker_positions_m == (4572.0 - 457.2, 4572.0 - 1219.2,
+                                                                            4572.0 - 1981.2)
+    assert fc.string.boundaries_m(fc.well.td_m)[1][:2] == (4572.0 - 182.88, 4572.0)
+    opt = next(b for b in blocks if b.startswith('name = "optimize_erd"'))
+    prob = load_problem(write(tmp_path, opt, "opt.toml"))
+    assert list(prob.start_m) == [1219.2, 2133.6, 3048.0] and prob.limits.min_spacing_m == 9.144
+    assert len(blocks) == 5  # every TOML block of the README is loaded above
 
 
 def test_numerics_warnings_come_once_with_the_run():
