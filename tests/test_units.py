@@ -136,6 +136,7 @@ def test_a_field_unit_case_and_its_si_twin_are_the_same_case_and_give_the_same_r
     (['tools.shaker_positions_m=["750 m", "1500 s", 2250]'], "tools.shaker_positions_m[1]: '1500 s' is not a length"),
     (['string.sections.0.od_m="5 lbf"'], "string.sections[0].od_m: '5 lbf' is not a length (it is a force)"),
     (["frequency_hz=18"], "did you mean 'tools.frequency_hz'?"),
+    (["friction.frequency_hz=18"], "unknown key friction.frequency_hz (did you mean 'tools.frequency_hz'?)"),
     (['string.sections.0.weight_kg_per_m="1000 lb/ft"'], "weight of a solid bar"),
 ])
 def test_a_wrong_quantity_is_named(sets, fragment):

@@ -154,10 +154,10 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
         if not isinstance(given, dict):
             raise CaseError(f"[{sec}] must be a table")
         for key in given:
-            if key not in schema:
-                raise CaseError(
-                    f"unknown key {sec}.{key}{_closest(key, schema)}; allowed in [{sec}]: {', '.join(schema)}"
-                )
+            if key not in schema:  # a close name in this table, else the same name in another
+                other = _suggest_key(f"{sec}.{key}").strip()
+                hint = _closest(key, schema) or (f" ({other})" if other else "")
+                raise CaseError(f"unknown key {sec}.{key}{hint}; allowed in [{sec}]: {', '.join(schema)}")
         res = {}
         for key, (types, default) in schema.items():
             if key in given:
