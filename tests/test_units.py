@@ -419,3 +419,18 @@ def test_table_in_field_units(tmp_path):
     k, f = sh.index("wob_mean_kn"), fh.index("wob_mean_klbf")
     for a, b in zip(srows, frows):
         assert float(b[f]) == pytest.approx(float(a[k]) * 1e3 / (1000 * LBF_N), rel=1e-5)
+
+
+def test_figure_data_in_field_units():
+    from wormti.viz.figures import data_in_units
+
+    data = {"md_m": np.array([0.0, 304.8]), "wob_n[2]": np.array([1000 * LBF_N]), "count": np.array([3]),
+            "tools.shaker_positions_m": np.array(["[304.8, 609.6]", "single"], dtype=object),
+            "tools.pressure_amplitude_pa": np.array([LBF_N / 0.0254**2], dtype=object)}
+    out = data_in_units(data, "field")
+    assert list(out) == ["md_ft", "wob_klbf[2]", "count", "tools.shaker_positions_ft", "tools.pressure_amplitude_psi"]
+    assert out["md_ft"] == pytest.approx([0.0, 1000.0]) and out["wob_klbf[2]"] == pytest.approx([1.0])
+    assert json.loads(out["tools.shaker_positions_ft"][0]) == pytest.approx([1000.0, 2000.0])
+    assert out["tools.shaker_positions_ft"][1] == "single"
+    assert out["tools.pressure_amplitude_psi"][0] == pytest.approx(1)
+    assert data_in_units(data, "si") == data

@@ -166,6 +166,18 @@ def info(store, unit_system, as_json):
         click.echo("\n# sweep file\n" + a["sweep_toml"])
 
 
+def _scaled(x, f: float):
+    """A table cell in display units: a number, or a layout written "750/1500/2250" (m)."""
+    if isinstance(x, float):
+        return x * f
+    if isinstance(x, str) and "/" in x:
+        try:
+            return "/".join(f"{float(v) * f:.6g}" for v in x.split("/"))
+        except ValueError:
+            return x
+    return x
+
+
 def _shown(v):
     if isinstance(v, float):
         return f"{v:.6g}"
@@ -205,7 +217,7 @@ def table(store, by, as_csv, baselines, unit_system):
         tag = unit.replace("/", "_per_").replace(" ", "_").lower()
         head[i] = f"{c.rsplit('_', 2 if kind.unit == 'm/s2' else 1)[0]}_{tag}" if c in TABLE_SCALARS \
             else f"{c} [{unit}]"
-    rows = [[x * scale[i] if i in scale and isinstance(x, float) else x for i, x in enumerate(row)] for row in rows]
+    rows = [[_scaled(x, scale[i]) if i in scale else x for i, x in enumerate(row)] for row in rows]
     if as_csv:
         import csv
         import sys

@@ -601,14 +601,27 @@ def data_in_units(data: Mapping[str, np.ndarray], units: str = "si") -> dict[str
         base, _, index = name.partition("[")
         kind = kind_of_key(base)
         col = np.asarray(col)
-        if kind is None or col.dtype.kind not in "fiu":
+        if kind is None or col.dtype.kind not in "fiuO":
             out[name] = col
             continue
         unit, f = display_unit(kind.unit, units, base)
         suffix = next(s for s, k in KEY_SUFFIXES if k == kind.name and base.endswith(s))
         tag = unit.replace("/", "_per_").replace(" ", "_")
-        out[f"{base[: -len(suffix)]}_{tag}" + (f"[{index}" if index else "")] = col * f
+        # object columns: a swept key's values, numbers or layouts (JSON lists), or words (kept)
+        out[f"{base[: -len(suffix)]}_{tag}" + (f"[{index}" if index else "")] = col * f if col.dtype.kind != "O" \
+            else np.array([_scaled(v, f) for v in col], dtype=object)
     return out
+
+
+def _scaled(v, f: float):
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        return float(v) * f
+    if isinstance(v, str) and v.startswith("["):
+        try:
+            return json.dumps([x * f for x in json.loads(v)])
+        except (ValueError, TypeError):
+            return v
+    return v
 
 
 def write_csv(data: Mapping[str, np.ndarray], out) -> None:
