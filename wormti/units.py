@@ -153,15 +153,17 @@ def quantity(text: str, kind: Kind, where: str) -> float:
     except Exception as exc:  # pint's parser raises many kinds on user text; any of them means "not a quantity"
         what = f"unknown unit {exc.args[0]!r}" if isinstance(exc, pint.errors.UndefinedUnitError) and exc.args \
             else "not a quantity"
-        raise InputError(f"{where}: cannot read {text!r} ({what}); give a {kind.name} as a number in {kind.unit} "
+        raise InputError(f"{where}: cannot read {text!r} ({what}); give {'an' if kind.name[0] in 'aeiou' else 'a'} "
+                         f"{kind.name} as a number in {kind.unit} "
                          f"or with its unit, e.g. \"{kind.example}\"") from None
-    if not isinstance(q, ureg.Quantity) or q.unitless:  # a bare number in a string ("4e6"): the key's unit
+    if not isinstance(q, ureg.Quantity) or not q.units._units:  # a bare number ("4e6"): the key's unit
         return float(q.magnitude if isinstance(q, ureg.Quantity) else q)
     try:
         # a ratio, so that units with a number in them ("deg/(30 m)") convert too
         value = _clean(float((q / ureg.Quantity(kind.pint)).to("").magnitude))
     except pint.errors.DimensionalityError:
-        raise InputError(f"{where}: {text!r} is not a {kind.name} (it is {_kind_name(q)}); give a {kind.name} "
+        a = "an" if kind.name[0] in "aeiou" else "a"
+        raise InputError(f"{where}: {text!r} is not {a} {kind.name} (it is {_kind_name(q)}); give {a} {kind.name} "
                          f"in {kind.unit} or with its unit, e.g. \"{kind.example}\"") from None
     if not math.isfinite(value):
         raise InputError(f"{where}: must be finite, got {text!r}")
@@ -169,10 +171,12 @@ def quantity(text: str, kind: Kind, where: str) -> float:
 
 
 def _kind_name(q) -> str:
+    if q.dimensionless:  # pint's angles are dimensionless too: name the unit
+        return f"dimensionless ({q.units:~})"
     ureg = registry()
     for kind in KINDS.values():
         if ureg.Quantity(kind.pint).dimensionality == q.dimensionality:
-            return f"a {kind.name}"
+            return f"{'an' if kind.name[0] in 'aeiou' else 'a'} {kind.name}"
     return f"in {q.units:~}"
 
 
