@@ -132,6 +132,7 @@ def test_a_field_unit_case_and_its_si_twin_are_the_same_case_and_give_the_same_r
 @pytest.mark.parametrize("sets, fragment", [
     (['well.td_m="10 psi"'], "well.td_m: '10 psi' is not a length (it is a pressure); give a length in m"),
     (["tools.frequency_hz=18 m"], "tools.frequency_hz: '18 m' is not a frequency"),
+    (['well.td_m="10 percent"'], "well.td_m: '10 percent' is not a length (it is dimensionless (%))"),
     (['fluid.density_kg_m3="10 blorbs"'], "fluid.density_kg_m3: cannot read '10 blorbs' (unknown unit 'blorbs')"),
     (['tools.shaker_positions_m=["750 m", "1500 s", 2250]'], "tools.shaker_positions_m[1]: '1500 s' is not a length"),
     (['string.sections.0.od_m="5 lbf"'], "string.sections[0].od_m: '5 lbf' is not a length (it is a force)"),
