@@ -10,6 +10,7 @@ import copy
 import dataclasses
 import hashlib
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -34,14 +35,15 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
     "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM},
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,)},
     "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR},
-    "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_length_m": _NUM,
+    "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_above_bit_m": (list,),
+              "shaker_length_m": _NUM,
               "carrying_area_m2": _NUMSTR, "pressure_amplitude_pa": _NUM, "frequency_hz": _NUM, "start_s": _NUM,
               "pulse_shape": (str,)},
     "numerics": {"node_spacing_m": _NUM, "time_step_s": _NUM, "duration_s": _NUM, "output_interval_s": _NUM,
                  "settle_s": _NUM},
 }
-SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "density_kg_m3": _NUM,
-                                              "youngs_modulus_pa": _NUM}
+SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "weight_kg_per_m": _NUM,
+                                              "density_kg_m3": _NUM, "youngs_modulus_pa": _NUM}
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,
            "numerics": Numerics}
 FILE_UNITS: dict[str, tuple[str, float]] = {
@@ -51,8 +53,15 @@ FILE_UNITS: dict[str, tuple[str, float]] = {
 }
 """File key -> (dataclass field, SI value of one file unit)."""
 REQUIRED = {"well": ("profile", "td_m")}
-FILE_ONLY_DEFAULTS = {("well", "survey_csv"): ""}
-"""Keys with no dataclass field of their own (the survey file is read into `Well.survey`)."""
+FILE_ONLY_DEFAULTS = {("well", "survey_csv"): "", ("tools", "shaker_above_bit_m"): None,
+                      ("section", "weight_kg_per_m"): None}
+"""Keys with no dataclass field of their own (the survey file is read into `Well.survey`; above-bit distances
+and a weight per length become `Tools.shaker_positions_m` and `Section.id_m` in `build_case`). None: optional,
+left out of the resolved case when not given (so the hashes of the files without them do not change)."""
+EXCLUSIVE = {"shaker_above_bit_m": "shaker_positions_m", "shaker_positions_m": "shaker_above_bit_m",
+             "weight_kg_per_m": "id_m", "id_m": "weight_kg_per_m"}
+"""Pairs of keys saying the same thing two ways: a file gives one; a later layer (--set, [overrides], a sweep
+point) setting one replaces the other."""
 
 
 def _file_default(sec: str, key: str, defaults: dict[str, Any]) -> Any:
@@ -109,6 +118,13 @@ def _closest(name: str, options) -> str:
 
 
 def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
+    """The value of the file key at `where` (dotted), a quantity string converted to the key's unit, its type
+    checked. Keys taking words as well as numbers ("bore", "static") keep a word for their dataclass to check."""
+    if isinstance(value, str) and (str not in types or _numeric(value)):
+        try:
+            value = units.key_value(where, value)
+        except InputError as exc:
+            raise CaseError(str(exc)) from None
     if isinstance(value, bool) or not isinstance(value, types):
         names = " or ".join(dict.fromkeys("number" if t in _NUM else t.__name__ for t in types))
         hint = " (write numbers without quotes)" if isinstance(value, str) and "number" in names else ""
@@ -118,21 +134,30 @@ def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
     return float(value) if (isinstance(value, int) and float in types) else value
 
 
+def _numeric(text: str) -> bool:
+    return bool(re.match(r"\s*[-+]?(\d|\.\d)", text))
+
+
 def _resolve_table(where: str, table: str, given: dict[str, Any], schema: dict[str, tuple[tuple[type, ...], Any]],
-                   required: tuple[str, ...] = ()) -> dict[str, Any]:
-    """One table of a case file checked against its schema (keys, types) with its defaults filled in; a
-    key without a default is required when listed in `required`, else optional (left out)."""
+                   required: tuple[str, ...] = (), other_tables: bool = False,
+                   no_default: tuple[str, ...] = ()) -> dict[str, Any]:
+    """One table of a case file checked against its schema (keys, types; quantity strings converted) with its
+    defaults filled in. A key without a default is required when listed in `required`, else optional (left
+    out); keys in `no_default` get none. `other_tables`: an unknown key also suggests another table's key."""
     for key in given:
-        if key not in schema:
-            raise CaseError(f"unknown key {where}.{key}{_closest(key, schema)}; "
-                            f"allowed in {table}: {', '.join(schema)}")
+        if key not in schema:  # a close name in this table, else the same name in another
+            hint = _closest(key, schema)
+            if not hint and other_tables:
+                other = _suggest_key(f"{where}.{key}").strip()
+                hint = f" ({other})" if other else ""
+            raise CaseError(f"unknown key {where}.{key}{hint}; allowed in {table}: {', '.join(schema)}")
     res = {}
     for key, (types, default) in schema.items():
         if key in given:
             res[key] = _check_type(f"{where}.{key}", given[key], types)
         elif key in required:
             raise CaseError(f"{where}.{key} is required; add it to {table}")
-        elif default is not None:
+        elif default is not None and key not in no_default:
             res[key] = copy.copy(default)
     return res
 
@@ -152,7 +177,10 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
         given = raw.get(sec, {})
         if not isinstance(given, dict):
             raise CaseError(f"[{sec}] must be a table")
-        out[sec] = _resolve_table(sec, f"[{sec}]", given, schema, REQUIRED.get(sec, ()))
+        out[sec] = _resolve_table(sec, f"[{sec}]", given, schema, REQUIRED.get(sec, ()), other_tables=True)
+        if sec == "tools" and given.get("shaker_above_bit_m") and given.get("shaker_positions_m"):
+            raise CaseError("tools.shaker_positions_m (measured depths) and tools.shaker_above_bit_m (distances "
+                            "above the bit) say the same thing; give one of them")
     string = raw.get("string", {})
     if not isinstance(string, dict):
         raise CaseError("[string] must be a table with [[string.sections]]")
@@ -166,12 +194,15 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     for i, s in enumerate(sections):
         if not isinstance(s, dict):
             raise CaseError(f"string.sections[{i}] must be a table")
-        res_secs.append(_resolve_table(f"string.sections[{i}]", "a section", s, SECTION_SCHEMA))
+        if "weight_kg_per_m" in s and "id_m" in s:
+            raise CaseError(f"string.sections[{i}]: give id_m or weight_kg_per_m (the ID is derived from the "
+                            "weight), not both")
+        res_secs.append(_resolve_table(f"string.sections[{i}]", "a section", s, SECTION_SCHEMA,
+                                       no_default=("id_m",) if "weight_kg_per_m" in s else ()))
     out["string"] = {"sections": res_secs}
-    pos = out["tools"]["shaker_positions_m"]
-    out["tools"]["shaker_positions_m"] = [
-        _check_type(f"tools.shaker_positions_m[{i}]", x, _NUM) for i, x in enumerate(pos)
-    ]
+    for key in ("shaker_positions_m", "shaker_above_bit_m"):
+        if key in out["tools"]:
+            out["tools"][key] = [_check_type(f"tools.{key}[{i}]", x, _NUM) for i, x in enumerate(out["tools"][key])]
     return out
 
 
@@ -197,7 +228,16 @@ def build_case(res: dict[str, Any]) -> Case:
             survey=survey,
         )
         t = dict(res["tools"])
-        t["shaker_positions_m"] = tuple(t["shaker_positions_m"])
+        above = t.pop("shaker_above_bit_m", None)
+        # distances above the bit -> measured depths, once, here (the string reaches TD)
+        t["shaker_positions_m"] = tuple(t["shaker_positions_m"]) if not above else \
+            tuple(w["td_m"] - a for a in above)
+        sections = []
+        for s in res["string"]["sections"]:
+            s = dict(s)
+            if "weight_kg_per_m" in s:
+                s["id_m"] = Section.id_from_weight_m(s["od_m"], s.pop("weight_kg_per_m"), s["density_kg_m3"])
+            sections.append(Section(**s))
         if not isinstance(t["carrying_area_m2"], str):
             t["carrying_area_m2"] = float(t["carrying_area_m2"])
         d = dict(res["drilling"])
@@ -206,7 +246,7 @@ def build_case(res: dict[str, Any]) -> Case:
         case = Case(
             name=res["name"],
             well=well,
-            string=DrillString(tuple(Section(**s) for s in res["string"]["sections"])),
+            string=DrillString(tuple(sections)),
             fluid=Fluid(**res["fluid"]),
             friction=Friction(**res["friction"]),
             drilling=Drilling(**d),
@@ -242,6 +282,9 @@ def apply_overrides(raw: dict[str, Any], sets: list[str] | tuple[str, ...]) -> d
     out = copy.deepcopy(raw)
     for assignment in sets:
         path, value = parse_set(assignment)
+        if path[0] not in TOP_KEYS:  # e.g. frequency_hz for tools.frequency_hz
+            raise CaseError(f"--set {assignment}: unknown case key {path[0]!r} ({_suggest_key('.'.join(path))}"
+                            "use section.key, e.g. --set tools.frequency_hz=18)")
         set_path(out, path, value)
     return out
 
@@ -263,6 +306,8 @@ def set_path(d: dict[str, Any], path: list[str], value: Any) -> None:
         if not isinstance(node, (dict, list)):
             raise CaseError(f"{'.'.join(path[: i + 1])} is not a table; cannot set {'.'.join(path)}")
     last = path[-1]
+    if isinstance(node, dict) and last in EXCLUSIVE:  # a later layer's way of saying it replaces the earlier's
+        node.pop(EXCLUSIVE[last], None)
     if isinstance(node, list):
         try:
             node[int(last)] = value
@@ -367,13 +412,19 @@ def check_case_key(key: str, where: str) -> None:
         return
     if len(parts) == 4 and parts[:2] == ["string", "sections"] and parts[2].isdigit() and parts[3] in SECTION_SCHEMA:
         return
+    raise CaseError(f"{where}: {key!r} is not a case key ({_suggest_key(key)}use section.key, e.g. friction.static, "
+                    "or string.sections.0.od_m)")
+
+
+def _suggest_key(key: str) -> str:
+    """"did you mean 'tools.frequency_hz'? " for a dotted key that is not one ("" when nothing is close): a key
+    whose name is the same comes first (frequency_hz -> tools.frequency_hz), then the closest spelling."""
     import difflib
 
     known = [f"{sec}.{k}" for sec in SCHEMA for k in SCHEMA[sec]] + [f"string.sections.0.{k}" for k in SECTION_SCHEMA]
-    match = difflib.get_close_matches(key, known, n=1)
-    hint = f"did you mean {match[0]!r}? " if match else ""
-    raise CaseError(f"{where}: {key!r} is not a case key ({hint}use section.key, e.g. friction.static, "
-                    "or string.sections.0.od_m)")
+    name = key.split(".")[-1]
+    match = [k for k in known if k.split(".")[-1] == name] or difflib.get_close_matches(key, known, n=1)
+    return f"did you mean {match[0]!r}? " if match else ""
 
 
 def study_base(raw: dict[str, Any], base_dir: Path | None, sets: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
