@@ -54,12 +54,31 @@ def test_run_case_file(runner, tmp_path):
 
 
 def test_statics_json(runner):
-    res = runner.invoke(cli, ["statics", "--json"])
+    res = runner.invoke(cli, ["statics", "--json", "--set", 'drilling.initial_state="static_limit"', "--set",
+                              "drilling.initial_wob_n=0"])
     assert res.exit_code == 0, res.output
     obj = json.loads(res.stdout)
-    assert abs(obj["hook_load_n"] + 233.2e3) < 0.05e3
+    assert obj["initial_state"] == "static_limit" and abs(obj["hook_load_n"] + 233.2e3) < 0.05e3
     assert abs(obj["top_displacement_m"] - 0.489) < 5e-4
     assert len(obj["md_m"]) == len(obj["tension_n"]) == len(obj["normal_force_n_per_m"]) == 601
+
+
+def test_statics_reports_the_protocols_hook_load(runner):
+    # the default slides: mu_d g_s L + c L ROP of friction and drag plus the 20 kN WOB pushed from the top
+    obj = json.loads(runner.invoke(cli, ["statics", "--json"]).stdout)
+    assert obj["initial_state"] == "sliding"
+    assert obj["hook_load_n"] == pytest.approx(-2e4 - 0.25 * 222.11 * 3000 - 50 * 3000 * 1e-3, abs=20.0)
+
+
+def test_run_summary_names_the_protocol_and_the_applied_top_force(runner, tmp_path):
+    res = runner.invoke(cli, ["run", *SHORT, "--no-plot", "-o", str(tmp_path / "r.h5"),
+                              "--set", "drilling.top_force_n=-1.5e5"])
+    assert res.exit_code == 0, res.output
+    assert "sliding" in res.output and "-150.0 kN" in res.output and "hang-up" not in res.output
+    res = runner.invoke(cli, ["run", *SHORT, "--no-plot", "-o", str(tmp_path / "r.h5"),
+                              "--set", 'drilling.initial_state="static_limit"'])
+    assert res.exit_code == 0, res.output
+    assert sum("hang-up boundary" in ln for ln in res.output.splitlines()) == 1
 
 
 def test_bench_json_small(runner):

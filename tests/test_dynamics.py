@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PAPER_START
 
 from wormti.engine.reference import Reference
 from wormti.model.case import max_stable_time_step_s
@@ -21,7 +22,7 @@ FRICTIONLESS = ("friction.static=0", "friction.dynamic=0", "fluid.drag_n_s_m2=0"
 
 
 def case(*sets):
-    c, _ = load_case(None, list(sets))
+    c, _ = load_case(None, [*PAPER_START, *sets])
     return c
 
 

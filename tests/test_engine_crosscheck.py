@@ -16,7 +16,8 @@ from wormti.numerics.batch import build_batch
 from wormti.numerics.outputs import BIG, RawOutputs
 from wormti.simulate import run_raw
 
-BASE = ("well.td_m=1000", "numerics.duration_s=1.0", "numerics.settle_s=0.2", "tools.start_s=0.1",
+BASE = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0",  # the paper's start unless set
+        "well.td_m=1000", "numerics.duration_s=1.0", "numerics.settle_s=0.2", "tools.start_s=0.1",
         "numerics.output_interval_s=0.0015")  # every 3 steps: 667 samples, 3 engine chunks, a partial last one
 # one instance per feature; all share N = 201 nodes, tau, duration and output interval
 VARIANTS = {
@@ -35,6 +36,11 @@ VARIANTS = {
     # a shaker on the top node, two sharing a node (centres exactly one shaker length apart)
     "late_start_earthworm": ("tools.shaker_positions_m=[2.5, 500.0, 505.0]", "tools.start_s=0.3",
                              "numerics.settle_s=0.35", "tools.frequency_hz=11", "drilling.rop_m_s=0.002"),
+    # the sliding start (engineering.md §11): every node moving at the ROP from t = 0, curved and straight hole
+    "sliding_build_wob0": ("drilling.initial_state='sliding'", "drilling.initial_wob_n=2e4", "well.profile='build'",
+                           "well.kickoff_m=200", "tools.shaker_positions_m=[400.0, 702.5, 997.5]"),
+    "sliding_dirichlet_single": ("drilling.initial_state='sliding'", "drilling.bit_bc='dirichlet'",
+                                 "tools.arrangement='single'", "tools.shaker_positions_m=[807.7]"),
 }
 LAWS = ("stick_slip", "seed_literal")
 

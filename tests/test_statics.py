@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PAPER_START
 
 from wormti.model.case import max_stable_time_step_s
 from wormti.model.casefile import load_case
@@ -26,7 +27,7 @@ G_S = RHO * AREA * G_M_S2 * (1 - RHO_MUD / RHO)
 
 
 def case(*sets):
-    c, _ = load_case(None, list(sets))
+    c, _ = load_case(None, [*PAPER_START, *sets])
     return c
 
 

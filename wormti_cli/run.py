@@ -10,6 +10,10 @@ import click
 from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
 
 DEFAULT_OUT_DIR = Path("wormti-results")
+PROTOCOLS = {"sliding": "steady sliding at the ROP: the gain at constant surface load",
+             "static_limit": "the paper's impending slack-off, friction at its static limit"}
+HANG_UP_NOTE = ("note        static_limit: the tools-off string sits on the hang-up boundary; delta WOB includes the "
+                "friction the tools release (drilling.initial_state = \"sliding\" gives the tools' own gain)")
 
 
 def _load(case_path, sets):
@@ -82,13 +86,19 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     kn = 1e-3
     click.echo(f"case        {case.name}  ({res['tools']['arrangement']}, "
                f"{len(case.tools.shaker_positions_m)} shaker(s))")
-    click.echo(f"hook load   {s['hook_load_n'] * kn:10.1f} kN   (static, negative = push at the top)")
+    protocol = s["initial_state"]
+    applied = "the initial state's own" if s["top_force_n"] == s["hook_load_n"] else \
+        f"set; the initial state's is {s['hook_load_n'] * kn:.1f} kN"
+    click.echo(f"start       {protocol:>10}      ({PROTOCOLS[protocol]})")
+    click.echo(f"top force   {s['top_force_n'] * kn:10.1f} kN   ({applied}; negative = push at the top)")
     window = f"{case.eval_start_s:g}-{case.numerics.duration_s:g} s"
     click.echo(f"WOB mean    {s['wob_mean_n'] * kn:10.1f} kN   over {window}")
     click.echo(f"WOB min/max {s['wob_min_n'] * kn:10.1f} / {s['wob_max_n'] * kn:.1f} kN   "
                f"std {s['wob_std_n'] * kn:.1f} kN")
     click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} kN   (tools off, same initial state)")
     click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} kN")
+    if protocol == "static_limit":
+        click.echo(HANG_UP_NOTE)
     click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "
                "cached for later runs)")
     click.echo(f"results     {out}")
@@ -102,22 +112,25 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
 @json_option
 @handles_errors
 def statics(case_file, sets, as_json):
-    """The static initial state (impending slack-off, friction at its static limit) of CASE_FILE."""
+    """The initial state of CASE_FILE by its protocol (drilling.initial_state): steady sliding at the ROP
+    (mu_d and drag uphole) or the paper's impending slack-off (mu_s uphole), and the hook load it implies."""
     from wormti.numerics.discretise import discretise
-    from wormti.numerics.statics import solve_statics
+    from wormti.numerics.statics import solve_initial_state
     from wormti.units import RAD_TO_DEG
 
     case, res = _load(case_file, sets)
     grid = discretise(case)
-    st = solve_statics(grid, case.friction.static, case.drilling.initial_wob_n, case.friction.sign)
+    st = solve_initial_state(grid, case)
     fn = st.normal_force_n / grid.cell_m
+    protocol = case.drilling.initial_state
     if as_json:
         emit_json({
-            "hook_load_n": st.hook_load_n, "top_displacement_m": st.top_displacement_m,
+            "initial_state": protocol, "hook_load_n": st.hook_load_n, "top_displacement_m": st.top_displacement_m,
             "md_m": grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": fn,
         })
         return
     click.echo(f"case              {case.name}: {grid.n_nodes} nodes every {grid.h_m:g} m")
+    click.echo(f"initial state     {protocol}  ({PROTOCOLS[protocol]})")
     click.echo(f"hook load         {st.hook_load_n * 1e-3:10.1f} kN  (negative = push at the top)")
     click.echo(f"top displacement  {st.top_displacement_m:10.4f} m   (positive downhole)")
     click.echo("   md (m)   tension (kN)   contact force (N/m)   inclination (deg)")

@@ -55,7 +55,7 @@ def display_values(res: Results, key: str) -> list:
     return out
 
 
-TABLE_SCALARS = ("wob_mean_n", "delta_wob_n", "wob_std_n", "max_tension_fluctuation_n",
+TABLE_SCALARS = ("wob_mean_n", "delta_wob_n", "wob_std_n", "hook_load_n", "max_tension_fluctuation_n",
                  "max_acceleration_string_m_s2")
 """The per-instance scalars of `scalar_table` (SI: N, m/s2)."""
 

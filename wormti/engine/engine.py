@@ -113,6 +113,7 @@ class Engine(CpuKernel, GpuKernel):
                           (N_MUDN, batch.mu_d[:, None] * nf0),
                           (N_STKN, batch.mu_s[:, None] * nf0 * STICK_FACTOR)):
             nd[:G, :N, slot] = lanes(arr)
+        nd[:G, :N, N_V] = lanes(np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1))
         nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
         self._put_nodes(nd)
 
@@ -190,7 +191,7 @@ class Engine(CpuKernel, GpuKernel):
         out = RawOutputs.empty(B, N, batch.n_samples)
         out.wob_n[:, 0] = batch.initial_wob_n
         out.top_displacement_m[:, 0] = batch.u0_top_m
-        out.stuck_fraction[:, 0] = 1.0
+        out.stuck_fraction[:, 0] = np.asarray(batch.v0_m_s) == 0.0
         every = batch.output_every
         for k, n in self.chunks(0, batch.n_steps):
             self.advance(k, n)

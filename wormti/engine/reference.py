@@ -44,7 +44,7 @@ class Reference:
         self.b = batch
         B, N = batch.n_instances, batch.n_nodes
         self.w = np.zeros((B, N))
-        self.v = np.zeros((B, N))
+        self.v = np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1)  # sliding: ROP, else 0
         self.k = 0
 
     def tool_forces(self, t: float) -> np.ndarray:
@@ -111,7 +111,7 @@ class Reference:
         out = RawOutputs.empty(B, N, b.n_samples)
         out.wob_n[:, 0] = b.initial_wob_n
         out.top_displacement_m[:, 0] = b.u0_top_m
-        out.stuck_fraction[:, 0] = 1.0
+        out.stuck_fraction[:, 0] = np.asarray(b.v0_m_s) == 0.0
         tau = b.time_step_s
         s = 1
         for k in range(b.n_steps):

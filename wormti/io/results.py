@@ -46,7 +46,7 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_tension_string_n": (("instance",), "N", "max tension anywhere along the string"),
     "max_tension_fluctuation_n": (("instance",), "N", "largest tension fluctuation along the string"),
     "max_acceleration_string_m_s2": (("instance",), "m/s2", "largest |a| along the string"),
-    "hook_load_n": (("instance",), "N", "static hook load of the initial state (negative = a push)"),
+    "hook_load_n": (("instance",), "N", "hook load of the initial state: its default top force (negative = a push)"),
     "top_force_n": (("instance",), "N", "top force applied (positive pulls)"),
     "top_displacement_initial_m": (("instance",), "m", "initial static top displacement"),
     "is_baseline": (("instance",), "1", "1 for a tools-off baseline instance"),
@@ -63,7 +63,7 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "shaker_positions_m": (("instance", "shaker"), "m", "shaker centre measured depths (NaN = none)"),
 }
 STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
-               "case_name": "case name"}
+               "case_name": "case name", "initial_state": "starting protocol (static_limit or sliding)"}
 SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n")
 
 
@@ -128,6 +128,7 @@ class Results:
             "arrangement": [c.tools.arrangement for c in cases],
             "normal_force_sign": [c.friction.normal_force_sign for c in cases],
             "case_name": [c.name for c in cases],
+            "initial_state": [c.drilling.initial_state for c in cases],
         }
         time_s = np.arange(batch.n_samples) * batch.output_every * batch.time_step_s
         attrs = {"arch": arch, "elapsed_s": float(elapsed_s), "time_step_s": batch.time_step_s,
@@ -137,9 +138,11 @@ class Results:
         return cls(time_s=time_s, md_m=md, data=data, strings=strings, attrs=attrs)
 
     def summary(self, instance: int = 0) -> dict[str, float]:
-        """Scalars of one instance (N), plus the hook load."""
-        out = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
+        """Scalars of one instance (N), plus the hook load, the top force applied and the starting protocol."""
+        out: dict = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
         out["hook_load_n"] = float(self.data["hook_load_n"][instance])
+        out["top_force_n"] = float(self.data["top_force_n"][instance])
+        out["initial_state"] = self.strings.get("initial_state", ["static_limit"] * self.n_instances)[instance]
         return out
 
 

@@ -13,6 +13,8 @@ from .well import Well
 FRICTION_LAWS = ("stick_slip", "seed_literal")
 NORMAL_FORCE_SIGNS = ("physical", "seed")
 BIT_BCS = ("unilateral", "dirichlet")
+INITIAL_STATES = ("static_limit", "sliding")
+"""Starting protocols (engineering.md §11): the paper's impending slack-off, or steady sliding at the ROP."""
 
 
 @dataclass(frozen=True)
@@ -67,8 +69,13 @@ class Drilling:
     bit_bc: str = "unilateral"
     initial_wob_n: float = 0.0
     top_force_n: float | str = "static"
+    initial_state: str = "sliding"
 
     def __post_init__(self) -> None:
+        if self.initial_state not in INITIAL_STATES:
+            raise InputError(f"drilling.initial_state: {self.initial_state!r} is not one of "
+                             f"{', '.join(INITIAL_STATES)} (\"sliding\": steady drilling at the ROP, the tools' gain "
+                             "at constant surface load; \"static_limit\": the paper's impending slack-off)")
         if not (self.rop_m_s >= 0):
             raise InputError("drilling.rop_m_s must be >= 0 m/s (e.g. 0.001)")
         if self.bit_bc not in BIT_BCS:
@@ -77,7 +84,8 @@ class Drilling:
             raise InputError("drilling.initial_wob_n must be >= 0 N")
         if isinstance(self.top_force_n, str):
             if self.top_force_n != "static":
-                raise InputError('drilling.top_force_n must be "static" or a number in N (positive pulls)')
+                raise InputError('drilling.top_force_n must be "static" (the initial state\'s own top force) or a '
+                                 'number in N (positive pulls)')
         elif not math.isfinite(self.top_force_n):
             raise InputError("drilling.top_force_n must be finite")
 

@@ -33,7 +33,8 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
              "landing_inc_deg": _NUM, "azimuth_deg": _NUM, "survey_csv": (str,)},
     "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM},
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,)},
-    "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR},
+    "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR,
+                 "initial_state": (str,)},
     "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_length_m": _NUM,
               "carrying_area_m2": _NUMSTR, "pressure_amplitude_pa": _NUM, "frequency_hz": _NUM, "start_s": _NUM,
               "pulse_shape": (str,)},
@@ -78,7 +79,8 @@ SECTION_SCHEMA: dict[str, tuple[tuple[type, ...], Any]] = _schema(Section, SECTI
 TOP_KEYS = ("name", "well", "string", *[k for k in SCHEMA if k != "well"])
 
 DEFAULT_CASE_TOML = """\
-# The built-in default: the paper's 3000 m horizontal string, three-shaker earthworm at 4 MPa, 24 Hz, 50 s.
+# The built-in default: the paper's 3000 m horizontal string, three-shaker earthworm at 4 MPa, 24 Hz, 50 s,
+# drilling ahead in steady sliding with 20 kN WOB (the paper's own start is initial_state = "static_limit").
 name = "horizontal_3000_earthworm"
 
 [well]
@@ -94,6 +96,11 @@ arrangement = "earthworm"
 shaker_positions_m = [750.0, 1500.0, 2250.0]
 pressure_amplitude_pa = 4e6
 frequency_hz = 24.0
+
+[drilling]
+# steady sliding at the ROP with 20 kN on the bit (engineering.md §11): the gain at constant surface load
+initial_state = "sliding"
+initial_wob_n = 20000.0
 """
 
 

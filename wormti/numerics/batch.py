@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..model.case import Case, Fluid, n_elements
 from ..model.tools import PULSE_SHAPES, Tools
 from .discretise import Grid, discretise, shaker_table, warn_resolution, warn_rounding
-from .statics import StaticState, solve_statics
+from .statics import StaticState, initial_velocity_m_s, solve_initial_state
 
 LAWS = {"stick_slip": 0, "seed_literal": 1}
 STICK_TOLERANCE = 1e-9
@@ -55,9 +55,10 @@ class Batch:
     freq_hz: np.ndarray
     shape: np.ndarray               # int32 index into PULSE_SHAPES
     u0_top_m: np.ndarray            # initial top displacement
-    hook_load_n: np.ndarray         # static hook load (the default top force)
+    hook_load_n: np.ndarray         # top force of the initial state's march (the default top force)
     top_force_n: np.ndarray         # the top force actually applied
     initial_wob_n: np.ndarray
+    v0_m_s: np.ndarray              # initial velocity of every node: the ROP when sliding, else 0
     # (B, S) per shaker slot (amplitude 0 = unused)
     sh_ju: np.ndarray
     sh_fu: np.ndarray
@@ -143,12 +144,12 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     checked: set[tuple] = set()
     for c in cases:
         key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
-        skey = (key, c.friction.static, c.drilling.initial_wob_n, c.friction.normal_force_sign)
+        skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2)
         if key not in grid_cache:
             grid_cache[key] = discretise(c)
         g = grid_cache[key]
         if skey not in stat_cache:
-            stat_cache[skey] = solve_statics(g, c.friction.static, c.drilling.initial_wob_n, c.friction.sign)
+            stat_cache[skey] = solve_initial_state(g, c)
         # each warning once per batch: rounding per numerics, resolution per grid and frequency
         for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
                                 ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c)):
@@ -210,6 +211,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         u0_top_m=np.array([st.top_displacement_m for st in stats]),
         hook_load_n=np.array([st.hook_load_n for st in stats]), top_force_n=top,
         initial_wob_n=np.array([c.drilling.initial_wob_n for c in cases]),
+        v0_m_s=np.array([initial_velocity_m_s(c) for c in cases]),
         sh_ju=sh[0].astype(np.int32), sh_fu=sh[1], sh_jl=sh[2].astype(np.int32), sh_fl=sh[3],
         sh_amp_n=sh[4], sh_delay_s=sh[5], grids=grids, statics=stats,
     )

@@ -45,6 +45,8 @@ def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000) -> B
         f"tools.shaker_positions_m=[{0.25 * td:.1f}, {0.5 * td:.1f}, {0.75 * td:.1f}]",
         "tools.start_s=0", "numerics.settle_s=0", f"numerics.duration_s={steps * Numerics.time_step_s}",
         f"numerics.output_interval_s={OUTPUT_INTERVAL_S}",
+        # the paper's start, fixed so timings compare across versions whatever the default protocol
+        'drilling.initial_state="static_limit"', "drilling.initial_wob_n=0",
     ]
     base, _ = load_case(None, sets)
     from dataclasses import replace
