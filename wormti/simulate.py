@@ -5,6 +5,7 @@ The layer between the engine and the studies: it imports the model, numerics, en
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -14,7 +15,7 @@ from .errors import InputError
 from .io.results import Results
 from .model.case import Case
 from .numerics.batch import Batch, build_batch, with_baselines
-from .numerics.outputs import RawOutputs
+from .numerics.outputs import RawOutputs, UnsteadyWarning, unsteady_message
 
 ProgressFn = Callable[[int, int], None]
 """progress(steps_done, steps_total)."""
@@ -48,8 +49,17 @@ def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "
     t0 = time.perf_counter()
     raw = run_raw(batch, engine, arch, threads, progress)
     elapsed = time.perf_counter() - t0
-    return Results.from_raw(batch, raw, index, elapsed_s=elapsed,
-                            arch=arch if engine == "taichi" else "numpy-reference")
+    res = Results.from_raw(batch, raw, index, elapsed_s=elapsed, arch=arch if engine == "taichi" else "numpy-reference")
+    warn_unsteady(res)
+    return res
+
+
+def warn_unsteady(res: Results) -> None:
+    """One UnsteadyWarning for the non-baseline instances whose WOB still drifts (engineering.md §11)."""
+    cases = res.data["is_baseline"] == 0
+    msg = unsteady_message(res.data["steady"][cases] != 0, float(res.time_s[-1]))
+    if msg:
+        warnings.warn(msg, UnsteadyWarning, stacklevel=3)
 
 
 def provenance(res: dict, arch: str) -> dict:

@@ -95,6 +95,8 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     click.echo(f"WOB mean    {s['wob_mean_n'] * kn:10.1f} kN   over {window}")
     click.echo(f"WOB min/max {s['wob_min_n'] * kn:10.1f} / {s['wob_max_n'] * kn:.1f} kN   "
                f"std {s['wob_std_n'] * kn:.1f} kN")
+    click.echo(f"WOB drift   {s['wob_drift_n'] * kn:10.1f} kN   (window's 2nd half - 1st half: "
+               f"{'steady' if s['steady'] else 'NOT steady, lengthen numerics.duration_s'})")
     click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} kN   (tools off, same initial state)")
     click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} kN")
     if protocol == "static_limit":

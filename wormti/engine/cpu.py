@@ -47,8 +47,10 @@ from .layout import (
     I_WMIN,
     I_WSUM,
     I_WSUM2,
+    I_WSUML,
     J_DIR,
     J_KEV,
+    J_KMID,
     J_KON,
     J_SHAPE,
     K_JL,
@@ -291,6 +293,7 @@ class CpuKernel:
             dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
             wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
             wmin, wmax = self.ld_ins(g, I_WMIN), self.ld_ins(g, I_WMAX)
+            wsuml, kmid = self.ld_ins(g, I_WSUML), self.ld_insi(g, J_KMID)
             nrun = self.n_runs[g]
             b = N - 1
             for kk in range(nsteps):
@@ -355,6 +358,7 @@ class CpuKernel:
                     wsum2 = wsum2 + ti.select(ev, wob * wob, 0.0)
                     wmin = ti.select(ev, ti.min(wmin, wob), wmin)
                     wmax = ti.select(ev, ti.max(wmax, wob), wmax)
+                wsuml = wsuml + ti.select(k >= kmid, wob, 0.0)  # kmid >= kev: inside the window in any mode
                 if (k + 1) % every == 0:
                     s = (k + 1) // every - s_base - 1
                     stuck = ti.Vector([0] * LANES)
@@ -372,5 +376,6 @@ class CpuKernel:
                 self.ins[g][I_WSUM2, ln] = wsum2[ln]
                 self.ins[g][I_WMIN, ln] = wmin[ln]
                 self.ins[g][I_WMAX, ln] = wmax[ln]
+                self.ins[g][I_WSUML, ln] = wsuml[ln]
 
 

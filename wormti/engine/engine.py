@@ -29,8 +29,10 @@ from .layout import (
     I_WMIN,
     I_WSUM,
     I_WSUM2,
+    I_WSUML,
     J_DIR,
     J_KEV,
+    J_KMID,
     J_KON,
     J_SHAPE,
     J_SLOTS,
@@ -124,8 +126,8 @@ class Engine(CpuKernel, GpuKernel):
         ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG
         self.ins.from_numpy(ins)
         insi = np.zeros(self.insi.shape + (J_SLOTS, L), dtype=np.int32)
-        for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_DIR, batch.dirichlet),
-                          (J_SHAPE, batch.shape)):
+        for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_KMID, batch.k_mid),
+                          (J_DIR, batch.dirichlet), (J_SHAPE, batch.shape)):
             insi[:G, slot] = lanes(arr)
         self.insi.from_numpy(insi)
 
@@ -221,6 +223,8 @@ class Engine(CpuKernel, GpuKernel):
         ins = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)[:B]
         out.wob_sum, out.wob_sum2 = ins[:, I_WSUM].copy(), ins[:, I_WSUM2].copy()
         out.wob_min, out.wob_max = ins[:, I_WMIN].copy(), ins[:, I_WMAX].copy()
+        out.wob_sum_late = ins[:, I_WSUML].copy()
+        out.n_late = np.maximum(batch.n_steps - batch.k_mid, 0).astype(np.int64)
         out.n_on = np.maximum(batch.n_steps - batch.k_on, 0).astype(np.int64)
         out.n_eval = np.maximum(batch.n_steps - batch.k_eval, 0).astype(np.int64)
         out.final_w = per_instance(nd[:, :, N_W])

@@ -21,8 +21,10 @@ from .layout import (
     I_WMIN,
     I_WSUM,
     I_WSUM2,
+    I_WSUML,
     J_DIR,
     J_KEV,
+    J_KMID,
     J_KON,
     J_SHAPE,
     K_JL,
@@ -73,6 +75,7 @@ class GpuKernel:
             dirichlet, shape = lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln)
             wsum, wsum2 = lane(self.ins, g, I_WSUM, ln), lane(self.ins, g, I_WSUM2, ln)
             wmin, wmax = lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln)
+            wsuml, kmid = lane(self.ins, g, I_WSUML, ln), lane(self.insi, g, J_KMID, ln)
             amp, delay = 0.0, 0.0
             if t < S:
                 gs = ti.Vector([g, t])
@@ -171,6 +174,7 @@ class GpuKernel:
                     wsum2 = wsum2 + wob * wob
                     wmin = ti.min(wmin, wob)
                     wmax = ti.max(wmax, wob)
+                wsuml = wsuml + ti.select(k >= kmid, wob, 0.0)
                 if (k + 1) % every == 0:
                     s = (k + 1) // every - s_base - 1
                     stuck = 0
@@ -195,7 +199,8 @@ class GpuKernel:
                     for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn))):
                         set_lane(self.nd, ti.Vector([g, p]), c, ln, x[j])
                 if p == N - 1:
-                    for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX), (wsum, wsum2, wmin, wmax))):
+                    for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML),
+                                              (wsum, wsum2, wmin, wmax, wsuml))):
                         set_lane(self.ins, g, c, ln, x)
 
 

@@ -36,10 +36,11 @@ BLOCK_LOADED = (N_W, N_V, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_KA, N_KP, N_LATS,
 """Node slots the GPU kernel holds in registers, and those it writes back."""
 BLOCK_SAVED = BLOCK_LOADED[:2] + BLOCK_LOADED[-8:]
 # per-instance slots
-I_MUS, I_MUD, I_ROP, I_FREQ, I_U0, I_WSUM, I_WSUM2, I_WMIN, I_WMAX = range(9)
-I_SLOTS = 9
-J_KON, J_KEV, J_DIR, J_SHAPE = range(4)
-J_SLOTS = 4
+I_MUS, I_MUD, I_ROP, I_FREQ, I_U0, I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML = range(10)
+I_SLOTS = 10
+"""I_WSUML: WOB sum over the second half of the evaluation window (the steady-state drift, engineering.md §11)."""
+J_KON, J_KEV, J_DIR, J_SHAPE, J_KMID = range(5)
+J_SLOTS = 5
 # per-shaker slots
 H_FU, H_FL, H_AMP, H_DELAY = range(4)
 K_JU, K_JL = range(2)

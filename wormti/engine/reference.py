@@ -133,6 +133,7 @@ class Reference:
             out.wob_sum2 += np.where(e1, wob * wob, 0.0)
             out.wob_min = np.where(e1, np.minimum(out.wob_min, wob), out.wob_min)
             out.wob_max = np.where(e1, np.maximum(out.wob_max, wob), out.wob_max)
+            out.wob_sum_late += np.where(k >= b.k_mid, wob, 0.0)
             if (k + 1) % b.output_every == 0:
                 out.wob_n[:, s] = wob
                 out.top_velocity_m_s[:, s] = v_new[:, 0]
@@ -143,6 +144,7 @@ class Reference:
                     progress(k + 1)
         out.n_on = np.maximum(b.n_steps - b.k_on, 0)
         out.n_eval = np.maximum(b.n_steps - b.k_eval, 0)
+        out.n_late = np.maximum(b.n_steps - b.k_mid, 0)
         out.final_w = self.w.copy()
         out.final_v = self.v.copy()
         return out

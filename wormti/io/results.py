@@ -20,7 +20,8 @@ from ..errors import FileError
 from .files import atomic_path, check_writable
 
 FORMAT = "wormti-results"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: adds the datasets of ADDED (version 1 files open with them NaN)."""
 
 # dataset -> (dims, units, long name)
 SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -42,6 +43,8 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "wob_min_n": (("instance",), "N", "min WOB over the evaluation window"),
     "wob_max_n": (("instance",), "N", "max WOB over the evaluation window"),
     "delta_wob_n": (("instance",), "N", "mean WOB gain against the instance's tools-off baseline"),
+    "wob_drift_n": (("instance",), "N", "mean WOB of the evaluation window's second half minus its first half"),
+    "steady": (("instance",), "1", "1 when |wob_drift_n| <= max(2 % |wob_mean_n|, 500 N), 0 if not, NaN unknown"),
     "baseline_wob_mean_n": (("instance",), "N", "mean WOB of the instance's tools-off baseline"),
     "max_tension_string_n": (("instance",), "N", "max tension anywhere along the string"),
     "max_tension_fluctuation_n": (("instance",), "N", "largest tension fluctuation along the string"),
@@ -64,7 +67,11 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
 }
 STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
                "case_name": "case name", "initial_state": "starting protocol (static_limit or sliding)"}
-SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n")
+SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n",
+                       "wob_drift_n")
+ADDED = {"wob_drift_n": 2, "steady": 2}
+"""Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
+(the values were not recorded)."""
 
 
 class ResultsError(FileError):
@@ -142,6 +149,7 @@ class Results:
         out: dict = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
         out["hook_load_n"] = float(self.data["hook_load_n"][instance])
         out["top_force_n"] = float(self.data["top_force_n"][instance])
+        out["steady"] = bool(self.data["steady"][instance] == 1)
         out["initial_state"] = self.strings.get("initial_state", ["static_limit"] * self.n_instances)[instance]
         return out
 
@@ -269,14 +277,21 @@ def open_results(path: str | Path) -> Results:
 
 def missing_datasets(f: h5py.Group) -> list[str]:
     """The datasets a results group must hold (every SCHEMA entry, time_s, md_m) that `f` lacks."""
-    return [k for k in (*SCHEMA, "time_s") if k not in f] + ([] if "md_m" in f or "node_md_m" in f else ["md_m"])
+    return [k for k in (*SCHEMA, "time_s") if k not in f and k not in ADDED] + (
+        [] if "md_m" in f or "node_md_m" in f else ["md_m"])
 
 
 def read_group(f: h5py.Group) -> Results:
     missing = missing_datasets(f)
     if missing:
         raise KeyError(f"missing dataset(s) {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}")
-    data = {k: f[k][()] for k in SCHEMA}
+    data = {k: f[k][()] for k in SCHEMA if k in f}
+    for k in ADDED:  # an older file: not recorded, NaN of the dataset's shape
+        if k not in data:
+            dims = SCHEMA[k][0]
+            shape = tuple(data["wob_n"].shape[0] if d == "instance" else f[d].shape[0] if d in f
+                          else f["node"].shape[0] for d in dims)
+            data[k] = np.full(shape, np.nan)
     strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     for k in ("format", "format_version", "created"):

@@ -52,6 +52,7 @@ class Batch:
     rop_m_s: np.ndarray
     k_on: np.ndarray                # int32: first step of the [t_on, t_end] window
     k_eval: np.ndarray              # int32: first step of the evaluation window
+    k_mid: np.ndarray               # int32: first step of the evaluation window's second half
     freq_hz: np.ndarray
     shape: np.ndarray               # int32 index into PULSE_SHAPES
     u0_top_m: np.ndarray            # initial top displacement
@@ -193,6 +194,8 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         n = len(t.force_amplitude_n)
         sh[:, i, :n] = [t.upper_node, t.upper_frac, t.lower_node, t.lower_frac, t.force_amplitude_n, t.delay_s]
     steps = lambda t_s: math.ceil(t_s / tau - 1e-9)  # noqa: E731
+    n_steps = cases[0].numerics.n_steps
+    k_eval = np.array([steps(c.eval_start_s) for c in cases], dtype=np.int32)
     return Batch(
         cases=list(cases), is_baseline=np.array(baseline, dtype=bool), n_nodes=N, time_step_s=tau,
         n_steps=cases[0].numerics.n_steps, output_every=cases[0].numerics.output_every,
@@ -205,7 +208,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         dirichlet=np.array([c.drilling.bit_bc == "dirichlet" for c in cases], dtype=np.int32),
         rop_m_s=np.array([c.drilling.rop_m_s for c in cases]),
         k_on=np.array([steps(c.tools.start_s) for c in cases], dtype=np.int32),
-        k_eval=np.array([steps(c.eval_start_s) for c in cases], dtype=np.int32),
+        k_eval=k_eval, k_mid=(k_eval + np.maximum(n_steps - k_eval, 0) // 2).astype(np.int32),
         freq_hz=np.array([c.tools.frequency_hz for c in cases]),
         shape=np.array([PULSE_SHAPES.index(c.tools.pulse_shape) for c in cases], dtype=np.int32),
         u0_top_m=np.array([st.top_displacement_m for st in stats]),

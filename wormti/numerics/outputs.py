@@ -8,6 +8,27 @@ import numpy as np
 
 BIG = 1e300
 """Sentinel for running min/max (finite: the kernels compile with no-infs assumptions)."""
+STEADY_REL, STEADY_ABS_N = 0.02, 500.0
+"""An instance is steady when |wob_drift_n| <= max(STEADY_REL |wob_mean_n|, STEADY_ABS_N) (engineering.md §11)."""
+
+
+class UnsteadyWarning(UserWarning):
+    """Means reported while the WOB still drifts over the evaluation window."""
+
+
+def steady_mask(drift_n: np.ndarray, mean_n: np.ndarray) -> np.ndarray:
+    """(B,) True where the WOB drift over the window is within the §11 band (NaN drift: False)."""
+    return np.abs(drift_n) <= np.maximum(STEADY_REL * np.abs(mean_n), STEADY_ABS_N)
+
+
+def unsteady_message(steady: np.ndarray, duration_s: float, what: str = "instance(s)") -> str | None:
+    """One line for the instances that are not steady (None when all are): their count and a duration to try."""
+    bad = int(np.count_nonzero(~np.asarray(steady, dtype=bool)))
+    if not bad:
+        return None
+    return (f"{bad} of {np.size(steady)} {what} not steady: the mean WOB of the evaluation window's second half "
+            f"differs from its first half's by more than max(2 %, 500 N) (wob_drift_n); the means still drift, "
+            f"try numerics.duration_s = {2 * duration_s:g} or more")
 
 
 @dataclass
@@ -30,6 +51,8 @@ class RawOutputs:
     wob_sum2: np.ndarray
     wob_min: np.ndarray
     wob_max: np.ndarray
+    wob_sum_late: np.ndarray        # (B,) WOB sum over the second half of the evaluation window
+    n_late: np.ndarray              # (B,) steps in that half
     n_on: np.ndarray
     n_eval: np.ndarray
     final_w: np.ndarray
@@ -44,6 +67,7 @@ class RawOutputs:
             max_tension_n=np.full((B, N), -BIG), min_tension_n=np.full((B, N), BIG),
             max_tension_eval_n=np.full((B, N), -BIG), min_tension_eval_n=np.full((B, N), BIG),
             wob_sum=z(B), wob_sum2=z(B), wob_min=np.full(B, BIG), wob_max=np.full(B, -BIG),
+            wob_sum_late=z(B), n_late=np.zeros(B, dtype=np.int64),
             n_on=np.zeros(B, dtype=np.int64), n_eval=np.zeros(B, dtype=np.int64), final_w=z(B, N), final_v=z(B, N),
         )
 
@@ -77,6 +101,11 @@ def reduce_outputs(raw: RawOutputs, baseline_index: np.ndarray) -> dict[str, np.
         "tension_fluctuation_n": np.where(n_eval[:, None] > 0, raw.max_tension_eval_n - raw.min_tension_eval_n,
                                           np.nan),
     }
+    n_late = raw.n_late.astype(float)
+    late = _div(raw.wob_sum_late, n_late)
+    early = _div(raw.wob_sum - raw.wob_sum_late, n_eval - n_late)
+    out["wob_drift_n"] = late - early
+    out["steady"] = np.where(np.isfinite(out["wob_drift_n"]), steady_mask(out["wob_drift_n"], mean), np.nan)
     out["baseline_wob_mean_n"] = mean[baseline_index]
     out["delta_wob_n"] = mean - mean[baseline_index]
     out["max_tension_string_n"] = out["max_tension_n"].max(axis=1)

@@ -56,6 +56,7 @@ class Evaluator:
         return {"x": X.tolist(), "wob_mean_n": red["wob_mean_n"][:m].tolist(),
                 "max_tension_n": red["max_tension_string_n"][:m].tolist(),
                 "max_fluctuation_n": red["max_tension_fluctuation_n"][:m].tolist(),
+                "wob_drift_n": red["wob_drift_n"][:m].tolist(), "steady": red["steady"][:m].tolist(),
                 "baseline_wob_mean_n": float(red["wob_mean_n"][-1]) if need_base else None}
 
     def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -75,10 +76,13 @@ class Evaluator:
         fluct = np.asarray(rec["max_fluctuation_n"], dtype=float)
         lim = self.prob.limits
         G = np.column_stack([lim.max_tension_n - tmax, lim.max_fluctuation_n - fluct])
+        nan = [float("nan")] * len(X)  # a journal written before the steady check: not recorded
+        drift, steady = rec.get("wob_drift_n", nan), rec.get("steady", nan)
         for k, x in enumerate(X):
             self.records.append({"call": self.calls, "x": x.copy(), "delta_wob_n": float(delta[k]),
                                  "wob_mean_n": float(wob[k]), "max_tension_n": float(tmax[k]),
-                                 "max_fluctuation_n": float(fluct[k])})
+                                 "max_fluctuation_n": float(fluct[k]), "wob_drift_n": float(drift[k]),
+                                 "steady": float(steady[k])})
         self.calls += 1
         if self.on_call is not None:
             self.on_call(self.calls, len(self.records), max(r["delta_wob_n"] for r in self.records))

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import WormtiError
 from ..io.files import exclusive
+from ..numerics.outputs import UnsteadyWarning, unsteady_message
 from .evaluate import Evaluator
 from .journal import Journal, journal_path
 from .problem import PlacementError, Problem, check_start
@@ -140,6 +142,8 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
         "evaluation_delta_wob_n": (("evaluation",), np.array([r["delta_wob_n"] for r in recs]), "N"),
         "evaluation_max_tension_n": (("evaluation",), np.array([r["max_tension_n"] for r in recs]), "N"),
         "evaluation_max_fluctuation_n": (("evaluation",), np.array([r["max_fluctuation_n"] for r in recs]), "N"),
+        "evaluation_wob_drift_n": (("evaluation",), np.array([r["wob_drift_n"] for r in recs]), "N"),
+        "evaluation_steady": (("evaluation",), np.array([r["steady"] for r in recs]), "1"),
     }
     if len(out.population):
         t["candidate_positions_m"] = (("candidate", "shaker"), out.population, "m")
@@ -164,6 +168,7 @@ def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
         "global_start_improved": bool(best is not loc and best.f < loc.f),
         "global_searches": len(out.globals_),
         "engine_evaluations": len(out.evaluator.records),
+        "unsteady_evaluations": sum(r["steady"] == 0 for r in out.evaluator.records),
         "engine_calls": out.evaluator.calls,
         "replayed_calls": out.evaluator.replayed,
         "baseline_wob_mean_n": out.evaluator.baseline_wob_mean_n,
@@ -202,6 +207,10 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
         runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
                         threads=threads)
         summary = outcome_summary(outcome, time.perf_counter() - t0)
+        msg = unsteady_message(np.array([r["steady"] != 0 for r in outcome.evaluator.records]),
+                               prob.case.numerics.duration_s, "evaluated layouts")
+        if msg:
+            warnings.warn(msg, UnsteadyWarning, stacklevel=2)
         runs.attrs.update(provenance)
         attrs = {**provenance, "problem_toml": prob.text, "summary": json.dumps(summary), **(extra_attrs or {})}
         write_optimization(path, outcome_tables(outcome), attrs, runs)

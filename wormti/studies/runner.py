@@ -29,7 +29,7 @@ from ..io.shards import (
     write_shard,
 )
 from ..numerics.batch import build_batch
-from ..simulate import run_raw
+from ..simulate import run_raw, warn_unsteady
 from .plan import Plan, param_columns
 from .sweepfile import Sweep, SweepError
 
@@ -186,7 +186,10 @@ def _run_sweep(sweep, pl, store, engine, arch, threads, force, progress, provena
              "n_points": pl.n_points, "swept_keys": json.dumps(list(sweep.swept_keys))}
     write_results(store, results, attrs, param_columns(sweep, pl))
     shutil.rmtree(sdir, ignore_errors=True)
-    return {**summary, "batches_run": ran, "elapsed_s": time.perf_counter() - t0, "resumed": ran < len(pl.batches)}
+    warn_unsteady(results)
+    cases = results.data["is_baseline"] == 0
+    return {**summary, "unsteady_instances": int(np.count_nonzero(results.data["steady"][cases] == 0)),
+            "batches_run": ran, "elapsed_s": time.perf_counter() - t0, "resumed": ran < len(pl.batches)}
 
 
 def _pad(arrs: list[np.ndarray], width: int, fill=np.nan) -> np.ndarray:

@@ -1,0 +1,79 @@
+"""Steady-state check of engineering.md §11: wob_drift_n (second half minus first half of the window), steady."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from conftest import short_case
+
+from wormti.numerics.batch import build_batch
+from wormti.numerics.outputs import RawOutputs, UnsteadyWarning, reduce_outputs, steady_mask
+from wormti.simulate import run_raw, simulate
+
+
+def test_drift_of_a_ramp_and_the_band():
+    # a WOB rising by 1 N per step over a 100-step window: the halves' means differ by 50 N exactly
+    raw = RawOutputs.empty(1, 3, 2)
+    wob = np.arange(100.0)
+    raw.wob_sum[:], raw.wob_sum_late[:] = wob.sum(), wob[50:].sum()
+    raw.n_eval[:], raw.n_late[:] = 100, 50
+    red = reduce_outputs(raw, np.array([0]))
+    assert red["wob_drift_n"][0] == 50.0 and red["steady"][0] == 1.0  # within 500 N
+    # the band: max(2 % |mean|, 500 N)
+    assert steady_mask(np.array([999.0, 1001.0, 500.0, 501.0]), np.array([5e4, 5e4, 0.0, 0.0])).tolist() == [
+        True, False, True, False]
+
+
+def test_window_halves_follow_the_steps_and_the_engine_equals_the_reference():
+    c = short_case("well.td_m=600", "tools.shaker_positions_m=[150, 300, 450]", "numerics.duration_s=1.0",
+                   "numerics.settle_s=0.2", "tools.start_s=0.1")
+    b = build_batch([c])
+    n_eval = b.n_steps - b.k_eval[0]
+    assert b.k_mid[0] == b.k_eval[0] + n_eval // 2
+    ref, tai = run_raw(b, "reference"), run_raw(b, "taichi")
+    assert tai.wob_sum_late[0] == ref.wob_sum_late[0] and ref.n_late[0] == b.n_steps - b.k_mid[0]
+    # the late half's WOB sum from the output series, sampled every step here, equals the accumulator
+    c1 = short_case("well.td_m=600", "tools.shaker_positions_m=[150, 300, 450]", "numerics.duration_s=1.0",
+                    "numerics.settle_s=0.2", "tools.start_s=0.1",
+                    f"numerics.output_interval_s={c.numerics.time_step_s}")
+    b1 = build_batch([c1])
+    r1 = run_raw(b1, "reference")
+    late = r1.wob_n[0, 1:][b1.k_mid[0]:]  # sample s + 1 is the WOB of step s
+    assert r1.wob_sum_late[0] == pytest.approx(late.sum(), rel=1e-12)  # one sum, two orders: round-off
+
+
+def test_unsteady_runs_warn_with_count_and_duration():
+    # the paper's start, 2 s: the tools are still freeing the string, the WOB climbs through the window
+    c = short_case()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = simulate(c)
+    msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
+    assert res["steady"][0] == 0 and abs(res["wob_drift_n"][0]) > 500.0
+    assert len(msgs) == 1 and msgs[0].startswith("1 of 1 instance(s) not steady") and "duration_s = 4" in msgs[0]
+    # sliding with the tools off: the WOB is WOB_0 throughout, no drift
+    s = short_case('drilling.initial_state="sliding"', "drilling.initial_wob_n=2e4")
+    res = simulate(s)
+    base = int(res["baseline_index"][0])
+    assert res["steady"][base] == 1 and abs(res["wob_drift_n"][base]) < 1e-6
+
+
+def test_a_version_1_file_opens_with_the_new_datasets_nan(tmp_path):
+    import h5py
+
+    from wormti.io.results import ADDED, open_results, write_results
+
+    res = simulate(short_case("numerics.duration_s=1.0", "numerics.settle_s=0.2", "well.td_m=600",
+                              "tools.shaker_positions_m=[300]",
+                              "tools.arrangement='single'"))
+    path = write_results(tmp_path / "r.h5", res)
+    with h5py.File(path, "a") as f:
+        for k in ADDED:
+            del f[k]
+        f.attrs["format_version"] = 1
+    back = open_results(path)
+    for k in ADDED:
+        assert back[k].shape == res[k].shape and np.all(np.isnan(back[k]))
+    assert back.summary(0)["steady"] is False and np.isnan(back.summary(0)["wob_drift_n"])
