@@ -118,8 +118,16 @@ def test_profile_plot_marks_shakers(files):
             assert [len(m.get_xdata()) for m in marks] == [1, 3, 3, 5]  # one marker per shaker
         assert "m/s" in top.get_ylabel() and bottom.get_xlabel() == "measured depth (m)"
         plots.close(fig)
-    fig, data = plots.profile_plot(res, inst, "velocity")
+    fig, data = plots.profile_plot(res, inst, "velocity")  # the evaluation window by default (engineering.md §15)
+    np.testing.assert_array_equal(data[f"rms_velocity_eval_m_s[{inst[1]}]"],
+                                  res.data["rms_velocity_eval_m_s"][inst[1]])
+    plots.close(fig)
+    fig, data = plots.profile_plot(res, inst, "velocity", window=False)
     np.testing.assert_array_equal(data[f"rms_velocity_m_s[{inst[1]}]"], res.data["rms_velocity_m_s"][inst[1]])
+    plots.close(fig)
+    fig, data = plots.profile_plot(res, inst, "friction")  # one panel, mu_d dotted
+    assert len(fig.axes) == 1 and len(_lines(fig.axes[0], marker=True)) == 4
+    np.testing.assert_array_equal(data[f"effective_friction[{inst[0]}]"], res.data["effective_friction"][inst[0]])
     plots.close(fig)
     with pytest.raises(plots.PlotError, match="quantity"):
         plots.profile_plot(res, inst, "jerk")
@@ -237,7 +245,8 @@ def test_csv_equals_the_hdf5_data(files, tmp_path):
     r = invoke("plot", "profile", files["run"], "--csv")
     back = plots.read_csv(r.stdout)
     np.testing.assert_array_equal(back["md_m"], an.open_store(files["run"]).md_m)
-    np.testing.assert_array_equal(back["max_velocity_m_s[0]"], an.open_store(files["run"]).data["max_velocity_m_s"][0])
+    np.testing.assert_array_equal(back["max_velocity_eval_m_s[0]"],
+                                  an.open_store(files["run"]).data["max_velocity_eval_m_s"][0])
     np.testing.assert_array_equal(back["shaker_positions_m[0]"][:3], [150, 260, 400])
 
 

@@ -9,9 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from wormti.engine.reference import friction_force
 from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
 from wormti.numerics.discretise import discretise
+from wormti.numerics.outputs import reduce_outputs
 from wormti.numerics.statics import solve_initial_state
 from wormti.simulate import run_raw, simulate
 
@@ -52,6 +54,13 @@ def test_sliding_state_is_a_steady_translation(law):
     assert np.all(err <= 1e-12 * scale), err / scale
     # the hole bottom moved ROP t and the string with it, unchanged in shape
     np.testing.assert_allclose(raw.final_w, 1e-3 * 1.0, rtol=1e-9)
+    # effective friction (§12) with the tools off while sliding: mu_d at every node and for the string; each step
+    # adds mu_d N_k to a sum of N_k, so the ratio is mu_d to the sums' round-off (~1e-16 per step, 1600 steps)
+    red = reduce_outputs(raw, np.arange(b.n_instances))
+    ef = red["effective_friction"]
+    assert np.array_equal(np.isnan(ef), raw.sum_normal_n == 0)  # undefined only without contact (vertical hole)
+    np.testing.assert_allclose(ef[np.isfinite(ef)], 0.25, rtol=1e-12)
+    np.testing.assert_allclose(red["effective_friction_string"], 0.25, rtol=1e-12)
 
 
 def test_sliding_gain_is_continuous_in_the_top_force():
@@ -71,3 +80,19 @@ def test_sliding_gain_is_continuous_in_the_top_force():
     np.testing.assert_allclose(base - base[1], [300.0, 0.0, -300.0], atol=5.0)  # the baseline follows the load
     _, base_sl = gains["static_limit"]
     assert base_sl[1] == 0.0 and base_sl[0] > 50e3  # hung up at the boundary; 300 N more push frees it
+
+
+@pytest.mark.parametrize("ratio", [0.0, 0.3, 0.7, 1.0, 1.5])
+def test_effective_friction_of_an_imposed_oscillation_is_the_arcsin_law(ratio):
+    """A body sliding at v0 + V sin(wt) (§12): the friction the update applies (stick_slip: +-mu_d N along the
+    motion) averages to mu_d N (2/pi) arcsin(v0/V) for V >= v0, mu_d N for V < v0."""
+    mu_d, n_force, v = 0.25, 1000.0, 0.01
+    v0 = ratio * v
+    steps = 200_000  # one period; a sign change falls between samples: error O(1/steps)
+    t = (np.arange(steps) + 0.5) / steps
+    v_new = v0 + v * np.sin(2 * np.pi * t)
+    q = np.where(v_new > 0, 1.0, -1.0) * 2 * n_force  # any Q the motion would break away with
+    ff = friction_force(q, v_new, n_force, 0.35, mu_d, v_new, 0)
+    eff = ff.sum() / (n_force * steps)
+    expect = mu_d * (2 / np.pi) * np.arcsin(min(v0 / v, 1.0))
+    assert eff == pytest.approx(expect, abs=2 * mu_d / steps)

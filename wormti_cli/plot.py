@@ -10,8 +10,8 @@ import click
 from .common import fail, handles_errors
 
 KINDS = ("wob", "profile", "sweep", "optimization", "well")
-KIND_OPTIONS = {"quantity": ("profile",), "x": ("sweep",), "y": ("sweep",), "hue": ("sweep",),
-                "heatmap": ("sweep",)}
+KIND_OPTIONS = {"quantity": ("profile",), "whole_run": ("profile",), "x": ("sweep",), "y": ("sweep",),
+                "hue": ("sweep",), "heatmap": ("sweep",)}
 
 
 def _given(name: str) -> bool:
@@ -30,8 +30,11 @@ def _given(name: str) -> bool:
               help="Keep the instances with KEY=VALUE (repeatable; different keys: all must match, the same key "
                    "twice: either). KEY: a swept key (e.g. fluid.drag_n_s_m2), instance, arrangement, is_baseline.")
 @click.option("--csv", "as_csv", is_flag=True, help="Also write the data behind the figure: FIG.csv, or stdout.")
-@click.option("--quantity", type=click.Choice(["velocity", "acceleration"]), default="velocity", show_default=True,
-              help="profile: velocity or acceleration along the string.")
+@click.option("--quantity", type=click.Choice(["velocity", "acceleration", "friction"]), default="velocity",
+              show_default=True, help="profile: velocity, acceleration or effective friction along the string.")
+@click.option("--whole-run", "whole_run", is_flag=True,
+              help="profile: statistics over [t_on, t_end] instead of the evaluation window (they include the first "
+                   "slip transient, which does not converge with the grid).")
 @click.option("--x", "x_key", default=None, metavar="KEY", help="sweep: swept key on the x axis.")
 @click.option("--y", "y_key", default="wob_mean_n", show_default=True, metavar="SCALAR",
               help="sweep: wob_mean_n, delta_wob_n, wob_std_n, max_tension_fluctuation_n (or another "
@@ -39,12 +42,13 @@ def _given(name: str) -> bool:
 @click.option("--hue", "hue_key", default=None, metavar="KEY", help="sweep: one line per value of this key.")
 @click.option("--heatmap", is_flag=True, help="sweep: a heatmap over --x and --hue.")
 @handles_errors
-def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, heatmap):
+def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key, hue_key, heatmap):
     """Draw KIND from FILE: wob, profile, sweep, optimization or well.
 
     \b
     wob           WOB (kN) against time, baselines dashed, evaluation window shaded
-    profile       max and RMS velocity/acceleration along measured depth, shakers marked
+    profile       max and RMS velocity/acceleration, or effective friction, along measured depth over the
+                  evaluation window (--whole-run: from t_on), shakers marked
     sweep         a scalar against a swept key (--x, --hue, --heatmap); Monte-Carlo: histogram + scatter
     optimization  WOB before/after, positions and objective against iteration (paper Fig 11)
     well          trajectory (vertical section, plan) with static tension and contact force
@@ -94,7 +98,7 @@ def plot(kind, file, output, selects, as_csv, quantity, x_key, y_key, hue_key, h
         if kind == "wob":
             fig, data = plots.wob_plot(res, inst)
         elif kind == "profile":
-            fig, data = plots.profile_plot(res, inst, quantity)
+            fig, data = plots.profile_plot(res, inst, quantity, window=not whole_run)
         elif kind == "well":
             fig, data = plots.well_plot(res, inst)
         else:

@@ -59,16 +59,20 @@ from .layout import (
     M_EVAL,
     M_MIXED,
     N_A2,
+    N_A2E,
     N_AMAX,
+    N_AMAXE,
     N_CM,
     N_EAH,
     N_F,
+    N_FFS,
     N_INVD,
     N_KA,
     N_KP,
     N_LATS,
     N_MUDN,
     N_NF0,
+    N_NS,
     N_R0,
     N_STKN,
     N_TEMAX,
@@ -78,7 +82,9 @@ from .layout import (
     N_TN0,
     N_V,
     N_V2,
+    N_V2E,
     N_VMAX,
+    N_VMAXE,
     N_W,
     RUN_CURVED,
     STICK_FACTOR,
@@ -90,6 +96,7 @@ from .physics import (
     all_lanes,
     bit_contact,
     contact_sq,
+    friction_force,
     friction_literal,
     friction_stick_slip,
     node_velocity,
@@ -195,16 +202,35 @@ class CpuKernel:
                 self.nd[g, jl + 1][N_F, ln] = 0.0
 
     @ti.func
-    def record(self, g, p, v_new, v_old, tn, inv_tau, on, ton, ev, mode: ti.template()):
-        """Per-node accumulators of spec §8 for this step (phase `mode`; per-lane masks for M_MIXED: `on`
-        for velocity and acceleration, `ton` and `ev` for the two tension pairs)."""
-        vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAX), self.ld(g, p, N_V2), self.ld(g, p, N_AMAX),
-                                    self.ld(g, p, N_A2), v_new, v_old, inv_tau, on, mode == M_MIXED)
-        self.st(g, p, N_VMAX, vm)
-        self.st(g, p, N_V2, v2)
-        self.st(g, p, N_AMAX, am)
-        self.st(g, p, N_A2, a2)
+    def record(self, g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode: ti.template()):
+        """Per-node accumulators of spec §8 and engineering.md §12, §15 for this step (phase `mode`): the
+        steps before the window (`ton`) into the first set, the window's (`ev`) into the second (M_EVAL: every
+        lane in the window, only the second, unmasked); folded on the host."""
+        if ti.static(mode == M_MIXED):
+            vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAX), self.ld(g, p, N_V2), self.ld(g, p, N_AMAX),
+                                        self.ld(g, p, N_A2), v_new, v_old, inv_tau, ton, True)
+            self.st(g, p, N_VMAX, vm)
+            self.st(g, p, N_V2, v2)
+            self.st(g, p, N_AMAX, am)
+            self.st(g, p, N_A2, a2)
+        vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAXE), self.ld(g, p, N_V2E), self.ld(g, p, N_AMAXE),
+                                    self.ld(g, p, N_A2E), v_new, v_old, inv_tau, ev, mode == M_MIXED)
+        self.st(g, p, N_VMAXE, vm)
+        self.st(g, p, N_V2E, v2)
+        self.st(g, p, N_AMAXE, am)
+        self.st(g, p, N_A2E, a2)
+        self.record_friction(g, p, ff, nf, ev, mode)
         self.record_tension(g, p, tn, ton, ev, mode)
+
+    @ti.func
+    def record_friction(self, g, p, ff, nf, ev, mode: ti.template()):
+        """The window's sums of friction applied and contact force (engineering.md §12)."""
+        if ti.static(mode == M_MIXED):
+            self.st(g, p, N_FFS, self.ld(g, p, N_FFS) + ti.select(ev, ff, 0.0))
+            self.st(g, p, N_NS, self.ld(g, p, N_NS) + ti.select(ev, nf, 0.0))
+        else:
+            self.st(g, p, N_FFS, self.ld(g, p, N_FFS) + ff)
+            self.st(g, p, N_NS, self.ld(g, p, N_NS) + nf)
 
     @ti.func
     def record_tension(self, g, p, tn, ton, ev, mode: ti.template()):
@@ -224,13 +250,17 @@ class CpuKernel:
         q = r + self.ld(g, p, N_CM) * v_old
         invd = self.ld(g, p, N_INVD)
         v_new = v_old
+        mudn = nf
         if ti.static(law == 1):
             v_new = friction_literal(q, nf, mus, mud, v_old, invd)
         elif ti.static(curved):
-            v_new = friction_stick_slip(q, mud * nf, stickn, v_old, invd)
+            mudn = mud * nf
+            v_new = friction_stick_slip(q, mudn, stickn, v_old, invd)
         else:
-            v_new = friction_stick_slip(q, self.ld(g, p, N_MUDN), stickn, v_old, invd)
-        self.record(g, p, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
+            mudn = self.ld(g, p, N_MUDN)
+            v_new = friction_stick_slip(q, mudn, stickn, v_old, invd)
+        ff = friction_force(q, v_new, mudn, nf, mus, mud, v_old, law)
+        self.record(g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode)
         self.st(g, p, N_V, v_new)
         self.st(g, p, N_W, w0 + tau * v_new)
 
@@ -257,7 +287,8 @@ class CpuKernel:
                 held = all_lanes(v_old == 0.0)  # a node that moved in a lane slides: skip the rest of the test
                 if held:
                     held = all_lanes((r * r <= c2m * x) & (x >= HELD_MIN_SQ))
-                if held:
+                if held:  # friction Q = r (v_old = 0), the contact force needs its sqrt here only
+                    self.record_friction(g, p, r, ti.sqrt(x), ev, mode)
                     self.record_tension(g, p, ds, ton, ev, mode)
                 else:
                     nf = ti.sqrt(x)
@@ -272,10 +303,11 @@ class CpuKernel:
             if held:
                 held = all_lanes(ti.abs(r) <= stickn)  # Q = r + c v_old = r exactly when v_old = 0
             if held:
+                self.record_friction(g, p, r, self.ld(g, p, N_NF0), ev, mode)
                 self.record_tension(g, p, ds, ton, ev, mode)
             else:
-                self.slide(g, p, r, ds, w0, v_old, stickn, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
-                           law)
+                self.slide(g, p, r, ds, w0, v_old, self.ld(g, p, N_NF0), stickn, mus, mud, inv_tau, tau, on, ton, ev,
+                           curved, mode, law)
         else:
             nf = self.ld(g, p, N_NF0)
             self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
@@ -311,10 +343,11 @@ class CpuKernel:
                 tn = self.ld(g, 0, N_TN0) + d_right
                 r = self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F)
                 v_old = self.ld(g, 0, N_V)
-                _q, _nf, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
-                                                   self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
-                                                   mus, mud, law)
-                self.record(g, 0, v_top, v_old, tn, inv_tau, on, ton, ev, mode)
+                q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
+                                               self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
+                                               mus, mud, law)
+                ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
+                self.record(g, 0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode)
                 self.st(g, 0, N_V, v_top)
                 self.st(g, 0, N_W, w0 + tau * v_top)
                 d_left = d_right
@@ -342,9 +375,9 @@ class CpuKernel:
                 invd = self.ld(g, b, N_INVD)
                 q, nf, vfree = node_velocity(r, v_old, self.ld(g, b, N_CM), invd, tn, self.ld(g, b, N_KA),
                                                  self.ld(g, b, N_KP), self.ld(g, b, N_LATS), mus, mud, law)
-                v_new, wob = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
-                                         dirichlet, law)
-                self.record(g, b, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
+                v_new, wob, ffb = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
+                                              dirichlet, law)
+                self.record(g, b, v_new, v_old, tn, ffb, nf, inv_tau, ton, ev, mode)
                 self.st(g, b, N_V, v_new)
                 self.st(g, b, N_W, wb + tau * v_new)
                 self.clear_tool_forces(g, S)

@@ -216,10 +216,10 @@ class Engine(CpuKernel, GpuKernel):
         tmax, tmin = tension_extreme(nd[:, :, N_TMAX], tn0, B, -BIG), tension_extreme(nd[:, :, N_TMIN], tn0, B, BIG)
         temax = tension_extreme(nd[:, :, N_TEMAX], tn0, B, -BIG)
         temin = tension_extreme(nd[:, :, N_TEMIN], tn0, B, BIG)
-        if self._fold:
-            tmax, tmin = np.maximum(tmax, temax), np.minimum(tmin, temin)
         out.max_tension_n, out.min_tension_n = tmax, tmin
         out.max_tension_eval_n, out.min_tension_eval_n = temax, temin
+        if self._fold:  # the [t_on, t_end] statistics from the steps before the window and the window's
+            out.fold_window()
         ins = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)[:B]
         out.wob_sum, out.wob_sum2 = ins[:, I_WSUM].copy(), ins[:, I_WSUM2].copy()
         out.wob_min, out.wob_max = ins[:, I_WMIN].copy(), ins[:, I_WMAX].copy()

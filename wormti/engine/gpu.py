@@ -32,7 +32,7 @@ from .layout import (
     LANES,
     N_EAH,
 )
-from .physics import accumulate, bit_contact, lane, node_velocity, set_lane, shaker_force, vmax, vmin
+from .physics import accumulate, bit_contact, friction_force, lane, node_velocity, set_lane, shaker_force, vmax, vmin
 
 ti = taichi()
 
@@ -90,12 +90,13 @@ class GpuKernel:
             w, v, invd, cm, r0, eah, eahl, tn0 = zero, zero, zero, zero, zero, zero, zero, zero
             ka, kp, lats = zero, zero, zero
             vmx, v2s, amx, a2s, tmx, tmn, temx, temn = zero, zero, zero, zero, zero, zero, zero, zero
+            vme, v2e, ame, a2e, ffs, nfs = zero, zero, zero, zero, zero, zero
             tool = ti.Vector([0] * NPT)
             for j in ti.static(range(NPT)):
                 p = ti.min(t + j * T, N - 1)  # threads past the bit mirror it and never store
                 # (a tuple bound to a name would copy the vectors: the zips name them in place)
                 for c, x in ti.static(zip(BLOCK_LOADED, (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, vmx, v2s, amx,
-                                                         a2s, tmx, tmn, temx, temn))):
+                                                         a2s, tmx, tmn, temx, temn, vme, v2e, ame, a2e, ffs, nfs))):
                     x[j] = lane(self.nd, ti.Vector([g, p]), c, ln)
                 eahl[j] = lane(self.nd, ti.Vector([g, ti.max(p - 1, 0)]), N_EAH, ln)
                 for s in range(S):
@@ -140,29 +141,38 @@ class GpuKernel:
                         v_old = v[j]
                         v_new = v_old
                         rec = 0.0  # the tension record: ds for interior nodes, the tension at the ends
+                        ff, nf = 0.0, 0.0  # the friction applied and the contact force
                         if p == 0:
                             tn = tn0[j] + d_right
-                            _q, _nf, v_new = node_velocity(r0[j] + d_right + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                           kp[j], lats[j], mus, mud, law)
+                            q, nf, v_new = node_velocity(r0[j] + d_right + f, v_old, cm[j], invd[j], tn, ka[j],
+                                                         kp[j], lats[j], mus, mud, law)
+                            ff = friction_force(q, v_new, mud * nf, nf, mus, mud, v_old, law)
                             rec = tn
                             v_top = v_new
                         elif p == N - 1:
                             tn = tn0[j] + d_left
-                            q, nf, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                         kp[j], lats[j], mus, mud, law)
-                            v_new, wob = bit_contact(q, nf, mus, mud, vfree, v_old, invd[j], w0,
-                                                     rop * ((k + 1) * tau), tau, dirichlet, law)
+                            q, nfb, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
+                                                          kp[j], lats[j], mus, mud, law)
+                            v_new, wob, ff = bit_contact(q, nfb, mus, mud, vfree, v_old, invd[j], w0,
+                                                         rop * ((k + 1) * tau), tau, dirichlet, law)
+                            nf = nfb
                             rec = tn
                         else:
                             ds = d_left + d_right
                             r = r0[j] + d_right - d_left
                             if tool[j]:
                                 r = r + f
-                            _q, _nf, v_new = node_velocity(r, v_old, cm[j], invd[j], tn0[j] + 0.5 * ds, ka[j],
-                                                           kp[j], lats[j], mus, mud, law)
+                            q, nf, v_new = node_velocity(r, v_old, cm[j], invd[j], tn0[j] + 0.5 * ds, ka[j],
+                                                         kp[j], lats[j], mus, mud, law)
+                            ff = friction_force(q, v_new, mud * nf, nf, mus, mud, v_old, law)
                             rec = ds
+                        # before the window into the first set, the window into the second (folded on the host)
                         vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
-                                                                    inv_tau, on, True)
+                                                                    inv_tau, ton, True)
+                        vme[j], v2e[j], ame[j], a2e[j] = accumulate(vme[j], v2e[j], ame[j], a2e[j], v_new, v_old,
+                                                                    inv_tau, ev, True)
+                        ffs[j] = ffs[j] + ti.select(ev, ff, 0.0)
+                        nfs[j] = nfs[j] + ti.select(ev, nf, 0.0)
                         tmx[j] = ti.select(ton, vmax(tmx[j], rec), tmx[j])
                         tmn[j] = ti.select(ton, vmin(tmn[j], rec), tmn[j])
                         temx[j] = ti.select(ev, vmax(temx[j], rec), temx[j])
@@ -196,7 +206,8 @@ class GpuKernel:
             for j in ti.static(range(NPT)):
                 p = t + j * T
                 if p < N:
-                    for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn))):
+                    for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, vme, v2e,
+                                                            ame, a2e, ffs, nfs))):
                         set_lane(self.nd, ti.Vector([g, p]), c, ln, x[j])
                 if p == N - 1:
                     for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML),

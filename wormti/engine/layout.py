@@ -28,13 +28,19 @@ serves most batches."""
 # per-node slots (each an L-vector): hot ones first
 (N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
  N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN,
- N_KA, N_KP, N_LATS, N_NF0) = range(22)
-N_SLOTS = 22
-ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2}
+ N_VMAXE, N_V2E, N_AMAXE, N_A2E, N_FFS, N_NS,
+ N_KA, N_KP, N_LATS, N_NF0) = range(28)
+N_SLOTS = 28
+"""N_VMAX .. N_A2 hold the steps of [t_on, t_end] before the evaluation window, N_VMAXE .. N_A2E the window's
+(folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15)."""
+ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2,
+                "max_velocity_eval_m_s": N_VMAXE, "sum_v2_eval": N_V2E, "max_acceleration_eval_m_s2": N_AMAXE,
+                "sum_a2_eval": N_A2E, "sum_friction_n": N_FFS, "sum_normal_n": N_NS}
 BLOCK_LOADED = (N_W, N_V, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_KA, N_KP, N_LATS,
-                N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN)
+                N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN,
+                N_VMAXE, N_V2E, N_AMAXE, N_A2E, N_FFS, N_NS)
 """Node slots the GPU kernel holds in registers, and those it writes back."""
-BLOCK_SAVED = BLOCK_LOADED[:2] + BLOCK_LOADED[-8:]
+BLOCK_SAVED = BLOCK_LOADED[:2] + BLOCK_LOADED[-14:]
 # per-instance slots
 I_MUS, I_MUD, I_ROP, I_FREQ, I_U0, I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML = range(10)
 I_SLOTS = 10
@@ -100,9 +106,9 @@ def engine_capacity(B: int, N: int, S: int) -> tuple[int, int, int]:
     return tuple(capacity(n, lo) for n, lo in zip((B, N, S), MIN_CAPACITY))
 
 
-HOST_NODE_ARRAYS = 30
+HOST_NODE_ARRAYS = 44
 """Float64 arrays of one node per instance on the host while a batch runs: the batch's inputs (9), the raw
-outputs (10), the reduced profiles (8), and slack for the grid and temporaries."""
+outputs (16), the reduced profiles (15), and slack for the grid and temporaries."""
 HOST_SERIES_COPIES = 2
 """Each output series is held twice on the host: the raw outputs and the results."""
 

@@ -69,6 +69,18 @@ def friction_update(q, nf, mus, mud, v_old, invd, law: ti.template()):
 
 
 @ti.func
+def friction_force(q, v_new, mudn, nf, mus, mud, v_old, law: ti.template()):
+    """The friction the update applied (positive uphole; engineering.md §12), as `reference.friction_force`:
+    stick_slip Q when stuck, +-mu_d N along the new motion when sliding; seed_literal sgn(v_old) mu N."""
+    ff = q
+    if ti.static(law == 0):
+        ff = ti.select(v_new == 0.0, q, ti.select(v_new > 0.0, mudn, -mudn))
+    else:
+        ff = sgn(v_old) * ti.select(v_old <= 0.0, mus, mud) * nf
+    return ff
+
+
+@ti.func
 def vmax(a, b):
     """max without NaN handling (one maxpd; the state is finite): equal to ti.max up to the sign of zero."""
     return ti.select(a > b, a, b)
@@ -94,7 +106,7 @@ def node_velocity(r, v_old, cm, invd, tn, ka, kp, lats, mus, mud, law: ti.templa
 
 @ti.func
 def bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, bottom, tau, dirichlet, law: ti.template()):
-    """The bit node against the hole bottom (spec §5, §8): (velocity, WOB).
+    """The bit node against the hole bottom (spec §5, §8): (velocity, WOB, friction applied).
 
     Its friction in contact follows the law: stick_slip against the motion the bottom imposes (held by up
     to mu_s N when that is none); seed_literal as Eq 11/21 print it, from the previous step's motion."""
@@ -108,7 +120,8 @@ def bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, bottom, tau, dirichlet,
     contact_on = (dirichlet == 1) | (wb + tau * vfree > bottom)
     v_new = ti.select(contact_on, vc, vfree)
     wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
-    return v_new, wob
+    ff = ti.select(contact_on, fc, friction_force(q, vfree, mud * nf, nf, mus, mud, v_old, law))
+    return v_new, wob, ff
 
 
 @ti.func

@@ -35,6 +35,16 @@ def friction_update(q, nf, mus, mud, v_old, invd, law: int):
     return (q - _sgn(v_old) * mu * nf) * invd
 
 
+def friction_force(q, v_new, nf, mus, mud, v_old, law: int):
+    """The friction the update applied (N, positive uphole, i.e. against downhole motion; engineering.md §12):
+    stick_slip: Q when the node sticks, +-mu_d N along its new motion when it slides (kept or broken away, the
+    motion's sign is the friction's); seed_literal: Eq 11/21's sgn(v_old) mu N."""
+    if law == 0:
+        mudn = mud * nf
+        return np.where(v_new == 0, q, np.where(v_new > 0, mudn, -mudn))
+    return _sgn(v_old) * np.where(v_old <= 0, mus, mud) * nf
+
+
 
 
 class Reference:
@@ -65,7 +75,7 @@ class Reference:
         return self.b.ea_h[:, :-1] * (self.w[:, 1:] - self.w[:, :-1])
 
     def step(self):
-        """Advance one step; returns (v_new, v_old, node tension used, wob)."""
+        """Advance one step; returns (v_new, v_old, node tension used, wob, friction applied, contact force)."""
         b = self.b
         k = self.k
         t = k * b.time_step_s
@@ -84,6 +94,7 @@ class Reference:
         q = r + b.c_minus * self.v
         law = LAWS[b.law]
         v_new = friction_update(q, nf, b.mu_s[:, None], b.mu_d[:, None], self.v, b.inv_d, law)
+        ff = friction_force(q, v_new, nf, b.mu_s[:, None], b.mu_d[:, None], self.v, law)
         # the bit node against the hole bottom
         qb, nb, wb = q[:, -1], nf[:, -1], self.w[:, -1]
         vfree = v_new[:, -1]
@@ -97,12 +108,13 @@ class Reference:
         wob_c = qb - fc - vc / b.inv_d[:, -1]
         contact_on = (b.dirichlet == 1) | (wb + b.time_step_s * vfree > bottom)
         v_new[:, -1] = np.where(contact_on, vc, vfree)
+        ff[:, -1] = np.where(contact_on, fc, ff[:, -1])
         wob = np.where(contact_on, np.where(b.dirichlet == 1, wob_c, np.maximum(wob_c, 0.0)), 0.0)
         self.w = self.w + b.time_step_s * v_new
         v_old = self.v
         self.v = v_new
         self.k += 1
-        return v_new, v_old, tn, wob
+        return v_new, v_old, tn, wob, ff, nf
 
     def run(self, progress=None) -> RawOutputs:
         """Run the whole batch and reduce exactly as the Taichi engine does."""
@@ -113,19 +125,32 @@ class Reference:
         out.top_displacement_m[:, 0] = b.u0_top_m
         out.stuck_fraction[:, 0] = np.asarray(b.v0_m_s) == 0.0
         tau = b.time_step_s
+        fold = bool(np.all(np.asarray(b.k_eval) >= np.asarray(b.k_on)))  # always, for cases (t_eval >= t_on)
         s = 1
         for k in range(b.n_steps):
-            v_new, v_old, tn, wob = self.step()
+            v_new, v_old, tn, wob, ff, nf = self.step()
             acc = (v_new - v_old) * (1.0 / tau)
             on = (k >= b.k_on)[:, None]
             ev = (k >= b.k_eval)[:, None]
-            out.max_velocity_m_s = np.where(on, np.maximum(out.max_velocity_m_s, np.abs(v_new)), out.max_velocity_m_s)
-            out.sum_v2 += np.where(on, v_new * v_new, 0.0)
-            out.max_acceleration_m_s2 = np.where(on, np.maximum(out.max_acceleration_m_s2, np.abs(acc)),
+            # the [t_on, t_end] statistics hold the steps before the window (`ton`), folded with the window's at
+            # the end, as the kernels do (model.md §8, engineering.md §15)
+            ton = on & ~ev if fold else on
+            av, aa = np.abs(v_new), np.abs(acc)
+            out.max_velocity_m_s = np.where(ton, np.maximum(out.max_velocity_m_s, av), out.max_velocity_m_s)
+            out.sum_v2 += np.where(ton, v_new * v_new, 0.0)
+            out.max_acceleration_m_s2 = np.where(ton, np.maximum(out.max_acceleration_m_s2, aa),
                                                  out.max_acceleration_m_s2)
-            out.sum_a2 += np.where(on, acc * acc, 0.0)
-            out.max_tension_n = np.where(on, np.maximum(out.max_tension_n, tn), out.max_tension_n)
-            out.min_tension_n = np.where(on, np.minimum(out.min_tension_n, tn), out.min_tension_n)
+            out.sum_a2 += np.where(ton, acc * acc, 0.0)
+            out.max_velocity_eval_m_s = np.where(ev, np.maximum(out.max_velocity_eval_m_s, av),
+                                                 out.max_velocity_eval_m_s)
+            out.sum_v2_eval += np.where(ev, v_new * v_new, 0.0)
+            out.max_acceleration_eval_m_s2 = np.where(ev, np.maximum(out.max_acceleration_eval_m_s2, aa),
+                                                      out.max_acceleration_eval_m_s2)
+            out.sum_a2_eval += np.where(ev, acc * acc, 0.0)
+            out.sum_friction_n += np.where(ev, ff, 0.0)
+            out.sum_normal_n += np.where(ev, nf, 0.0)
+            out.max_tension_n = np.where(ton, np.maximum(out.max_tension_n, tn), out.max_tension_n)
+            out.min_tension_n = np.where(ton, np.minimum(out.min_tension_n, tn), out.min_tension_n)
             out.max_tension_eval_n = np.where(ev, np.maximum(out.max_tension_eval_n, tn), out.max_tension_eval_n)
             out.min_tension_eval_n = np.where(ev, np.minimum(out.min_tension_eval_n, tn), out.min_tension_eval_n)
             e1 = ev[:, 0]
@@ -145,6 +170,8 @@ class Reference:
         out.n_on = np.maximum(b.n_steps - b.k_on, 0)
         out.n_eval = np.maximum(b.n_steps - b.k_eval, 0)
         out.n_late = np.maximum(b.n_steps - b.k_mid, 0)
+        if fold:
+            out.fold_window()
         out.final_w = self.w.copy()
         out.final_v = self.v.copy()
         return out

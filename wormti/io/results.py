@@ -36,6 +36,14 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_tension_n": (("instance", "md_m"), "N", "max node tension over [t_on, t_end]"),
     "min_tension_n": (("instance", "md_m"), "N", "min node tension over [t_on, t_end]"),
     "tension_fluctuation_n": (("instance", "md_m"), "N", "max T - min T over the evaluation window"),
+    "max_velocity_eval_m_s": (("instance", "md_m"), "m/s", "max |v| over the evaluation window"),
+    "rms_velocity_eval_m_s": (("instance", "md_m"), "m/s", "RMS velocity over the evaluation window"),
+    "max_acceleration_eval_m_s2": (("instance", "md_m"), "m/s2", "max |a| over the evaluation window"),
+    "rms_acceleration_eval_m_s2": (("instance", "md_m"), "m/s2", "RMS acceleration over the evaluation window"),
+    "max_tension_eval_n": (("instance", "md_m"), "N", "max node tension over the evaluation window"),
+    "min_tension_eval_n": (("instance", "md_m"), "N", "min node tension over the evaluation window"),
+    "effective_friction": (("instance", "md_m"), "1",
+                           "effective friction over the evaluation window: sum of friction / sum of contact force"),
     "static_tension_n": (("instance", "md_m"), "N", "initial static node tension"),
     "static_normal_force_n_per_m": (("instance", "md_m"), "N/m", "initial static contact force per length"),
     "wob_mean_n": (("instance",), "N", "mean WOB over the evaluation window"),
@@ -49,6 +57,9 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_tension_string_n": (("instance",), "N", "max tension anywhere along the string"),
     "max_tension_fluctuation_n": (("instance",), "N", "largest tension fluctuation along the string"),
     "max_acceleration_string_m_s2": (("instance",), "m/s2", "largest |a| along the string"),
+    "max_tension_string_eval_n": (("instance",), "N", "max tension anywhere along the string, evaluation window"),
+    "max_acceleration_string_eval_m_s2": (("instance",), "m/s2", "largest |a| along the string, evaluation window"),
+    "effective_friction_string": (("instance",), "1", "effective friction of the whole string, evaluation window"),
     "hook_load_n": (("instance",), "N", "hook load of the initial state: its default top force (negative = a push)"),
     "top_force_n": (("instance",), "N", "top force applied (positive pulls)"),
     "top_displacement_initial_m": (("instance",), "m", "initial static top displacement"),
@@ -68,8 +79,11 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
 STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
                "case_name": "case name", "initial_state": "starting protocol (static_limit or sliding)"}
 SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n",
-                       "wob_drift_n")
-ADDED = {"wob_drift_n": 2, "steady": 2}
+                       "wob_drift_n", "effective_friction_string")
+ADDED = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_velocity_eval_m_s",
+                         "max_acceleration_eval_m_s2", "rms_acceleration_eval_m_s2", "max_tension_eval_n",
+                         "min_tension_eval_n", "effective_friction", "max_tension_string_eval_n",
+                         "max_acceleration_string_eval_m_s2", "effective_friction_string")}
 """Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
 (the values were not recorded)."""
 

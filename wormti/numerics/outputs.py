@@ -47,6 +47,12 @@ class RawOutputs:
     min_tension_n: np.ndarray
     max_tension_eval_n: np.ndarray
     min_tension_eval_n: np.ndarray
+    max_velocity_eval_m_s: np.ndarray       # (B, N) the same four over the evaluation window (engineering.md §15)
+    sum_v2_eval: np.ndarray
+    max_acceleration_eval_m_s2: np.ndarray
+    sum_a2_eval: np.ndarray
+    sum_friction_n: np.ndarray              # (B, N) friction applied, summed over the window's steps (+ uphole)
+    sum_normal_n: np.ndarray                # (B, N) contact force N_p, summed over the window's steps
     wob_sum: np.ndarray
     wob_sum2: np.ndarray
     wob_min: np.ndarray
@@ -66,10 +72,21 @@ class RawOutputs:
             max_velocity_m_s=z(B, N), sum_v2=z(B, N), max_acceleration_m_s2=z(B, N), sum_a2=z(B, N),
             max_tension_n=np.full((B, N), -BIG), min_tension_n=np.full((B, N), BIG),
             max_tension_eval_n=np.full((B, N), -BIG), min_tension_eval_n=np.full((B, N), BIG),
+            max_velocity_eval_m_s=z(B, N), sum_v2_eval=z(B, N), max_acceleration_eval_m_s2=z(B, N),
+            sum_a2_eval=z(B, N), sum_friction_n=z(B, N), sum_normal_n=z(B, N),
             wob_sum=z(B), wob_sum2=z(B), wob_min=np.full(B, BIG), wob_max=np.full(B, -BIG),
             wob_sum_late=z(B), n_late=np.zeros(B, dtype=np.int64),
             n_on=np.zeros(B, dtype=np.int64), n_eval=np.zeros(B, dtype=np.int64), final_w=z(B, N), final_v=z(B, N),
         )
+
+    def fold_window(self) -> None:
+        """[t_on, t_end] statistics from those of the steps before the window and of the window (in place)."""
+        self.max_velocity_m_s = np.maximum(self.max_velocity_m_s, self.max_velocity_eval_m_s)
+        self.max_acceleration_m_s2 = np.maximum(self.max_acceleration_m_s2, self.max_acceleration_eval_m_s2)
+        self.sum_v2 = self.sum_v2 + self.sum_v2_eval
+        self.sum_a2 = self.sum_a2 + self.sum_a2_eval
+        self.max_tension_n = np.maximum(self.max_tension_n, self.max_tension_eval_n)
+        self.min_tension_n = np.minimum(self.min_tension_n, self.min_tension_eval_n)
 
     def select(self, idx) -> RawOutputs:
         return RawOutputs(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
@@ -106,9 +123,23 @@ def reduce_outputs(raw: RawOutputs, baseline_index: np.ndarray) -> dict[str, np.
     early = _div(raw.wob_sum - raw.wob_sum_late, n_eval - n_late)
     out["wob_drift_n"] = late - early
     out["steady"] = np.where(np.isfinite(out["wob_drift_n"]), steady_mask(out["wob_drift_n"], mean), np.nan)
+    n_ev = n_eval[:, None]
+    out.update({
+        "max_velocity_eval_m_s": np.where(n_ev > 0, raw.max_velocity_eval_m_s, np.nan),
+        "rms_velocity_eval_m_s": np.sqrt(_div(raw.sum_v2_eval, n_ev)),
+        "max_acceleration_eval_m_s2": np.where(n_ev > 0, raw.max_acceleration_eval_m_s2, np.nan),
+        "rms_acceleration_eval_m_s2": np.sqrt(_div(raw.sum_a2_eval, n_ev)),
+        "max_tension_eval_n": np.where(n_ev > 0, raw.max_tension_eval_n, np.nan),
+        "min_tension_eval_n": np.where(n_ev > 0, raw.min_tension_eval_n, np.nan),
+        # engineering.md §12: friction applied over contact force, per node and for the whole string
+        "effective_friction": _div(raw.sum_friction_n, raw.sum_normal_n),
+        "effective_friction_string": _div(raw.sum_friction_n.sum(axis=1), raw.sum_normal_n.sum(axis=1)),
+    })
     out["baseline_wob_mean_n"] = mean[baseline_index]
     out["delta_wob_n"] = mean - mean[baseline_index]
     out["max_tension_string_n"] = out["max_tension_n"].max(axis=1)
     out["max_tension_fluctuation_n"] = out["tension_fluctuation_n"].max(axis=1)
     out["max_acceleration_string_m_s2"] = out["max_acceleration_m_s2"].max(axis=1)
+    out["max_tension_string_eval_n"] = out["max_tension_eval_n"].max(axis=1)
+    out["max_acceleration_string_eval_m_s2"] = out["max_acceleration_eval_m_s2"].max(axis=1)
     return out

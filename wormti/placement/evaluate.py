@@ -54,7 +54,8 @@ class Evaluator:
         red = reduce_outputs(raw, np.arange(len(cases)))
         m = len(X)
         return {"x": X.tolist(), "wob_mean_n": red["wob_mean_n"][:m].tolist(),
-                "max_tension_n": red["max_tension_string_n"][:m].tolist(),
+                # the window's maximum (engineering.md §15): the first slip transient does not converge with h
+                "max_tension_n": red["max_tension_string_eval_n"][:m].tolist(),
                 "max_fluctuation_n": red["max_tension_fluctuation_n"][:m].tolist(),
                 "wob_drift_n": red["wob_drift_n"][:m].tolist(), "steady": red["steady"][:m].tolist(),
                 "baseline_wob_mean_n": float(red["wob_mean_n"][-1]) if need_base else None}

@@ -184,20 +184,31 @@ def wob_figure(results: Results, instances: list[int] | None = None, title: str 
 
 # ----------------------------------------------------------------------------- along the string
 
-PROFILE = {"velocity": ("max_velocity_m_s", "rms_velocity_m_s", "velocity", "m/s"),
-           "acceleration": ("max_acceleration_m_s2", "rms_acceleration_m_s2", "acceleration", "m/s2")}
+PROFILE = {"velocity": (("max_velocity_eval_m_s", "rms_velocity_eval_m_s"), "velocity", "m/s"),
+           "acceleration": (("max_acceleration_eval_m_s2", "rms_acceleration_eval_m_s2"), "acceleration", "m/s2"),
+           "friction": (("effective_friction",), "effective friction", "1")}
+"""quantity -> (datasets over the evaluation window, one panel each; word; unit). `window=False` takes the
+whole-run [t_on, t_end] ones (the name without `_eval`; they include the first slip transient, which does not
+converge with the grid: engineering.md §15)."""
 
 
 def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity: str = "velocity",
-                 title: str | None = None, labels: Sequence[str] | None = None):
-    """Max and RMS velocity or acceleration along measured depth (two panels), shaker positions marked
-    (one marker line per instance and panel); baselines dashed."""
+                 title: str | None = None, labels: Sequence[str] | None = None, window: bool = True):
+    """Along measured depth, over the evaluation window (default) or [t_on, t_end]: max and RMS velocity or
+    acceleration (two panels), or the effective friction (engineering.md §12; the dynamic coefficient dotted);
+    shaker positions marked (one marker line per instance and panel); baselines dashed."""
     if quantity not in PROFILE:
-        raise PlotError(f"--quantity {quantity!r}: choose velocity or acceleration")
+        raise PlotError(f"--quantity {quantity!r}: choose {', '.join(PROFILE)}")
     plt = _pyplot()
     inst = _instances(res, instances)
-    kmax, krms, word, unit = PROFILE[quantity]
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True, layout="constrained")
+    names, word, unit = PROFILE[quantity]
+    if not window and quantity != "friction":
+        names = tuple(n.replace("_eval", "") for n in names)
+    if np.all(np.isnan(res.data[names[0]][inst])):
+        raise PlotError(f"{names[0]} is not in this file (written before wormti recorded it); rerun the case")
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 3.2 * len(names) + 0.8), sharex=True, layout="constrained",
+                             squeeze=False)
+    axes = axes[:, 0]
     data: dict[str, np.ndarray] = {}
     shared = np.ndim(res.md_m) == 1
     if shared:
@@ -210,7 +221,7 @@ def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity:
         pos = res.data["shaker_positions_m"][i]
         pos = pos[np.isfinite(pos)]
         lab = labels[k] if labels is not None else instance_label(res, i)
-        for ax, name in ((axes[0], kmax), (axes[1], krms)):
+        for ax, name in zip(axes, names):
             y = res.data[name][i]
             (ln,) = ax.plot(md, y, ls="--" if base else "-", lw=0.9, label=lab)
             if pos.size:
@@ -220,14 +231,21 @@ def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity:
             data[f"{name}[{i}]"] = y
         if pos.size:
             data[f"shaker_positions_m[{i}]"] = pos
-    axes[0].set_ylabel(f"max |{'v' if quantity == 'velocity' else 'a'}| ({unit})")
-    axes[1].set_ylabel(f"RMS {'v' if quantity == 'velocity' else 'a'} ({unit})")
-    axes[1].set_xlabel("measured depth (m)")
+        if quantity == "friction":
+            axes[0].axhline(float(res.data["friction_dynamic"][i]), ls=":", lw=0.8, color="k")
+    over = "evaluation window" if window else "t_on to t_end"
+    if quantity == "friction":
+        axes[0].set_ylabel("friction / contact force (1)")
+    else:
+        sym = "v" if quantity == "velocity" else "a"
+        axes[0].set_ylabel(f"max |{sym}| ({unit})")
+        axes[1].set_ylabel(f"RMS {sym} ({unit})")
+    axes[-1].set_xlabel("measured depth (m)")
     for ax in axes:
         ax.grid(alpha=0.3)
     _legend(axes[0], len(inst))
-    axes[0].set_title("triangles: shaker positions", fontsize=8, loc="right")
-    _title(fig, f"{word.capitalize()} along the string", res.attrs, title, fig=True)
+    axes[0].set_title(f"over the {over}; triangles: shaker positions", fontsize=8, loc="right")
+    _title(fig, f"{word[0].upper() + word[1:]} along the string", res.attrs, title, fig=True)
     return fig, data
 
 
