@@ -15,6 +15,7 @@ from .errors import InputError
 from .io.results import Results
 from .model.case import Case
 from .numerics.batch import Batch, build_batch, with_baselines
+from .numerics.discretise import PlausibilityWarning, yield_force_per_node_n
 from .numerics.outputs import RawOutputs, UnsteadyWarning, unsteady_message
 
 ProgressFn = Callable[[int, int], None]
@@ -51,7 +52,28 @@ def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "
     elapsed = time.perf_counter() - t0
     res = Results.from_raw(batch, raw, index, elapsed_s=elapsed, arch=arch if engine == "taichi" else "numpy-reference")
     warn_unsteady(res)
+    warn_yield(res, batch)
     return res
+
+
+def warn_yield(res: Results, batch: Batch) -> None:
+    """One PlausibilityWarning when a node's max tension or compression exceeds its section's pipe-body yield
+    (engineering.md §15): the linear-elastic string no longer holds there."""
+    worst, count = None, 0
+    for i, (case, grid) in enumerate(zip(batch.cases, batch.grids)):
+        y = yield_force_per_node_n(case, grid)
+        load = np.maximum(res.data["max_tension_n"][i], -res.data["min_tension_n"][i])
+        ratio = np.where(np.isfinite(load), load / y, 0.0)
+        p = int(np.argmax(ratio))
+        if ratio[p] > 1:
+            count += 1
+            if worst is None or ratio[p] > worst[0]:
+                worst = (ratio[p], load[p], grid.s_m[p], y[p])
+    if worst:
+        warnings.warn(f"{count} of {len(batch.cases)} instance(s) load the pipe beyond its body yield: up to "
+                      f"{worst[1] * 1e-3:.6g} kN at {worst[2]:.0f} m against {worst[3] * 1e-3:.6g} kN "
+                      "(string.sections grade / yield_strength_pa); the elastic model does not hold there",
+                      PlausibilityWarning, stacklevel=3)
 
 
 def warn_unsteady(res: Results) -> None:

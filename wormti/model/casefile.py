@@ -42,7 +42,7 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
                  "settle_s": _NUM},
 }
 SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "density_kg_m3": _NUM,
-                                              "youngs_modulus_pa": _NUM}
+                                              "youngs_modulus_pa": _NUM, "grade": (str,), "yield_strength_pa": _NUM}
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,
            "numerics": Numerics}
 FILE_UNITS: dict[str, tuple[str, float]] = {

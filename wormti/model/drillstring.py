@@ -5,7 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .. import units
 from ..errors import InputError
+
+GRADE_YIELD_PSI = {"E-75": 75_000.0, "X-95": 95_000.0, "G-105": 105_000.0, "S-135": 135_000.0}
+"""API drill-pipe grades: minimum yield strength (psi)."""
 
 
 @dataclass(frozen=True)
@@ -17,8 +21,16 @@ class Section:
     density_kg_m3: float = 7850.0
     youngs_modulus_pa: float = 210e9
     length_m: float | None = None
+    grade: str = "G-105"
+    yield_strength_pa: float = 0.0
+    """Pipe-body yield strength; 0: the grade's."""
 
     def __post_init__(self) -> None:
+        if self.grade not in GRADE_YIELD_PSI:
+            raise InputError(f"string.sections.grade {self.grade!r}: choose one of {', '.join(GRADE_YIELD_PSI)} "
+                             "or give yield_strength_pa")
+        if not (self.yield_strength_pa >= 0):
+            raise InputError("string.sections.yield_strength_pa must be >= 0 Pa (0: the grade's)")
         if self.length_m is not None and not (self.length_m > 0):
             raise InputError(
                 f"string.sections.length_m must be > 0 m (got {self.length_m:g}); or omit it on the last section"
@@ -37,6 +49,12 @@ class Section:
     @property
     def area_m2(self) -> float:
         return math.pi / 4 * (self.od_m**2 - self.id_m**2)
+
+    @property
+    def yield_force_n(self) -> float:
+        """Pipe-body yield force sigma_y A (N): the yield strength given, else the grade's."""
+        sigma = self.yield_strength_pa or GRADE_YIELD_PSI[self.grade] * units.PSI_TO_PA
+        return sigma * self.area_m2
 
     @property
     def bore_area_m2(self) -> float:

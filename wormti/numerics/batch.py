@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.case import Case, Fluid, n_elements
 from ..model.tools import PULSE_SHAPES, Tools
-from .discretise import Grid, discretise, shaker_table, warn_resolution, warn_rounding
+from .discretise import Grid, discretise, shaker_table, warn_plausibility, warn_resolution, warn_rounding
 from .statics import StaticState, initial_velocity_m_s, solve_initial_state
 
 LAWS = {"stick_slip": 0, "seed_literal": 1}
@@ -153,7 +153,9 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
             stat_cache[skey] = solve_initial_state(g, c)
         # each warning once per batch: rounding per numerics, resolution per grid and frequency
         for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
-                                ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c)):
+                                ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c),
+                                (("plausible", c.well, c.friction, c.tools.active, c.tools.frequency_hz,
+                                  c.numerics.time_step_s), warn_plausibility, c)):
             if what not in checked:
                 warn(arg)
                 checked.add(what)

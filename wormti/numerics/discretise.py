@@ -60,6 +60,45 @@ def warn_rounding(num: Numerics) -> None:
                           ResolutionWarning, stacklevel=2)
 
 
+class PlausibilityWarning(UserWarning):
+    """An input or a result outside what a drill string can do (engineering.md §15); never an error."""
+
+
+STEPS_PER_PERIOD = 20
+"""Fewer time steps per excitation period than this: the pulse is sampled too coarsely (engineering.md §15)."""
+SURVEY_OVERRUN = 0.10
+"""A survey running more than this fraction past TD: probably the wrong file or TD (engineering.md §15)."""
+
+
+def warn_plausibility(case: Case) -> None:
+    """One line per implausible input: friction above 1, a survey far past TD, a coarsely sampled pulse."""
+    f = case.friction
+    if max(f.static, f.dynamic) > 1:
+        warnings.warn(f"friction coefficients above 1 (static {f.static:g}, dynamic {f.dynamic:g}): steel in a "
+                      "wellbore shows ~0.1-0.5; check friction.static / friction.dynamic", PlausibilityWarning,
+                      stacklevel=3)
+    sv = case.well.survey
+    if sv is not None and sv.md_m[-1] > (1 + SURVEY_OVERRUN) * case.well.td_m:
+        warnings.warn(f"the survey runs to {sv.md_m[-1]:g} m, more than {SURVEY_OVERRUN:.0%} past well.td_m = "
+                      f"{case.well.td_m:g} m; check td_m and the survey file", PlausibilityWarning, stacklevel=3)
+    if case.tools.active:
+        per_period = 1.0 / (case.tools.frequency_hz * case.numerics.time_step_s)
+        if per_period < STEPS_PER_PERIOD:
+            warnings.warn(f"{case.tools.frequency_hz:g} Hz is sampled by only {per_period:.1f} time steps per period "
+                          f"(want >= {STEPS_PER_PERIOD}); reduce numerics.time_step_s below "
+                          f"{1.0 / (case.tools.frequency_hz * STEPS_PER_PERIOD):.3g} s", PlausibilityWarning,
+                          stacklevel=3)
+
+
+def yield_force_per_node_n(case: Case, grid: Grid) -> np.ndarray:
+    """(N,) pipe-body yield force of the section holding each node (a boundary node: the weaker)."""
+    out = np.full(grid.n_nodes, np.inf)
+    for top, bottom, sec in case.string.boundaries_m(case.length_m):
+        inside = (grid.s_m >= top - 1e-9) & (grid.s_m <= bottom + 1e-9)
+        out[inside] = np.minimum(out[inside], sec.yield_force_n)
+    return out
+
+
 def warn_resolution(case: Case) -> None:
     """Warn when the tools' frequency has fewer than 10 nodes per wavelength (none without tools)."""
     if case.tools.active:

@@ -27,8 +27,7 @@ from ..model.casefile import (
     resolve,
     study_base,
 )
-
-GRADE_YIELD_PSI = {"E-75": 75_000.0, "X-95": 95_000.0, "G-105": 105_000.0, "S-135": 135_000.0}
+from ..model.drillstring import GRADE_YIELD_PSI
 
 
 class PlacementError(InputError):

@@ -29,7 +29,7 @@ from ..io.shards import (
     write_shard,
 )
 from ..numerics.batch import build_batch
-from ..simulate import run_raw, warn_unsteady
+from ..simulate import run_raw, warn_unsteady, warn_yield
 from .plan import Plan, param_columns
 from .sweepfile import Sweep, SweepError
 
@@ -41,7 +41,9 @@ def run_cases(cases, baseline_flags, engine: str = "taichi", arch: str = "cpu", 
     batch = build_batch(list(cases), list(baseline_flags))
     t0 = time.perf_counter()
     raw = run_raw(batch, engine, arch, threads, progress)
-    return Results.from_raw(batch, raw, np.arange(len(cases)), elapsed_s=time.perf_counter() - t0, arch=arch)
+    res = Results.from_raw(batch, raw, np.arange(len(cases)), elapsed_s=time.perf_counter() - t0, arch=arch)
+    warn_yield(res, batch)
+    return res
 
 
 def run_batch_results(pl: Plan, batch_id: int, engine: str = "taichi", arch: str = "cpu",
