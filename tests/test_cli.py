@@ -37,7 +37,8 @@ def test_run_json_is_the_only_stdout(runner, tmp_path):
     assert res.exit_code == 0, res.output
     obj = json.loads(res.stdout)
     for key in ("hook_load_n", "wob_mean_n", "wob_min_n", "wob_max_n", "wob_std_n", "delta_wob_n",
-                "baseline_wob_mean_n", "elapsed_s", "arch", "output"):
+                "baseline_wob_mean_n", "elapsed_s", "arch", "output", "wob_drift_n", "steady", "effective_friction",
+                "initial_state", "top_force_n"):
         assert key in obj
     assert obj["output"] == str(out) and obj["arch"] == "cpu"
     r = open_results(out)

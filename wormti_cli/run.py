@@ -98,6 +98,8 @@ def run(case_file, sets, output, arch, threads, plot, as_json):
     click.echo(f"WOB drift   {s['wob_drift_n'] * kn:10.1f} kN   (window's 2nd half - 1st half: "
                f"{'steady' if s['steady'] else 'NOT steady, lengthen numerics.duration_s'})")
     click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} kN   (tools off, same initial state)")
+    click.echo(f"friction    {s['effective_friction']:10.3f}      effective over the window "
+               f"(friction / contact force; mu_d = {s['friction_dynamic']:g})")
     click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} kN")
     if protocol == "static_limit":
         click.echo(HANG_UP_NOTE)

@@ -164,6 +164,8 @@ class Results:
         out["hook_load_n"] = float(self.data["hook_load_n"][instance])
         out["top_force_n"] = float(self.data["top_force_n"][instance])
         out["steady"] = bool(self.data["steady"][instance] == 1)
+        out["effective_friction"] = out.pop("effective_friction_string")  # the string's (engineering.md §12)
+        out["friction_dynamic"] = float(self.data["friction_dynamic"][instance])
         out["initial_state"] = self.strings.get("initial_state", ["static_limit"] * self.n_instances)[instance]
         return out
 
