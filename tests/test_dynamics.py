@@ -284,7 +284,7 @@ def test_momentum_unchanged_by_tools():
     ref = Reference(b)
     p_scale = 0.0
     for k in range(b.n_steps):
-        _, _, _, wob = ref.step()
+        _, _, _, wob, _, _ = ref.step()
         assert np.all(wob == 0.0), f"bit touched the bottom at step {k}"
         p = np.sum(b.mass_kg * ref.v, axis=1)
         p_scale = max(p_scale, np.sum(np.abs(b.mass_kg * ref.v), axis=1).max())
