@@ -202,7 +202,8 @@ class CpuKernel:
                 self.nd[g, jl + 1][N_F, ln] = 0.0
 
     @ti.func
-    def record(self, g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode: ti.template()):
+    def record(self, g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode: ti.template(),
+               with_n: ti.template()):
         """Per-node accumulators of spec §8 and engineering.md §12, §15 for this step (phase `mode`): the
         steps before the window (`ton`) into the first set, the window's (`ev`) into the second (M_EVAL: every
         lane in the window, only the second, unmasked); folded on the host."""
@@ -219,18 +220,21 @@ class CpuKernel:
         self.st(g, p, N_V2E, v2)
         self.st(g, p, N_AMAXE, am)
         self.st(g, p, N_A2E, a2)
-        self.record_friction(g, p, ff, nf, ev, mode)
+        self.record_friction(g, p, ff, nf, ev, mode, with_n)
         self.record_tension(g, p, tn, ton, ev, mode)
 
     @ti.func
-    def record_friction(self, g, p, ff, nf, ev, mode: ti.template()):
-        """The window's sums of friction applied and contact force (engineering.md §12)."""
+    def record_friction(self, g, p, ff, nf, ev, mode: ti.template(), with_n: ti.template()):
+        """The window's sums of friction applied and contact force (engineering.md §12); `with_n` False in
+        straight hole, whose sum of the constant contact force the host forms (`outputs.straight_normal`)."""
         if ti.static(mode == M_MIXED):
             self.st(g, p, N_FFS, self.ld(g, p, N_FFS) + ti.select(ev, ff, 0.0))
-            self.st(g, p, N_NS, self.ld(g, p, N_NS) + ti.select(ev, nf, 0.0))
+            if ti.static(with_n):
+                self.st(g, p, N_NS, self.ld(g, p, N_NS) + ti.select(ev, nf, 0.0))
         else:
             self.st(g, p, N_FFS, self.ld(g, p, N_FFS) + ff)
-            self.st(g, p, N_NS, self.ld(g, p, N_NS) + nf)
+            if ti.static(with_n):
+                self.st(g, p, N_NS, self.ld(g, p, N_NS) + nf)
 
     @ti.func
     def record_tension(self, g, p, tn, ton, ev, mode: ti.template()):
@@ -260,7 +264,7 @@ class CpuKernel:
             mudn = self.ld(g, p, N_MUDN)
             v_new = friction_stick_slip(q, mudn, stickn, v_old, invd)
         ff = friction_force(q, v_new, mudn, nf, mus, mud, v_old, law)
-        self.record(g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode)
+        self.record(g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode, curved)
         self.st(g, p, N_V, v_new)
         self.st(g, p, N_W, w0 + tau * v_new)
 
@@ -288,7 +292,7 @@ class CpuKernel:
                 if held:
                     held = all_lanes((r * r <= c2m * x) & (x >= HELD_MIN_SQ))
                 if held:  # friction Q = r (v_old = 0), the contact force needs its sqrt here only
-                    self.record_friction(g, p, r, ti.sqrt(x), ev, mode)
+                    self.record_friction(g, p, r, ti.sqrt(x), ev, mode, True)
                     self.record_tension(g, p, ds, ton, ev, mode)
                 else:
                     nf = ti.sqrt(x)
@@ -303,11 +307,11 @@ class CpuKernel:
             if held:
                 held = all_lanes(ti.abs(r) <= stickn)  # Q = r + c v_old = r exactly when v_old = 0
             if held:
-                self.record_friction(g, p, r, self.ld(g, p, N_NF0), ev, mode)
+                self.record_friction(g, p, r, r, ev, mode, False)
                 self.record_tension(g, p, ds, ton, ev, mode)
             else:
-                self.slide(g, p, r, ds, w0, v_old, self.ld(g, p, N_NF0), stickn, mus, mud, inv_tau, tau, on, ton, ev,
-                           curved, mode, law)
+                self.slide(g, p, r, ds, w0, v_old, stickn, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
+                           law)
         else:
             nf = self.ld(g, p, N_NF0)
             self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
@@ -347,7 +351,7 @@ class CpuKernel:
                                                self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
                                                mus, mud, law)
                 ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
-                self.record(g, 0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode)
+                self.record(g, 0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
                 self.st(g, 0, N_V, v_top)
                 self.st(g, 0, N_W, w0 + tau * v_top)
                 d_left = d_right
@@ -377,7 +381,7 @@ class CpuKernel:
                                                  self.ld(g, b, N_KP), self.ld(g, b, N_LATS), mus, mud, law)
                 v_new, wob, ffb = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
                                               dirichlet, law)
-                self.record(g, b, v_new, v_old, tn, ffb, nf, inv_tau, ton, ev, mode)
+                self.record(g, b, v_new, v_old, tn, ffb, nf, inv_tau, ton, ev, mode, True)
                 self.st(g, b, N_V, v_new)
                 self.st(g, b, N_W, wb + tau * v_new)
                 self.clear_tool_forces(g, S)

@@ -227,6 +227,7 @@ class Engine(CpuKernel, GpuKernel):
         out.n_late = np.maximum(batch.n_steps - batch.k_mid, 0).astype(np.int64)
         out.n_on = np.maximum(batch.n_steps - batch.k_on, 0).astype(np.int64)
         out.n_eval = np.maximum(batch.n_steps - batch.k_eval, 0).astype(np.int64)
+        out.straight_normal(batch.lat, batch.ka, batch.kp)
         out.final_w = per_instance(nd[:, :, N_W])
         out.final_v = per_instance(nd[:, :, N_V])
         return out

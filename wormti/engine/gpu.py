@@ -96,7 +96,7 @@ class GpuKernel:
                 p = ti.min(t + j * T, N - 1)  # threads past the bit mirror it and never store
                 # (a tuple bound to a name would copy the vectors: the zips name them in place)
                 for c, x in ti.static(zip(BLOCK_LOADED, (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, vmx, v2s, amx,
-                                                         a2s, tmx, tmn, temx, temn, vme, v2e, ame, a2e, ffs, nfs))):
+                                                         a2s, tmx, tmn, temx, temn, ffs, nfs, vme, v2e, ame, a2e))):
                     x[j] = lane(self.nd, ti.Vector([g, p]), c, ln)
                 eahl[j] = lane(self.nd, ti.Vector([g, ti.max(p - 1, 0)]), N_EAH, ln)
                 for s in range(S):
@@ -206,8 +206,8 @@ class GpuKernel:
             for j in ti.static(range(NPT)):
                 p = t + j * T
                 if p < N:
-                    for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, vme, v2e,
-                                                            ame, a2e, ffs, nfs))):
+                    for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
+                                                            vme, v2e, ame, a2e))):
                         set_lane(self.nd, ti.Vector([g, p]), c, ln, x[j])
                 if p == N - 1:
                     for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML),

@@ -27,18 +27,20 @@ serves most batches."""
 
 # per-node slots (each an L-vector): hot ones first
 (N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
- N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN,
- N_VMAXE, N_V2E, N_AMAXE, N_A2E, N_FFS, N_NS,
+ N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS,
+ N_VMAXE, N_V2E, N_AMAXE, N_A2E,
  N_KA, N_KP, N_LATS, N_NF0) = range(28)
 N_SLOTS = 28
 """N_VMAX .. N_A2 hold the steps of [t_on, t_end] before the evaluation window, N_VMAXE .. N_A2E the window's
-(folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15)."""
+(folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15), next
+to the window's tension pair: a held node touches one more cache line, not two. In straight hole the contact force
+is the constant |lat|: its sum is n_eval |lat| on the host (`outputs.straight_normal`) and the CPU kernel skips it."""
 ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2,
                 "max_velocity_eval_m_s": N_VMAXE, "sum_v2_eval": N_V2E, "max_acceleration_eval_m_s2": N_AMAXE,
                 "sum_a2_eval": N_A2E, "sum_friction_n": N_FFS, "sum_normal_n": N_NS}
 BLOCK_LOADED = (N_W, N_V, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_KA, N_KP, N_LATS,
-                N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN,
-                N_VMAXE, N_V2E, N_AMAXE, N_A2E, N_FFS, N_NS)
+                N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS,
+                N_VMAXE, N_V2E, N_AMAXE, N_A2E)
 """Node slots the GPU kernel holds in registers, and those it writes back."""
 BLOCK_SAVED = BLOCK_LOADED[:2] + BLOCK_LOADED[-14:]
 # per-instance slots

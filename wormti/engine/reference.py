@@ -172,6 +172,7 @@ class Reference:
         out.n_late = np.maximum(b.n_steps - b.k_mid, 0)
         if fold:
             out.fold_window()
+        out.straight_normal(b.lat, b.ka, b.kp)
         out.final_w = self.w.copy()
         out.final_v = self.v.copy()
         return out

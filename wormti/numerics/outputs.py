@@ -88,6 +88,12 @@ class RawOutputs:
         self.max_tension_n = np.maximum(self.max_tension_n, self.max_tension_eval_n)
         self.min_tension_n = np.minimum(self.min_tension_n, self.min_tension_eval_n)
 
+    def straight_normal(self, lat: np.ndarray, ka: np.ndarray, kp: np.ndarray) -> None:
+        """In straight hole (ka = kp = 0) the contact force is the constant |lat| (spec §3): its window sum is
+        n_eval |lat| (in place; the CPU kernel does not accumulate it there). (B, N) inputs of the batch."""
+        straight = (np.asarray(ka) == 0.0) & (np.asarray(kp) == 0.0)
+        self.sum_normal_n = np.where(straight, self.n_eval.astype(float)[:, None] * np.abs(lat), self.sum_normal_n)
+
     def select(self, idx) -> RawOutputs:
         return RawOutputs(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
 
