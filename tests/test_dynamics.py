@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PAPER_START
 
 from wormti.engine.reference import Reference
 from wormti.model.case import max_stable_time_step_s
@@ -21,7 +22,7 @@ FRICTIONLESS = ("friction.static=0", "friction.dynamic=0", "fluid.drag_n_s_m2=0"
 
 
 def case(*sets):
-    c, _ = load_case(None, list(sets))
+    c, _ = load_case(None, [*PAPER_START, *sets])
     return c
 
 
@@ -283,7 +284,7 @@ def test_momentum_unchanged_by_tools():
     ref = Reference(b)
     p_scale = 0.0
     for k in range(b.n_steps):
-        _, _, _, wob = ref.step()
+        _, _, _, wob, _, _ = ref.step()
         assert np.all(wob == 0.0), f"bit touched the bottom at step {k}"
         p = np.sum(b.mass_kg * ref.v, axis=1)
         p_scale = max(p_scale, np.sum(np.abs(b.mass_kg * ref.v), axis=1).max())

@@ -47,8 +47,10 @@ from .layout import (
     I_WMIN,
     I_WSUM,
     I_WSUM2,
+    I_WSUML,
     J_DIR,
     J_KEV,
+    J_KMID,
     J_KON,
     J_SHAPE,
     K_JL,
@@ -57,16 +59,20 @@ from .layout import (
     M_EVAL,
     M_MIXED,
     N_A2,
+    N_A2E,
     N_AMAX,
+    N_AMAXE,
     N_CM,
     N_EAH,
     N_F,
+    N_FFS,
     N_INVD,
     N_KA,
     N_KP,
     N_LATS,
     N_MUDN,
     N_NF0,
+    N_NS,
     N_R0,
     N_STKN,
     N_TEMAX,
@@ -76,7 +82,9 @@ from .layout import (
     N_TN0,
     N_V,
     N_V2,
+    N_V2E,
     N_VMAX,
+    N_VMAXE,
     N_W,
     RUN_CURVED,
     STICK_FACTOR,
@@ -88,6 +96,7 @@ from .physics import (
     all_lanes,
     bit_contact,
     contact_sq,
+    friction_force,
     friction_literal,
     friction_stick_slip,
     node_velocity,
@@ -193,16 +202,39 @@ class CpuKernel:
                 self.nd[g, jl + 1][N_F, ln] = 0.0
 
     @ti.func
-    def record(self, g, p, v_new, v_old, tn, inv_tau, on, ton, ev, mode: ti.template()):
-        """Per-node accumulators of spec §8 for this step (phase `mode`; per-lane masks for M_MIXED: `on`
-        for velocity and acceleration, `ton` and `ev` for the two tension pairs)."""
-        vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAX), self.ld(g, p, N_V2), self.ld(g, p, N_AMAX),
-                                    self.ld(g, p, N_A2), v_new, v_old, inv_tau, on, mode == M_MIXED)
-        self.st(g, p, N_VMAX, vm)
-        self.st(g, p, N_V2, v2)
-        self.st(g, p, N_AMAX, am)
-        self.st(g, p, N_A2, a2)
+    def record(self, g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode: ti.template(),
+               with_n: ti.template()):
+        """Per-node accumulators of spec §8 and engineering.md §12, §15 for this step (phase `mode`): the
+        steps before the window (`ton`) into the first set, the window's (`ev`) into the second (M_EVAL: every
+        lane in the window, only the second, unmasked); folded on the host."""
+        if ti.static(mode == M_MIXED):
+            vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAX), self.ld(g, p, N_V2), self.ld(g, p, N_AMAX),
+                                        self.ld(g, p, N_A2), v_new, v_old, inv_tau, ton, True)
+            self.st(g, p, N_VMAX, vm)
+            self.st(g, p, N_V2, v2)
+            self.st(g, p, N_AMAX, am)
+            self.st(g, p, N_A2, a2)
+        vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAXE), self.ld(g, p, N_V2E), self.ld(g, p, N_AMAXE),
+                                    self.ld(g, p, N_A2E), v_new, v_old, inv_tau, ev, mode == M_MIXED)
+        self.st(g, p, N_VMAXE, vm)
+        self.st(g, p, N_V2E, v2)
+        self.st(g, p, N_AMAXE, am)
+        self.st(g, p, N_A2E, a2)
+        self.record_friction(g, p, ff, nf, ev, mode, with_n)
         self.record_tension(g, p, tn, ton, ev, mode)
+
+    @ti.func
+    def record_friction(self, g, p, ff, nf, ev, mode: ti.template(), with_n: ti.template()):
+        """The window's sums of friction applied and contact force (engineering.md §12); `with_n` False in
+        straight hole, whose sum of the constant contact force the host forms (`outputs.straight_normal`)."""
+        if ti.static(mode == M_MIXED):
+            self.st(g, p, N_FFS, self.ld(g, p, N_FFS) + ti.select(ev, ff, 0.0))
+            if ti.static(with_n):
+                self.st(g, p, N_NS, self.ld(g, p, N_NS) + ti.select(ev, nf, 0.0))
+        else:
+            self.st(g, p, N_FFS, self.ld(g, p, N_FFS) + ff)
+            if ti.static(with_n):
+                self.st(g, p, N_NS, self.ld(g, p, N_NS) + nf)
 
     @ti.func
     def record_tension(self, g, p, tn, ton, ev, mode: ti.template()):
@@ -222,13 +254,17 @@ class CpuKernel:
         q = r + self.ld(g, p, N_CM) * v_old
         invd = self.ld(g, p, N_INVD)
         v_new = v_old
+        mudn = nf
         if ti.static(law == 1):
             v_new = friction_literal(q, nf, mus, mud, v_old, invd)
         elif ti.static(curved):
-            v_new = friction_stick_slip(q, mud * nf, stickn, v_old, invd)
+            mudn = mud * nf
+            v_new = friction_stick_slip(q, mudn, stickn, v_old, invd)
         else:
-            v_new = friction_stick_slip(q, self.ld(g, p, N_MUDN), stickn, v_old, invd)
-        self.record(g, p, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
+            mudn = self.ld(g, p, N_MUDN)
+            v_new = friction_stick_slip(q, mudn, stickn, v_old, invd)
+        ff = friction_force(q, v_new, mudn, nf, mus, mud, v_old, law)
+        self.record(g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode, curved)
         self.st(g, p, N_V, v_new)
         self.st(g, p, N_W, w0 + tau * v_new)
 
@@ -255,7 +291,8 @@ class CpuKernel:
                 held = all_lanes(v_old == 0.0)  # a node that moved in a lane slides: skip the rest of the test
                 if held:
                     held = all_lanes((r * r <= c2m * x) & (x >= HELD_MIN_SQ))
-                if held:
+                if held:  # friction Q = r (v_old = 0), the contact force needs its sqrt here only
+                    self.record_friction(g, p, r, ti.sqrt(x), ev, mode, True)
                     self.record_tension(g, p, ds, ton, ev, mode)
                 else:
                     nf = ti.sqrt(x)
@@ -270,6 +307,7 @@ class CpuKernel:
             if held:
                 held = all_lanes(ti.abs(r) <= stickn)  # Q = r + c v_old = r exactly when v_old = 0
             if held:
+                self.record_friction(g, p, r, r, ev, mode, False)
                 self.record_tension(g, p, ds, ton, ev, mode)
             else:
                 self.slide(g, p, r, ds, w0, v_old, stickn, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
@@ -291,6 +329,7 @@ class CpuKernel:
             dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
             wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
             wmin, wmax = self.ld_ins(g, I_WMIN), self.ld_ins(g, I_WMAX)
+            wsuml, kmid = self.ld_ins(g, I_WSUML), self.ld_insi(g, J_KMID)
             nrun = self.n_runs[g]
             b = N - 1
             for kk in range(nsteps):
@@ -308,10 +347,11 @@ class CpuKernel:
                 tn = self.ld(g, 0, N_TN0) + d_right
                 r = self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F)
                 v_old = self.ld(g, 0, N_V)
-                _q, _nf, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
-                                                   self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
-                                                   mus, mud, law)
-                self.record(g, 0, v_top, v_old, tn, inv_tau, on, ton, ev, mode)
+                q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
+                                               self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
+                                               mus, mud, law)
+                ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
+                self.record(g, 0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
                 self.st(g, 0, N_V, v_top)
                 self.st(g, 0, N_W, w0 + tau * v_top)
                 d_left = d_right
@@ -339,9 +379,9 @@ class CpuKernel:
                 invd = self.ld(g, b, N_INVD)
                 q, nf, vfree = node_velocity(r, v_old, self.ld(g, b, N_CM), invd, tn, self.ld(g, b, N_KA),
                                                  self.ld(g, b, N_KP), self.ld(g, b, N_LATS), mus, mud, law)
-                v_new, wob = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
-                                         dirichlet, law)
-                self.record(g, b, v_new, v_old, tn, inv_tau, on, ton, ev, mode)
+                v_new, wob, ffb = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
+                                              dirichlet, law)
+                self.record(g, b, v_new, v_old, tn, ffb, nf, inv_tau, ton, ev, mode, True)
                 self.st(g, b, N_V, v_new)
                 self.st(g, b, N_W, wb + tau * v_new)
                 self.clear_tool_forces(g, S)
@@ -355,6 +395,7 @@ class CpuKernel:
                     wsum2 = wsum2 + ti.select(ev, wob * wob, 0.0)
                     wmin = ti.select(ev, ti.min(wmin, wob), wmin)
                     wmax = ti.select(ev, ti.max(wmax, wob), wmax)
+                wsuml = wsuml + ti.select(k >= kmid, wob, 0.0)  # kmid >= kev: inside the window in any mode
                 if (k + 1) % every == 0:
                     s = (k + 1) // every - s_base - 1
                     stuck = ti.Vector([0] * LANES)
@@ -372,5 +413,6 @@ class CpuKernel:
                 self.ins[g][I_WSUM2, ln] = wsum2[ln]
                 self.ins[g][I_WMIN, ln] = wmin[ln]
                 self.ins[g][I_WMAX, ln] = wmax[ln]
+                self.ins[g][I_WSUML, ln] = wsuml[ln]
 
 

@@ -29,8 +29,10 @@ from .layout import (
     I_WMIN,
     I_WSUM,
     I_WSUM2,
+    I_WSUML,
     J_DIR,
     J_KEV,
+    J_KMID,
     J_KON,
     J_SHAPE,
     J_SLOTS,
@@ -113,6 +115,7 @@ class Engine(CpuKernel, GpuKernel):
                           (N_MUDN, batch.mu_d[:, None] * nf0),
                           (N_STKN, batch.mu_s[:, None] * nf0 * STICK_FACTOR)):
             nd[:G, :N, slot] = lanes(arr)
+        nd[:G, :N, N_V] = lanes(np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1))
         nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
         self._put_nodes(nd)
 
@@ -123,8 +126,8 @@ class Engine(CpuKernel, GpuKernel):
         ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG
         self.ins.from_numpy(ins)
         insi = np.zeros(self.insi.shape + (J_SLOTS, L), dtype=np.int32)
-        for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_DIR, batch.dirichlet),
-                          (J_SHAPE, batch.shape)):
+        for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_KMID, batch.k_mid),
+                          (J_DIR, batch.dirichlet), (J_SHAPE, batch.shape)):
             insi[:G, slot] = lanes(arr)
         self.insi.from_numpy(insi)
 
@@ -190,7 +193,7 @@ class Engine(CpuKernel, GpuKernel):
         out = RawOutputs.empty(B, N, batch.n_samples)
         out.wob_n[:, 0] = batch.initial_wob_n
         out.top_displacement_m[:, 0] = batch.u0_top_m
-        out.stuck_fraction[:, 0] = 1.0
+        out.stuck_fraction[:, 0] = np.asarray(batch.v0_m_s) == 0.0
         every = batch.output_every
         for k, n in self.chunks(0, batch.n_steps):
             self.advance(k, n)
@@ -213,15 +216,18 @@ class Engine(CpuKernel, GpuKernel):
         tmax, tmin = tension_extreme(nd[:, :, N_TMAX], tn0, B, -BIG), tension_extreme(nd[:, :, N_TMIN], tn0, B, BIG)
         temax = tension_extreme(nd[:, :, N_TEMAX], tn0, B, -BIG)
         temin = tension_extreme(nd[:, :, N_TEMIN], tn0, B, BIG)
-        if self._fold:
-            tmax, tmin = np.maximum(tmax, temax), np.minimum(tmin, temin)
         out.max_tension_n, out.min_tension_n = tmax, tmin
         out.max_tension_eval_n, out.min_tension_eval_n = temax, temin
+        if self._fold:  # the [t_on, t_end] statistics from the steps before the window and the window's
+            out.fold_window()
         ins = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)[:B]
         out.wob_sum, out.wob_sum2 = ins[:, I_WSUM].copy(), ins[:, I_WSUM2].copy()
         out.wob_min, out.wob_max = ins[:, I_WMIN].copy(), ins[:, I_WMAX].copy()
+        out.wob_sum_late = ins[:, I_WSUML].copy()
+        out.n_late = np.maximum(batch.n_steps - batch.k_mid, 0).astype(np.int64)
         out.n_on = np.maximum(batch.n_steps - batch.k_on, 0).astype(np.int64)
         out.n_eval = np.maximum(batch.n_steps - batch.k_eval, 0).astype(np.int64)
+        out.straight_normal(batch.lat, batch.ka, batch.kp)
         out.final_w = per_instance(nd[:, :, N_W])
         out.final_v = per_instance(nd[:, :, N_V])
         return out

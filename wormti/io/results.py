@@ -20,7 +20,8 @@ from ..errors import FileError
 from .files import atomic_path, check_writable
 
 FORMAT = "wormti-results"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: adds the datasets of ADDED (version 1 files open with them NaN)."""
 
 # dataset -> (dims, units, long name)
 SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -35,6 +36,14 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_tension_n": (("instance", "md_m"), "N", "max node tension over [t_on, t_end]"),
     "min_tension_n": (("instance", "md_m"), "N", "min node tension over [t_on, t_end]"),
     "tension_fluctuation_n": (("instance", "md_m"), "N", "max T - min T over the evaluation window"),
+    "max_velocity_eval_m_s": (("instance", "md_m"), "m/s", "max |v| over the evaluation window"),
+    "rms_velocity_eval_m_s": (("instance", "md_m"), "m/s", "RMS velocity over the evaluation window"),
+    "max_acceleration_eval_m_s2": (("instance", "md_m"), "m/s2", "max |a| over the evaluation window"),
+    "rms_acceleration_eval_m_s2": (("instance", "md_m"), "m/s2", "RMS acceleration over the evaluation window"),
+    "max_tension_eval_n": (("instance", "md_m"), "N", "max node tension over the evaluation window"),
+    "min_tension_eval_n": (("instance", "md_m"), "N", "min node tension over the evaluation window"),
+    "effective_friction": (("instance", "md_m"), "1",
+                           "effective friction over the evaluation window: sum of friction / sum of contact force"),
     "static_tension_n": (("instance", "md_m"), "N", "initial static node tension"),
     "static_normal_force_n_per_m": (("instance", "md_m"), "N/m", "initial static contact force per length"),
     "wob_mean_n": (("instance",), "N", "mean WOB over the evaluation window"),
@@ -42,11 +51,16 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "wob_min_n": (("instance",), "N", "min WOB over the evaluation window"),
     "wob_max_n": (("instance",), "N", "max WOB over the evaluation window"),
     "delta_wob_n": (("instance",), "N", "mean WOB gain against the instance's tools-off baseline"),
+    "wob_drift_n": (("instance",), "N", "mean WOB of the evaluation window's second half minus its first half"),
+    "steady": (("instance",), "1", "1 when |wob_drift_n| <= max(2 % |wob_mean_n|, 500 N), 0 if not, NaN unknown"),
     "baseline_wob_mean_n": (("instance",), "N", "mean WOB of the instance's tools-off baseline"),
     "max_tension_string_n": (("instance",), "N", "max tension anywhere along the string"),
     "max_tension_fluctuation_n": (("instance",), "N", "largest tension fluctuation along the string"),
     "max_acceleration_string_m_s2": (("instance",), "m/s2", "largest |a| along the string"),
-    "hook_load_n": (("instance",), "N", "static hook load of the initial state (negative = a push)"),
+    "max_tension_string_eval_n": (("instance",), "N", "max tension anywhere along the string, evaluation window"),
+    "max_acceleration_string_eval_m_s2": (("instance",), "m/s2", "largest |a| along the string, evaluation window"),
+    "effective_friction_string": (("instance",), "1", "effective friction of the whole string, evaluation window"),
+    "hook_load_n": (("instance",), "N", "hook load of the initial state: its default top force (negative = a push)"),
     "top_force_n": (("instance",), "N", "top force applied (positive pulls)"),
     "top_displacement_initial_m": (("instance",), "m", "initial static top displacement"),
     "is_baseline": (("instance",), "1", "1 for a tools-off baseline instance"),
@@ -63,8 +77,15 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "shaker_positions_m": (("instance", "shaker"), "m", "shaker centre measured depths (NaN = none)"),
 }
 STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
-               "case_name": "case name"}
-SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n")
+               "case_name": "case name", "initial_state": "starting protocol (static_limit or sliding)"}
+SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n",
+                       "wob_drift_n", "effective_friction_string")
+ADDED = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_velocity_eval_m_s",
+                         "max_acceleration_eval_m_s2", "rms_acceleration_eval_m_s2", "max_tension_eval_n",
+                         "min_tension_eval_n", "effective_friction", "max_tension_string_eval_n",
+                         "max_acceleration_string_eval_m_s2", "effective_friction_string")}
+"""Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
+(the values were not recorded)."""
 
 
 class ResultsError(FileError):
@@ -128,6 +149,7 @@ class Results:
             "arrangement": [c.tools.arrangement for c in cases],
             "normal_force_sign": [c.friction.normal_force_sign for c in cases],
             "case_name": [c.name for c in cases],
+            "initial_state": [c.drilling.initial_state for c in cases],
         }
         time_s = np.arange(batch.n_samples) * batch.output_every * batch.time_step_s
         attrs = {"arch": arch, "elapsed_s": float(elapsed_s), "time_step_s": batch.time_step_s,
@@ -137,9 +159,14 @@ class Results:
         return cls(time_s=time_s, md_m=md, data=data, strings=strings, attrs=attrs)
 
     def summary(self, instance: int = 0) -> dict[str, float]:
-        """Scalars of one instance (N), plus the hook load."""
-        out = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
+        """Scalars of one instance (N), plus the hook load, the top force applied and the starting protocol."""
+        out: dict = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
         out["hook_load_n"] = float(self.data["hook_load_n"][instance])
+        out["top_force_n"] = float(self.data["top_force_n"][instance])
+        out["steady"] = bool(self.data["steady"][instance] == 1)
+        out["effective_friction"] = out.pop("effective_friction_string")  # the string's (engineering.md §12)
+        out["friction_dynamic"] = float(self.data["friction_dynamic"][instance])
+        out["initial_state"] = self.strings.get("initial_state", ["static_limit"] * self.n_instances)[instance]
         return out
 
 
@@ -266,14 +293,21 @@ def open_results(path: str | Path) -> Results:
 
 def missing_datasets(f: h5py.Group) -> list[str]:
     """The datasets a results group must hold (every SCHEMA entry, time_s, md_m) that `f` lacks."""
-    return [k for k in (*SCHEMA, "time_s") if k not in f] + ([] if "md_m" in f or "node_md_m" in f else ["md_m"])
+    return [k for k in (*SCHEMA, "time_s") if k not in f and k not in ADDED] + (
+        [] if "md_m" in f or "node_md_m" in f else ["md_m"])
 
 
 def read_group(f: h5py.Group) -> Results:
     missing = missing_datasets(f)
     if missing:
         raise KeyError(f"missing dataset(s) {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}")
-    data = {k: f[k][()] for k in SCHEMA}
+    data = {k: f[k][()] for k in SCHEMA if k in f}
+    for k in ADDED:  # an older file: not recorded, NaN of the dataset's shape
+        if k not in data:
+            dims = SCHEMA[k][0]
+            shape = tuple(data["wob_n"].shape[0] if d == "instance" else f[d].shape[0] if d in f
+                          else f["node"].shape[0] for d in dims)
+            data[k] = np.full(shape, np.nan)
     strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     for k in ("format", "format_version", "created"):

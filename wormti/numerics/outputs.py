@@ -8,6 +8,27 @@ import numpy as np
 
 BIG = 1e300
 """Sentinel for running min/max (finite: the kernels compile with no-infs assumptions)."""
+STEADY_REL, STEADY_ABS_N = 0.02, 500.0
+"""An instance is steady when |wob_drift_n| <= max(STEADY_REL |wob_mean_n|, STEADY_ABS_N) (engineering.md §11)."""
+
+
+class UnsteadyWarning(UserWarning):
+    """Means reported while the WOB still drifts over the evaluation window."""
+
+
+def steady_mask(drift_n: np.ndarray, mean_n: np.ndarray) -> np.ndarray:
+    """(B,) True where the WOB drift over the window is within the §11 band (NaN drift: False)."""
+    return np.abs(drift_n) <= np.maximum(STEADY_REL * np.abs(mean_n), STEADY_ABS_N)
+
+
+def unsteady_message(steady: np.ndarray, duration_s: float, what: str = "instance(s)") -> str | None:
+    """One line for the instances that are not steady (None when all are): their count and a duration to try."""
+    bad = int(np.count_nonzero(~np.asarray(steady, dtype=bool)))
+    if not bad:
+        return None
+    return (f"{bad} of {np.size(steady)} {what} not steady: the mean WOB of the evaluation window's second half "
+            f"differs from its first half's by more than max(2 %, 500 N) (wob_drift_n); the means still drift, "
+            f"try numerics.duration_s = {2 * duration_s:g} or more")
 
 
 @dataclass
@@ -26,10 +47,18 @@ class RawOutputs:
     min_tension_n: np.ndarray
     max_tension_eval_n: np.ndarray
     min_tension_eval_n: np.ndarray
+    max_velocity_eval_m_s: np.ndarray       # (B, N) the same four over the evaluation window (engineering.md §15)
+    sum_v2_eval: np.ndarray
+    max_acceleration_eval_m_s2: np.ndarray
+    sum_a2_eval: np.ndarray
+    sum_friction_n: np.ndarray              # (B, N) friction applied, summed over the window's steps (+ uphole)
+    sum_normal_n: np.ndarray                # (B, N) contact force N_p, summed over the window's steps
     wob_sum: np.ndarray
     wob_sum2: np.ndarray
     wob_min: np.ndarray
     wob_max: np.ndarray
+    wob_sum_late: np.ndarray        # (B,) WOB sum over the second half of the evaluation window
+    n_late: np.ndarray              # (B,) steps in that half
     n_on: np.ndarray
     n_eval: np.ndarray
     final_w: np.ndarray
@@ -43,9 +72,27 @@ class RawOutputs:
             max_velocity_m_s=z(B, N), sum_v2=z(B, N), max_acceleration_m_s2=z(B, N), sum_a2=z(B, N),
             max_tension_n=np.full((B, N), -BIG), min_tension_n=np.full((B, N), BIG),
             max_tension_eval_n=np.full((B, N), -BIG), min_tension_eval_n=np.full((B, N), BIG),
+            max_velocity_eval_m_s=z(B, N), sum_v2_eval=z(B, N), max_acceleration_eval_m_s2=z(B, N),
+            sum_a2_eval=z(B, N), sum_friction_n=z(B, N), sum_normal_n=z(B, N),
             wob_sum=z(B), wob_sum2=z(B), wob_min=np.full(B, BIG), wob_max=np.full(B, -BIG),
+            wob_sum_late=z(B), n_late=np.zeros(B, dtype=np.int64),
             n_on=np.zeros(B, dtype=np.int64), n_eval=np.zeros(B, dtype=np.int64), final_w=z(B, N), final_v=z(B, N),
         )
+
+    def fold_window(self) -> None:
+        """[t_on, t_end] statistics from those of the steps before the window and of the window (in place)."""
+        self.max_velocity_m_s = np.maximum(self.max_velocity_m_s, self.max_velocity_eval_m_s)
+        self.max_acceleration_m_s2 = np.maximum(self.max_acceleration_m_s2, self.max_acceleration_eval_m_s2)
+        self.sum_v2 = self.sum_v2 + self.sum_v2_eval
+        self.sum_a2 = self.sum_a2 + self.sum_a2_eval
+        self.max_tension_n = np.maximum(self.max_tension_n, self.max_tension_eval_n)
+        self.min_tension_n = np.minimum(self.min_tension_n, self.min_tension_eval_n)
+
+    def straight_normal(self, lat: np.ndarray, ka: np.ndarray, kp: np.ndarray) -> None:
+        """In straight hole (ka = kp = 0) the contact force is the constant |lat| (spec §3): its window sum is
+        n_eval |lat| (in place; the CPU kernel does not accumulate it there). (B, N) inputs of the batch."""
+        straight = (np.asarray(ka) == 0.0) & (np.asarray(kp) == 0.0)
+        self.sum_normal_n = np.where(straight, self.n_eval.astype(float)[:, None] * np.abs(lat), self.sum_normal_n)
 
     def select(self, idx) -> RawOutputs:
         return RawOutputs(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
@@ -77,9 +124,28 @@ def reduce_outputs(raw: RawOutputs, baseline_index: np.ndarray) -> dict[str, np.
         "tension_fluctuation_n": np.where(n_eval[:, None] > 0, raw.max_tension_eval_n - raw.min_tension_eval_n,
                                           np.nan),
     }
+    n_late = raw.n_late.astype(float)
+    late = _div(raw.wob_sum_late, n_late)
+    early = _div(raw.wob_sum - raw.wob_sum_late, n_eval - n_late)
+    out["wob_drift_n"] = late - early
+    out["steady"] = np.where(np.isfinite(out["wob_drift_n"]), steady_mask(out["wob_drift_n"], mean), np.nan)
+    n_ev = n_eval[:, None]
+    out.update({
+        "max_velocity_eval_m_s": np.where(n_ev > 0, raw.max_velocity_eval_m_s, np.nan),
+        "rms_velocity_eval_m_s": np.sqrt(_div(raw.sum_v2_eval, n_ev)),
+        "max_acceleration_eval_m_s2": np.where(n_ev > 0, raw.max_acceleration_eval_m_s2, np.nan),
+        "rms_acceleration_eval_m_s2": np.sqrt(_div(raw.sum_a2_eval, n_ev)),
+        "max_tension_eval_n": np.where(n_ev > 0, raw.max_tension_eval_n, np.nan),
+        "min_tension_eval_n": np.where(n_ev > 0, raw.min_tension_eval_n, np.nan),
+        # engineering.md §12: friction applied over contact force, per node and for the whole string
+        "effective_friction": _div(raw.sum_friction_n, raw.sum_normal_n),
+        "effective_friction_string": _div(raw.sum_friction_n.sum(axis=1), raw.sum_normal_n.sum(axis=1)),
+    })
     out["baseline_wob_mean_n"] = mean[baseline_index]
     out["delta_wob_n"] = mean - mean[baseline_index]
     out["max_tension_string_n"] = out["max_tension_n"].max(axis=1)
     out["max_tension_fluctuation_n"] = out["tension_fluctuation_n"].max(axis=1)
     out["max_acceleration_string_m_s2"] = out["max_acceleration_m_s2"].max(axis=1)
+    out["max_tension_string_eval_n"] = out["max_tension_eval_n"].max(axis=1)
+    out["max_acceleration_string_eval_m_s2"] = out["max_acceleration_eval_m_s2"].max(axis=1)
     return out
