@@ -70,8 +70,13 @@ class Drilling:
     initial_wob_n: float = 0.0
     top_force_n: float | str = "static"
     initial_state: str = "sliding"
+    block_weight_n: float = 0.0
+    """The travelling block's weight, added to the top tension to give the hook load a weight indicator shows
+    (engineering.md §13); it does not act on the string."""
 
     def __post_init__(self) -> None:
+        if not (self.block_weight_n >= 0 and math.isfinite(self.block_weight_n)):
+            raise InputError(f"drilling.block_weight_n must be a finite weight >= 0 N (got {self.block_weight_n:g})")
         if self.initial_state not in INITIAL_STATES:
             raise InputError(f"drilling.initial_state: {self.initial_state!r} is not one of "
                              f"{', '.join(INITIAL_STATES)} (\"sliding\": steady drilling at the ROP, the tools' gain "
@@ -136,6 +141,11 @@ class Case:
     def __post_init__(self) -> None:
         self.string.boundaries_m(self.well.td_m)  # raises on lengths that do not fit TD
         self.tools.check_inside(self.well.td_m)
+        for i, (_top, _bottom, sec) in enumerate(self.well.hole_bounds_m()):
+            mu_s, mu_d = self.hole_friction(sec)
+            if mu_d > mu_s:
+                raise InputError(f"well.hole[{i}]: dynamic friction {mu_d:g} exceeds static friction {mu_s:g} there; "
+                                 "lower friction_dynamic or raise friction_static (a value not given is [friction]'s)")
         if self.numerics.node_spacing_m > self.well.td_m:
             raise InputError(
                 f"numerics.node_spacing_m ({self.numerics.node_spacing_m:g} m) exceeds the string length "
@@ -146,6 +156,12 @@ class Case:
                 f"numerics.duration_s ({self.numerics.duration_s:g} s) leaves no evaluation window: it must exceed "
                 f"tools.start_s + numerics.settle_s = {self.eval_start_s:g} s; lengthen it or shorten settle_s"
             )
+
+    def hole_friction(self, sec) -> tuple[float, float]:
+        """(mu_s, mu_d) of hole section `sec`: its own where given, else `[friction]`'s."""
+        f = self.friction
+        return (f.static if sec.friction_static is None else sec.friction_static,
+                f.dynamic if sec.friction_dynamic is None else sec.friction_dynamic)
 
     @property
     def length_m(self) -> float:

@@ -21,7 +21,7 @@ from ..errors import InputError
 from .case import Case, Drilling, Fluid, Friction, Numerics, check_stability
 from .drillstring import DrillString, Section
 from .tools import Tools
-from .well import Well, read_survey_csv
+from .well import HoleSection, Well, read_survey_csv
 
 _NUM = (int, float)
 _NUMSTR = (str, int, float)
@@ -34,7 +34,7 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
     "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM},
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,)},
     "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR,
-                 "initial_state": (str,)},
+                 "initial_state": (str,), "block_weight_n": _NUM},
     "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_length_m": _NUM,
               "carrying_area_m2": _NUMSTR, "pressure_amplitude_pa": _NUM, "frequency_hz": _NUM, "start_s": _NUM,
               "pulse_shape": (str,)},
@@ -43,6 +43,12 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
 }
 SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "density_kg_m3": _NUM,
                                               "youngs_modulus_pa": _NUM}
+HOLE_TYPES: dict[str, tuple[type, ...]] = {"bottom_md_m": _NUM, "diameter_m": _NUM, "cased": (bool,),
+                                           "friction_static": _NUM, "friction_dynamic": _NUM}
+"""Keys of each `[[well.hole]]` table (engineering.md §13); those whose default is None are optional."""
+OPTIONAL_KEYS = {("drilling", "block_weight_n")}
+"""Keys added after case hashes were first recorded: written into the resolved form only when given, so a case
+that does not use them resolves (and hashes) exactly as before. `[[well.hole]]` is treated the same way."""
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,
            "numerics": Numerics}
 FILE_UNITS: dict[str, tuple[str, float]] = {
@@ -76,6 +82,7 @@ def _schema(cls, types: dict[str, tuple[type, ...]], required=()) -> dict[str, t
 SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
     sec: _schema(CLASSES[sec], t, REQUIRED.get(sec, ())) for sec, t in TYPES.items()}
 SECTION_SCHEMA: dict[str, tuple[tuple[type, ...], Any]] = _schema(Section, SECTION_TYPES, ("length_m",))
+HOLE_SCHEMA: dict[str, tuple[tuple[type, ...], Any]] = _schema(HoleSection, HOLE_TYPES)
 TOP_KEYS = ("name", "well", "string", *[k for k in SCHEMA if k != "well"])
 
 DEFAULT_CASE_TOML = """\
@@ -116,7 +123,7 @@ def _closest(name: str, options) -> str:
 
 
 def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
-    if isinstance(value, bool) or not isinstance(value, types):
+    if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
         names = " or ".join(dict.fromkeys("number" if t in _NUM else t.__name__ for t in types))
         hint = " (write numbers without quotes)" if isinstance(value, str) and "number" in names else ""
         raise CaseError(f"{where}: expected {names}, got {value!r}{hint}")
@@ -140,10 +147,13 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
         given = raw.get(sec, {})
         if not isinstance(given, dict):
             raise CaseError(f"[{sec}] must be a table")
+        extra = ["hole"] if sec == "well" else []
         for key in given:
-            if key not in schema:
+            if key not in schema and key not in extra:
+                allowed = [*schema, *(["[[well.hole]]"] if extra else [])]
                 raise CaseError(
-                    f"unknown key {sec}.{key}{_closest(key, schema)}; allowed in [{sec}]: {', '.join(schema)}"
+                    f"unknown key {sec}.{key}{_closest(key, [*schema, *extra])}; allowed in [{sec}]: "
+                    f"{', '.join(allowed)}"
                 )
         res = {}
         for key, (types, default) in schema.items():
@@ -152,8 +162,10 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
             elif default is None:
                 if sec == "well":
                     raise CaseError(f"{sec}.{key} is required; add it to [{sec}]")
-            else:
+            elif (sec, key) not in OPTIONAL_KEYS:
                 res[key] = copy.copy(default)
+        if "hole" in given:
+            res["hole"] = _resolve_list("well.hole", given["hole"], HOLE_SCHEMA, "[[well.hole]]")
         out[sec] = res
     string = raw.get("string", {})
     if not isinstance(string, dict):
@@ -161,31 +173,34 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     for key in string:
         if key != "sections":
             raise CaseError(f"unknown key string.{key}{_closest(key, ['sections'])}; use [[string.sections]]")
-    sections = string.get("sections", [{}])
-    if not isinstance(sections, list) or not sections:
-        raise CaseError("string.sections: give at least one [[string.sections]] table")
-    res_secs = []
-    for i, s in enumerate(sections):
-        if not isinstance(s, dict):
-            raise CaseError(f"string.sections[{i}] must be a table")
-        for key in s:
-            if key not in SECTION_SCHEMA:
-                raise CaseError(
-                    f"unknown key string.sections[{i}].{key}{_closest(key, SECTION_SCHEMA)}; "
-                    f"allowed: {', '.join(SECTION_SCHEMA)}"
-                )
-        rs = {}
-        for key, (types, default) in SECTION_SCHEMA.items():
-            if key in s:
-                rs[key] = _check_type(f"string.sections[{i}].{key}", s[key], types)
-            elif default is not None:
-                rs[key] = default
-        res_secs.append(rs)
-    out["string"] = {"sections": res_secs}
+    out["string"] = {"sections": _resolve_list("string.sections", string.get("sections", [{}]), SECTION_SCHEMA,
+                                               "[[string.sections]]")}
     pos = out["tools"]["shaker_positions_m"]
     out["tools"]["shaker_positions_m"] = [
         _check_type(f"tools.shaker_positions_m[{i}]", x, _NUM) for i, x in enumerate(pos)
     ]
+    return out
+
+
+def _resolve_list(where: str, tables: Any, schema: dict[str, tuple[tuple[type, ...], Any]], form: str) -> list:
+    """Resolve an array of tables (`[[string.sections]]`, `[[well.hole]]`): keys and types checked, defaults
+    filled; a key whose default is None stays absent (optional)."""
+    if not isinstance(tables, list) or not tables:
+        raise CaseError(f"{where}: give at least one {form} table")
+    out = []
+    for i, t in enumerate(tables):
+        if not isinstance(t, dict):
+            raise CaseError(f"{where}[{i}] must be a table")
+        for key in t:
+            if key not in schema:
+                raise CaseError(f"unknown key {where}[{i}].{key}{_closest(key, schema)}; allowed: {', '.join(schema)}")
+        rs = {}
+        for key, (types, default) in schema.items():
+            if key in t:
+                rs[key] = _check_type(f"{where}[{i}].{key}", t[key], types)
+            elif default is not None:
+                rs[key] = default
+        out.append(rs)
     return out
 
 
@@ -209,6 +224,7 @@ def build_case(res: dict[str, Any]) -> Case:
             landing_inc_rad=w["landing_inc_deg"] * units.DEG_TO_RAD,
             azimuth_rad=w["azimuth_deg"] * units.DEG_TO_RAD,
             survey=survey,
+            hole=tuple(HoleSection(**h) for h in w.get("hole", ())),
         )
         t = dict(res["tools"])
         t["shaker_positions_m"] = tuple(t["shaker_positions_m"])

@@ -84,8 +84,33 @@ def read_survey_csv(path: str | Path) -> Survey:
 
 
 @dataclass(frozen=True)
+class HoleSection:
+    """One stretch of hole (engineering.md §13), from the previous section's bottom (or the surface) down to
+    `bottom_md_m` (None on the last: to TD). `friction_static` / `friction_dynamic` (None: `[friction]`'s)
+    override the coefficients in this stretch."""
+
+    diameter_m: float = 0.2159
+    cased: bool = False
+    bottom_md_m: float | None = None
+    friction_static: float | None = None
+    friction_dynamic: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (self.diameter_m > 0):
+            raise InputError(f"well.hole.diameter_m must be > 0 m (got {self.diameter_m:g}); give the hole size in m")
+        if self.bottom_md_m is not None and not (self.bottom_md_m > 0):
+            raise InputError(f"well.hole.bottom_md_m must be > 0 m (got {self.bottom_md_m:g}); or omit it on the "
+                             "last section (to TD)")
+        for name in ("friction_static", "friction_dynamic"):
+            v = getattr(self, name)
+            if v is not None and not (v >= 0):
+                raise InputError(f"well.hole.{name} must be >= 0 (got {v:g}); or omit it to use [friction]'s")
+
+
+@dataclass(frozen=True)
 class Well:
-    """The hole the string lies in. `td_m` is the bit depth (= string length)."""
+    """The hole the string lies in. `td_m` is the bit depth (= string length). `hole`: the hole sections top
+    to bottom (empty: one open hole with `[friction]`'s coefficients everywhere)."""
 
     profile: str
     td_m: float
@@ -94,8 +119,10 @@ class Well:
     landing_inc_rad: float = math.pi / 2
     azimuth_rad: float = 0.0
     survey: Survey | None = None
+    hole: tuple[HoleSection, ...] = ()
 
     def __post_init__(self) -> None:
+        self.hole_bounds_m()  # raises on depths that do not increase or do not reach TD
         if self.profile not in PROFILES:
             raise InputError(f"well.profile: {self.profile!r} is not one of {', '.join(PROFILES)}")
         if not (self.td_m > 0):
@@ -117,6 +144,29 @@ class Well:
                     f"well.td_m ({self.td_m:g} m) is beyond the last survey station "
                     f"({self.survey.md_m[-1]:g} m); extend the survey or lower td_m"
                 )
+
+    def hole_bounds_m(self) -> list[tuple[float, float, HoleSection]]:
+        """(top_md, bottom_md, section) of each hole section above TD, the last one cut (or extended) to TD."""
+        out = []
+        top = 0.0
+        for i, sec in enumerate(self.hole):
+            last = i == len(self.hole) - 1
+            if sec.bottom_md_m is None and not last:
+                raise InputError(f"well.hole[{i}].bottom_md_m is required (only the last hole section may omit it: "
+                                 "it then reaches TD)")
+            if sec.bottom_md_m is None and top >= self.td_m:
+                break  # an open-ended last section wholly below the bit (the string tripped out)
+            bottom = self.td_m if sec.bottom_md_m is None else float(sec.bottom_md_m)
+            if bottom <= top:
+                raise InputError(f"well.hole[{i}].bottom_md_m = {bottom:g} m is not below the section above "
+                                 f"(which ends at {top:g} m); give increasing depths, top to bottom")
+            if last and bottom < self.td_m - 1e-9:
+                raise InputError(f"well.hole: the last section ends at {bottom:g} m, above TD ({self.td_m:g} m); "
+                                 "omit its bottom_md_m to reach TD, or add a section")
+            if top < self.td_m:  # sections below the bit (a string tripped out) hold no node
+                out.append((top, min(bottom, self.td_m), sec))
+            top = bottom
+        return out
 
     # -- trajectory ---------------------------------------------------------------------------
     def stations(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

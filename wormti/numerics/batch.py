@@ -144,6 +144,11 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     stat_cache: dict[tuple, StaticState] = {}
     checked: set[tuple] = set()
     for c in cases:
+        if any(h.friction_static is not None or h.friction_dynamic is not None for h in c.well.hole):
+            # the initial state would take them and the kernels not: the string would not start at rest
+            raise InputError("well.hole: friction coefficients per hole section are used by the torque-and-drag "
+                             "load cases (`wormti td`) but not yet by the dynamic model; remove friction_static / "
+                             "friction_dynamic from [[well.hole]] to run it (give [friction] instead)")
         key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
         skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2)
         if key not in grid_cache:

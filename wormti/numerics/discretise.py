@@ -151,6 +151,36 @@ def discretise(case: Case) -> Grid:
 
 
 @dataclass(frozen=True)
+class NodeFriction:
+    """Per-node friction of a case's hole sections (engineering.md §13), shapes (N,): each the mean over the
+    node's control volume weighted by length (a cell across a section boundary takes its share of each)."""
+
+    mu_s: np.ndarray
+    mu_d: np.ndarray
+    cased: np.ndarray   # fraction of the cell in cased hole (0 open, 1 cased)
+
+
+def node_friction(case: Case, grid: Grid) -> NodeFriction:
+    """The coefficients of each node's control volume on `grid`. Without `[[well.hole]]`: `[friction]`'s at
+    every node (the very same floats, so marches and kernels using them give the results they always did)."""
+    n = grid.n_nodes
+    f = case.friction
+    if not case.well.hole:
+        return NodeFriction(np.full(n, f.static), np.full(n, f.dynamic), np.zeros(n))
+    length = case.length_m
+    lo = np.clip(grid.s_m - grid.h_m / 2, 0.0, length)
+    hi = np.clip(grid.s_m + grid.h_m / 2, 0.0, length)
+    mu_s, mu_d, cased = np.zeros(n), np.zeros(n), np.zeros(n)
+    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
+        s_i, d_i = case.hole_friction(sec)
+        mu_s += s_i * ln
+        mu_d += d_i * ln
+        cased += float(sec.cased) * ln
+    cell = hi - lo
+    return NodeFriction(mu_s / cell, mu_d / cell, cased / cell)
+
+
+@dataclass(frozen=True)
 class ShakerTable:
     """Per-shaker arrays, shape (S,): where each end's force goes and the pulse that reaches it."""
 

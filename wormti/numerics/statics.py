@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .discretise import Grid
+from .discretise import Grid, node_friction
 
 
 @dataclass(frozen=True)
@@ -44,42 +44,66 @@ def contact_force(t_node, ka_cell, kp_cell, lateral, sign):
     return np.sqrt((t_node * ka_cell - sign * lateral) ** 2 + (t_node * kp_cell) ** 2)
 
 
-def solve_statics(grid: Grid, mu_static: float, initial_wob_n: float = 0.0, sign: float = 1.0,
-                  drag_force_n: np.ndarray | None = None) -> StaticState:
-    """March the equilibrium `T_{p-1/2} = T_{p+1/2} + g^p - mu N_p - D_p` from the bit to the top (iterating
-    each node to round-off). `mu_static` is the friction coefficient acting uphole at every node (mu_s for the
-    static limit, mu_d for sliding); `drag_force_n` (N,) the uphole drag D_p = C_p ROP of each node while
-    sliding (None: 0, the static limit; subtracting 0.0 leaves every value bit for bit)."""
+def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
+          drag_force_n: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The discrete equilibrium `T_{p-1/2} = T_{p+1/2} + g^p - mu_p N_p - D_p`, marched from the bit to the top
+    for B instances on one grid at once (iterating each node to round-off where N_p depends on T).
+
+    `mu` (B, N): the friction coefficient of each node, signed by the direction it acts in (> 0 uphole: the
+    string moving down; < 0 downhole: moving up; 0: none). `wob_n` (B,): the force on the bit (> 0 pushes;
+    < 0 a pull). `drag_force_n` (N,): an uphole drag D_p per node (None: 0). Returns the element tensions
+    (B, N-1) and the top force (B,). Every instance takes exactly the arithmetic of a march of its own (the
+    iteration of an instance that has converged is frozen), so batching changes no value."""
     n = grid.n_nodes
+    mu = np.asarray(mu, dtype=float)
+    wob = np.asarray(wob_n, dtype=float)
     d = np.zeros(n) if drag_force_n is None else np.asarray(drag_force_n, dtype=float)
     g = grid.gravity_n
     ka, kp, lat = grid.ka_cell, grid.kp_cell, grid.lateral_weight_n
-    te = np.zeros(n - 1)
+    te = np.zeros((wob.size, n - 1))
 
     def fixed_point(f, x0):
-        x = x0
+        x = np.array(x0, dtype=float)
+        out = x.copy()
+        done = np.zeros(x.shape, dtype=bool)
         for _ in range(200):
             x_new = f(x)
-            if x_new == x or abs(x_new - x) <= 1e-15 * max(abs(x_new), 1.0):
-                return x_new
-            x = x_new
-        return x
+            conv = ~done & ((x_new == x) | (np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0)))
+            out[conv] = x_new[conv]
+            done |= conv
+            if done.all():
+                return out
+            x = np.where(done, x, x_new)
+        out[~done] = x_new[~done]
+        return out
 
     def n_at(p, t):
-        return float(contact_force(t, ka[p], kp[p], lat[p], sign))
+        return contact_force(t, ka[p], kp[p], lat[p], sign)
 
     # bit node: -T_last + g - WOB0 - mu N(T_last) - D = 0
-    te[-1] = fixed_point(lambda t: g[-1] - initial_wob_n - mu_static * n_at(n - 1, t) - d[-1], -initial_wob_n)
+    te[:, -1] = fixed_point(lambda t: g[-1] - wob - mu[:, -1] * n_at(n - 1, t) - d[-1], -wob)
     for p in range(n - 2, 0, -1):
-        tp = te[p]
-        te[p - 1] = fixed_point(lambda t, tp=tp, p=p: tp + g[p] - mu_static * n_at(p, 0.5 * (tp + t)) - d[p], tp)
-    hook = float(te[0] + g[0] - mu_static * n_at(0, te[0]) - d[0])
+        tp = te[:, p]
+        te[:, p - 1] = fixed_point(lambda t, tp=tp, p=p: tp + g[p] - mu[:, p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
+    top = te[:, 0] + g[0] - mu[:, 0] * n_at(0, te[:, 0]) - d[0]
+    return te, top
+
+
+def solve_statics(grid: Grid, mu_static: float | np.ndarray, initial_wob_n: float = 0.0, sign: float = 1.0,
+                  drag_force_n: np.ndarray | None = None) -> StaticState:
+    """The march of `march` for one instance. `mu_static` (a number or (N,) per node) is the friction
+    coefficient acting uphole (mu_s for the static limit, mu_d for sliding); `drag_force_n` (N,) the uphole
+    drag D_p = C_p ROP of each node while sliding (None: 0, the static limit; subtracting 0.0 leaves every
+    value bit for bit)."""
+    mu = np.broadcast_to(np.asarray(mu_static, dtype=float), (grid.n_nodes,))[None, :]
+    te2, top = march(grid, mu, np.array([float(initial_wob_n)]), sign, drag_force_n)
+    te = te2[0]
     tn = node_tension(te)
-    normal = contact_force(tn, ka, kp, lat, sign)
-    u = np.zeros(n)
+    normal = contact_force(tn, grid.ka_cell, grid.kp_cell, grid.lateral_weight_n, sign)
+    u = np.zeros(grid.n_nodes)
     u[:-1] = -np.cumsum((te / grid.ea_per_h_n_m)[::-1])[::-1]
     return StaticState(element_tension_n=te, node_tension_n=tn, normal_force_n=normal, displacement_m=u,
-                       hook_load_n=hook)
+                       hook_load_n=float(top[0]))
 
 
 def solve_initial_state(grid: Grid, case) -> StaticState:
@@ -89,10 +113,11 @@ def solve_initial_state(grid: Grid, case) -> StaticState:
     `v^{k+1/2} = v^{k-1/2} = ROP`), so the march runs with mu_d and the drag of each cell at the ROP; the
     bit then carries `R_b - mu_d N_b - C_b ROP = WOB_0`."""
     dr = case.drilling
+    mu = node_friction(case, grid)  # per hole section (engineering.md §13); [friction]'s without [[well.hole]]
     if dr.initial_state == "sliding":
         drag = case.fluid.drag_n_s_m2 * grid.cell_m * dr.rop_m_s
-        return solve_statics(grid, case.friction.dynamic, dr.initial_wob_n, case.friction.sign, drag)
-    return solve_statics(grid, case.friction.static, dr.initial_wob_n, case.friction.sign)
+        return solve_statics(grid, mu.mu_d, dr.initial_wob_n, case.friction.sign, drag)
+    return solve_statics(grid, mu.mu_s, dr.initial_wob_n, case.friction.sign)
 
 
 def initial_velocity_m_s(case) -> float:

@@ -1,0 +1,275 @@
+"""Torque and drag (engineering.md §13): hole sections, the load cases against their closed forms, tripping.
+
+Small grids (<= 300 nodes): the marches are exact discrete equilibria, so most checks hold to round-off; the
+capstan arc is the one with a discretisation error, checked with its order.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from wormti.errors import InputError
+from wormti.model.casefile import CaseError, build_case, case_hash, default_raw, load_case, resolve, resolved_toml
+from wormti.model.well import Survey
+from wormti.numerics.batch import build_batch
+from wormti.numerics.discretise import discretise, node_friction
+from wormti.numerics.loadcases import hook_load_table, load_cases, parse_depths, trip
+from wormti.numerics.statics import march, solve_initial_state, solve_statics
+from wormti.units import G_M_S2
+
+OD, ID, RHO, RHO_MUD = 0.127, 0.1086, 7850.0, 1200.0
+G_S = RHO * math.pi / 4 * (OD**2 - ID**2) * G_M_S2 * (1 - RHO_MUD / RHO)
+
+HOLE = """
+name = "td"
+[well]
+profile = "build"
+td_m = 2000.0
+kickoff_m = 500.0
+build_rate_deg_per_30m = 3.0
+landing_inc_deg = 60.0
+[[well.hole]]
+bottom_md_m = 800.0
+diameter_m = 0.2445
+cased = true
+friction_dynamic = 0.15
+friction_static = 0.2
+[[well.hole]]
+diameter_m = 0.2159
+[[string.sections]]
+[numerics]
+node_spacing_m = 10.0
+time_step_s = 5e-4
+duration_s = 8.0
+[drilling]
+block_weight_n = 150000.0
+initial_wob_n = 20000.0
+"""
+
+
+def from_toml(text: str, *edits):
+    raw = tomllib.loads(text)
+    for edit in edits:
+        edit(raw)
+    res = resolve(raw)
+    return build_case(res), res
+
+
+def straight_case(inc_deg: float, length: float = 1000.0, h: float = 10.0, **fluid):
+    """A straight hole at `inc_deg` from the surface (a two-station survey)."""
+    c, _ = from_toml(HOLE.replace('profile = "build"', 'profile = "horizontal"'))
+    a = math.radians(inc_deg)
+    well = c.well.__class__(profile="survey", td_m=length, survey=Survey((0.0, length), (a, a), (0.0, 0.0)))
+    import dataclasses
+
+    num = dataclasses.replace(c.numerics, node_spacing_m=h)
+    fl = dataclasses.replace(c.fluid, **fluid)
+    return dataclasses.replace(c, well=well, numerics=num, fluid=fl)
+
+
+# ----------------------------------------------------------------------------- hole sections in the case
+
+
+def test_no_hole_resolves_as_before():
+    """Without [[well.hole]] or block_weight_n the resolved form has neither key (so hashes do not move)."""
+    res = resolve(default_raw())
+    assert "hole" not in res["well"] and "block_weight_n" not in res["drilling"]
+    c = build_case(res)
+    assert c.well.hole == () and c.drilling.block_weight_n == 0.0
+
+
+def test_hole_resolves_and_round_trips():
+    c, res = from_toml(HOLE)
+    assert len(c.well.hole) == 2 and c.well.hole[0].cased and not c.well.hole[1].cased
+    assert c.well.hole[1].bottom_md_m is None and c.well.hole[1].friction_dynamic is None
+    assert res["well"]["hole"][1] == {"diameter_m": 0.2159, "cased": False}  # optional keys stay absent
+    again = build_case(resolve(tomllib.loads(resolved_toml(res))))
+    assert again == c and case_hash(resolve(tomllib.loads(resolved_toml(res)))) == case_hash(res)
+    assert c.drilling.block_weight_n == 150000.0
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda r: r["well"]["hole"][0].update(bottom_md_m=-1.0), "bottom_md_m must be > 0"),
+    (lambda r: r["well"]["hole"].insert(1, {"bottom_md_m": 700.0}), "not below the section above"),
+    (lambda r: r["well"]["hole"][1].update(bottom_md_m=1500.0), "above TD"),
+    (lambda r: r["well"]["hole"][0].pop("bottom_md_m"), "only the last hole section may omit it"),
+    (lambda r: r["well"]["hole"][0].update(friction_dynamic=0.3), "exceeds static friction"),
+    (lambda r: r["well"]["hole"][1].update(friction_dynamic=0.5), "exceeds static friction"),
+    (lambda r: r["well"]["hole"][0].update(cased=1), "cased: expected bool"),
+    (lambda r: r["well"]["hole"][0].update(diameter=0.2), "did you mean 'diameter_m'"),
+    (lambda r: r["well"].update(hole=[]), "at least one"),
+    (lambda r: r["drilling"].update(block_weight_n=-5.0), "block_weight_n"),
+])
+def test_hole_validation(edit, match):
+    with pytest.raises(CaseError, match=match):
+        from_toml(HOLE, edit)
+
+
+def test_hole_below_td_is_allowed():
+    """A hole deeper than the string (the string tripped out) is valid: sections below the bit hold no node."""
+    c, _ = from_toml(HOLE, lambda r: r["well"]["hole"][1].update(bottom_md_m=5000.0))
+    assert c.well.hole_bounds_m()[-1][1] == 2000.0
+
+
+def test_node_friction_per_section():
+    """Each node takes its section's coefficients; the cell across the 800 m shoe the length-weighted mean."""
+    c, _ = from_toml(HOLE.replace("bottom_md_m = 800.0", "bottom_md_m = 803.0"))
+    g = discretise(c)
+    nf = node_friction(c, g)
+    above, below = g.s_m + g.h_m / 2 <= 803.0, g.s_m - g.h_m / 2 >= 803.0
+    assert np.all(nf.mu_d[above] == pytest.approx(0.15, abs=1e-15)) and np.all(nf.mu_d[below] == 0.25)
+    assert np.all(nf.mu_s[above] == pytest.approx(0.2, abs=1e-15)) and np.all(nf.mu_s[below] == 0.35)
+    (k,) = np.flatnonzero(~above & ~below)  # node at 800 m: 8 m of its 10 m cell is cased
+    assert nf.mu_d[k] == pytest.approx(0.8 * 0.15 + 0.2 * 0.25, rel=1e-14)
+    assert nf.cased[k] == pytest.approx(0.8, rel=1e-14) and np.all(nf.cased[above] == 1)
+    no_hole = node_friction(*[(x, discretise(x)) for x in [from_toml(HOLE, lambda r: r["well"].pop("hole"))[0]]][0])
+    assert np.all(no_hole.mu_s == 0.35) and np.all(no_hole.mu_d == 0.25)
+
+
+def test_initial_state_uses_the_sections_friction():
+    """The sliding initial state marches with each node's mu_d: a cased section with mu 0 adds no friction."""
+    c, _ = from_toml(HOLE, lambda r: r["well"]["hole"][0].update(friction_dynamic=0.0, friction_static=0.0))
+    g = discretise(c)
+    st = solve_initial_state(g, c)
+    mu = node_friction(c, g).mu_d
+    drag = c.fluid.drag_n_s_m2 * g.cell_m * c.drilling.rop_m_s
+    assert st.hook_load_n == solve_statics(g, mu, c.drilling.initial_wob_n, 1.0, drag).hook_load_n
+    assert np.all(mu[g.s_m + g.h_m / 2 <= 800.0] == 0.0)
+
+
+def test_dynamics_refuses_per_section_friction():
+    c, _ = from_toml(HOLE)
+    with pytest.raises(InputError, match="not yet by the dynamic model"):
+        build_batch([c])
+
+
+def test_batched_march_is_the_single_march():
+    """`march` over a batch gives every instance exactly the values of its own march."""
+    c, _ = from_toml(HOLE)
+    g = discretise(c)
+    mu = np.stack([np.full(g.n_nodes, m) for m in (0.1, -0.3, 0.0, 0.25)])
+    wob = np.array([0.0, 1e4, -3e4, 2e4])
+    te, top = march(g, mu, wob)
+    for i in range(4):
+        te1, top1 = march(g, mu[i:i + 1], wob[i:i + 1])
+        assert np.array_equal(te[i], te1[0]) and top[i] == top1[0]
+
+
+# ----------------------------------------------------------------------------- closed forms
+
+
+@pytest.mark.parametrize("text", [HOLE, HOLE.replace('profile = "build"', 'profile = "horizontal"')])
+def test_frictionless_hook_load_is_the_buoyed_weight(text):
+    """mu = 0 on any path: hook load = g_s * TVD + block weight, to round-off (the g^p sum telescopes)."""
+    c, _ = from_toml(text)
+    tab = hook_load_table(c, ("pickup", "slackoff", "rotating"), (0.0,))
+    expected = G_S * float(c.well.tvd(np.array(c.length_m))) + c.drilling.block_weight_n
+    assert tab.hook_load_n == pytest.approx(expected, rel=1e-12, abs=1e-6)
+    # rotating takes no friction whatever the friction factor
+    assert hook_load_table(c, ("rotating",), (None, 0.4)).hook_load_n == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("inc_deg", [0.0, 35.0, 90.0])
+def test_straight_inclined_stretch(inc_deg):
+    """Straight hole at a: T changes by g_s L (cos a -+ mu sin a) (pick-up +, slack-off -), to round-off: on a
+    straight hole N = g_s sin a per cell exactly, whatever the tension."""
+    mu, length = 0.3, 1000.0
+    c = straight_case(inc_deg, length)
+    g = discretise(c)
+    lc = load_cases(c, g, ("pickup", "slackoff", "rotating"), np.full(g.n_nodes, mu))
+    a = math.radians(inc_deg)
+    w = G_S * length
+    assert lc.top_tension_n == pytest.approx(
+        [w * (math.cos(a) + mu * math.sin(a)), w * (math.cos(a) - mu * math.sin(a)), w * math.cos(a)],
+        rel=1e-12, abs=1e-6)
+    # pick-up and slack-off symmetric about rotating, exactly where N does not depend on T
+    assert lc.top_tension_n[0] - lc.top_tension_n[2] == pytest.approx(lc.top_tension_n[2] - lc.top_tension_n[1],
+                                                                      rel=1e-12, abs=1e-6)
+
+
+def capstan_error(h: float, mu: float = 0.3, pull: float = 1e5) -> tuple[float, float]:
+    """Relative error of pick-up and slack-off through a weightless 90 deg arc against F exp(+-mu theta)."""
+    c, _ = from_toml(HOLE.replace("kickoff_m = 500.0", "kickoff_m = 0.0").replace("landing_inc_deg = 60.0",
+                                                                                 "landing_inc_deg = 90.0")
+                     .replace("td_m = 2000.0", "td_m = 900.0")
+                     .replace("node_spacing_m = 10.0", f"node_spacing_m = {h}"),
+                     lambda r: r["well"].pop("hole"), lambda r: r.setdefault("fluid", {}).update(density_kg_m3=RHO))
+    g = discretise(c)
+    assert np.all(g.gravity_n == 0) and np.all(g.lateral_weight_n == 0)  # weightless
+    theta = math.pi / 2
+    _, top = march(g, np.stack([np.full(g.n_nodes, -mu), np.full(g.n_nodes, mu)]), np.array([-pull, -pull]))
+    return (top[0] / (pull * math.exp(mu * theta)) - 1, top[1] / (pull * math.exp(-mu * theta)) - 1)
+
+
+def test_capstan_arc():
+    """A weightless arc pulled with F at the bit: T_top = F exp(+-mu theta). The discrete march integrates
+    dT/ds = -+mu kappa T with a trapezoid-like rule on cells whose curvature is the chord of the tangent change
+    (2 sin(kappa h / 2) instead of kappa h), so the error is O((kappa h)^2): measured 1e-6 at h = 10 m
+    (kappa h = 0.017) and 4x smaller at h = 5 m (second order)."""
+    e10 = capstan_error(10.0)
+    e5 = capstan_error(5.0)
+    for a, b in zip(e10, e5):
+        assert abs(a) < 1e-5 and abs(b) < 1e-5
+        assert abs(a) / abs(b) == pytest.approx(4.0, rel=0.1)
+
+
+def test_sliding_mode_is_the_slide_march_without_drag():
+    """`sliding` = slack-off with initial_wob_n at the bit: the march of the sliding state, no mud drag."""
+    c, _ = from_toml(HOLE)
+    g = discretise(c)
+    mu = node_friction(c, g).mu_d
+    lc = load_cases(c, g, ("sliding", "slackoff"))
+    assert lc.top_tension_n[0] == solve_statics(g, mu, 2e4, 1.0).hook_load_n
+    assert lc.hook_load_n[0] == lc.top_tension_n[0] + 150000.0
+    assert lc.top_tension_n[0] < lc.top_tension_n[1]  # the WOB is taken off the hook
+
+
+# ----------------------------------------------------------------------------- tripping
+
+
+def test_trip_equals_the_string_built_there():
+    """Tripping to a bit depth shortens the top section; below it, the cut goes on from the top."""
+    two = HOLE.replace("[[string.sections]]\n", "[[string.sections]]\nlength_m = 1400.0\n[[string.sections]]\n"
+                       "od_m = 0.1397\nid_m = 0.0762\n")
+    c, _ = from_toml(two)
+    for depth, lengths in ((1500.0, (900.0,)), (500.0, ())):
+        t = trip(c, depth)
+        secs = "".join(f"[[string.sections]]\nlength_m = {ln}\n" for ln in lengths)
+        built_text = two.replace("td_m = 2000.0", f"td_m = {depth}").replace(
+            "[[string.sections]]\nlength_m = 1400.0\n", secs)
+        if depth <= 500:  # bit at the kick-off: a vertical hole
+            built_text = built_text.replace('profile = "build"', 'profile = "horizontal"')
+        built, _ = from_toml(built_text)
+        assert t.string == built.string
+        a = hook_load_table(c, ("pickup", "slackoff"), (None, 0.3), [depth])
+        b = hook_load_table(built, ("pickup", "slackoff"), (None, 0.3))
+        if depth <= 500:  # vertical (no contact, no friction): the lower section's buoyed weight + the block
+            hwdp = RHO * G_M_S2 * (1 - RHO_MUD / RHO) * math.pi / 4 * (0.1397**2 - 0.0762**2) * depth
+            assert a.hook_load_n == pytest.approx(hwdp + 150000.0, rel=1e-12)
+        else:
+            assert np.array_equal(a.hook_load_n, b.hook_load_n)
+
+
+@pytest.mark.parametrize("depth", [0.0, 5.0, 2000.5, -10.0])
+def test_impossible_depths(depth):
+    c, _ = from_toml(HOLE)
+    with pytest.raises(InputError, match="outside the well"):
+        hook_load_table(c, bit_depths_m=[depth])
+
+
+def test_parse_depths():
+    assert parse_depths("500:1000:250") == [500.0, 750.0, 1000.0]
+    assert parse_depths("500:900:250") == [500.0, 750.0]
+    for bad in ("500:1000", "a:b:c", "1000:500:10", "0:10:0"):
+        with pytest.raises(InputError, match="START:STOP:STEP"):
+            parse_depths(bad)
+
+
+def test_existing_case_unchanged_by_block_weight_default():
+    c, res = load_case(None)
+    c2, res2 = load_case(None, ["drilling.block_weight_n=0"])
+    assert c == c2 and "block_weight_n" in res2["drilling"] and "block_weight_n" not in res["drilling"]
