@@ -13,6 +13,7 @@ from .plot import plot
 from .reproduce import reproduce
 from .run import bench, run, statics
 from .sweep import info, sweep, table
+from .td import td
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -33,6 +34,7 @@ cli.add_command(table)
 cli.add_command(optimize)
 cli.add_command(plot)
 cli.add_command(reproduce)
+cli.add_command(td)
 
 
 def main() -> None:

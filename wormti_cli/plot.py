@@ -9,7 +9,7 @@ import click
 
 from .common import fail, handles_errors
 
-KINDS = ("wob", "profile", "sweep", "optimization", "well")
+KINDS = ("wob", "profile", "sweep", "optimization", "well", "broomstick")
 KIND_OPTIONS = {"quantity": ("profile",), "whole_run": ("profile",), "x": ("sweep",), "y": ("sweep",),
                 "hue": ("sweep",), "heatmap": ("sweep",)}
 
@@ -43,7 +43,7 @@ def _given(name: str) -> bool:
 @click.option("--heatmap", is_flag=True, help="sweep: a heatmap over --x and --hue.")
 @handles_errors
 def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key, hue_key, heatmap):
-    """Draw KIND from FILE: wob, profile, sweep, optimization or well.
+    """Draw KIND from FILE: wob, profile, sweep, optimization, well or broomstick.
 
     \b
     wob           WOB (kN) against time, baselines dashed, evaluation window shaded
@@ -52,6 +52,8 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
     sweep         a scalar against a swept key (--x, --hue, --heatmap); Monte-Carlo: histogram + scatter
     optimization  WOB before/after, positions and objective against iteration (paper Fig 11)
     well          trajectory (vertical section, plan) with static tension and contact force
+    broomstick    hook load against bit depth per load case and friction factor, measured points overlaid
+                  (from a `wormti td -o TD.h5` or `wormti td calibrate --store` store)
     """
     from wormti import analysis as an
     from wormti.io.files import check_writable
@@ -63,7 +65,11 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
     for opt, kinds in KIND_OPTIONS.items():
         if kind not in kinds and _given({"x": "x_key", "y": "y_key", "hue": "hue_key"}.get(opt, opt)):
             fail(f"--{opt} belongs to `wormti plot {kinds[0]}`, not to {kind}")
-    fmt = file_format(file)
+    from wormti.io.tdstore import is_td
+
+    if is_td(file) and kind != "broomstick":
+        fail(f"{file!r} is a torque-and-drag store; try `wormti plot broomstick`")
+    fmt = None if kind == "broomstick" else file_format(file)
     fig_path = None
     if output is not None:
         fig_path = Path(output)
@@ -77,7 +83,14 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
         if as_csv:
             check_writable(fig_path.with_suffix(".csv"))
 
-    if kind == "optimization":
+    if kind == "broomstick":
+        from wormti.io.tdstore import open_td
+        from wormti.viz.broomstick import broomstick_plot
+
+        if selects:
+            fail("--select does not apply to broomstick plots")
+        fig, data = broomstick_plot(open_td(file))
+    elif kind == "optimization":
         if fmt != OPT_FORMAT:
             fail(f"{file!r} is a results/sweep file, not an optimisation record; `wormti plot optimization` needs "
                  "the output of `wormti optimize` (try wob, profile, sweep or well)")

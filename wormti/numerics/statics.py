@@ -64,27 +64,43 @@ def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
 
     def fixed_point(f, x0):
         x = np.array(x0, dtype=float)
-        out = x.copy()
-        done = np.zeros(x.shape, dtype=bool)
+        out = done = None  # instances frozen at their own convergence, once some (not all) have converged
         for _ in range(200):
             x_new = f(x)
-            conv = ~done & ((x_new == x) | (np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0)))
-            out[conv] = x_new[conv]
-            done |= conv
+            conv = (x_new == x) | (np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0))
+            if done is None:
+                if conv.all():
+                    return x_new
+                if conv.any():
+                    out, done = x_new.copy(), conv
+                x = x_new
+                continue
+            new = conv & ~done
+            out[new] = x_new[new]
+            done = done | new
             if done.all():
                 return out
             x = np.where(done, x, x_new)
+        if done is None:
+            return x_new
         out[~done] = x_new[~done]
         return out
 
     def n_at(p, t):
         return contact_force(t, ka[p], kp[p], lat[p], sign)
 
+    # a straight cell's N does not depend on T (T * 0 drops out exactly): the fixed point is f(x0) itself, the
+    # value the iteration returns on its second step, so it is taken at once
+    straight = (ka == 0) & (kp == 0)
+
+    def solve(p, f, x0):
+        return f(x0) if straight[p] else fixed_point(f, x0)
+
     # bit node: -T_last + g - WOB0 - mu N(T_last) - D = 0
-    te[:, -1] = fixed_point(lambda t: g[-1] - wob - mu[:, -1] * n_at(n - 1, t) - d[-1], -wob)
+    te[:, -1] = solve(n - 1, lambda t: g[-1] - wob - mu[:, -1] * n_at(n - 1, t) - d[-1], -wob)
     for p in range(n - 2, 0, -1):
         tp = te[:, p]
-        te[:, p - 1] = fixed_point(lambda t, tp=tp, p=p: tp + g[p] - mu[:, p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
+        te[:, p - 1] = solve(p, lambda t, tp=tp, p=p: tp + g[p] - mu[:, p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
     top = te[:, 0] + g[0] - mu[:, 0] * n_at(0, te[:, 0]) - d[0]
     return te, top
 

@@ -1,0 +1,110 @@
+"""Torque-and-drag stores (HDF5): hook loads per row (bit depth x mode x friction factor) with the tension and
+contact-force profiles of each row, measured points, dimension scales and `units` on every dataset.
+
+Opens as it is with `xarray.open_dataset(path, engine="h5netcdf")`: dims `row`, `node` (profiles, NaN past
+each row's bit) and `point` (measured points, when given). Written atomically (`results._write_atomic`).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from .results import _read_checked, _write_atomic, _write_coord
+
+TD_FORMAT = "wormti-td"
+TD_FORMAT_VERSION = 1
+
+# dataset -> (dims, units, long name)
+TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
+    "friction": (("row",), "1", "friction factor (NaN: the case's own, per hole section)"),
+    "bit_depth_m": (("row",), "m", "bit depth (measured) the string is tripped to"),
+    "hook_load_n": (("row",), "N", "hook load: top tension + block weight (positive = tension)"),
+    "top_tension_n": (("row",), "N", "tension at the top of the string"),
+    "md_m": (("row", "node"), "m", "measured depth of the node (NaN past the bit)"),
+    "tension_n": (("row", "node"), "N", "node tension (positive = tension)"),
+    "normal_force_n_per_m": (("row", "node"), "N/m", "contact force per length"),
+    "measured_md_m": (("point",), "m", "measured point: bit depth"),
+    "measured_hook_load_n": (("point",), "N", "measured point: hook load"),
+    "measured_residual_n": (("point",), "N", "measured point: model minus measured hook load (calibration)"),
+}
+STRINGS = {"mode": ("row", "load case (pickup, slackoff, rotating, sliding)"),
+           "label": ("row", "line label (e.g. fitted)"),
+           "measured_mode": ("point", "measured point: load case")}
+
+
+@dataclass
+class TDStore:
+    """A torque-and-drag store's contents: `data` maps TD_SCHEMA names to arrays, `strings` STRINGS names to lists."""
+
+    data: dict[str, np.ndarray]
+    strings: dict[str, list[str]]
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def has_measured(self) -> bool:
+        return "measured_md_m" in self.data
+
+
+def write_td(path: str | Path, store: TDStore) -> Path:
+    """Write `store` to HDF5 at `path` atomically."""
+
+    def fill(f: h5py.File) -> None:
+        n_rows = len(store.strings["mode"])
+        scales = {"row": _write_coord(f, "row", np.arange(n_rows), "1", "row index"),
+                  "node": _write_coord(f, "node", np.arange(store.data["md_m"].shape[1]), "1", "node index")}
+        if "measured_md_m" in store.data:
+            scales["point"] = _write_coord(f, "point", np.arange(store.data["measured_md_m"].size), "1",
+                                           "measured point index")
+        for name, arr in store.data.items():
+            dims, units, long_name = TD_SCHEMA[name]
+            ds = f.create_dataset(name, data=np.asarray(arr, dtype=float),
+                                  compression="gzip" if np.ndim(arr) == 2 and np.size(arr) > 4096 else None)
+            ds.attrs["units"] = units
+            ds.attrs["long_name"] = long_name
+            for axis, dim in enumerate(dims):
+                ds.dims[axis].attach_scale(scales[dim])
+        for name, vals in store.strings.items():
+            dim, long_name = STRINGS[name]
+            ds = f.create_dataset(name, data=np.array(vals, dtype=object), dtype=h5py.string_dtype())
+            ds.attrs["units"] = "1"
+            ds.attrs["long_name"] = long_name
+            ds.dims[0].attach_scale(scales[dim])
+        f.attrs["format"] = TD_FORMAT
+        f.attrs["format_version"] = TD_FORMAT_VERSION
+        f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        for k, v in store.attrs.items():
+            f.attrs[k] = v
+
+    return _write_atomic(path, fill)
+
+
+def open_td(path: str | Path) -> TDStore:
+    """Read a store written by `write_td`; ResultsError naming the file when it is not one."""
+
+    def read(f: h5py.File) -> TDStore:
+        data = {k: f[k][()] for k in TD_SCHEMA if k in f}
+        for k in ("hook_load_n", "bit_depth_m", "friction", "md_m"):
+            if k not in data:
+                raise KeyError(f"missing dataset {k}")
+        strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRINGS if k in f}
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
+                 if k not in ("format", "format_version", "created")}
+        return TDStore(data, strings, attrs)
+
+    return _read_checked(path, TD_FORMAT, "torque-and-drag", read)
+
+
+def is_td(path: str | Path) -> bool:
+    """Whether `path` is a torque-and-drag store (False for anything else, readable or not)."""
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+    except OSError:
+        return False
+    return (fmt.decode() if isinstance(fmt, bytes) else fmt) == TD_FORMAT

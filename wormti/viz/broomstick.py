@@ -1,0 +1,59 @@
+"""The broomstick chart (engineering.md §13): hook load against bit depth, depth downward as engineers draw it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..io.tdstore import TDStore
+from ..units import N_TO_KN
+from .figures import PlotError, _pyplot
+
+MODE_COLORS = {"pickup": "tab:red", "slackoff": "tab:blue", "rotating": "tab:green", "sliding": "tab:purple"}
+STYLES = ("-", "--", "-.", ":")
+
+
+def broomstick_plot(store: TDStore, title: str | None = None):
+    """One line per (mode, friction factor[, label]) of hook load (kN) against bit depth (m, increasing
+    downward); measured points as markers in their mode's colour (with residuals after a calibration).
+    Returns (figure, the data behind it)."""
+    plt = _pyplot()
+    d = store.data
+    modes = store.strings["mode"]
+    labels = store.strings.get("label", [""] * len(modes))
+    fr = d["friction"]
+    if np.unique(d["bit_depth_m"]).size < 2 and not store.has_measured:
+        raise PlotError("a broomstick needs hook loads at several bit depths; rerun `wormti td` with --depths "
+                        "START:STOP:STEP")
+    fig, ax = plt.subplots(figsize=(7, 7))
+    fr_values = sorted({float(f) for f in fr if not np.isnan(f)})
+    lines = {}
+    for i, (m, lab) in enumerate(zip(modes, labels)):
+        key = (m, "case" if np.isnan(fr[i]) else float(fr[i]), lab)
+        lines.setdefault(key, []).append(i)
+    for (m, f, lab), idx in lines.items():
+        idx = np.array(idx)[np.argsort(d["bit_depth_m"][idx])]
+        style = "-" if f == "case" or lab else STYLES[fr_values.index(f) % len(STYLES)]
+        text = f"{m}, " + (lab if lab else ("case friction" if f == "case" else f"mu = {f:g}"))
+        ax.plot(d["hook_load_n"][idx] * N_TO_KN, d["bit_depth_m"][idx], style, color=MODE_COLORS.get(m, "k"),
+                lw=2.2 if lab else 1.3, marker="o" if idx.size == 1 else None, label=text)
+    data = {"mode": np.array(modes, dtype=object), "friction": fr, "label": np.array(labels, dtype=object),
+            "bit_depth_m": d["bit_depth_m"], "hook_load_kn": d["hook_load_n"] * N_TO_KN}
+    if store.has_measured:
+        mm = np.array(store.strings["measured_mode"])
+        for m in dict.fromkeys(mm.tolist()):
+            sel = mm == m
+            ax.plot(d["measured_hook_load_n"][sel] * N_TO_KN, d["measured_md_m"][sel], "x", ms=6,
+                    color=MODE_COLORS.get(m, "k"), label=f"{m}, measured")
+        data.update({"measured_mode": mm.astype(object), "measured_md_m": d["measured_md_m"],
+                     "measured_hook_load_kn": d["measured_hook_load_n"] * N_TO_KN})
+        if "measured_residual_n" in d:
+            data["measured_residual_kn"] = d["measured_residual_n"] * N_TO_KN
+    ax.invert_yaxis()
+    ax.set_xlabel("hook load (kN)")
+    ax.set_ylabel("bit depth, measured (m)")
+    ax.grid(alpha=0.3)
+    ax.set_title(title or f"broomstick — {store.attrs.get('case_name', 'case')}", fontsize=10)
+    n = len(lines) + (len(set(store.strings.get("measured_mode", []))) if store.has_measured else 0)
+    ax.legend(fontsize=7 if n > 6 else 8, loc="best")
+    fig.tight_layout()
+    return fig, data
