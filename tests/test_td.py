@@ -6,6 +6,7 @@ capstan arc is the one with a discretisation error, checked with its order.
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 
@@ -273,3 +274,141 @@ def test_existing_case_unchanged_by_block_weight_default():
     c, res = load_case(None)
     c2, res2 = load_case(None, ["drilling.block_weight_n=0"])
     assert c == c2 and "block_weight_n" in res2["drilling"] and "block_weight_n" not in res["drilling"]
+
+
+# ----------------------------------------------------------------------------- measured CSV, store, CLI, calibration
+
+from click.testing import CliRunner  # noqa: E402
+
+from wormti.analysis.tnd import calibrate  # noqa: E402
+from wormti.io.measured import read_measured_csv  # noqa: E402
+from wormti.io.tdstore import open_td  # noqa: E402
+from wormti_cli.main import cli  # noqa: E402
+
+SMALL = HOLE.replace("td_m = 2000.0", "td_m = 1500.0").replace("kickoff_m = 500.0", "kickoff_m = 300.0").replace(
+    "bottom_md_m = 800.0", "bottom_md_m = 600.0").replace("friction_dynamic = 0.15\nfriction_static = 0.2\n", "")
+KLBF = 4448.2216152605
+
+
+def synthetic_csv(path, mu=0.27, noise_n=1500.0, per_kind=None, seed=7):
+    """Hook loads made by the model itself at friction `mu` (or {cased, open}) plus Gaussian noise, in ft/klbf."""
+    c, _ = from_toml(SMALL)
+    depths = np.arange(700.0, 1501.0, 100.0)
+    rng = np.random.default_rng(seed)
+    rows = ["MD (ft)\tHook load (klbf)\tMode"]
+    for d in depths:
+        t = trip(c, d)
+        g = discretise(t)
+        nf = node_friction(t, g)
+        m = np.full(g.n_nodes, mu) if per_kind is None else nf.cased * per_kind[0] + (1 - nf.cased) * per_kind[1]
+        lc = load_cases(t, g, ("pickup", "slackoff", "rotating"), m)
+        for mode, h in zip(lc.modes, lc.hook_load_n):
+            rows.append(f"{float(d) / 0.3048!r}\t{float(h + rng.normal(0.0, noise_n)) / KLBF!r}\t{mode}")
+    path.write_text("\n".join(rows) + "\n")
+    return c
+
+
+def test_calibration_recovers_the_friction(tmp_path):
+    """Points made at mu = 0.27 with 1.5 kN noise: the fit returns 0.27 within 3 standard errors (the noise's
+    effect on the estimate), and the RMS residual is the noise's size."""
+    c = synthetic_csv(tmp_path / "m.csv")
+    meas = read_measured_csv(tmp_path / "m.csv")
+    assert meas.md_m[0] == pytest.approx(700.0, rel=1e-14) and set(meas.mode) == {"pickup", "slackoff", "rotating"}
+    cal = calibrate(c, meas)
+    for mode in ("pickup", "slackoff"):
+        mu, se = cal.friction[mode]["all"], cal.std_error[mode]["all"]
+        assert 0 < se < 0.01 and abs(mu - 0.27) < 3 * se
+        assert 500.0 < cal.rms_n[mode] < 3000.0
+    assert cal.friction["rotating"] is None
+    assert np.allclose(cal.residual_n, cal.modelled_n - meas.hook_load_n)
+
+
+def test_calibration_per_hole_kind(tmp_path):
+    """Cased 0.15, open 0.3 without noise: both returned to the solver's tolerance."""
+    c = synthetic_csv(tmp_path / "m.csv", per_kind=(0.15, 0.3), noise_n=0.0)
+    cal = calibrate(c, read_measured_csv(tmp_path / "m.csv"), per_hole_kind=True)
+    assert cal.friction["slackoff"]["cased"] == pytest.approx(0.15, abs=1e-4)
+    assert cal.friction["slackoff"]["open"] == pytest.approx(0.3, abs=1e-4)
+    with pytest.raises(InputError, match="needs both cased and open"):
+        calibrate(from_toml(SMALL, lambda r: r["well"].pop("hole"))[0], read_measured_csv(tmp_path / "m.csv"), True)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("md_m,weight_kn,mode\n1000,100,pickup\n", "no a hook-load column"),
+    ("depth,hook_load_kn,mode\n1000,100,pickup\n", "no a depth column"),
+    ("md_m;hook_load_kn\n1000;100\n", "no mode"),
+    ("md_m,hook_load_kn,mode\n1000,abc,pickup\n", "row 2: expected numbers"),
+    ("md_m,hook_load_kn,mode\n1000,100,tripping\n", "mode 'tripping' is not one of"),
+    ("md_m,hook_load_kn,mode\n", "no data rows"),
+])
+def test_bad_measured_csv(tmp_path, text, match):
+    p = tmp_path / "bad.csv"
+    p.write_text(text)
+    with pytest.raises(InputError, match=match):
+        read_measured_csv(p)
+
+
+def test_measured_csv_units(tmp_path):
+    p = tmp_path / "m.csv"
+    p.write_text("# rig data\nHook Load [kN];Bit depth (m);Operation\n100;1000;PU\n50;1000;slack-off\n")
+    m = read_measured_csv(p)
+    assert list(m.hook_load_n) == [1e5, 5e4] and list(m.md_m) == [1000.0, 1000.0]
+    assert m.mode == ("pickup", "slackoff")
+
+
+def test_cli_td_json_store_and_broomstick(tmp_path):
+    import xarray as xr
+
+    case = tmp_path / "c.toml"
+    case.write_text(SMALL)
+    synthetic_csv(tmp_path / "m.csv")
+    out, fig = tmp_path / "td.h5", tmp_path / "b.png"
+    r = CliRunner().invoke(cli, ["td", str(case), "--friction", "0.2", "--friction", "0.3", "--depths",
+                                 "1000:1500:250", "--measured", str(tmp_path / "m.csv"), "-o", str(out), "--plot",
+                                 str(fig), "--json"])
+    assert r.exit_code == 0, r.output
+    obj = json.loads(r.stdout)
+    assert len(obj["rows"]) == 3 * 2 * 3 and set(obj["rows"][0]) == {"mode", "friction", "bit_depth_m", "hook_load_n"}
+    st = open_td(out)
+    assert np.array_equal(st.data["hook_load_n"], [row["hook_load_n"] for row in obj["rows"]])
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    assert ds["tension_n"].dims == ("row", "node") and ds["tension_n"].attrs["units"] == "N"
+    assert ds["measured_hook_load_n"].dims == ("point",) and fig.exists()
+    # profiles padded with NaN past each row's bit: the 1000 m rows are shorter than the 1500 m ones
+    assert np.isnan(ds["md_m"].values[0, -1]) and not np.isnan(ds["md_m"].values[-1, -1])
+    ds.close()
+    r = CliRunner().invoke(cli, ["plot", "broomstick", str(out), "-o", str(tmp_path / "b2.png")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "b2.png").exists()
+    # the default: pickup, slackoff, rotating at TD with the case's friction
+    r = CliRunner().invoke(cli, ["td", str(case), "--json"])
+    assert [row["mode"] for row in json.loads(r.stdout)["rows"]] == ["pickup", "slackoff", "rotating"]
+
+
+def test_cli_calibrate_writes_a_case(tmp_path):
+    case = tmp_path / "c.toml"
+    case.write_text(SMALL)
+    synthetic_csv(tmp_path / "m.csv")
+    cal_toml = tmp_path / "cal.toml"
+    r = CliRunner().invoke(cli, ["td", "calibrate", str(case), str(tmp_path / "m.csv"), "-o", str(cal_toml),
+                                 "--plot", str(tmp_path / "cal.png"), "--json"])
+    assert r.exit_code == 0, r.output
+    obj = json.loads(r.stdout)
+    assert len(obj["points"]) == 27 and obj["written_mode"] == "slackoff"
+    c2, _ = load_case(cal_toml)
+    assert c2.friction.dynamic == pytest.approx(obj["friction"]["slackoff"]["all"], abs=1e-6)
+    assert (tmp_path / "cal.png").exists()
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--depths", "0:100:50"], "outside the well"),
+    (["--depths", "1000"], "START:STOP:STEP"),
+    (["--measured", "nope.csv"], "cannot read"),
+    (["--plot", "x.txt"], "must end in"),
+    (["--mode", "tripping"], "tripping"),
+])
+def test_cli_td_bad_input(tmp_path, args, match):
+    case = tmp_path / "c.toml"
+    case.write_text(SMALL)
+    r = CliRunner().invoke(cli, ["td", str(case), *args, "-o", str(tmp_path / "t.h5")])
+    assert r.exit_code == 2 and match in r.output and not (tmp_path / "t.h5").exists()
