@@ -412,3 +412,18 @@ def test_cli_td_bad_input(tmp_path, args, match):
     case.write_text(SMALL)
     r = CliRunner().invoke(cli, ["td", str(case), *args, "-o", str(tmp_path / "t.h5")])
     assert r.exit_code == 2 and match in r.output and not (tmp_path / "t.h5").exists()
+
+
+def test_the_readmes_torque_and_drag_example(tmp_path):
+    """The README's [[well.hole]] case is real input, and the README's CSV example reads."""
+    import re
+    from pathlib import Path
+
+    text = Path("README.md").read_text()
+    block = next(b for b in re.findall(r"```toml\n(.*?)```", text, flags=re.S) if b.startswith('name = "td_example"'))
+    (tmp_path / "c.toml").write_text(block)
+    c, _ = load_case(tmp_path / "c.toml")
+    assert c.well.hole[0].cased and c.drilling.block_weight_n == 350000.0
+    csv_block = re.search(r"\n```\n(MD \(ft\).*?)```", text, flags=re.S).group(1)
+    (tmp_path / "m.csv").write_text(csv_block)
+    assert read_measured_csv(tmp_path / "m.csv").mode == ("pickup", "slackoff", "rotating")

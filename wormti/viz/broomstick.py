@@ -28,12 +28,15 @@ def broomstick_plot(store: TDStore, title: str | None = None):
     fr_values = sorted({float(f) for f in fr if not np.isnan(f)})
     lines = {}
     for i, (m, lab) in enumerate(zip(modes, labels)):
-        key = (m, "case" if np.isnan(fr[i]) else float(fr[i]), lab)
-        lines.setdefault(key, []).append(i)
+        # rotating off bottom takes no axial friction: one line whatever the friction factor
+        f = "none" if m == "rotating" else "case" if np.isnan(fr[i]) else float(fr[i])
+        lines.setdefault((m, f, lab), {}).setdefault(float(d["bit_depth_m"][i]), i)
     for (m, f, lab), idx in lines.items():
-        idx = np.array(idx)[np.argsort(d["bit_depth_m"][idx])]
-        style = "-" if f == "case" or lab else STYLES[fr_values.index(f) % len(STYLES)]
-        text = f"{m}, " + (lab if lab else ("case friction" if f == "case" else f"mu = {f:g}"))
+        idx = np.array(list(idx.values()))
+        idx = idx[np.argsort(d["bit_depth_m"][idx])]
+        style = "-" if isinstance(f, str) or lab else STYLES[fr_values.index(f) % len(STYLES)]
+        what = {"case": "case friction", "none": "no axial friction"}[f] if isinstance(f, str) else f"mu = {f:g}"
+        text = f"{m}, " + (lab if lab else what)
         ax.plot(d["hook_load_n"][idx] * N_TO_KN, d["bit_depth_m"][idx], style, color=MODE_COLORS.get(m, "k"),
                 lw=2.2 if lab else 1.3, marker="o" if idx.size == 1 else None, label=text)
     data = {"mode": np.array(modes, dtype=object), "friction": fr, "label": np.array(labels, dtype=object),
