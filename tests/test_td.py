@@ -427,3 +427,12 @@ def test_the_readmes_torque_and_drag_example(tmp_path):
     csv_block = re.search(r"\n```\n(MD \(ft\).*?)```", text, flags=re.S).group(1)
     (tmp_path / "m.csv").write_text(csv_block)
     assert read_measured_csv(tmp_path / "m.csv").mode == ("pickup", "slackoff", "rotating")
+
+
+def test_cli_calibrate_bad_depth_is_refused_first(tmp_path):
+    case = tmp_path / "c.toml"
+    case.write_text(SMALL)
+    (tmp_path / "m.csv").write_text("md_m,hook_load_kn,mode\n1000,300,pickup\n1600,300,pickup\n")
+    r = CliRunner().invoke(cli, ["td", "calibrate", str(case), str(tmp_path / "m.csv"), "-o", str(tmp_path / "c.toml2"
+                                                                                                   ".toml")])
+    assert r.exit_code == 2 and "1600 m is outside the well" in r.output

@@ -22,7 +22,7 @@ from ..io.measured import Measured
 from ..io.tdstore import TDStore
 from ..model.case import Case
 from ..numerics.discretise import discretise, node_friction
-from ..numerics.loadcases import HookLoadTable, load_cases, trip
+from ..numerics.loadcases import HookLoadTable, check_bit_depth, load_cases, trip
 
 FRICTION_MODES = ("pickup", "slackoff", "sliding")
 """Modes whose hook load depends on friction (rotating off bottom does not)."""
@@ -90,6 +90,8 @@ def calibrate(case: Case, measured: Measured, per_hole_kind: bool = False) -> Ca
         if kinds != {True, False}:
             raise InputError("--per-hole-kind needs both cased and open hole in [[well.hole]] (cased = true on the "
                              "cased sections); without them fit one friction factor per mode")
+    for d in measured.md_m:
+        check_bit_depth(case, float(d))
     depths: dict[float, _Depth] = {}
     for d in np.unique(measured.md_m):
         depths[float(d)] = _Depth(case, float(d))

@@ -77,14 +77,20 @@ def load_cases(case: Case, grid: Grid, modes: Sequence[str], mu: np.ndarray | No
                      hook_load_n=top + case.drilling.block_weight_n)
 
 
-def trip(case: Case, bit_depth_m: float) -> Case:
-    """The case with its string tripped to `bit_depth_m` (engineering.md §13): the lower string sections keep
-    their lengths and the top section absorbs the change (when it is used up, the cut goes on from the top of
-    the next). The hole and trajectory stay (the hole below the bit holds no node); the tools are taken off."""
+def check_bit_depth(case: Case, bit_depth_m: float) -> None:
+    """InputError unless the string can be tripped to `bit_depth_m`: one node spacing to TD."""
     td = case.length_m
     if not (case.numerics.node_spacing_m <= bit_depth_m <= td + 1e-9):
         raise InputError(f"bit depth {bit_depth_m:g} m is outside the well: give depths from "
                          f"numerics.node_spacing_m ({case.numerics.node_spacing_m:g} m) to TD ({td:g} m)")
+
+
+def trip(case: Case, bit_depth_m: float) -> Case:
+    """The case with its string tripped to `bit_depth_m` (engineering.md §13): the lower string sections keep
+    their lengths and the top section absorbs the change (when it is used up, the cut goes on from the top of
+    the next). The hole and trajectory stay (the hole below the bit holds no node); the tools are taken off."""
+    check_bit_depth(case, bit_depth_m)
+    td = case.length_m
     if abs(bit_depth_m - td) <= 1e-9:
         return dataclasses.replace(case, tools=Tools())
     lengths = [bottom - top for top, bottom, _ in case.string.boundaries_m(td)]
@@ -138,6 +144,8 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
     for f in frictions:
         if f is not None and not (f >= 0):
             raise InputError(f"friction factor {f:g} must be >= 0")
+    for depth in depths:  # all refused before any is computed
+        check_bit_depth(case, depth)
     out: dict[str, list] = {k: [] for k in ("mode", "friction", "depth", "hook", "top", "md", "t", "fn")}
     for k, depth in enumerate(depths):
         c = trip(case, depth)
