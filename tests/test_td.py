@@ -142,10 +142,66 @@ def test_initial_state_uses_the_sections_friction():
     assert np.all(mu[g.s_m + g.h_m / 2 <= 800.0] == 0.0)
 
 
-def test_dynamics_refuses_per_section_friction():
-    c, _ = from_toml(HOLE)
-    with pytest.raises(InputError, match="not yet by the dynamic model"):
-        build_batch([c])
+DYN = """
+name = "dyn"
+[well]
+profile = "horizontal"
+td_m = 400.0
+[[well.hole]]
+bottom_md_m = 200.0
+diameter_m = 0.2445
+cased = true
+friction_static = 0.0
+friction_dynamic = 0.0
+[[well.hole]]
+diameter_m = 0.2159
+[[string.sections]]
+[numerics]
+node_spacing_m = 10.0
+time_step_s = 1e-3
+duration_s = 0.3
+settle_s = 0.0
+output_interval_s = 0.01
+[tools]
+start_s = 0.05
+[drilling]
+initial_state = "sliding"
+initial_wob_n = 10000.0
+"""
+
+
+def test_dynamics_use_the_sections_friction():
+    """Steady sliding with the tools off on a hole whose cased half has friction 0: every node keeps v = ROP,
+    the WOB stays WOB_0, and the friction each node applies is mu_d N of its own section (0 in the casing),
+    to round-off, in the reference and the Taichi kernel alike."""
+    from wormti.engine.reference import Reference
+    from wormti.simulate import run_raw
+
+    c, _ = from_toml(DYN)
+    b = build_batch([c])
+    assert b.mu_d.shape == (1, b.n_nodes) and b.mu_d[0, 0] == 0.0 and b.mu_d[0, -1] == 0.25
+    ref = Reference(b)
+    for _ in range(50):
+        v_new, _, _, wob, ff, nf = ref.step()
+    assert np.allclose(v_new, c.drilling.rop_m_s, rtol=1e-9, atol=0) and wob[0] == pytest.approx(1e4, rel=1e-9)
+    cased = b.grids[0].s_m + 5.0 <= 200.0
+    assert np.all(ff[0, cased] == 0.0)
+    assert np.allclose(ff[0], b.mu_d[0] * nf[0], rtol=1e-9, atol=0)  # uphole, mu_d N of the node's own
+    assert np.all(b.mu_d[0, ~cased][1:] == 0.25) and b.mu_d[0, ~cased][0] == 0.125  # the shoe's cell: half cased
+    raw = run_raw(b, "taichi")
+    ref_raw = Reference(b).run()
+    assert np.allclose(raw.final_v, ref_raw.final_v, rtol=1e-12, atol=1e-15)
+    assert np.allclose(raw.wob_n, 1e4, rtol=1e-9)
+
+
+def test_hole_with_the_cases_own_friction_changes_nothing():
+    """Hole sections that repeat [friction]'s coefficients give the very same batch as no hole (the per-node
+    coefficients are the same floats), so the dynamics are bit for bit those of the case without them."""
+    with_hole, _ = from_toml(DYN.replace("friction_static = 0.0\nfriction_dynamic = 0.0\n", ""))
+    without, _ = from_toml(DYN, lambda r: r["well"].pop("hole"))
+    a, b = build_batch([with_hole]), build_batch([without])
+    for name in ("mu_s", "mu_d", "r0_n", "tn0_n", "hook_load_n", "u0_top_m"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
 def test_batched_march_is_the_single_march():

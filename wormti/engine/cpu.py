@@ -39,8 +39,6 @@ from .layout import (
     H_FL,
     H_FU,
     I_FREQ,
-    I_MUD,
-    I_MUS,
     I_ROP,
     I_U0,
     I_WMAX,
@@ -70,7 +68,9 @@ from .layout import (
     N_KA,
     N_KP,
     N_LATS,
+    N_MUD,
     N_MUDN,
+    N_MUS,
     N_NF0,
     N_NS,
     N_R0,
@@ -265,7 +265,7 @@ class CpuKernel:
         self.st(g, p, N_W, w0 + tau * v_new)
 
     @ti.func
-    def interior(self, g, p, d_left, w0, mus, mud, c2m, inv_tau, tau, on, ton, ev, curved: ti.template(),
+    def interior(self, g, p, d_left, w0, inv_tau, tau, on, ton, ev, curved: ti.template(),
                  tool: ti.template(), mode: ti.template(), law: ti.template()):
         """Node p (0 < p < N-1), in place: element p's tension uses w[p], w[p+1] before either moves.
 
@@ -274,6 +274,7 @@ class CpuKernel:
         tension: its velocity, displacement and the other accumulators do not change (bit for bit).
         """
         w1 = self.ld(g, p + 1, N_W)
+        mus, mud = self.ld(g, p, N_MUS), self.ld(g, p, N_MUD)  # the node's own (its hole section's, §13)
         d_right = self.ld(g, p, N_EAH) * (w1 - w0)
         ds = d_left + d_right  # tn = tn0 + 0.5 ds is monotone in ds: the extremes of ds are recorded
         r = self.ld(g, p, N_R0) + d_right - d_left
@@ -286,6 +287,7 @@ class CpuKernel:
             if ti.static(law == 0):
                 held = all_lanes(v_old == 0.0)  # a node that moved in a lane slides: skip the rest of the test
                 if held:
+                    c2m = (mus * STICK_FACTOR) * (mus * STICK_FACTOR) * HELD_MARGIN
                     held = all_lanes((r * r <= c2m * x) & (x >= HELD_MIN_SQ))
                 if held:  # friction Q = r (v_old = 0), the contact force needs its sqrt here only
                     self.record_friction(g, p, r, ti.sqrt(x), ev, mode)
@@ -319,8 +321,6 @@ class CpuKernel:
         ti.loop_config(block_dim=1)
         for g in range(G):
             inv_tau = 1.0 / tau
-            mus, mud = self.ld_ins(g, I_MUS), self.ld_ins(g, I_MUD)
-            c2m = (mus * STICK_FACTOR) * (mus * STICK_FACTOR) * HELD_MARGIN
             kon, kev = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV)
             dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
             wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
@@ -343,6 +343,7 @@ class CpuKernel:
                 tn = self.ld(g, 0, N_TN0) + d_right
                 r = self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F)
                 v_old = self.ld(g, 0, N_V)
+                mus, mud = self.ld(g, 0, N_MUS), self.ld(g, 0, N_MUD)
                 q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
                                                self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
                                                mus, mud, law)
@@ -357,15 +358,15 @@ class CpuKernel:
                     p0, p1, kind = self.run_start[g, ri], self.run_start[g, ri + 1], self.run_kind[g, ri]
                     if kind == 0:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2m, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
                                                         False, False, mode, law)
                     elif kind == RUN_CURVED:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2m, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
                                                         True, False, mode, law)
                     else:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, mus, mud, c2m, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
                                                         True, True, mode, law)
                 # bit node against the hole bottom (spec §5, §8)
                 tn = self.ld(g, b, N_TN0) + d_left
@@ -373,6 +374,7 @@ class CpuKernel:
                 r = self.ld(g, b, N_R0) - d_left + self.ld(g, b, N_F)
                 v_old = self.ld(g, b, N_V)
                 invd = self.ld(g, b, N_INVD)
+                mus, mud = self.ld(g, b, N_MUS), self.ld(g, b, N_MUD)
                 q, nf, vfree = node_velocity(r, v_old, self.ld(g, b, N_CM), invd, tn, self.ld(g, b, N_KA),
                                                  self.ld(g, b, N_KP), self.ld(g, b, N_LATS), mus, mud, law)
                 v_new, wob, ffb = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,

@@ -45,7 +45,9 @@ from .layout import (
     N_KA,
     N_KP,
     N_LATS,
+    N_MUD,
     N_MUDN,
+    N_MUS,
     N_NF0,
     N_R0,
     N_SLOTS,
@@ -112,15 +114,16 @@ class Engine(CpuKernel, GpuKernel):
         for slot, arr in ((N_INVD, batch.inv_d), (N_CM, batch.c_minus), (N_R0, batch.r0_n), (N_EAH, batch.ea_h),
                           (N_TN0, batch.tn0_n), (N_KA, batch.ka), (N_KP, batch.kp),
                           (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
-                          (N_MUDN, batch.mu_d[:, None] * nf0),
-                          (N_STKN, batch.mu_s[:, None] * nf0 * STICK_FACTOR)):
+                          (N_MUDN, batch.mu_d * nf0), (N_STKN, batch.mu_s * nf0 * STICK_FACTOR),
+                          (N_MUS, batch.mu_s), (N_MUD, batch.mu_d)):
             nd[:G, :N, slot] = lanes(arr)
         nd[:G, :N, N_V] = lanes(np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1))
         nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
         self._put_nodes(nd)
 
         ins = np.zeros(self.ins.shape + (I_SLOTS, L))
-        for slot, arr in ((I_MUS, batch.mu_s), (I_MUD, batch.mu_d), (I_ROP, batch.rop_m_s),
+        # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
+        for slot, arr in ((I_MUS, batch.mu_s[:, 0]), (I_MUD, batch.mu_d[:, 0]), (I_ROP, batch.rop_m_s),
                           (I_FREQ, batch.freq_hz), (I_U0, batch.u0_top_m)):
             ins[:G, slot] = lanes(arr)
         ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG

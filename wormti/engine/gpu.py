@@ -13,8 +13,6 @@ from .layout import (
     H_FL,
     H_FU,
     I_FREQ,
-    I_MUD,
-    I_MUS,
     I_ROP,
     I_U0,
     I_WMAX,
@@ -31,6 +29,8 @@ from .layout import (
     K_JU,
     LANES,
     N_EAH,
+    N_MUD,
+    N_MUS,
 )
 from .physics import accumulate, bit_contact, friction_force, lane, node_velocity, set_lane, shaker_force, vmax, vmin
 
@@ -69,7 +69,6 @@ class GpuKernel:
             g = i // LANES
             ln = i % LANES
             inv_tau = 1.0 / tau
-            mus, mud = lane(self.ins, g, I_MUS, ln), lane(self.ins, g, I_MUD, ln)
             rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
             kon, kev = lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln)
             dirichlet, shape = lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln)
@@ -89,6 +88,7 @@ class GpuKernel:
             zero = ti.Vector([0.0] * NPT)
             w, v, invd, cm, r0, eah, eahl, tn0 = zero, zero, zero, zero, zero, zero, zero, zero
             ka, kp, lats = zero, zero, zero
+            mus, mud = zero, zero  # per node (hole sections, engineering.md §13)
             vmx, v2s, amx, a2s, tmx, tmn, temx, temn = zero, zero, zero, zero, zero, zero, zero, zero
             vme, v2e, ame, a2e, ffs, nfs = zero, zero, zero, zero, zero, zero
             tool = ti.Vector([0] * NPT)
@@ -99,6 +99,8 @@ class GpuKernel:
                                                          a2s, tmx, tmn, temx, temn, vme, v2e, ame, a2e, ffs, nfs))):
                     x[j] = lane(self.nd, ti.Vector([g, p]), c, ln)
                 eahl[j] = lane(self.nd, ti.Vector([g, ti.max(p - 1, 0)]), N_EAH, ln)
+                mus[j] = lane(self.nd, ti.Vector([g, p]), N_MUS, ln)
+                mud[j] = lane(self.nd, ti.Vector([g, p]), N_MUD, ln)
                 for s in range(S):
                     if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
                         tool[j] = 1
@@ -145,15 +147,15 @@ class GpuKernel:
                         if p == 0:
                             tn = tn0[j] + d_right
                             q, nf, v_new = node_velocity(r0[j] + d_right + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                         kp[j], lats[j], mus, mud, law)
-                            ff = friction_force(q, v_new, mud * nf, nf, mus, mud, v_old, law)
+                                                         kp[j], lats[j], mus[j], mud[j], law)
+                            ff = friction_force(q, v_new, mud[j] * nf, nf, mus[j], mud[j], v_old, law)
                             rec = tn
                             v_top = v_new
                         elif p == N - 1:
                             tn = tn0[j] + d_left
                             q, nfb, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                          kp[j], lats[j], mus, mud, law)
-                            v_new, wob, ff = bit_contact(q, nfb, mus, mud, vfree, v_old, invd[j], w0,
+                                                          kp[j], lats[j], mus[j], mud[j], law)
+                            v_new, wob, ff = bit_contact(q, nfb, mus[j], mud[j], vfree, v_old, invd[j], w0,
                                                          rop * ((k + 1) * tau), tau, dirichlet, law)
                             nf = nfb
                             rec = tn
@@ -163,8 +165,8 @@ class GpuKernel:
                             if tool[j]:
                                 r = r + f
                             q, nf, v_new = node_velocity(r, v_old, cm[j], invd[j], tn0[j] + 0.5 * ds, ka[j],
-                                                         kp[j], lats[j], mus, mud, law)
-                            ff = friction_force(q, v_new, mud * nf, nf, mus, mud, v_old, law)
+                                                         kp[j], lats[j], mus[j], mud[j], law)
+                            ff = friction_force(q, v_new, mud[j] * nf, nf, mus[j], mud[j], v_old, law)
                             rec = ds
                         # before the window into the first set, the window into the second (folded on the host)
                         vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,

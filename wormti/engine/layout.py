@@ -29,8 +29,8 @@ serves most batches."""
 (N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
  N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN,
  N_VMAXE, N_V2E, N_AMAXE, N_A2E, N_FFS, N_NS,
- N_KA, N_KP, N_LATS, N_NF0) = range(28)
-N_SLOTS = 28
+ N_KA, N_KP, N_LATS, N_NF0, N_MUS, N_MUD) = range(30)
+N_SLOTS = 30
 """N_VMAX .. N_A2 hold the steps of [t_on, t_end] before the evaluation window, N_VMAXE .. N_A2E the window's
 (folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15)."""
 ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2,

@@ -93,18 +93,19 @@ class Reference:
         nf = contact(tn, b.ka, b.kp, b.lat, b.sign[:, None])
         q = r + b.c_minus * self.v
         law = LAWS[b.law]
-        v_new = friction_update(q, nf, b.mu_s[:, None], b.mu_d[:, None], self.v, b.inv_d, law)
-        ff = friction_force(q, v_new, nf, b.mu_s[:, None], b.mu_d[:, None], self.v, law)
+        v_new = friction_update(q, nf, b.mu_s, b.mu_d, self.v, b.inv_d, law)
+        ff = friction_force(q, v_new, nf, b.mu_s, b.mu_d, self.v, law)
         # the bit node against the hole bottom
         qb, nb, wb = q[:, -1], nf[:, -1], self.w[:, -1]
         vfree = v_new[:, -1]
         bottom = b.rop_m_s * ((k + 1) * b.time_step_s)
         vc = (bottom - wb) / b.time_step_s
         if law == 0:  # stick_slip: against the motion the bottom imposes, held by up to mu_s N when none
-            fc = np.where(vc == 0, np.clip(qb, -b.mu_s * nb, b.mu_s * nb), b.mu_d * nb * _sgn(vc))
+            mus_b, mud_b = b.mu_s[:, -1], b.mu_d[:, -1]
+            fc = np.where(vc == 0, np.clip(qb, -mus_b * nb, mus_b * nb), mud_b * nb * _sgn(vc))
         else:  # seed_literal: Eq 11/21 as printed, from the previous step's motion
             vo = self.v[:, -1]
-            fc = _sgn(vo) * np.where(vo <= 0, b.mu_s, b.mu_d) * nb
+            fc = _sgn(vo) * np.where(vo <= 0, b.mu_s[:, -1], b.mu_d[:, -1]) * nb
         wob_c = qb - fc - vc / b.inv_d[:, -1]
         contact_on = (b.dirichlet == 1) | (wb + b.time_step_s * vfree > bottom)
         v_new[:, -1] = np.where(contact_on, vc, vfree)

@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.case import Case, Fluid, n_elements
 from ..model.tools import PULSE_SHAPES, Tools
-from .discretise import Grid, discretise, shaker_table, warn_resolution, warn_rounding
+from .discretise import Grid, discretise, node_friction, shaker_table, warn_resolution, warn_rounding
 from .statics import StaticState, initial_velocity_m_s, solve_initial_state
 
 LAWS = {"stick_slip": 0, "seed_literal": 1}
@@ -45,8 +45,8 @@ class Batch:
     lat: np.ndarray
     mass_kg: np.ndarray
     # (B,) per instance
-    mu_s: np.ndarray
-    mu_d: np.ndarray
+    mu_s: np.ndarray   # (B, N) static friction per node (per hole section)
+    mu_d: np.ndarray   # (B, N) dynamic friction per node
     sign: np.ndarray                # +1 physical, -1 seed reading of the contact force
     dirichlet: np.ndarray           # int32: 1 = bit forced to ROP t
     rop_m_s: np.ndarray
@@ -138,17 +138,12 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     if not cases:
         raise InputError("a batch needs at least one case")
     baseline = baseline or [False] * len(cases)
-    grids, tables, stats = [], [], []
+    grids, tables, stats, frictions = [], [], [], []
     # a grid depends on the geometry and numerics only; its static state also on friction and initial WOB
     grid_cache: dict[tuple, Grid] = {}
     stat_cache: dict[tuple, StaticState] = {}
     checked: set[tuple] = set()
     for c in cases:
-        if any(h.friction_static is not None or h.friction_dynamic is not None for h in c.well.hole):
-            # the initial state would take them and the kernels not: the string would not start at rest
-            raise InputError("well.hole: friction coefficients per hole section are used by the torque-and-drag "
-                             "load cases (`wormti td`) but not yet by the dynamic model; remove friction_static / "
-                             "friction_dynamic from [[well.hole]] to run it (give [friction] instead)")
         key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
         skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2)
         if key not in grid_cache:
@@ -164,6 +159,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
                 checked.add(what)
         grids.append(g)
         stats.append(stat_cache[skey])
+        frictions.append(node_friction(c, g))  # per hole section (engineering.md §13), as the initial state
         tables.append(shaker_table(c, g))
     if len({batch_key(c) for c in cases}) != 1:
         raise InputError("instances of one batch must share node count, time step, duration, output interval "
@@ -208,7 +204,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         inv_d=1.0 / (mass / tau + damp / 2), c_minus=mass / tau - damp / 2, r0_n=arr(r0), ea_h=arr(ea),
         tn0_n=arr(lambda i: stats[i].node_tension_n), ka=arr(lambda i: grids[i].ka_cell),
         kp=arr(lambda i: grids[i].kp_cell), lat=arr(lambda i: grids[i].lateral_weight_n), mass_kg=mass,
-        mu_s=np.array([c.friction.static for c in cases]), mu_d=np.array([c.friction.dynamic for c in cases]),
+        mu_s=arr(lambda i: frictions[i].mu_s), mu_d=arr(lambda i: frictions[i].mu_d),
         sign=np.array([c.friction.sign for c in cases]),
         dirichlet=np.array([c.drilling.bit_bc == "dirichlet" for c in cases], dtype=np.int32),
         rop_m_s=np.array([c.drilling.rop_m_s for c in cases]),

@@ -177,7 +177,12 @@ def node_friction(case: Case, grid: Grid) -> NodeFriction:
         mu_d += d_i * ln
         cased += float(sec.cased) * ln
     cell = hi - lo
-    return NodeFriction(mu_s / cell, mu_d / cell, cased / cell)
+    mu_s, mu_d, cased = mu_s / cell, mu_d / cell, cased / cell
+    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
+        whole = ln == cell  # a cell inside one section takes its coefficients exactly (no (a b) / b rounding)
+        s_i, d_i = case.hole_friction(sec)
+        mu_s[whole], mu_d[whole], cased[whole] = s_i, d_i, float(sec.cased)
+    return NodeFriction(mu_s, mu_d, cased)
 
 
 @dataclass(frozen=True)
