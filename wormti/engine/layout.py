@@ -18,8 +18,9 @@ SAMPLES_PER_CHUNK = 256
 LANES = 4
 """Instances per SIMD group (4 doubles = one AVX2 register)."""
 MAX_BLOCK_THREADS = 512
-"""Default cap on threads per block: each thread holds ~21 float64 per node in registers (65536 32-bit
-registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA)."""
+"""Default cap on threads per block: each thread holds ~23 float64 per node in registers (65536 32-bit
+registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA; the two per-node
+friction coefficients of §13 added two, not yet timed on a CUDA device)."""
 STICK_FACTOR = 1.0 + STICK_TOLERANCE
 MIN_CAPACITY = (32, 1024, 8)
 """An engine's smallest (instances, nodes, shakers): generous, so one engine (one set of compiled kernels)
