@@ -134,7 +134,9 @@ class Results:
             "hook_load_n": batch.hook_load_n, "top_force_n": batch.top_force_n,
             "top_displacement_initial_m": batch.u0_top_m,
             "is_baseline": batch.is_baseline.astype(np.int8), "baseline_index": np.asarray(baseline_index),
-            "friction_static": batch.mu_s, "friction_dynamic": batch.mu_d,
+            # the case's [friction] (the batch's are per node, engineering.md §13)
+            "friction_static": np.array([c.friction.static for c in batch.cases]),
+            "friction_dynamic": np.array([c.friction.dynamic for c in batch.cases]),
             "pressure_amplitude_pa": np.array([c.tools.pressure_amplitude_pa if c.tools.active else 0.0
                                                for c in cases]),
             "frequency_hz": np.array([c.tools.frequency_hz for c in cases]),
