@@ -14,6 +14,7 @@ from .plot import plot
 from .reproduce import reproduce
 from .run import bench, run, statics
 from .sweep import info, sweep, table
+from .td import td
 from .verify import verify
 
 
@@ -36,6 +37,7 @@ cli.add_command(optimize)
 cli.add_command(plot)
 cli.add_command(reproduce)
 cli.add_command(verify)
+cli.add_command(td)
 
 
 def main() -> None:

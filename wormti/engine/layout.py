@@ -18,8 +18,9 @@ SAMPLES_PER_CHUNK = 256
 LANES = 4
 """Instances per SIMD group (4 doubles = one AVX2 register)."""
 MAX_BLOCK_THREADS = 512
-"""Default cap on threads per block: each thread holds ~21 float64 per node in registers (65536 32-bit
-registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA)."""
+"""Default cap on threads per block: each thread holds ~23 float64 per node in registers (65536 32-bit
+registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA; the two per-node
+friction coefficients of §13 added two, not yet timed on a CUDA device)."""
 STICK_FACTOR = 1.0 + STICK_TOLERANCE
 MIN_CAPACITY = (32, 1024, 8)
 """An engine's smallest (instances, nodes, shakers): generous, so one engine (one set of compiled kernels)
@@ -29,8 +30,8 @@ serves most batches."""
 (N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
  N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS,
  N_VMAXE, N_V2E, N_AMAXE, N_A2E,
- N_KA, N_KP, N_LATS, N_NF0) = range(28)
-N_SLOTS = 28
+ N_KA, N_KP, N_LATS, N_NF0, N_MUS, N_MUD) = range(30)
+N_SLOTS = 30
 """N_VMAX .. N_A2 hold the steps of [t_on, t_end] before the evaluation window, N_VMAXE .. N_A2E the window's
 (folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15), next
 to the window's tension pair: a held node touches one more cache line, not two. In straight hole the contact force

@@ -22,7 +22,7 @@ from ..errors import InputError
 from .case import Case, Drilling, Fluid, Friction, Numerics, check_stability
 from .drillstring import DrillString, Section
 from .tools import Tools
-from .well import Well, read_survey_csv
+from .well import HoleSection, Well, read_survey_csv
 
 _NUM = (int, float)
 _NUMSTR = (str, int, float)
@@ -35,7 +35,7 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
     "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM},
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,)},
     "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR,
-                 "initial_state": (str,)},
+                 "initial_state": (str,), "block_weight_n": _NUM},
     "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_above_bit_m": (list,),
               "shaker_length_m": _NUM,
               "carrying_area_m2": _NUMSTR, "pressure_amplitude_pa": _NUM, "frequency_hz": _NUM, "start_s": _NUM,
@@ -46,6 +46,12 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
 SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "weight_kg_per_m": _NUM,
                                               "density_kg_m3": _NUM, "youngs_modulus_pa": _NUM, "grade": (str,),
                                               "yield_strength_pa": _NUM}
+HOLE_TYPES: dict[str, tuple[type, ...]] = {"bottom_md_m": _NUM, "diameter_m": _NUM, "cased": (bool,),
+                                           "friction_static": _NUM, "friction_dynamic": _NUM}
+"""Keys of each `[[well.hole]]` table (engineering.md §13); those whose default is None are optional."""
+OPTIONAL_KEYS = {("drilling", "block_weight_n")}
+"""Keys added after case hashes were first recorded: written into the resolved form only when given, so a case
+that does not use them resolves (and hashes) exactly as before. `[[well.hole]]` is treated the same way."""
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,
            "numerics": Numerics}
 FILE_UNITS: dict[str, tuple[str, float]] = {
@@ -86,6 +92,7 @@ def _schema(cls, types: dict[str, tuple[type, ...]], required=()) -> dict[str, t
 SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
     sec: _schema(CLASSES[sec], t, REQUIRED.get(sec, ())) for sec, t in TYPES.items()}
 SECTION_SCHEMA: dict[str, tuple[tuple[type, ...], Any]] = _schema(Section, SECTION_TYPES, ("length_m",))
+HOLE_SCHEMA: dict[str, tuple[tuple[type, ...], Any]] = _schema(HoleSection, HOLE_TYPES)
 TOP_KEYS = ("name", "well", "string", *[k for k in SCHEMA if k != "well"])
 
 DEFAULT_CASE_TOML = """\
@@ -133,7 +140,7 @@ def _check_type(where: str, value: Any, types: tuple[type, ...]) -> Any:
             value = units.key_value(where, value)
         except InputError as exc:
             raise CaseError(str(exc)) from None
-    if isinstance(value, bool) or not isinstance(value, types):
+    if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
         names = " or ".join(dict.fromkeys("number" if t in _NUM else t.__name__ for t in types))
         hint = " (write numbers without quotes)" if isinstance(value, str) and "number" in names else ""
         raise CaseError(f"{where}: expected {names}, got {value!r}{hint}")
@@ -147,18 +154,20 @@ def _numeric(text: str) -> bool:
 
 
 def _resolve_table(where: str, table: str, given: dict[str, Any], schema: dict[str, tuple[tuple[type, ...], Any]],
-                   required: tuple[str, ...] = (), other_tables: bool = False,
-                   no_default: tuple[str, ...] = ()) -> dict[str, Any]:
+                   required: tuple[str, ...] = (), other_tables: bool = False, no_default: tuple[str, ...] = (),
+                   extra: tuple[str, ...] = ()) -> dict[str, Any]:
     """One table of a case file checked against its schema (keys, types; quantity strings converted) with its
     defaults filled in. A key without a default is required when listed in `required`, else optional (left
-    out); keys in `no_default` get none. `other_tables`: an unknown key also suggests another table's key."""
+    out); keys in `no_default` get none. `other_tables`: an unknown key also suggests another table's key.
+    `extra`: names of the sub-tables the caller resolves (e.g. well.hole), allowed and named in the message."""
     for key in given:
         if key not in schema:  # a close name in this table, else the same name in another
-            hint = _closest(key, schema)
+            hint = _closest(key, [*schema, *extra])
             if not hint and other_tables:
                 other = _suggest_key(f"{where}.{key}").strip()
                 hint = f" ({other})" if other else ""
-            raise CaseError(f"unknown key {where}.{key}{hint}; allowed in {table}: {', '.join(schema)}")
+            allowed = [*schema, *(f"[[{where}.{e}]]" for e in extra)]
+            raise CaseError(f"unknown key {where}.{key}{hint}; allowed in {table}: {', '.join(allowed)}")
     res = {}
     for key, (types, default) in schema.items():
         if key in given:
@@ -185,7 +194,12 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
         given = raw.get(sec, {})
         if not isinstance(given, dict):
             raise CaseError(f"[{sec}] must be a table")
-        out[sec] = _resolve_table(sec, f"[{sec}]", given, schema, REQUIRED.get(sec, ()), other_tables=True)
+        extra = ("hole",) if sec == "well" else ()
+        out[sec] = _resolve_table(sec, f"[{sec}]", {k: v for k, v in given.items() if k not in extra}, schema,
+                                  REQUIRED.get(sec, ()), other_tables=True,
+                                  no_default=tuple(k for s_, k in OPTIONAL_KEYS if s_ == sec), extra=extra)
+        if "hole" in extra and "hole" in given:
+            out[sec]["hole"] = _resolve_list("well.hole", given["hole"], HOLE_SCHEMA, "[[well.hole]]")
         if sec == "tools" and given.get("shaker_above_bit_m") and given.get("shaker_positions_m"):
             raise CaseError("tools.shaker_positions_m (measured depths) and tools.shaker_above_bit_m (distances "
                             "above the bit) say the same thing; give one of them")
@@ -196,21 +210,30 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
         if key != "sections":
             raise CaseError(f"unknown key string.{key}{_closest(key, ['sections'])}; use [[string.sections]]")
     sections = string.get("sections", [{}])
-    if not isinstance(sections, list) or not sections:
-        raise CaseError("string.sections: give at least one [[string.sections]] table")
-    res_secs = []
-    for i, s in enumerate(sections):
-        if not isinstance(s, dict):
-            raise CaseError(f"string.sections[{i}] must be a table")
-        if "weight_kg_per_m" in s and "id_m" in s:
+    for i, sec in enumerate(sections if isinstance(sections, list) else []):
+        if isinstance(sec, dict) and "weight_kg_per_m" in sec and "id_m" in sec:
             raise CaseError(f"string.sections[{i}]: give id_m or weight_kg_per_m (the ID is derived from the "
                             "weight), not both")
-        res_secs.append(_resolve_table(f"string.sections[{i}]", "a section", s, SECTION_SCHEMA,
-                                       no_default=("id_m",) if "weight_kg_per_m" in s else ()))
-    out["string"] = {"sections": res_secs}
+    out["string"] = {"sections": _resolve_list(
+        "string.sections", sections, SECTION_SCHEMA, "[[string.sections]]",
+        no_default=lambda t: ("id_m",) if "weight_kg_per_m" in t else ())}
     for key in ("shaker_positions_m", "shaker_above_bit_m"):
         if key in out["tools"]:
             out["tools"][key] = [_check_type(f"tools.{key}[{i}]", x, _NUM) for i, x in enumerate(out["tools"][key])]
+    return out
+
+
+def _resolve_list(where: str, tables: Any, schema: dict[str, tuple[tuple[type, ...], Any]], form: str,
+                  no_default=lambda table: ()) -> list:
+    """Resolve an array of tables (`[[string.sections]]`, `[[well.hole]]`), each by `_resolve_table`: keys and
+    types checked, defaults filled; a key whose default is None stays absent (optional)."""
+    if not isinstance(tables, list) or not tables:
+        raise CaseError(f"{where}: give at least one {form} table")
+    out = []
+    for i, t in enumerate(tables):
+        if not isinstance(t, dict):
+            raise CaseError(f"{where}[{i}] must be a table")
+        out.append(_resolve_table(f"{where}[{i}]", form, t, schema, no_default=no_default(t)))
     return out
 
 
@@ -234,6 +257,7 @@ def build_case(res: dict[str, Any]) -> Case:
             landing_inc_rad=w["landing_inc_deg"] * units.DEG_TO_RAD,
             azimuth_rad=w["azimuth_deg"] * units.DEG_TO_RAD,
             survey=survey,
+            hole=tuple(HoleSection(**h) for h in w.get("hole", ())),
         )
         t = dict(res["tools"])
         above = t.pop("shaker_above_bit_m", None)
