@@ -205,7 +205,7 @@ def test_the_readmes_case_and_sweep_examples_load(tmp_path):
     opt = next(b for b in blocks if b.startswith('name = "optimize_erd"'))
     prob = load_problem(write(tmp_path, opt, "opt.toml"))
     assert list(prob.start_m) == [1219.2, 2133.6, 3048.0] and prob.limits.min_spacing_m == 9.144
-    assert len(blocks) == 5  # every TOML block of the README is loaded above
+    assert len(blocks) == 6  # every TOML block of the README is loaded: above, and the [[well.hole]] case in test_td
 
 
 def test_numerics_warnings_come_once_with_the_run():

@@ -492,3 +492,17 @@ def test_cli_calibrate_bad_depth_is_refused_first(tmp_path):
     r = CliRunner().invoke(cli, ["td", "calibrate", str(case), str(tmp_path / "m.csv"), "-o", str(tmp_path / "c.toml2"
                                                                                                    ".toml")])
     assert r.exit_code == 2 and "1600 m is outside the well" in r.output
+
+
+def test_td_in_field_units():
+    """`wormti td --units field` prints feet and klbf (the --json rows stay SI)."""
+    args = ["td", "--set", "well.td_m=600", "--set", "tools.shaker_positions_m=[200.0, 400.0]", "--mode", "pickup"]
+    si = CliRunner().invoke(cli, [*args, "--json"])
+    field = CliRunner().invoke(cli, [*args, "--units", "field"])
+    assert si.exit_code == 0 and field.exit_code == 0, (si.output, field.output)
+    row = json.loads(si.stdout)["rows"][0]
+    line = next(ln for ln in field.stdout.splitlines() if ln.strip().startswith("pickup"))
+    depth_ft, hook_klbf = (float(x) for x in line.split()[2:4])
+    assert "bit depth (ft)" in field.stdout and "hook load (klbf)" in field.stdout
+    assert depth_ft == pytest.approx(row["bit_depth_m"] / 0.3048, abs=0.05)  # printed to 0.1 ft
+    assert hook_klbf == pytest.approx(row["hook_load_n"] / 4448.2216152605, abs=0.05)  # printed to 0.1 klbf

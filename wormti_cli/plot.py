@@ -93,7 +93,7 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
 
         if selects:
             fail("--select does not apply to broomstick plots")
-        fig, data = broomstick_plot(open_td(file))
+        fig, data = broomstick_plot(open_td(file), units=unit_system)
     elif kind == "optimization":
         if fmt != OPT_FORMAT:
             fail(f"{file!r} is a results/sweep file, not an optimisation record; `wormti plot optimization` needs "

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
-from .common import case_options, emit_json, fail, handles_errors, json_option, progress_bar
+from wormti.units import display_unit
+
+from .common import case_options, emit_json, fail, handles_errors, json_option, progress_bar, units_option
 
 DEFAULT_ACTION = "loads"
 
@@ -33,11 +35,11 @@ def td() -> None:
     """
 
 
-def _figure(store, path: Path) -> None:
+def _figure(store, path: Path, units: str = "si") -> None:
     from wormti.viz.broomstick import broomstick_plot
     from wormti.viz.figures import save_figure
 
-    fig, _ = broomstick_plot(store)
+    fig, _ = broomstick_plot(store, units=units)
     save_figure(fig, path)
 
 
@@ -81,9 +83,10 @@ def _attrs(case, res) -> dict:
               help="Store (HDF5) with the tension and contact-force profile of every row.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
               help="Draw the broomstick (hook load against bit depth) to this figure (.png, .svg, .pdf).")
+@units_option
 @json_option
 @handles_errors
-def loads(case_file, sets, modes, frictions, depths, measured, output, plot, as_json):
+def loads(case_file, sets, modes, frictions, depths, measured, output, plot, unit_system, as_json):
     """Hook loads of CASE_FILE (default: the built-in case) by load case, friction factor and bit depth.
 
     The hook load is the top tension plus drilling.block_weight_n (positive = tension). `wormti td calibrate`
@@ -108,19 +111,20 @@ def loads(case_file, sets, modes, frictions, depths, measured, output, plot, as_
     if output is not None:
         write_td(output, store)
     if plot is not None:
-        _figure(store, Path(plot))
+        _figure(store, Path(plot), unit_system)
     if as_json:
         emit_json({"case": case.name, "block_weight_n": case.drilling.block_weight_n, "modes": list(modes),
                    "frictions": [f for f in fr], "bit_depths_m": sorted(set(table.bit_depth_m.tolist())),
                    "rows": table.rows(), "store": None if output is None else str(output),
                    "figure": None if plot is None else str(plot)})
         return
-    block_kn = case.drilling.block_weight_n * 1e-3
-    click.echo(f"case        {case.name}: hook load = top tension + block weight {block_kn:g} kN (positive = tension)")
-    click.echo("   mode       friction   bit depth (m)   hook load (kN)")
+    (fu, ff), (lu, lf) = display_unit("N", unit_system), display_unit("m", unit_system)
+    click.echo(f"case        {case.name}: hook load = top tension + block weight "
+               f"{case.drilling.block_weight_n * ff:g} {fu} (positive = tension)")
+    click.echo(f"   mode       friction   {'bit depth (' + lu + ')':>13}   {'hook load (' + fu + ')':>14}")
     for r in table.rows():
         f = "case" if r["friction"] is None else f"{r['friction']:g}"
-        click.echo(f"   {r['mode']:<10} {f:>8}   {r['bit_depth_m']:13.1f}   {r['hook_load_n'] * 1e-3:14.1f}")
+        click.echo(f"   {r['mode']:<10} {f:>8}   {r['bit_depth_m'] * lf:13.1f}   {r['hook_load_n'] * ff:14.1f}")
     if output is not None:
         click.echo(f"store       {output}")
     if plot is not None:
@@ -139,9 +143,10 @@ def loads(case_file, sets, modes, frictions, depths, measured, output, plot, as_
               help="Also write the fitted lines, measured points and residuals as a torque-and-drag store (HDF5).")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
               help="Draw the broomstick with the fitted lines and the measured points (.png, .svg, .pdf).")
+@units_option
 @json_option
 @handles_errors
-def calibrate(case_file, measured_csv, sets, per_hole_kind, output, store, plot, as_json):
+def calibrate(case_file, measured_csv, sets, per_hole_kind, output, store, plot, unit_system, as_json):
     """Fit the friction factor per load case of CASE_FILE to the hook loads of MEASURED_CSV (least squares),
     with the residual of every point and the RMS error."""
     import numpy as np
@@ -190,7 +195,7 @@ def calibrate(case_file, measured_csv, sets, per_hole_kind, output, store, plot,
         if store is not None:
             write_td(store, st)
         if plot is not None:
-            _figure(st, Path(plot))
+            _figure(st, Path(plot), unit_system)
     points = [{"mode": m, "bit_depth_m": float(d), "measured_n": float(h), "modelled_n": float(x),
                "residual_n": float(r)}
               for m, d, h, x, r in zip(meas.mode, meas.md_m, meas.hook_load_n, cal.modelled_n, cal.residual_n)]
@@ -200,20 +205,22 @@ def calibrate(case_file, measured_csv, sets, per_hole_kind, output, store, plot,
                    "points": points, "calibrated_case": None if output is None else str(output),
                    "written_mode": mode_used, "store": store, "figure": plot})
         return
+    (fu, ff), (lu, lf) = display_unit("N", unit_system), display_unit("m", unit_system)
     click.echo(f"case        {case.name}: {len(points)} measured points from {measured_csv}")
     for mode, fit in cal.friction.items():
         n = cal.points[mode]
         if fit is None:
-            click.echo(f"{mode:<11} no axial friction off bottom; RMS {cal.rms_n[mode] * 1e-3:.2f} kN over {n} points")
+            click.echo(f"{mode:<11} no axial friction off bottom; RMS {cal.rms_n[mode] * ff:.2f} {fu} over {n} points")
             continue
         se = cal.std_error[mode]
         vals = ", ".join(f"{k} {v:.4f} +- {se[k]:.4f}" for k, v in fit.items())
-        click.echo(f"{mode:<11} friction {vals}; RMS {cal.rms_n[mode] * 1e-3:.2f} kN over {n} points")
-    click.echo(f"RMS error   {cal.rms_total_n * 1e-3:.2f} kN (all points)")
-    click.echo("   mode       bit depth (m)   measured (kN)   model (kN)   residual (kN)")
+        click.echo(f"{mode:<11} friction {vals}; RMS {cal.rms_n[mode] * ff:.2f} {fu} over {n} points")
+    click.echo(f"RMS error   {cal.rms_total_n * ff:.2f} {fu} (all points)")
+    click.echo(f"   mode       {'bit depth (' + lu + ')':>13}   {'measured (' + fu + ')':>13}   "
+               f"{'model (' + fu + ')':>10}   {'residual (' + fu + ')':>13}")
     for p in points:
-        click.echo(f"   {p['mode']:<10} {p['bit_depth_m']:13.1f}   {p['measured_n'] * 1e-3:13.1f}   "
-                   f"{p['modelled_n'] * 1e-3:10.1f}   {p['residual_n'] * 1e-3:13.2f}")
+        click.echo(f"   {p['mode']:<10} {p['bit_depth_m'] * lf:13.1f}   {p['measured_n'] * ff:13.1f}   "
+                   f"{p['modelled_n'] * ff:10.1f}   {p['residual_n'] * ff:13.2f}")
     if output is not None:
         click.echo(f"calibrated  {output}  ({mode_used} friction as the dynamic coefficient)")
     if store is not None:

@@ -5,18 +5,19 @@ from __future__ import annotations
 import numpy as np
 
 from ..io.tdstore import TDStore
-from ..units import N_TO_KN
+from ..units import display_unit
 from .figures import PlotError, _pyplot
 
 MODE_COLORS = {"pickup": "tab:red", "slackoff": "tab:blue", "rotating": "tab:green", "sliding": "tab:purple"}
 STYLES = ("-", "--", "-.", ":")
 
 
-def broomstick_plot(store: TDStore, title: str | None = None):
-    """One line per (mode, friction factor[, label]) of hook load (kN) against bit depth (m, increasing
-    downward); measured points as markers in their mode's colour (with residuals after a calibration).
-    Returns (figure, the data behind it)."""
+def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si"):
+    """One line per (mode, friction factor[, label]) of hook load against bit depth (increasing downward), in
+    `units` (si: kN and m; field: klbf and ft); measured points as markers in their mode's colour (with
+    residuals after a calibration). Returns (figure, the data behind it, SI)."""
     plt = _pyplot()
+    (fu, ff), (lu, lf) = display_unit("N", units), display_unit("m", units)
     d = store.data
     modes = store.strings["mode"]
     labels = store.strings.get("label", [""] * len(modes))
@@ -37,23 +38,23 @@ def broomstick_plot(store: TDStore, title: str | None = None):
         style = "-" if isinstance(f, str) or lab else STYLES[fr_values.index(f) % len(STYLES)]
         what = {"case": "case friction", "none": "no axial friction"}[f] if isinstance(f, str) else f"mu = {f:g}"
         text = f"{m}, " + (lab if lab else what)
-        ax.plot(d["hook_load_n"][idx] * N_TO_KN, d["bit_depth_m"][idx], style, color=MODE_COLORS.get(m, "k"),
+        ax.plot(d["hook_load_n"][idx] * ff, d["bit_depth_m"][idx] * lf, style, color=MODE_COLORS.get(m, "k"),
                 lw=2.2 if lab else 1.3, marker="o" if idx.size == 1 else None, label=text)
     data = {"mode": np.array(modes, dtype=object), "friction": fr, "label": np.array(labels, dtype=object),
-            "bit_depth_m": d["bit_depth_m"], "hook_load_kn": d["hook_load_n"] * N_TO_KN}
+            "bit_depth_m": d["bit_depth_m"], "hook_load_n": d["hook_load_n"]}
     if store.has_measured:
         mm = np.array(store.strings["measured_mode"])
         for m in dict.fromkeys(mm.tolist()):
             sel = mm == m
-            ax.plot(d["measured_hook_load_n"][sel] * N_TO_KN, d["measured_md_m"][sel], "x", ms=6,
+            ax.plot(d["measured_hook_load_n"][sel] * ff, d["measured_md_m"][sel] * lf, "x", ms=6,
                     color=MODE_COLORS.get(m, "k"), label=f"{m}, measured")
         data.update({"measured_mode": mm.astype(object), "measured_md_m": d["measured_md_m"],
-                     "measured_hook_load_kn": d["measured_hook_load_n"] * N_TO_KN})
+                     "measured_hook_load_n": d["measured_hook_load_n"]})
         if "measured_residual_n" in d:
-            data["measured_residual_kn"] = d["measured_residual_n"] * N_TO_KN
+            data["measured_residual_n"] = d["measured_residual_n"]
     ax.invert_yaxis()
-    ax.set_xlabel("hook load (kN)")
-    ax.set_ylabel("bit depth, measured (m)")
+    ax.set_xlabel(f"hook load ({fu})")
+    ax.set_ylabel(f"bit depth, measured ({lu})")
     ax.grid(alpha=0.3)
     ax.set_title(title or f"broomstick — {store.attrs.get('case_name', 'case')}", fontsize=10)
     n = len(lines) + (len(set(store.strings.get("measured_mode", []))) if store.has_measured else 0)
