@@ -8,7 +8,6 @@ with `#` are comments.
 
 from __future__ import annotations
 
-import csv
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..units import FT_TO_M, LBF_TO_N
+from ..units import FT_TO_M, LBF_TO_N, split_rows
 
 MEASURED_MODES = ("pickup", "slackoff", "rotating", "sliding")
 EXPECTED = "md_m or md_ft, hook_load_n, hook_load_kn or hook_load_klbf, and mode"
@@ -54,11 +53,9 @@ def read_measured_csv(path: str | Path) -> Measured:
         raise InputError(f"measured CSV {str(path)!r}: cannot read it ({exc.strerror}); check the path") from None
     except UnicodeDecodeError:
         raise InputError(f"measured CSV {str(path)!r} is not a text file; give a CSV with columns {EXPECTED}") from None
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if len(lines) < 2:
+    rows = split_rows(text)  # the survey reader's: separator detected, decimal commas with semicolons
+    if len(rows) < 2:
         raise InputError(f"measured CSV {str(path)!r} has no data rows; it needs a header ({EXPECTED}) and rows")
-    delim = max(",\t;", key=lines[0].count) if any(d in lines[0] for d in ",\t;") else ","
-    rows = list(csv.reader(lines, delimiter=delim))
     keys = [_key(h) for h in rows[0]]
     cols: dict[str, tuple[int, float]] = {}
     for i, k in enumerate(keys):
@@ -81,7 +78,7 @@ def read_measured_csv(path: str | Path) -> Measured:
             raw_mode = row[cols["mode"][0]]
         except (IndexError, ValueError):
             raise InputError(f"measured CSV {str(path)!r} row {lineno}: expected numbers for depth and hook load and "
-                             f"a mode, got {delim.join(row)!r}") from None
+                             f"a mode, got {','.join(row)!r}") from None
         m = _MODE_SPELLINGS.get(_key(raw_mode))
         if m is None:
             raise InputError(f"measured CSV {str(path)!r} row {lineno}: mode {raw_mode!r} is not one of "
