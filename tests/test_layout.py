@@ -4,6 +4,7 @@ layer on top, the Taichi runtime re-initialises only on a real change, and the s
 from __future__ import annotations
 
 import ast
+import functools
 import os
 import subprocess
 import sys
@@ -35,6 +36,7 @@ ROOMS = {"taichi": ("wormti.engine",), "h5py": ("wormti.io",), "matplotlib": ("w
 """Heavy libraries and the only places that may import them."""
 
 
+@functools.cache
 def _modules() -> dict[str, Path]:
     out = {}
     for pkg in ("wormti", "wormti_paper", "wormti_cli"):

@@ -125,12 +125,8 @@ def test_a_resume_reuses_the_batch_size_it_was_started_with(tmp_path):
     assert res.exit_code == 0, res.output
     info = json.loads(res.stdout)
     assert info["batches"] == n_batches and info["batches_run"] == n_batches - 1
-    # the same store as one uninterrupted run with another batch size (the engine is batch-invariant)
-    ref = tmp_path / "ref.h5"
-    assert invoke("sweep", p, "-o", ref, "--no-plot", "--batch-size", "7").exit_code == 0
-    a, b = open_results(out), open_results(ref)
-    for k in ("wob_n", "delta_wob_n", "max_tension_n"):
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    # the resumed store is complete (that it equals an uninterrupted run is test_sweep's resume test)
+    assert open_results(out).attrs["complete"] == 1 and np.all(np.isfinite(open_results(out)["wob_mean_n"]))
 
 
 def test_force_discards_the_finished_batches_of_another_batch_size(tmp_path):
@@ -144,7 +140,7 @@ def test_a_second_writer_is_refused_and_the_first_completes(tmp_path):
     """Two processes writing one sweep store: the second is refused in one line naming the store (exit 2) while
     the first runs, and the first completes undisturbed."""
     p = tmp_path / "s.toml"
-    p.write_text(textwrap.dedent(SWEEP).replace('"numerics.duration_s" = 0.8', '"numerics.duration_s" = 6.0'))
+    p.write_text(textwrap.dedent(SWEEP).replace('"numerics.duration_s" = 0.8', '"numerics.duration_s" = 3.0'))
     out = tmp_path / "s.h5"
     first = subprocess.Popen([sys.executable, "-m", "wormti_cli.main", "sweep", str(p), "-o", str(out),
                               "--batch-size", "1", "--no-plot", "--json", "--threads", "1"],
