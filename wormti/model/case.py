@@ -12,6 +12,9 @@ from .well import Well
 
 FRICTION_LAWS = ("stick_slip", "seed_literal")
 NORMAL_FORCE_SIGNS = ("physical", "seed")
+BUCKLING_CONTACTS = ("none", "helical")
+"""`friction.buckling_contact`: "helical" adds Mitchell's helical contact force where the compression exceeds the
+helical limit (engineering.md §14)."""
 BIT_BCS = ("unilateral", "dirichlet")
 INITIAL_STATES = ("static_limit", "sliding")
 """Starting protocols (engineering.md §11): the paper's impending slack-off, or steady sliding at the ROP."""
@@ -41,6 +44,7 @@ class Friction:
     dynamic: float = 0.25
     law: str = "stick_slip"
     normal_force_sign: str = "physical"
+    buckling_contact: str = "none"
 
     def __post_init__(self) -> None:
         if not (self.static >= 0 and self.dynamic >= 0):
@@ -56,6 +60,10 @@ class Friction:
             raise InputError(
                 f"friction.normal_force_sign: {self.normal_force_sign!r} is not one of {', '.join(NORMAL_FORCE_SIGNS)}"
             )
+
+        if self.buckling_contact not in BUCKLING_CONTACTS:
+            raise InputError(f"friction.buckling_contact: {self.buckling_contact!r} is not one of "
+                             f"{', '.join(BUCKLING_CONTACTS)}")
 
     @property
     def sign(self) -> float:
