@@ -22,7 +22,7 @@ LAYERS = [
     ("wormti.engine",),
     ("wormti.io",),
     ("wormti.simulate",),
-    ("wormti.studies", "wormti.placement"),
+    ("wormti.studies", "wormti.placement", "wormti.limits"),
     ("wormti.analysis",),
     ("wormti.viz",),
     ("wormti",),                 # the package root: the public names
