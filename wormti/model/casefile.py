@@ -46,7 +46,7 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
 }
 SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "weight_kg_per_m": _NUM,
                                               "density_kg_m3": _NUM, "youngs_modulus_pa": _NUM, "grade": (str,),
-                                              "yield_strength_pa": _NUM}
+                                              "yield_strength_pa": _NUM, "tool_joint_od_m": _NUM}
 HOLE_TYPES: dict[str, tuple[type, ...]] = {"bottom_md_m": _NUM, "diameter_m": _NUM, "cased": (bool,),
                                            "friction_static": _NUM, "friction_dynamic": _NUM}
 """Keys of each `[[well.hole]]` table (engineering.md §13); those whose default is None are optional."""

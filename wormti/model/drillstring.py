@@ -24,6 +24,9 @@ class Section:
     grade: str = "G-105"
     yield_strength_pa: float = 0.0
     """Pipe-body yield strength; 0: the grade's."""
+    tool_joint_od_m: float = 0.0
+    """Tool-joint OD (engineering.md §14); 0: none (the body OD). It sets the radial clearance for buckling
+    only: stiffness, weight and yield stay the body's."""
 
     def __post_init__(self) -> None:
         if self.grade not in GRADE_YIELD_PSI:
@@ -42,6 +45,9 @@ class Section:
             raise InputError(
                 f"string.sections.id_m must satisfy 0 <= id_m < od_m (got id {self.id_m:g} m, od {self.od_m:g} m)"
             )
+        if not (self.tool_joint_od_m == 0 or self.tool_joint_od_m >= self.od_m):
+            raise InputError(f"string.sections.tool_joint_od_m must be at least od_m ({self.od_m:g} m) or 0 (no tool "
+                             f"joint; got {self.tool_joint_od_m:g} m)")
         if not (self.density_kg_m3 > 0):
             raise InputError("string.sections.density_kg_m3 must be > 0")
         if not (self.youngs_modulus_pa > 0):
@@ -71,6 +77,11 @@ class Section:
         """Pipe-body yield force sigma_y A (N): the yield strength given, else the grade's."""
         sigma = self.yield_strength_pa or GRADE_YIELD_PSI[self.grade] * units.PSI_TO_PA
         return sigma * self.area_m2
+
+    @property
+    def clearance_od_m(self) -> float:
+        """The OD that touches the hole: the tool joint's when given, else the body's (m)."""
+        return self.tool_joint_od_m or self.od_m
 
     @property
     def bore_area_m2(self) -> float:

@@ -1,16 +1,26 @@
 """Buckling and yield limits per node (engineering.md §14), NumPy only.
 
-Per node: the bending stiffness EI and buoyed weight w of the section holding it, the radial clearance
-r = (D_hole - OD)/2 of its hole section, the critical compressions for sinusoidal and helical buckling, and
-the pipe-body yield force. Compression is F = -T (T the node tension, positive in tension).
+Per node: the bending stiffness EI and buoyed weight w of the section holding it (the pipe body), the radial
+clearance r = (D_hole - OD_c)/2 of its hole section (OD_c the section's `tool_joint_od_m` when given, else
+its body OD), the critical compressions for sinusoidal and helical buckling, and the pipe-body yield force.
+Compression is F = -T (T the node tension, positive in tension). a is the inclination, R the radius of the
+hole's curvature in the vertical plane (R = 1/|k_alpha|, the build or drop rate).
 
-Forms (the sources are cited in docs/model.md, "Buckling"):
+Forms (sources and what each was checked against: docs/model.md, "Buckling and yield"):
 - straight inclined hole, sinusoidal (Dawson & Paslay 1984): F_s = 2 sqrt(E I w sin a / r);
 - straight inclined hole, helical (Chen, Lin & Cheatham 1990): F_h = 2 sqrt(2) sqrt(E I w sin a / r);
-- curved hole (radius R), the building side: F_s = (4 E I / (r R)) (1 + sqrt(1 + r R^2 w sin a / (4 E I))),
-  which tends to Dawson-Paslay as R -> inf; F_h = sqrt(2) F_s there (Chen's ratio);
-- near-vertical hole, where the inclined forms vanish: Lubinski's 1.94 (E I w^2)^(1/3) (sinusoidal) and
-  5.55 (E I w^2)^(1/3) (helical) are the floor.
+- build (inclination increasing), sinusoidal (Wu & Juvkam-Wold 1995):
+  F_s = (4 E I / (r R)) (1 + sqrt(1 + r R^2 w sin a / (4 E I)));
+  it is the root of F^2 = (4 E I / r) (w sin a + 2 F / R): Dawson-Paslay with the curvature's push 2F/R
+  added to the lateral load. The helical form uses the same lateral load with Chen's coefficient,
+  F_h = (8 E I / (r R)) (1 + sqrt(1 + r R^2 w sin a / (8 E I))) (-> Chen as R -> inf; F_h / F_s runs from
+  sqrt(2) at R -> inf to 2 at R -> 0, not a constant sqrt(2));
+- drop (inclination decreasing): the compression pushes the pipe away from the low side, the lateral load is
+  w sin a - 2F/R: F_s = (4 E I / (r R)) (sqrt(1 + r R^2 w sin a / (4 E I)) - 1), F_h alike with 8 E I;
+  both below the straight-hole values and -> them as R -> inf;
+- vertical hole, where the inclined forms vanish: Lubinski's 1.94 (E I w^2)^(1/3) (sinusoidal, Lubinski 1950)
+  and 5.55 (E I w^2)^(1/3) (helical, Wu, Juvkam-Wold & Lu 1993) are a floor under every form.
+A turn (azimuth change) does not press the pipe with or against gravity and is treated as straight.
 """
 
 from __future__ import annotations
@@ -28,9 +38,15 @@ from .discretise import Grid, yield_force_per_node_n
 
 STATES = ("none", "sinusoidal", "helical")
 """Buckling state names, indexed by the integer states of `buckling_state`."""
+FLAG_VALUES = np.array([0, 1, 2], dtype=np.int8)
+FLAG_MEANINGS = " ".join(STATES)
+"""CF-style `flag_values` / `flag_meanings` of a stored `buckling_state`; -1 marks no node (a padded grid)."""
 VERTICAL_SINUSOIDAL = 1.94
 VERTICAL_HELICAL = 5.55
 """Coefficients of (E I w^2)^(1/3) for the vertical-hole limits (Lubinski 1950; Wu, Juvkam-Wold & Lu 1993)."""
+SINUSOIDAL_COEF = 4.0
+HELICAL_COEF = 8.0
+"""F^2 = (C E I / r) q with q the lateral load per length: C = 4 (Dawson-Paslay), 8 (Chen, Lin & Cheatham)."""
 
 
 @dataclass(frozen=True)
@@ -40,7 +56,7 @@ class BucklingLimits:
     md_m: np.ndarray
     ei_n_m2: np.ndarray               # bending stiffness E I of the section at the node
     weight_n_m: np.ndarray            # buoyed weight per length w
-    clearance_m: np.ndarray           # radial clearance r = (D_hole - OD) / 2 (> 0)
+    clearance_m: np.ndarray           # radial clearance r = (D_hole - OD_c) / 2 (> 0)
     sinusoidal_critical_n: np.ndarray  # compression F_s at which sinusoidal buckling starts
     helical_critical_n: np.ndarray     # compression F_h at which helical buckling starts
     yield_force_n: np.ndarray          # pipe-body yield force sigma_y A
@@ -74,29 +90,48 @@ def hole_diameter_per_node(case: Case, grid: Grid) -> np.ndarray:
     return out
 
 
+def straight_critical_n(coef: float, ei, w, sin_a, r):
+    """sqrt(coef E I w sin a / r): coef 4 Dawson-Paslay's sinusoidal, 8 Chen's helical (N)."""
+    return np.sqrt(coef * ei * np.maximum(w, 0.0) * np.abs(sin_a) / r)
+
+
+def curved_critical_n(coef: float, ei, w, sin_a, r, radius_m, build: bool | np.ndarray = True):
+    """The curved-hole critical compression (N): the positive root of F^2 = (coef E I / r)(w sin a +- 2F/R),
+    + in a build, - in a drop: (coef E I/(r R)) (sqrt(1 + r R^2 w sin a/(coef E I)) +- 1). R = inf: the
+    straight form."""
+    ei, w, sin_a, r, radius = (np.asarray(x, dtype=float) for x in (ei, w, sin_a, r, radius_m))
+    q = np.maximum(w, 0.0) * np.abs(sin_a)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a = coef * ei / (r * radius)
+        root = np.sqrt(1.0 + r * radius**2 * q / (coef * ei))
+        curved = a * (root + np.where(build, 1.0, -1.0))
+        # a drop's difference of two near-equal terms, in the cancellation-free form: a x / (root + 1),
+        # x = r R^2 q / (coef E I)
+        drop = coef * ei / (r * radius) * (r * radius**2 * q / (coef * ei)) / (root + 1.0)
+        curved = np.where(build, curved, drop)
+    return np.where(np.isfinite(radius), curved, straight_critical_n(coef, ei, w, sin_a, r))
+
+
 def buckling_limits(case: Case, grid: Grid) -> BucklingLimits:
     """The per-node limits of `case` on `grid` (engineering.md §14)."""
     ei = section_per_node(case, grid, lambda s: s.youngs_modulus_pa * math.pi * (s.od_m**4 - s.id_m**4) / 64)
-    od = section_per_node(case, grid, lambda s: -s.od_m) * -1.0  # the larger OD (the smaller clearance)
+    # the larger contact OD (the smaller clearance): the tool joint's where given
+    od = section_per_node(case, grid, lambda s: -s.clearance_od_m) * -1.0
     rho_mud = case.fluid.density_kg_m3
     w = section_per_node(case, grid, lambda s: s.density_kg_m3 * s.area_m2 * G_M_S2 * (1 - rho_mud / s.density_kg_m3))
     r = (hole_diameter_per_node(case, grid) - od) / 2
     if np.any(r <= 0):
         at = float(grid.s_m[np.argmax(r <= 0)])
         raise InputError(f"the string's OD fills the hole at {at:g} m MD (radial clearance {r.min():.4g} m): give a "
-                         "well.hole diameter_m larger than the section's od_m")
-    sin_a = np.abs(np.sin(grid.inc_rad))
-    wr = np.maximum(w, 0.0)
-    straight_s = 2.0 * np.sqrt(ei * wr * sin_a / r)
-    # curvature of the cell (1/m) and its sign: > 0 building (inclination increasing)
-    kappa = np.hypot(grid.ka_cell, grid.kp_cell) / grid.cell_m
-    building = (grid.ka_cell > 0) & (kappa > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rad = np.where(building, 1.0 / kappa, np.inf)
-        curved_s = 4 * ei / (r * rad) * (1 + np.sqrt(1 + r * rad**2 * wr * sin_a / (4 * ei)))
-    f_s = np.where(building, curved_s, straight_s)
-    f_h = math.sqrt(2.0) * f_s
-    lub = np.cbrt(ei * wr**2)
+                         "well.hole diameter_m larger than the section's od_m (and tool_joint_od_m)")
+    sin_a = np.sin(grid.inc_rad)
+    ka = grid.ka_cell / grid.cell_m  # d alpha / ds (1/m): > 0 building, < 0 dropping
+    with np.errstate(divide="ignore"):
+        radius = np.where(ka != 0, 1.0 / np.abs(ka), np.inf)
+    build = ka > 0
+    f_s = curved_critical_n(SINUSOIDAL_COEF, ei, w, sin_a, r, radius, build)
+    f_h = curved_critical_n(HELICAL_COEF, ei, w, sin_a, r, radius, build)
+    lub = np.cbrt(ei * np.maximum(w, 0.0) ** 2)
     f_s = np.maximum(f_s, VERTICAL_SINUSOIDAL * lub)
     f_h = np.maximum(f_h, VERTICAL_HELICAL * lub)
     return BucklingLimits(md_m=grid.s_m.copy(), ei_n_m2=ei, weight_n_m=w, clearance_m=r, sinusoidal_critical_n=f_s,
@@ -105,6 +140,54 @@ def buckling_limits(case: Case, grid: Grid) -> BucklingLimits:
 
 
 def buckling_state(tension_n: np.ndarray, limits: BucklingLimits) -> np.ndarray:
-    """Integer state per node (0 none, 1 sinusoidal, 2 helical; names in STATES) of the tensions (..., N)."""
-    f = -np.asarray(tension_n, dtype=float)
-    return np.where(f >= limits.helical_critical_n, 2, np.where(f >= limits.sinusoidal_critical_n, 1, 0))
+    """Integer state per node (0 none, 1 sinusoidal, 2 helical; names in STATES) of the tensions (..., N):
+    helical where F = -T >= F_h, sinusoidal where F_s <= F < F_h. A NaN tension (no node) gives -1."""
+    t = np.asarray(tension_n, dtype=float)
+    f = -t
+    st = np.where(f >= limits.helical_critical_n, 2, np.where(f >= limits.sinusoidal_critical_n, 1, 0))
+    return np.where(np.isnan(t), -1, st).astype(np.int8)
+
+
+def state_names(states: np.ndarray) -> list[str]:
+    """The STATES names of integer states (N,) ("" for -1, no node)."""
+    return [STATES[int(s)] if s >= 0 else "" for s in np.asarray(states).ravel()]
+
+
+@dataclass(frozen=True)
+class BucklingSummary:
+    """Scalars of one tension profile against its limits (each (...,) over the leading axes of the tensions)."""
+
+    sinusoidal_length_m: np.ndarray   # length of string in the sinusoidal state (not helical)
+    helical_length_m: np.ndarray      # length of string in the helical state
+    deepest_helical_md_m: np.ndarray  # deepest helical node (NaN: none)
+    max_compression_ratio: np.ndarray  # max over nodes of F / F_h (F = -T; <= 0 where all in tension)
+    max_yield_ratio: np.ndarray       # max over nodes of |T| / yield force
+    yielded: np.ndarray               # max_yield_ratio > 1
+
+    def row(self, i=()) -> dict:
+        """The scalars of one profile as plain Python numbers (JSON)."""
+        def f(a):
+            v = float(np.asarray(a)[i])
+            return None if math.isnan(v) else v
+        return {"sinusoidal_length_m": f(self.sinusoidal_length_m), "helical_length_m": f(self.helical_length_m),
+                "deepest_helical_md_m": f(self.deepest_helical_md_m),
+                "max_compression_ratio": f(self.max_compression_ratio),
+                "max_yield_ratio": f(self.max_yield_ratio), "yielded": bool(np.asarray(self.yielded)[i])}
+
+
+def summarise(tension_n: np.ndarray, limits: BucklingLimits, max_tension_n: np.ndarray | None = None,
+              states: np.ndarray | None = None) -> BucklingSummary:
+    """Buckling and yield scalars of tensions (..., N) (NaN past a string's end): the state from `tension_n`
+    (or `states` given), yield from the larger of |tension_n| and `max_tension_n` (a run's window maximum)."""
+    t = np.asarray(tension_n, dtype=float)
+    st = buckling_state(t, limits) if states is None else np.asarray(states)
+    cell, md = limits.cell_m, limits.md_m
+    sinus = np.sum(np.where(st == 1, cell, 0.0), axis=-1)
+    hel = np.sum(np.where(st == 2, cell, 0.0), axis=-1)
+    deepest = np.max(np.where(st == 2, md, -np.inf), axis=-1)
+    deepest = np.where(np.isfinite(deepest), deepest, np.nan)
+    ratio = np.nanmax(np.where(np.isnan(t), -np.inf, -t / limits.helical_critical_n), axis=-1)
+    load = np.abs(t) if max_tension_n is None else np.fmax(np.abs(t), np.asarray(max_tension_n, dtype=float))
+    yr = np.max(np.where(np.isnan(load), 0.0, load / limits.yield_force_n), axis=-1)
+    return BucklingSummary(sinusoidal_length_m=sinus, helical_length_m=hel, deepest_helical_md_m=deepest,
+                           max_compression_ratio=ratio, max_yield_ratio=yr, yielded=yr > 1.0)
