@@ -131,6 +131,7 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
 def statics(case_file, sets, unit_system, as_json):
     """The initial state of CASE_FILE by its protocol (drilling.initial_state): steady sliding at the ROP
     (mu_d and drag uphole) or the paper's impending slack-off (mu_s uphole), and the hook load it implies."""
+    from wormti.numerics.buckling import buckling_limits, buckling_state, state_names, summarise
     from wormti.numerics.discretise import discretise
     from wormti.numerics.statics import solve_initial_state
     from wormti.units import RAD_TO_DEG, display_unit
@@ -140,10 +141,15 @@ def statics(case_file, sets, unit_system, as_json):
     st = solve_initial_state(grid, case)
     fn = st.normal_force_n / grid.cell_m
     protocol = case.drilling.initial_state
+    lim = buckling_limits(case, grid)
+    states = buckling_state(st.node_tension_n, lim)
+    bk = summarise(st.node_tension_n, lim, states=states).row()
     if as_json:
         emit_json({
             "initial_state": protocol, "hook_load_n": st.hook_load_n, "top_displacement_m": st.top_displacement_m,
             "md_m": grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": fn,
+            "sinusoidal_critical_n": lim.sinusoidal_critical_n, "helical_critical_n": lim.helical_critical_n,
+            "buckling_state": state_names(states), "yield_force_n": lim.yield_force_n, "buckling": bk,
         })
         return
     (lu, lf), (fu, ff), (cu, cf) = (display_unit(u, unit_system) for u in ("m", "N", "N/m"))
@@ -156,6 +162,20 @@ def statics(case_file, sets, unit_system, as_json):
     for p in sorted(set(list(range(0, grid.n_nodes, max(1, grid.n_nodes // 12))) + [grid.n_nodes - 1])):
         click.echo(f"{grid.s_m[p] * lf:9.1f}   {st.node_tension_n[p] * ff:12.2f}   {fn[p] * cf:19.2f}   "
                    f"{grid.inc_rad[p] * RAD_TO_DEG:17.2f}")
+    click.echo(buckling_line(bk, unit_system))
+
+
+def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") -> str:
+    """One line of a buckling summary (`numerics.buckling.BucklingSummary.row`), lengths in the unit system's."""
+    from wormti.units import display_unit
+
+    lu, lf = display_unit("m", unit_system)
+    deepest = bk["deepest_helical_md_m"]
+    where = f", deepest helical at {deepest * lf:.1f} {lu} MD" if deepest is not None else ""
+    ratio = bk["max_compression_ratio"]
+    return (f"{label:<17} sinusoidal {bk['sinusoidal_length_m'] * lf:.1f} {lu}, helical "
+            f"{bk['helical_length_m'] * lf:.1f} {lu}{where}; max F/F_h {ratio:.3f}; yield "
+            f"{'EXCEEDED' if bk['yielded'] else 'ok'} (max |T|/yield {bk['max_yield_ratio']:.3f})")
 
 
 @click.command()

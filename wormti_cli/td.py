@@ -83,10 +83,14 @@ def _attrs(case, res) -> dict:
               help="Store (HDF5) with the tension and contact-force profile of every row.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
               help="Draw the broomstick (hook load against bit depth) to this figure (.png, .svg, .pdf).")
+@click.option("--helical-onset/--no-helical-onset", "onset", default=None,
+              help="Also find, per bit depth and friction factor, the hook load at which slacking off on bottom "
+                   "first buckles the string helically (the broomstick's 'surface weight to helical buckling' "
+                   "line). Default: on with --plot and --depths.")
 @units_option
 @json_option
 @handles_errors
-def loads(case_file, sets, modes, frictions, depths, measured, output, plot, unit_system, as_json):
+def loads(case_file, sets, modes, frictions, depths, measured, output, plot, onset, unit_system, as_json):
     """Hook loads of CASE_FILE (default: the built-in case) by load case, friction factor and bit depth.
 
     The hook load is the top tension plus drilling.block_weight_n (positive = tension). `wormti td calibrate`
@@ -106,7 +110,9 @@ def loads(case_file, sets, modes, frictions, depths, measured, output, plot, uni
     _check_outputs(output, plot)
     with progress_bar(len(bit_depths or [0]), "td", enabled=not as_json and bit_depths is not None,
                       unit="depth") as update:
-        table = hook_load_table(case, modes, fr, bit_depths, progress=lambda k, n: update(k, n))
+        if onset is None:
+            onset = plot is not None and bit_depths is not None
+        table = hook_load_table(case, modes, fr, bit_depths, progress=lambda k, n: update(k, n), onset=onset)
     store = td_store(table, _attrs(case, res), meas)
     if output is not None:
         write_td(output, store)
@@ -115,16 +121,29 @@ def loads(case_file, sets, modes, frictions, depths, measured, output, plot, uni
     if as_json:
         emit_json({"case": case.name, "block_weight_n": case.drilling.block_weight_n, "modes": list(modes),
                    "frictions": [f for f in fr], "bit_depths_m": sorted(set(table.bit_depth_m.tolist())),
-                   "rows": table.rows(), "store": None if output is None else str(output),
+                   "rows": table.rows(), "helical_onset": table.onset_rows() if onset else None,
+                   "store": None if output is None else str(output),
                    "figure": None if plot is None else str(plot)})
         return
     (fu, ff), (lu, lf) = display_unit("N", unit_system), display_unit("m", unit_system)
     click.echo(f"case        {case.name}: hook load = top tension + block weight "
                f"{case.drilling.block_weight_n * ff:g} {fu} (positive = tension)")
-    click.echo(f"   mode       friction   {'bit depth (' + lu + ')':>13}   {'hook load (' + fu + ')':>14}")
+    click.echo(f"   mode       friction   {'bit depth (' + lu + ')':>13}   {'hook load (' + fu + ')':>14}   "
+               f"{'sinusoidal (' + lu + ')':>15}   {'helical (' + lu + ')':>12}   F/F_h max   yield")
     for r in table.rows():
         f = "case" if r["friction"] is None else f"{r['friction']:g}"
-        click.echo(f"   {r['mode']:<10} {f:>8}   {r['bit_depth_m'] * lf:13.1f}   {r['hook_load_n'] * ff:14.1f}")
+        click.echo(f"   {r['mode']:<10} {f:>8}   {r['bit_depth_m'] * lf:13.1f}   {r['hook_load_n'] * ff:14.1f}   "
+                   f"{r['sinusoidal_length_m'] * lf:15.1f}   {r['helical_length_m'] * lf:12.1f}   "
+                   f"{r['max_compression_ratio']:9.3f}   {'YIELD' if r['yielded'] else 'ok'}")
+    if onset:
+        click.echo("helical     surface weight to helical buckling (sliding on bottom, WOB raised until F = F_h "
+                   "somewhere):")
+        click.echo(f"   friction   {'bit depth (' + lu + ')':>13}   {'hook load (' + fu + ')':>14}   "
+                   f"{'WOB (' + fu + ')':>10}")
+        for r in table.onset_rows():
+            f = "case" if r["friction"] is None else f"{r['friction']:g}"
+            click.echo(f"   {f:>8}   {r['bit_depth_m'] * lf:13.1f}   {r['hook_load_n'] * ff:14.1f}   "
+                       f"{r['wob_n'] * ff:10.1f}")
     if output is not None:
         click.echo(f"store       {output}")
     if plot is not None:
@@ -248,6 +267,19 @@ def _concat(tables):
         out[:, :a.shape[1]] = a
         return out
 
+    def cat(get, fill=np.nan):
+        parts = [get(t) for t in tables]
+        if any(p is None for p in parts):
+            return None
+        out = np.full((sum(p.shape[0] for p in parts), width), fill, dtype=parts[0].dtype)
+        k = 0
+        for p in parts:
+            out[k:k + p.shape[0], :p.shape[1]] = p
+            k += p.shape[0]
+        return out
+
+    keys = set.intersection(*(set(t.buckling) for t in tables))
+    okeys = set.intersection(*(set(t.onset) for t in tables))
     return HookLoadTable(mode=[m for t in tables for m in t.mode],
                          friction=np.concatenate([t.friction for t in tables]),
                          bit_depth_m=np.concatenate([t.bit_depth_m for t in tables]),
@@ -255,4 +287,10 @@ def _concat(tables):
                          top_tension_n=np.concatenate([t.top_tension_n for t in tables]),
                          md_m=np.concatenate([pad(t.md_m) for t in tables]),
                          tension_n=np.concatenate([pad(t.tension_n) for t in tables]),
-                         normal_force_n_per_m=np.concatenate([pad(t.normal_force_n_per_m) for t in tables]))
+                         normal_force_n_per_m=np.concatenate([pad(t.normal_force_n_per_m) for t in tables]),
+                         sinusoidal_critical_n=cat(lambda t: t.sinusoidal_critical_n),
+                         helical_critical_n=cat(lambda t: t.helical_critical_n),
+                         yield_force_n=cat(lambda t: t.yield_force_n),
+                         buckling_state=cat(lambda t: t.buckling_state, -1),
+                         buckling={k: np.concatenate([t.buckling[k] for t in tables]) for k in sorted(keys)},
+                         onset={k: np.concatenate([t.onset[k] for t in tables]) for k in sorted(okeys)})

@@ -34,6 +34,12 @@ def td_store(table: HookLoadTable, attrs: dict[str, Any], measured: Measured | N
     data = {"friction": table.friction, "bit_depth_m": table.bit_depth_m, "hook_load_n": table.hook_load_n,
             "top_tension_n": table.top_tension_n, "md_m": table.md_m, "tension_n": table.tension_n,
             "normal_force_n_per_m": table.normal_force_n_per_m}
+    if table.buckling_state is not None:
+        data.update({"sinusoidal_critical_n": table.sinusoidal_critical_n,
+                     "helical_critical_n": table.helical_critical_n, "yield_force_n": table.yield_force_n,
+                     "buckling_state": table.buckling_state})
+    data.update({k: v for k, v in table.buckling.items()})
+    data.update({f"onset_{k}": v for k, v in table.onset.items()})
     strings = {"mode": list(table.mode), "label": list(labels) if labels is not None else [""] * len(table.mode)}
     if measured is not None:
         data["measured_md_m"] = measured.md_m

@@ -2,7 +2,9 @@
 contact-force profiles of each row, measured points, dimension scales and `units` on every dataset.
 
 Opens as it is with `xarray.open_dataset(path, engine="h5netcdf")`: dims `row`, `node` (profiles, NaN past
-each row's bit) and `point` (measured points, when given). Written atomically (`results._write_atomic`).
+each row's bit; `buckling_state` int8 with CF `flag_values` / `flag_meanings`, -1 past the bit), `onset` (the
+surface weight to helical buckling, when computed) and `point` (measured points, when given). Written
+atomically (`results._write_atomic`).
 """
 
 from __future__ import annotations
@@ -15,10 +17,13 @@ from typing import Any
 import h5py
 import numpy as np
 
+from ..numerics.buckling import FLAG_MEANINGS, FLAG_VALUES
 from .results import _read_checked, _write_atomic, _write_coord
 
 TD_FORMAT = "wormti-td"
-TD_FORMAT_VERSION = 1
+TD_FORMAT_VERSION = 2
+"""2: adds the buckling datasets (profiles, row summaries, the `onset` dimension); version 1 files open without
+them."""
 
 # dataset -> (dims, units, long name)
 TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -29,10 +34,26 @@ TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "md_m": (("row", "node"), "m", "measured depth of the node (NaN past the bit)"),
     "tension_n": (("row", "node"), "N", "node tension (positive = tension)"),
     "normal_force_n_per_m": (("row", "node"), "N/m", "contact force per length"),
+    "sinusoidal_critical_n": (("row", "node"), "N", "critical compression for sinusoidal buckling"),
+    "helical_critical_n": (("row", "node"), "N", "critical compression for helical buckling"),
+    "yield_force_n": (("row", "node"), "N", "pipe-body yield force"),
+    "buckling_state": (("row", "node"), "1", "buckling state of the node (-1: no node)"),
+    "sinusoidal_length_m": (("row",), "m", "length of string buckled sinusoidally (not helically)"),
+    "helical_length_m": (("row",), "m", "length of string buckled helically"),
+    "deepest_helical_md_m": (("row",), "m", "deepest helically buckled node (NaN: none)"),
+    "max_compression_ratio": (("row",), "1", "max over the string of compression / helical critical compression"),
+    "max_yield_ratio": (("row",), "1", "max over the string of |tension| / pipe-body yield force"),
+    "yielded": (("row",), "1", "1 where the pipe body yields somewhere"),
+    "onset_friction": (("onset",), "1", "surface weight to helical buckling: friction factor (NaN: the case's)"),
+    "onset_bit_depth_m": (("onset",), "m", "surface weight to helical buckling: bit depth"),
+    "onset_wob_n": (("onset",), "N", "surface weight to helical buckling: WOB sliding on bottom"),
+    "onset_hook_load_n": (("onset",), "N", "surface weight to helical buckling: hook load"),
+    "onset_max_compression_ratio": (("onset",), "1", "surface weight to helical buckling: max F/F_h (1)"),
     "measured_md_m": (("point",), "m", "measured point: bit depth"),
     "measured_hook_load_n": (("point",), "N", "measured point: hook load"),
     "measured_residual_n": (("point",), "N", "measured point: model minus measured hook load (calibration)"),
 }
+INT_DATASETS = ("buckling_state", "yielded")
 STRINGS = {"mode": ("row", "load case (pickup, slackoff, rotating, sliding)"),
            "label": ("row", "line label (e.g. fitted)"),
            "measured_mode": ("point", "measured point: load case")}
@@ -61,12 +82,19 @@ def write_td(path: str | Path, store: TDStore) -> Path:
         if "measured_md_m" in store.data:
             scales["point"] = _write_coord(f, "point", np.arange(store.data["measured_md_m"].size), "1",
                                            "measured point index")
+        if "onset_bit_depth_m" in store.data:
+            scales["onset"] = _write_coord(f, "onset", np.arange(store.data["onset_bit_depth_m"].size), "1",
+                                           "surface-weight-to-helical point index")
         for name, arr in store.data.items():
             dims, units, long_name = TD_SCHEMA[name]
-            ds = f.create_dataset(name, data=np.asarray(arr, dtype=float),
+            kind = np.int8 if name in INT_DATASETS else float
+            ds = f.create_dataset(name, data=np.asarray(arr, dtype=kind),
                                   compression="gzip" if np.ndim(arr) == 2 and np.size(arr) > 4096 else None)
             ds.attrs["units"] = units
             ds.attrs["long_name"] = long_name
+            if name == "buckling_state":
+                ds.attrs["flag_values"] = FLAG_VALUES
+                ds.attrs["flag_meanings"] = FLAG_MEANINGS
             for axis, dim in enumerate(dims):
                 ds.dims[axis].attach_scale(scales[dim])
         for name, vals in store.strings.items():

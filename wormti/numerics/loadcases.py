@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,6 +26,7 @@ from ..model.case import Case
 from ..model.drillstring import DrillString
 from ..model.tools import Tools
 from ..model.well import Survey
+from .buckling import BucklingLimits, buckling_limits, buckling_state, summarise
 from .discretise import Grid, discretise, node_friction
 from .statics import contact_force, march, node_tension
 
@@ -114,10 +115,60 @@ def trip(case: Case, bit_depth_m: float) -> Case:
                                tools=Tools())
 
 
+ONSET_REL_TOL = 1e-9
+"""Relative tolerance on the WOB of `helical_onset`: far below any load of interest, far above round-off."""
+
+
+def helical_onset(case: Case, grid: Grid, mu: np.ndarray, limits: BucklingLimits | None = None,
+                  rel_tol: float = ONSET_REL_TOL, points: int = 16) -> tuple[float, float, float]:
+    """Slacking off on bottom (the sliding load case, friction `mu` (N,) uphole) with a growing WOB: the
+    smallest WOB at which the compression first reaches F_h at some node, found by a bracketed search that
+    marches `points` WOBs of the bracket in one batch per step (a bisection with `points` + 1 parts).
+    Returns (wob_n, hook_load_n, max F/F_h at that WOB): 0 WOB when the string is helical already off bottom."""
+    lim = buckling_limits(case, grid) if limits is None else limits
+    mu = np.asarray(mu, dtype=float)
+    sign = case.friction.sign
+
+    def ratio(wobs):
+        wobs = np.atleast_1d(np.asarray(wobs, dtype=float))
+        te, top = march(grid, np.broadcast_to(mu, (wobs.size, grid.n_nodes)), wobs, sign)
+        return np.max(-node_tension(te) / lim.helical_critical_n, axis=1), top
+
+    r0, top0 = ratio(0.0)
+    if r0[0] >= 1.0:
+        return 0.0, float(top0[0] + case.drilling.block_weight_n), float(r0[0])
+    lo, hi = 0.0, 1.5 * float(lim.helical_critical_n[-1]) + 1.0
+    r_hi, top_hi = ratio(hi)
+    while r_hi[0] < 1.0:
+        lo, hi = hi, 2.0 * hi
+        r_hi, top_hi = ratio(hi)
+        if hi > 1e12:
+            raise InputError("no WOB up to 1e12 N buckles the string helically; check the string and hole")
+    best = (hi, float(top_hi[0]), float(r_hi[0]))
+    while hi - lo > rel_tol * max(hi, 1.0):
+        w = np.linspace(lo, hi, points + 2)[1:-1]
+        r, top = ratio(w)
+        above = np.flatnonzero(r >= 1.0)
+        if above.size:
+            k = int(above[0])
+            hi, best = float(w[k]), (float(w[k]), float(top[k]), float(r[k]))
+            lo = float(w[k - 1]) if k else lo
+        else:
+            lo = float(w[-1])
+    wob, top, r = best
+    return wob, top + case.drilling.block_weight_n, r
+
+
+BUCKLING_ROW_KEYS = ("sinusoidal_length_m", "helical_length_m", "deepest_helical_md_m", "max_compression_ratio",
+                     "max_yield_ratio", "yielded")
+
+
 @dataclass(frozen=True)
 class HookLoadTable:
     """Hook loads against bit depth, one row per (bit depth, mode, friction factor); profiles padded with NaN
-    to the deepest grid's N nodes."""
+    (states with -1) to the deepest grid's N nodes. `buckling`: BUCKLING_ROW_KEYS -> (R,) each row's summary
+    (`numerics.buckling.summarise`). `onset`: the surface weight to helical buckling (`helical_onset`), keys
+    friction, bit_depth_m, wob_n, hook_load_n, max_compression_ratio -> (K,) (empty unless asked for)."""
 
     mode: list[str]              # (R,)
     friction: np.ndarray         # (R,) the friction factor given (NaN: the case's own, per hole section)
@@ -127,18 +178,40 @@ class HookLoadTable:
     md_m: np.ndarray             # (R, N)
     tension_n: np.ndarray        # (R, N)
     normal_force_n_per_m: np.ndarray  # (R, N) contact force per length
+    sinusoidal_critical_n: np.ndarray | None = None  # (R, N)
+    helical_critical_n: np.ndarray | None = None     # (R, N)
+    yield_force_n: np.ndarray | None = None          # (R, N)
+    buckling_state: np.ndarray | None = None         # (R, N) int8, STATES index (-1: no node)
+    buckling: dict[str, np.ndarray] = field(default_factory=dict)
+    onset: dict[str, np.ndarray] = field(default_factory=dict)
 
     def rows(self) -> list[dict]:
-        return [{"mode": m, "friction": None if np.isnan(f) else float(f), "bit_depth_m": float(d),
-                 "hook_load_n": float(h)} for m, f, d, h in zip(self.mode, self.friction, self.bit_depth_m,
-                                                                 self.hook_load_n)]
+        out = [{"mode": m, "friction": None if np.isnan(f) else float(f), "bit_depth_m": float(d),
+                "hook_load_n": float(h)} for m, f, d, h in zip(self.mode, self.friction, self.bit_depth_m,
+                                                                self.hook_load_n)]
+        for i, row in enumerate(out):
+            for k in BUCKLING_ROW_KEYS:
+                if k in self.buckling:
+                    v = self.buckling[k][i]
+                    row[k] = bool(v) if k == "yielded" else (None if np.isnan(v) else float(v))
+        return out
+
+    def onset_rows(self) -> list[dict]:
+        """The surface-weight-to-helical points, one dict each (SI)."""
+        o = self.onset
+        return [{"friction": None if np.isnan(o["friction"][k]) else float(o["friction"][k]),
+                 **{key: float(o[key][k]) for key in ("bit_depth_m", "wob_n", "hook_load_n",
+                                                       "max_compression_ratio")}}
+                for k in range(len(o.get("bit_depth_m", [])))]
 
 
 def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions: Sequence[float | None] = (None,),
-                    bit_depths_m: Sequence[float] | None = None, progress=None) -> HookLoadTable:
+                    bit_depths_m: Sequence[float] | None = None, progress=None,
+                    onset: bool = False) -> HookLoadTable:
     """The load cases `modes` x `frictions` (None: the case's per-section coefficients; a number: that friction
-    factor everywhere) at each of `bit_depths_m` (None: TD), the string tripped to each depth (`trip`).
-    `progress(done, total)` is called after each depth."""
+    factor everywhere) at each of `bit_depths_m` (None: TD), the string tripped to each depth (`trip`), with
+    each row's buckling state and summary; with `onset`, also the surface weight to helical buckling of each
+    depth and friction (`helical_onset`). `progress(done, total)` is called after each depth."""
     modes = check_modes(modes)
     depths = [case.length_m] if bit_depths_m is None else [float(d) for d in bit_depths_m]
     for f in frictions:
@@ -146,15 +219,33 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
             raise InputError(f"friction factor {f:g} must be >= 0")
     for depth in depths:  # all refused before any is computed
         check_bit_depth(case, depth)
-    out: dict[str, list] = {k: [] for k in ("mode", "friction", "depth", "hook", "top", "md", "t", "fn")}
+    out: dict[str, list] = {k: [] for k in ("mode", "friction", "depth", "hook", "top", "md", "t", "fn", "fs",
+                                             "fh", "fy", "state")}
+    bk: dict[str, list] = {k: [] for k in BUCKLING_ROW_KEYS}
+    on: dict[str, list] = {k: [] for k in ("friction", "bit_depth_m", "wob_n", "hook_load_n",
+                                           "max_compression_ratio")}
     for k, depth in enumerate(depths):
         c = trip(case, depth)
         grid = discretise(c)
+        lim = buckling_limits(c, grid)
         own = node_friction(c, grid).mu_d
         combos = [(m, f) for f in frictions for m in modes]
         mu = np.stack([own if f is None else np.full(grid.n_nodes, float(f)) for _, f in combos])
         lc = load_cases(c, grid, [m for m, _ in combos], mu)
+        states = buckling_state(lc.tension_n, lim)
+        summ = summarise(lc.tension_n, lim, states=states)
+        for key in BUCKLING_ROW_KEYS:
+            bk[key].extend(np.asarray(getattr(summ, key)).tolist())
+        if onset:
+            for f in frictions:
+                wob, hook, r = helical_onset(c, grid, own if f is None else np.full(grid.n_nodes, float(f)), lim)
+                for key, v in zip(on, (np.nan if f is None else float(f), depth, wob, hook, r)):
+                    on[key].append(v)
         for i, (m, f) in enumerate(combos):
+            out["fs"].append(lim.sinusoidal_critical_n)
+            out["fh"].append(lim.helical_critical_n)
+            out["fy"].append(lim.yield_force_n)
+            out["state"].append(states[i])
             out["mode"].append(m)
             out["friction"].append(np.nan if f is None else float(f))
             out["depth"].append(depth)
@@ -167,15 +258,19 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
             progress(k + 1, len(depths))
     width = max(a.size for a in out["md"])
 
-    def pad(arrs):
-        res = np.full((len(arrs), width), np.nan)
+    def pad(arrs, fill=np.nan, dtype=float):
+        res = np.full((len(arrs), width), fill, dtype=dtype)
         for i, a in enumerate(arrs):
             res[i, :a.size] = a
         return res
 
     return HookLoadTable(mode=out["mode"], friction=np.array(out["friction"]), bit_depth_m=np.array(out["depth"]),
                          hook_load_n=np.array(out["hook"]), top_tension_n=np.array(out["top"]), md_m=pad(out["md"]),
-                         tension_n=pad(out["t"]), normal_force_n_per_m=pad(out["fn"]))
+                         tension_n=pad(out["t"]), normal_force_n_per_m=pad(out["fn"]),
+                         sinusoidal_critical_n=pad(out["fs"]), helical_critical_n=pad(out["fh"]),
+                         yield_force_n=pad(out["fy"]), buckling_state=pad(out["state"], -1, np.int8),
+                         buckling={k: np.array(v, dtype=bool if k == "yielded" else float) for k, v in bk.items()},
+                         onset={k: np.array(v, dtype=float) for k, v in on.items()} if onset else {})
 
 
 def parse_depths(text: str) -> list[float]:

@@ -15,7 +15,8 @@ STYLES = ("-", "--", "-.", ":")
 def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si"):
     """One line per (mode, friction factor[, label]) of hook load against bit depth (increasing downward), in
     `units` (si: kN and m; field: klbf and ft); measured points as markers in their mode's colour (with
-    residuals after a calibration). Returns (figure, the data behind it, SI)."""
+    residuals after a calibration), and the surface weight to helical buckling (a dotted black line per friction
+    factor) when the store holds it (`wormti td --helical-onset`). Returns (figure, the data behind it, SI)."""
     plt = _pyplot()
     (fu, ff), (lu, lf) = display_unit("N", units), display_unit("m", units)
     d = store.data
@@ -42,6 +43,20 @@ def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si")
                 lw=2.2 if lab else 1.3, marker="o" if idx.size == 1 else None, label=text)
     data = {"mode": np.array(modes, dtype=object), "friction": fr, "label": np.array(labels, dtype=object),
             "bit_depth_m": d["bit_depth_m"], "hook_load_n": d["hook_load_n"]}
+    n_onset = 0
+    if "onset_bit_depth_m" in d and np.size(d["onset_bit_depth_m"]):
+        # surface weight to helical buckling: slacking off on bottom, the hook load at which F first reaches F_h
+        ofr = d["onset_friction"]
+        for f in dict.fromkeys("case" if np.isnan(x) else float(x) for x in ofr):
+            sel = np.isnan(ofr) if f == "case" else ofr == f
+            idx = np.flatnonzero(sel)
+            idx = idx[np.argsort(d["onset_bit_depth_m"][idx])]
+            what = "case friction" if f == "case" else f"mu = {f:g}"
+            ax.plot(d["onset_hook_load_n"][idx] * ff, d["onset_bit_depth_m"][idx] * lf, ":", color="k", lw=1.8,
+                    marker="o" if idx.size == 1 else None, label=f"surface weight to helical buckling, {what}")
+            n_onset += 1
+        data.update({"onset_friction": ofr, "onset_bit_depth_m": d["onset_bit_depth_m"],
+                     "onset_hook_load_n": d["onset_hook_load_n"], "onset_wob_n": d["onset_wob_n"]})
     if store.has_measured:
         mm = np.array(store.strings["measured_mode"])
         for m in dict.fromkeys(mm.tolist()):
@@ -57,7 +72,7 @@ def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si")
     ax.set_ylabel(f"bit depth, measured ({lu})")
     ax.grid(alpha=0.3)
     ax.set_title(title or f"broomstick — {store.attrs.get('case_name', 'case')}", fontsize=10)
-    n = len(lines) + (len(set(store.strings.get("measured_mode", []))) if store.has_measured else 0)
+    n = len(lines) + n_onset + (len(set(store.strings.get("measured_mode", []))) if store.has_measured else 0)
     ax.legend(fontsize=7 if n > 6 else 8, loc="best")
     fig.tight_layout()
     return fig, data
