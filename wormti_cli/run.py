@@ -113,6 +113,11 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
     click.echo(f"friction    {s['effective_friction']:10.3f}      effective over the window "
                f"(friction / contact force; mu_d = {s['friction_dynamic']:g})")
     click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} {f_unit}")
+    if s.get("helical_length_m") is not None:
+        hf = s.get("max_helical_fraction")
+        line = buckling_line(s, unit_system, "buckling")
+        click.echo(line.replace("buckling          ", "buckling    ", 1) + " at the window's min tension"
+                   + (f"; helical up to {hf:.0%} of the window" if hf is not None else ""))
     if protocol == "static_limit":
         click.echo(HANG_UP_NOTE)
     click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "

@@ -20,8 +20,8 @@ from ..errors import FileError
 from .files import atomic_path, check_writable
 
 FORMAT = "wormti-results"
-FORMAT_VERSION = 2
-"""2: adds the datasets of ADDED (version 1 files open with them NaN)."""
+FORMAT_VERSION = 3
+"""2, 3: add the datasets of ADDED (older files open with them NaN, `buckling_state` -1)."""
 
 # dataset -> (dims, units, long name)
 SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -44,6 +44,13 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "min_tension_eval_n": (("instance", "md_m"), "N", "min node tension over the evaluation window"),
     "effective_friction": (("instance", "md_m"), "1",
                            "effective friction over the evaluation window: sum of friction / sum of contact force"),
+    "buckling_state": (("instance", "md_m"), "1",
+                       "buckling state of the node at the evaluation window's minimum tension (-1: no node)"),
+    "sinusoidal_critical_n": (("instance", "md_m"), "N", "critical compression for sinusoidal buckling"),
+    "helical_critical_n": (("instance", "md_m"), "N", "critical compression for helical buckling"),
+    "yield_force_n": (("instance", "md_m"), "N", "pipe-body yield force"),
+    "helical_fraction": (("instance", "md_m"), "1",
+                         "fraction of the evaluation window the node spends helically buckled (NaN: not recorded)"),
     "static_tension_n": (("instance", "md_m"), "N", "initial static node tension"),
     "static_normal_force_n_per_m": (("instance", "md_m"), "N/m", "initial static contact force per length"),
     "wob_mean_n": (("instance",), "N", "mean WOB over the evaluation window"),
@@ -60,6 +67,14 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_tension_string_eval_n": (("instance",), "N", "max tension anywhere along the string, evaluation window"),
     "max_acceleration_string_eval_m_s2": (("instance",), "m/s2", "largest |a| along the string, evaluation window"),
     "effective_friction_string": (("instance",), "1", "effective friction of the whole string, evaluation window"),
+    "sinusoidal_length_m": (("instance",), "m", "length buckled sinusoidally (not helically) at the window's "
+                            "minimum tension"),
+    "helical_length_m": (("instance",), "m", "length buckled helically at the window's minimum tension"),
+    "deepest_helical_md_m": (("instance",), "m", "deepest helically buckled node at the window's minimum tension "
+                             "(NaN: none)"),
+    "max_compression_ratio": (("instance",), "1", "max over the string of the window's largest compression / F_h"),
+    "max_yield_ratio": (("instance",), "1", "max over the string of the window's largest |tension| / yield force"),
+    "yielded": (("instance",), "1", "1 where the pipe body yields somewhere in the evaluation window"),
     "hook_load_n": (("instance",), "N", "hook load of the initial state: its default top force (negative = a push)"),
     "top_force_n": (("instance",), "N", "top force applied (positive pulls)"),
     "top_displacement_initial_m": (("instance",), "m", "initial static top displacement"),
@@ -84,8 +99,46 @@ ADDED = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_v
                          "max_acceleration_eval_m_s2", "rms_acceleration_eval_m_s2", "max_tension_eval_n",
                          "min_tension_eval_n", "effective_friction", "max_tension_string_eval_n",
                          "max_acceleration_string_eval_m_s2", "effective_friction_string")}
+BUCKLING_KEYS = ("sinusoidal_length_m", "helical_length_m", "deepest_helical_md_m", "max_compression_ratio",
+                 "max_yield_ratio", "yielded")
+"""Per-instance buckling and yield scalars (engineering.md §14), from the evaluation window's tensions."""
+ADDED.update({k: 3 for k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n", "yield_force_n",
+                             "helical_fraction", *BUCKLING_KEYS)})
 """Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
-(the values were not recorded)."""
+(the values were not recorded; `buckling_state` with -1)."""
+INT8 = ("buckling_state", "yielded")
+"""Stored as int8 (NaN -> -1)."""
+
+
+def buckling_data(batch, red: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The buckling datasets of a batch (engineering.md §14) from its reduced outputs: the state per node at the
+    evaluation window's minimum tension (`min_tension_eval_n`), the limits, `helical_fraction` (the engine's,
+    when its reduced outputs hold it; else NaN), and the per-instance scalars (yield from the window's max
+    |T|)."""
+    from ..numerics.buckling import buckling_limits, summarise
+
+    lims = [buckling_limits(c, g) for c, g in zip(batch.cases, batch.grids)]
+    t_min, t_max = red["min_tension_eval_n"], red["max_tension_eval_n"]
+    out: dict[str, list] = {k: [] for k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n",
+                                             "yield_force_n", *BUCKLING_KEYS)}
+    from ..numerics.buckling import buckling_state
+
+    for i, lim in enumerate(lims):
+        st = buckling_state(t_min[i], lim)
+        summ = summarise(t_min[i], lim, max_tension_n=t_max[i], states=st)
+        out["buckling_state"].append(st)
+        out["sinusoidal_critical_n"].append(lim.sinusoidal_critical_n)
+        out["helical_critical_n"].append(lim.helical_critical_n)
+        out["yield_force_n"].append(lim.yield_force_n)
+        for k in BUCKLING_KEYS:
+            out[k].append(getattr(summ, k))
+    data = {k: np.stack(v) if k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n",
+                                    "yield_force_n") else np.array(v) for k, v in out.items()}
+    data["buckling_state"] = data["buckling_state"].astype(np.int8)
+    data["yielded"] = data["yielded"].astype(np.int8)
+    data["helical_fraction"] = np.asarray(red["helical_fraction"], dtype=float) if "helical_fraction" in red \
+        else np.full(t_min.shape, np.nan)
+    return data
 
 
 class ResultsError(FileError):
@@ -129,6 +182,7 @@ class Results:
             "wob_n": raw.wob_n, "top_velocity_m_s": raw.top_velocity_m_s,
             "top_displacement_m": raw.top_displacement_m, "stuck_fraction": raw.stuck_fraction,
             **{k: v for k, v in red.items()},
+            **buckling_data(batch, red),
             "static_tension_n": np.stack([s.node_tension_n for s in batch.statics]),
             "static_normal_force_n_per_m": np.stack([s.normal_force_n for s in batch.statics]) / cells,
             "hook_load_n": batch.hook_load_n, "top_force_n": batch.top_force_n,
@@ -169,6 +223,12 @@ class Results:
         out["effective_friction"] = out.pop("effective_friction_string")  # the string's (engineering.md §12)
         out["friction_dynamic"] = float(self.data["friction_dynamic"][instance])
         out["initial_state"] = self.strings.get("initial_state", ["static_limit"] * self.n_instances)[instance]
+        for k in BUCKLING_KEYS:
+            v = float(self.data[k][instance]) if k in self.data else float("nan")
+            out[k] = (None if np.isnan(v) or v < 0 else bool(v)) if k == "yielded" else (None if np.isnan(v) else v)
+        if "helical_fraction" in self.data:
+            hf = np.asarray(self.data["helical_fraction"][instance], dtype=float)
+            out["max_helical_fraction"] = None if np.all(np.isnan(hf)) else float(np.nanmax(hf))
         return out
 
 
@@ -263,9 +323,18 @@ def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any],
         ds.dims[1].attach_scale(scales["md_m"])
     for name, arr in results.data.items():
         dims, units, long_name = SCHEMA[name]
+        if name in INT8:  # a padded sweep store's NaN -> -1
+            arr = np.where(np.isnan(arr), -1, arr).astype(np.int8) if np.issubdtype(np.asarray(arr).dtype,
+                                                                                     np.floating) else arr
+            arr = np.asarray(arr, dtype=np.int8)
         ds = f.create_dataset(name, data=arr, compression="gzip" if np.ndim(arr) == 2 and arr.size > 4096 else None)
         ds.attrs["units"] = units
         ds.attrs["long_name"] = long_name
+        if name == "buckling_state":
+            from ..numerics.buckling import FLAG_MEANINGS, FLAG_VALUES
+
+            ds.attrs["flag_values"] = FLAG_VALUES
+            ds.attrs["flag_meanings"] = FLAG_MEANINGS
         for axis, dim in enumerate(dims):
             ds.dims[axis].attach_scale(scales[dim])
     for name, vals in results.strings.items():
@@ -309,7 +378,7 @@ def read_group(f: h5py.Group) -> Results:
             dims = SCHEMA[k][0]
             shape = tuple(data["wob_n"].shape[0] if d == "instance" else f[d].shape[0] if d in f
                           else f["node"].shape[0] for d in dims)
-            data[k] = np.full(shape, np.nan)
+            data[k] = np.full(shape, -1, dtype=np.int8) if k == "buckling_state" else np.full(shape, np.nan)
     strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     for k in ("format", "format_version", "created"):
