@@ -529,9 +529,58 @@ def case_of(res: Results):
         raise PlotError(f"the stored case cannot be rebuilt ({exc})") from None
 
 
+def _has(res: Results, name: str, i: int) -> bool:
+    return name in res.data and np.any(np.isfinite(np.asarray(res.data[name][i], dtype=float)))
+
+
+def _buckling_limits_on(ax, res: Results, i: int, md: np.ndarray, color, ff: float, lf: float,
+                        shade: bool) -> dict[str, np.ndarray]:
+    """Draw instance i's -F_s, -F_h (and the window's minimum tension) on the tension axes, shading the
+    stretches buckled at the window's minimum tension (when `shade`); returns the data drawn (SI)."""
+    out: dict[str, np.ndarray] = {}
+    if not _has(res, "helical_critical_n", i):
+        return out
+    fs, fh = res.data["sinusoidal_critical_n"][i], res.data["helical_critical_n"][i]
+    ax.plot(md * lf, -fs * ff, "--", color=color, lw=0.8, label=f"-F_s sinusoidal #{i}")
+    ax.plot(md * lf, -fh * ff, "-.", color=color, lw=0.8, label=f"-F_h helical #{i}")
+    out.update({f"sinusoidal_critical_n[{i}]": fs, f"helical_critical_n[{i}]": fh})
+    if _has(res, "min_tension_eval_n", i):
+        tmin = res.data["min_tension_eval_n"][i]
+        ax.plot(md * lf, tmin * ff, ":", color=color, lw=1.0, label=f"window min tension #{i}")
+        out[f"min_tension_eval_n[{i}]"] = tmin
+    if shade and "buckling_state" in res.data:
+        st = np.asarray(res.data["buckling_state"][i], dtype=float)
+        for state, alpha, name in ((1, 0.12, "sinusoidal"), (2, 0.3, "helical")):
+            on = st == state
+            edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+            for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+                ax.axvspan(md[a] * lf, md[b - 1] * lf, color="tab:red", alpha=alpha, lw=0,
+                           label=f"{name} (window)" if k == 0 else None)
+        out[f"buckling_state[{i}]"] = st
+    return out
+
+
+def _yield_lines(ax, res: Results, inst: Sequence[int], ff: float, fu: str) -> None:
+    """+-pipe-body yield on the tension axes: drawn where it is on the scale of the loads, else named in a
+    note (the smallest yield force of the instances)."""
+    ys = [np.nanmin(res.data["yield_force_n"][i]) for i in inst if _has(res, "yield_force_n", i)]
+    if not ys:
+        return
+    y = float(min(ys))
+    lo, hi = ax.get_ylim()
+    if y * ff <= 1.5 * max(abs(lo), abs(hi)):
+        for sgn in (1, -1):
+            ax.axhline(sgn * y * ff, color="k", lw=1.0, ls=(0, (1, 1)), label="+-pipe-body yield" if sgn > 0 else None)
+    else:
+        ax.text(0.99, 0.02, f"pipe-body yield +-{y * ff:.4g} {fu} (off scale)", transform=ax.transAxes, ha="right",
+                va="bottom", fontsize=7)
+
+
 def well_plot(res: Results, instances: Sequence[int] | None = None, title: str | None = None, units: str = "si"):
     """Trajectory (vertical section, plan view) with the static tension and contact force along depth;
-    shakers marked (one marker line per instance and panel). Default instance: the first with tools."""
+    shakers marked (one marker line per instance and panel). The tension panel also draws the buckling limits
+    -F_s, -F_h, the window's minimum tension, +-pipe-body yield, and shades (one instance) the stretches buckled
+    at the window's minimum tension (engineering.md §14). Default instance: the first with tools."""
     plt = _pyplot()
     if instances is None:
         tools = np.flatnonzero(res.data["is_baseline"] == 0)
@@ -561,6 +610,7 @@ def well_plot(res: Results, instances: Sequence[int] | None = None, title: str |
         if not shared:
             data[f"md_m[{i}]"] = md
         data[f"static_tension_n[{i}]"] = res.data["static_tension_n"][i]
+        data.update(_buckling_limits_on(a_t, res, i, md, ln.get_color(), ff, lf, len(inst) == 1))
         data[f"static_normal_force_n_per_m[{i}]"] = res.data["static_normal_force_n_per_m"][i]
         pos = res.data["shaker_positions_m"][i]
         pos = pos[np.isfinite(pos)]
@@ -587,9 +637,11 @@ def well_plot(res: Results, instances: Sequence[int] | None = None, title: str |
         a.set_aspect("equal", adjustable="datalim")
         a.legend(fontsize=7)
     a_t.set_xlabel(f"measured depth ({lu})")
-    a_t.set_ylabel(f"static tension ({fu})")
+    a_t.set_ylabel(f"tension ({fu})")
     a_t.axhline(0, color="0.5", lw=0.6)
-    a_t.set_title("initial static tension (negative = compression)", fontsize=9)
+    _yield_lines(a_t, res, inst, ff, fu)
+    a_t.set_title("initial static tension (negative = compression), buckling limits -F_s, -F_h;\n"
+                  "shaded: sinusoidal / helical at the evaluation window's minimum tension", fontsize=8)
     a_f.set_xlabel(f"measured depth ({lu})")
     a_f.set_ylabel(f"static contact force ({cu})")
     a_f.set_title("initial contact force per length", fontsize=9)
