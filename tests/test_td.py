@@ -424,7 +424,9 @@ def test_cli_td_json_store_and_broomstick(tmp_path):
                                  str(fig), "--json"])
     assert r.exit_code == 0, r.output
     obj = json.loads(r.stdout)
-    assert len(obj["rows"]) == 3 * 2 * 3 and set(obj["rows"][0]) == {"mode", "friction", "bit_depth_m", "hook_load_n"}
+    assert len(obj["rows"]) == 3 * 2 * 3 and set(obj["rows"][0]) == {
+        "mode", "friction", "bit_depth_m", "hook_load_n", "sinusoidal_length_m", "helical_length_m",
+        "deepest_helical_md_m", "max_compression_ratio", "max_yield_ratio", "yielded"}
     st = open_td(out)
     assert np.array_equal(st.data["hook_load_n"], [row["hook_load_n"] for row in obj["rows"]])
     ds = xr.open_dataset(out, engine="h5netcdf")
