@@ -637,7 +637,7 @@ def well_plot(res: Results, instances: Sequence[int] | None = None, title: str |
         a.set_aspect("equal", adjustable="datalim")
         a.legend(fontsize=7)
     a_t.set_xlabel(f"measured depth ({lu})")
-    a_t.set_ylabel(f"tension ({fu})")
+    a_t.set_ylabel(f"static tension ({fu})")
     a_t.axhline(0, color="0.5", lw=0.6)
     _yield_lines(a_t, res, inst, ff, fu)
     a_t.set_title("initial static tension (negative = compression), buckling limits -F_s, -F_h;\n"
