@@ -12,12 +12,13 @@ Forms (sources and what each was checked against: docs/model.md, "Buckling and y
 - build (inclination increasing), sinusoidal (Wu & Juvkam-Wold 1995):
   F_s = (4 E I / (r R)) (1 + sqrt(1 + r R^2 w sin a / (4 E I)));
   it is the root of F^2 = (4 E I / r) (w sin a + 2 F / R): Dawson-Paslay with the curvature's push 2F/R
-  added to the lateral load. The helical form uses the same lateral load with Chen's coefficient,
+  added to the lateral load. The helical form (derived here, not from a paper) uses the same lateral load
+  with Chen's coefficient,
   F_h = (8 E I / (r R)) (1 + sqrt(1 + r R^2 w sin a / (8 E I))) (-> Chen as R -> inf; F_h / F_s runs from
   sqrt(2) at R -> inf to 2 at R -> 0, not a constant sqrt(2));
-- drop (inclination decreasing): the compression pushes the pipe away from the low side, the lateral load is
-  w sin a - 2F/R: F_s = (4 E I / (r R)) (sqrt(1 + r R^2 w sin a / (4 E I)) - 1), F_h alike with 8 E I;
-  both below the straight-hole values and -> them as R -> inf;
+- drop (inclination decreasing; derived here alike): the compression pushes the pipe away from the low side,
+  the lateral load is w sin a - 2F/R: F_s = (4 E I / (r R)) (sqrt(1 + r R^2 w sin a / (4 E I)) - 1), F_h alike
+  with 8 E I; both below the straight-hole values and -> them as R -> inf;
 - vertical hole, where the inclined forms vanish: Lubinski's 1.94 (E I w^2)^(1/3) (sinusoidal, Lubinski 1950)
   and 5.55 (E I w^2)^(1/3) (helical, Wu, Juvkam-Wold & Lu 1993) are a floor under every form.
 A turn (azimuth change) does not press the pipe with or against gravity and is treated as straight.

@@ -15,8 +15,9 @@ STYLES = ("-", "--", "-.", ":")
 def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si"):
     """One line per (mode, friction factor[, label]) of hook load against bit depth (increasing downward), in
     `units` (si: kN and m; field: klbf and ft); measured points as markers in their mode's colour (with
-    residuals after a calibration), and the surface weight to helical buckling (a dotted black line per friction
-    factor) when the store holds it (`wormti td --helical-onset`). Returns (figure, the data behind it, SI)."""
+    residuals after a calibration); the surface weight to helical buckling, when the store holds it
+    (`wormti td --helical-onset`), a black line per friction factor in that factor's line style. Returns
+    (figure, the data behind it, SI)."""
     plt = _pyplot()
     (fu, ff), (lu, lf) = display_unit("N", units), display_unit("m", units)
     d = store.data
@@ -52,7 +53,8 @@ def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si")
             idx = np.flatnonzero(sel)
             idx = idx[np.argsort(d["onset_bit_depth_m"][idx])]
             what = "case friction" if f == "case" else f"mu = {f:g}"
-            ax.plot(d["onset_hook_load_n"][idx] * ff, d["onset_bit_depth_m"][idx] * lf, ":", color="k", lw=1.8,
+            style = ":" if f == "case" or f not in fr_values else STYLES[fr_values.index(f) % len(STYLES)]
+            ax.plot(d["onset_hook_load_n"][idx] * ff, d["onset_bit_depth_m"][idx] * lf, style, color="k", lw=1.6,
                     marker="o" if idx.size == 1 else None, label=f"surface weight to helical buckling, {what}")
             n_onset += 1
         data.update({"onset_friction": ofr, "onset_bit_depth_m": d["onset_bit_depth_m"],
