@@ -123,9 +123,8 @@ def test_tool_joint_sets_the_clearance_and_is_checked():
                                                          rel=1e-4)
     with pytest.raises(InputError, match="tool_joint_od_m"):
         load_case(None, [*SHORT, "string.sections.0.tool_joint_od_m=0.1"])
-    with pytest.raises(InputError, match="fills the hole"):
-        c, _ = load_case(None, [*SHORT, "string.sections.0.tool_joint_od_m=0.22"])
-        buckling_limits(c, discretise(c))
+    with pytest.raises(InputError, match="fills the hole"):  # refused when the case is built, before any run
+        load_case(None, [*SHORT, "string.sections.0.tool_joint_od_m=0.22"])
 
 
 def test_statics_json_arrays_aligned_and_valid():

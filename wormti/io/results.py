@@ -21,7 +21,7 @@ from .files import atomic_path, check_writable
 
 FORMAT = "wormti-results"
 FORMAT_VERSION = 3
-"""2, 3: add the datasets of ADDED (older files open with them NaN, `buckling_state` -1)."""
+"""2, 3: add the datasets of ADDED (older files open with them NaN)."""
 
 # dataset -> (dims, units, long name)
 SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -105,7 +105,7 @@ BUCKLING_KEYS = ("sinusoidal_length_m", "helical_length_m", "deepest_helical_md_
 ADDED.update({k: 3 for k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n", "yield_force_n",
                              "helical_fraction", *BUCKLING_KEYS)})
 """Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
-(the values were not recorded; `buckling_state` with -1)."""
+(the values were not recorded; written again, a NaN `buckling_state` becomes -1)."""
 INT8 = ("buckling_state", "yielded")
 """Stored as int8 (NaN -> -1)."""
 
@@ -378,7 +378,7 @@ def read_group(f: h5py.Group) -> Results:
             dims = SCHEMA[k][0]
             shape = tuple(data["wob_n"].shape[0] if d == "instance" else f[d].shape[0] if d in f
                           else f["node"].shape[0] for d in dims)
-            data[k] = np.full(shape, -1, dtype=np.int8) if k == "buckling_state" else np.full(shape, np.nan)
+            data[k] = np.full(shape, np.nan)
     strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     for k in ("format", "format_version", "created"):

@@ -154,6 +154,7 @@ class Case:
             if mu_d > mu_s:
                 raise InputError(f"well.hole[{i}]: dynamic friction {mu_d:g} exceeds static friction {mu_s:g} there; "
                                  "lower friction_dynamic or raise friction_static (a value not given is [friction]'s)")
+        self.check_clearance()
         if self.numerics.node_spacing_m > self.well.td_m:
             raise InputError(
                 f"numerics.node_spacing_m ({self.numerics.node_spacing_m:g} m) exceeds the string length "
@@ -164,6 +165,20 @@ class Case:
                 f"numerics.duration_s ({self.numerics.duration_s:g} s) leaves no evaluation window: it must exceed "
                 f"tools.start_s + numerics.settle_s = {self.eval_start_s:g} s; lengthen it or shorten settle_s"
             )
+
+    def check_clearance(self) -> None:
+        """InputError where a string section's OD (its tool joint's, when given) fills a hole section it lies in
+        (engineering.md §14: the radial clearance must be > 0)."""
+        from .well import HoleSection
+
+        holes = self.well.hole_bounds_m() or [(0.0, self.well.td_m, HoleSection())]
+        for i, (top, bottom, sec) in enumerate(self.string.boundaries_m(self.well.td_m)):
+            for htop, hbottom, hole in holes:
+                if top < hbottom and htop < bottom and sec.clearance_od_m >= hole.diameter_m:
+                    raise InputError(f"string.sections[{i}]: its OD {sec.clearance_od_m:g} m fills the hole "
+                                     f"(diameter_m {hole.diameter_m:g} m) between {max(top, htop):g} and "
+                                     f"{min(bottom, hbottom):g} m MD; give a larger well.hole diameter_m or a smaller "
+                                     "od_m / tool_joint_od_m")
 
     def hole_friction(self, sec) -> tuple[float, float]:
         """(mu_s, mu_d) of hole section `sec`: its own where given, else `[friction]`'s."""
