@@ -1,0 +1,645 @@
+"""Lockup and reach of a sliding string (engineering.md §14), without and with the tools.
+
+Reach = the largest bit depth at which sliding with the target WOB still needs a hook load >= a minimum
+(default 0 N: no push from surface), with no helical lockup and no pipe-body yield.
+
+- Without tools (quasi-static): the sliding march (engineering.md §11: mu_d N and the drag C_p ROP uphole,
+  the target WOB at the bit) gives the hook load H(D) at bit depth D; the reach is found by bisection on D to
+  `tolerance_m` (default: the case's node spacing), per friction draw, all draws' trial depths in one march.
+- With the tools (dynamic): at each candidate depth the top force is held at H_min - block weight and the run
+  starts in steady sliding at the WOB W0(D) that the sliding march gives at that top force (so with the tools
+  off the WOB stays W0: only the tools change it). The reach is the largest depth whose window-mean WOB
+  reaches the target. Each search step runs the candidates of every draw as one batch (or a few, see
+  `group_candidates`): the engine needs one node count per batch, so a batch's instances share N and each
+  takes the spacing D / (N - 1) (never coarser than the case's).
+
+The case at depth D is the well extended (the top string section longer, the last hole section deeper) or
+tripped (`numerics.loadcases.trip`) to D, the tools kept at their distances above the bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..model.case import Case
+from ..model.drillstring import DrillString
+from ..model.tools import Tools
+from ..numerics.discretise import Grid, discretise, node_friction, yield_force_per_node_n
+from ..numerics.loadcases import trip
+from ..numerics.statics import contact_force
+
+LIMITED_BY = ("hook_load", "helical_lockup", "yield", "search_range")
+"""Why the reach ends there: the hook load reached the minimum (the WOB fell below the target, with tools), the
+required push diverged (helical lockup), the pipe body yielded, or the search range ended (a lower bound)."""
+LOCKUP_FACTOR = 10.0
+"""A march whose compression exceeds this many times (WOB + the string's buoyed weight + its lateral weight) has
+run away: helical lockup (see `march_locked`)."""
+
+ProgressFn = Callable[[int, int, str], None]
+"""progress(done, total, note): search steps (batches) done of the most planned."""
+
+
+# ----------------------------------------------------------------------------- the request and the result
+
+
+@dataclass(frozen=True)
+class ReachRequest:
+    """What to search for. Depths in m, forces in N."""
+
+    wob_target_n: float
+    min_hook_load_n: float = 0.0
+    start_m: float | None = None        # search range (None: half the case's TD)
+    stop_m: float | None = None         # None: 3 TD (a profile well), the last station (a survey)
+    tolerance_m: float | None = None    # None: the case's node spacing
+    candidates: int = 4                 # K candidate depths per draw and search step
+    max_steps: int = 6                  # search steps (batches) with tools at most
+    span_m: float | None = None         # first step's candidates: [qs reach, + span] (None: 25 % of it)
+    min_spacing_ratio: float = 0.5      # in one batch every spacing D / (N - 1) >= this x the case's
+
+    def __post_init__(self) -> None:
+        if not (self.wob_target_n > 0 and math.isfinite(self.wob_target_n)):
+            raise InputError(f"--wob-target must be a finite WOB > 0 N (got {self.wob_target_n:g})")
+        if not math.isfinite(self.min_hook_load_n):
+            raise InputError("--min-hook-load must be finite")
+        if self.candidates < 2:
+            raise InputError(f"candidates per search step must be >= 2 (got {self.candidates})")
+        if self.max_steps < 1:
+            raise InputError(f"search steps must be >= 1 (got {self.max_steps})")
+        if self.tolerance_m is not None and not self.tolerance_m > 0:
+            raise InputError(f"the reach tolerance must be > 0 m (got {self.tolerance_m:g})")
+        if not 0 < self.min_spacing_ratio <= 1:
+            raise InputError("min_spacing_ratio must lie in (0, 1]")
+
+
+@dataclass(frozen=True)
+class ReachResult:
+    """The reach of M friction draws (M = 1 without a Monte-Carlo); arrays (M,), depths in m."""
+
+    friction_dynamic: np.ndarray
+    friction_static: np.ndarray
+    reach_without_tools_m: np.ndarray
+    reach_with_tools_m: np.ndarray          # NaN where the tools were not searched (tools off)
+    limited_by_without: tuple[str, ...]
+    limited_by_with: tuple[str, ...]
+    search_range_m: tuple[float, float]
+    tolerance_m: float
+    batches: int                            # engine launches
+    instances: int                          # engine instances over all batches
+    elapsed_s: float
+    steps: tuple[dict, ...] = ()            # per search step: batches, instances, node counts, seconds
+
+    @property
+    def gain_m(self) -> np.ndarray:
+        return self.reach_with_tools_m - self.reach_without_tools_m
+
+    def percentiles(self, planned_td_m: float | None = None) -> dict:
+        """P10 / P50 / P90 of both reaches and of the gain (m); with `planned_td_m`, P(reach >= it)."""
+        out: dict = {}
+        for name, x in (("without_tools", self.reach_without_tools_m), ("with_tools", self.reach_with_tools_m),
+                        ("gain", self.gain_m)):
+            p10, p50, p90 = np.percentile(x, [10, 50, 90])
+            out[name] = {"p10_m": float(p10), "p50_m": float(p50), "p90_m": float(p90)}
+        if planned_td_m is not None:
+            out["planned_td_m"] = float(planned_td_m)
+            out["p_reach_planned_td_without_tools"] = float(np.mean(self.reach_without_tools_m >= planned_td_m))
+            out["p_reach_planned_td_with_tools"] = float(np.mean(self.reach_with_tools_m >= planned_td_m))
+        return out
+
+
+# ----------------------------------------------------------------------------- the case at a bit depth
+
+
+def max_depth_m(case: Case) -> float:
+    """The deepest bit depth the well can take: a survey's last station, else unbounded."""
+    return float(case.well.survey.md_m[-1]) if case.well.profile == "survey" else math.inf
+
+
+def above_bit_m(case: Case) -> tuple[float, ...]:
+    """The shakers' distances above the bit (m), in the order of `tools.shaker_positions_m`."""
+    return tuple(case.length_m - x for x in case.tools.shaker_positions_m) if case.tools.active else ()
+
+
+def case_at_depth(case: Case, depth_m: float, tools: bool = True) -> Case:
+    """`case` with the bit at `depth_m`: tripped (`trip`) or extended (the top string section and the last hole
+    section longer); the tools at their distances above the bit (`tools=False`: off)."""
+    depth_m = float(depth_m)
+    if depth_m > max_depth_m(case) + 1e-9:
+        raise InputError(f"bit depth {depth_m:g} m is beyond the survey's last station ({max_depth_m(case):g} m): "
+                         "a survey well cannot be extended; give depths up to it (--depths) or extend the survey")
+    td = case.length_m
+    if depth_m <= td + 1e-9:
+        out = trip(case, depth_m)
+    else:
+        secs = list(case.string.sections)
+        if secs[0].length_m is not None:
+            secs[0] = dataclasses.replace(secs[0], length_m=float(secs[0].length_m) + depth_m - td)
+        well = case.well
+        hole = list(well.hole)
+        if hole and hole[-1].bottom_md_m is not None:
+            hole[-1] = dataclasses.replace(hole[-1], bottom_md_m=None)
+        out = dataclasses.replace(case, well=dataclasses.replace(well, td_m=depth_m, hole=tuple(hole)),
+                                  string=DrillString(tuple(secs)), tools=Tools())
+    if not (tools and case.tools.active):
+        return dataclasses.replace(out, tools=Tools(arrangement="none", start_s=case.tools.start_s))
+    pos = tuple(depth_m - a for a in above_bit_m(case))
+    half = case.tools.shaker_length_m / 2
+    if min(pos) - half < 0:
+        raise InputError(f"bit depth {depth_m:g} m is too shallow for the tool layout (a shaker "
+                         f"{max(above_bit_m(case)):g} m above the bit); start the search deeper (--depths)")
+    return dataclasses.replace(out, tools=dataclasses.replace(case.tools, shaker_positions_m=pos))
+
+
+def with_friction(case: Case, dynamic: float, static: float | None = None) -> Case:
+    """`case` with [friction]'s coefficients (None static: the case's static/dynamic ratio kept)."""
+    f = case.friction
+    if static is None:
+        static = dynamic * (f.static / f.dynamic) if f.dynamic > 0 else max(f.static, dynamic)
+    return dataclasses.replace(case, friction=dataclasses.replace(f, dynamic=float(dynamic),
+                                                                  static=float(max(static, dynamic))))
+
+
+# ----------------------------------------------------------------------------- the sliding march, stacked
+
+
+@dataclass(frozen=True)
+class Stacked:
+    """B grids of one node count N stacked for one march: arrays (N, B) (node first, for the march's loop)."""
+
+    gravity_n: np.ndarray
+    ka: np.ndarray
+    kp: np.ndarray
+    lat: np.ndarray
+    drag_n: np.ndarray     # C_p ROP per node
+    mu: np.ndarray         # dynamic friction per node
+    sign: np.ndarray       # (B,)
+
+    @classmethod
+    def of(cls, cases: Sequence[Case], grids: Sequence[Grid]) -> Stacked:
+        n = {g.n_nodes for g in grids}
+        if len(n) != 1:
+            raise ValueError("stacked grids must share the node count")
+
+        def col(fn):
+            return np.ascontiguousarray(np.stack([fn(c, g) for c, g in zip(cases, grids)], axis=1))
+
+        return cls(gravity_n=col(lambda c, g: g.gravity_n), ka=col(lambda c, g: g.ka_cell),
+                   kp=col(lambda c, g: g.kp_cell), lat=col(lambda c, g: g.lateral_weight_n),
+                   drag_n=col(lambda c, g: c.fluid.drag_n_s_m2 * g.cell_m * c.drilling.rop_m_s),
+                   mu=col(lambda c, g: node_friction(c, g).mu_d), sign=np.array([c.friction.sign for c in cases]))
+
+    def march(self, wob_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sliding march of `statics.march` (mu_d N and the drag uphole, `wob_n` (B,) at the bit) for the B
+        grids at once -> element tensions (N-1, B) and the top force (B,)."""
+        g, ka, kp, lat, d, mu, sign = self.gravity_n, self.ka, self.kp, self.lat, self.drag_n, self.mu, self.sign
+        n, b = g.shape
+        wob = np.broadcast_to(np.asarray(wob_n, dtype=float), (b,))
+        te = np.zeros((n - 1, b))
+
+        def nf(p, t):
+            return contact_force(t, ka[p], kp[p], lat[p], sign)
+
+        def fixed_point(f, x):
+            for _ in range(200):
+                x_new = f(x)
+                if np.all(np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0)):
+                    return x_new
+                x = x_new
+            return x_new
+
+        te[-1] = fixed_point(lambda t: g[-1] - wob - mu[-1] * nf(n - 1, t) - d[-1], -wob)
+        for p in range(n - 2, 0, -1):
+            tp = te[p]
+            if not (ka[p].any() or kp[p].any()):  # straight for every grid: N does not depend on T
+                te[p - 1] = tp + g[p] - mu[p] * nf(p, tp) - d[p]
+            else:
+                te[p - 1] = fixed_point(lambda t, tp=tp, p=p: tp + g[p] - mu[p] * nf(p, 0.5 * (tp + t)) - d[p], tp)
+        top = te[0] + g[0] - mu[0] * nf(0, te[0]) - d[0]
+        return te, top
+
+
+def march_locked(te: np.ndarray, top: np.ndarray, stacked: Stacked, wob_n: np.ndarray) -> np.ndarray:
+    """(B,) True where the march ran away (helical lockup): a non-finite tension or a compression beyond
+    LOCKUP_FACTOR x (WOB + buoyed weight + lateral weight). `te` (N-1, B), `top` (B,). The one place to re-point
+    at a march that reports lockup itself."""
+    scale = np.abs(wob_n) + np.abs(stacked.gravity_n).sum(axis=0) + np.abs(stacked.lat).sum(axis=0)
+    bad = ~np.isfinite(top) | ~np.all(np.isfinite(te), axis=0)
+    with np.errstate(invalid="ignore"):
+        bad |= (-np.nanmin(te, axis=0) > LOCKUP_FACTOR * scale) | (-top > LOCKUP_FACTOR * scale)
+    return bad
+
+
+def yielded(te: np.ndarray, cases: Sequence[Case], grids: Sequence[Grid]) -> np.ndarray:
+    """(B,) True where |T| of an element (N-1, B) exceeds the pipe-body yield of its upper node's section."""
+    out = np.zeros(len(cases), dtype=bool)
+    for i, (c, g) in enumerate(zip(cases, grids)):
+        y = yield_force_per_node_n(c, g)
+        out[i] = bool(np.any(np.abs(te[:, i]) > np.minimum(y[:-1], y[1:])))
+    return out
+
+
+def grids_at(cases: Sequence[Case], depths_m: Sequence[float], n_nodes: int | None, tools: bool
+             ) -> tuple[list, list]:
+    """Each case at its depth with node count `n_nodes` (spacing D / (N - 1); None: the case's own spacing) ->
+    (cases, grids). Without tools (a march, no time steps) the time step is not checked against the spacing."""
+    cs, gs = [], []
+    for c, d in zip(cases, depths_m):
+        cd = case_at_depth(c, d, tools)
+        num = cd.numerics
+        if n_nodes is not None:
+            num = dataclasses.replace(num, node_spacing_m=d / (n_nodes - 1))
+        if not tools:
+            c_max = max(s.bar_wave_speed_m_s for s in cd.string.sections)
+            num = dataclasses.replace(num, time_step_s=min(num.time_step_s, 0.5 * num.node_spacing_m / c_max))
+        cd = dataclasses.replace(cd, numerics=num)
+        cs.append(cd)
+        gs.append(discretise(cd))
+    return cs, gs
+
+
+def nodes_for(depth_m: float, spacing_m: float) -> int:
+    """The node count of a grid of `depth_m` at spacing <= `spacing_m` (the case's own: ceil(D / h) + 1)."""
+    return max(2, math.ceil(depth_m / spacing_m - 1e-9) + 1)
+
+
+def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n: float
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hook load (B,) of sliding with `wob_n` at the bit (the sliding march: mu_d N and the drag C_p ROP
+    uphole), each case at its depth on its own grid (the case's node spacing), and where it locks up (B,) and
+    yields (B,). Cases at one depth share one march; so do cases whose grids have one node count."""
+    depths_m = np.asarray(depths_m, dtype=float)
+    b = depths_m.size
+    hook, lock, yld = np.zeros(b), np.zeros(b, dtype=bool), np.zeros(b, dtype=bool)
+    groups: dict[int, list[int]] = {}
+    for i, d in enumerate(depths_m):
+        groups.setdefault(nodes_for(d, cases[i].numerics.node_spacing_m), []).append(i)
+    for ix in groups.values():
+        cs, gs = [], []
+        grid_of: dict[float, tuple] = {}
+        for i in ix:  # one grid per depth (the draws differ in friction only)
+            d = float(depths_m[i])
+            if d not in grid_of:
+                grid_of[d] = grids_at([cases[i]], [d], None, tools=False)
+            c1, g1 = grid_of[d]
+            cs.append(dataclasses.replace(c1[0], friction=cases[i].friction))
+            gs.append(g1[0])
+        st = Stacked.of(cs, gs)
+        wob = np.full(len(cs), float(wob_n))
+        with np.errstate(over="ignore", invalid="ignore"):
+            te, top = st.march(wob)
+        hook[ix] = top + np.array([c.drilling.block_weight_n for c in cs])
+        lock[ix] = march_locked(te, top, st, wob)
+        yld[ix] = yielded(te, cs, gs)
+    return hook, lock, yld
+
+
+# ----------------------------------------------------------------------------- without tools
+
+
+def search_range_m(case: Case, request: ReachRequest) -> tuple[float, float]:
+    """(start, stop) of the depth search; InputError where it does not fit the well or the tools."""
+    td = case.length_m
+    start = 0.5 * td if request.start_m is None else float(request.start_m)
+    stop = min(3.0 * td, max_depth_m(case)) if request.stop_m is None else float(request.stop_m)
+    if not (case.numerics.node_spacing_m * 2 <= start < stop):
+        raise InputError(f"--depths {start:g}:{stop:g}: give START < STOP, START >= two node spacings "
+                         f"({2 * case.numerics.node_spacing_m:g} m)")
+    if stop > max_depth_m(case) + 1e-9:
+        case_at_depth(case, stop)  # the one-line error for a survey well
+    tools_top = max(above_bit_m(case), default=0.0) + case.tools.shaker_length_m / 2
+    if case.tools.active and start < tools_top:
+        raise InputError(f"--depths START {start:g} m is shallower than the tool layout reaches ({tools_top:g} m "
+                         "above the bit); start deeper")
+    return start, stop
+
+
+def _limit(locked: bool, yld: bool) -> str:
+    return "helical_lockup" if locked else "yield" if yld else "hook_load"
+
+
+def quasi_static_reach(cases: Sequence[Case], request: ReachRequest) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The reach without tools of each case (one per friction draw) -> (reach (M,) m, limited_by (M,)).
+
+    A scan of common depths (every draw in one march per depth) brackets each draw's reach; then per draw the
+    linear interpolation of the hook load in the bracket and a check at +-tol/2 around it, until the bracket is
+    within the tolerance (bisection where the interpolation misses). Each hook load is on the case's own grid
+    at that depth (that of `wormti td`). The hook-load limit is interpolated in the final bracket; NaN where even
+    the start fails, the stop where it does not fail."""
+    c0 = cases[0]
+    start, stop = search_range_m(c0, request)
+    tol = request.tolerance_m or c0.numerics.node_spacing_m
+    w, hmin = request.wob_target_n, request.min_hook_load_n
+    m = len(cases)
+    pts: list[dict[float, tuple]] = [{} for _ in range(m)]  # depth -> (ok, hook, limit)
+
+    def evaluate(rows: list[int], depths: list[float]) -> None:
+        if not rows:
+            return
+        hook, lock, yld = sliding_hook_load_n([cases[i] for i in rows], depths, w)
+        for i, d, hk, lk, yl in zip(rows, depths, hook, lock, yld):
+            pts[i][float(d)] = (bool(hk >= hmin and not lk and not yl), float(hk), _limit(lk, yl))
+
+    n_scan = 5 if m == 1 else 33
+    for d in np.linspace(start, stop, n_scan):
+        evaluate(list(range(m)), [float(d)] * m)
+
+    def bracket(i):
+        ds = sorted(pts[i])
+        bad = [d for d in ds if not pts[i][d][0]]
+        hi = bad[0] if bad else None
+        good = [d for d in ds if pts[i][d][0] and (hi is None or d < hi)]
+        return (good[-1] if good else None), hi
+
+    for _ in range(60):
+        rows, depths = [], []
+        for i in range(m):
+            lo, hi = bracket(i)
+            if lo is None or hi is None or hi - lo <= tol:
+                continue
+            h_lo, h_hi = pts[i][lo][1], pts[i][hi][1]
+            est = lo + (h_lo - hmin) / (h_lo - h_hi) * (hi - lo) if pts[i][hi][2] == "hook_load" and h_lo > h_hi \
+                else 0.5 * (lo + hi)
+            if hi - lo <= 4 * tol or not (lo < est < hi):
+                est = 0.5 * (lo + hi) if not (lo < est < hi) else est
+            for d in (est - tol / 2, est + tol / 2) if hi - lo > 2 * tol else (0.5 * (lo + hi),):
+                if lo < d < hi:
+                    rows.append(i)
+                    depths.append(float(d))
+        if not rows:
+            break
+        evaluate(rows, depths)
+    reach, limit = np.full(m, np.nan), ["hook_load"] * m
+    for i in range(m):
+        lo, hi = bracket(i)
+        if lo is None:
+            limit[i] = pts[i][hi][2]
+        elif hi is None:
+            reach[i], limit[i] = stop, "search_range"
+        else:
+            limit[i] = pts[i][hi][2]
+            h_lo, h_hi = pts[i][lo][1], pts[i][hi][1]
+            reach[i] = lo + (h_lo - hmin) / (h_lo - h_hi) * (hi - lo) if limit[i] == "hook_load" and h_lo > h_hi \
+                else lo
+    return reach, tuple(limit)
+
+
+# ----------------------------------------------------------------------------- with tools
+
+
+def tools_off_wob_n(stacked: Stacked, top_force_n: np.ndarray, guess_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bit force W0 (B,) >= 0 at which the sliding march's top force is `top_force_n` (B,) (secant on the
+    nearly linear top(W), to 1 mN of top force), and where that march locks up (B,). Where even W0 = 0 needs
+    more push than `top_force_n` gives, W0 = 0."""
+    f = np.asarray(top_force_n, dtype=float)
+    w_a = np.maximum(np.asarray(guess_n, dtype=float), 0.0)
+    w_b = w_a + 1e4
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        _, t_a = stacked.march(w_a)
+        te, t_b = stacked.march(w_b)
+        slope = np.full(f.size, -1.0)
+        for _ in range(12):
+            dw = w_b - w_a
+            new = (dw != 0) & np.isfinite(t_b - t_a)
+            slope = np.where(new, (t_b - t_a) / np.where(new, dw, 1.0), slope)
+            slope = np.where(np.isfinite(slope) & (slope < 0), slope, -1.0)
+            w_c = np.maximum(w_b + (f - t_b) / slope, 0.0)
+            w_c = np.where(np.isfinite(w_c), w_c, 0.0)
+            if np.all((np.abs(t_b - f) <= 1e-3) | ((w_b == 0) & (t_b <= f)) | ~np.isfinite(t_b)):
+                break
+            w_a, t_a, w_b = w_b, t_b, w_c
+            te, t_b = stacked.march(w_b)
+        lock = march_locked(te, t_b, stacked, w_b)
+    return w_b, lock
+
+
+def group_candidates(depths_m: np.ndarray, case: Case, ratio: float) -> list[tuple[int, np.ndarray]]:
+    """Split candidate depths (flat) into batches of one node count: [(N, indices)], deepest first. In a batch
+    every spacing D / (N - 1) lies in [max(ratio h, c tau), h] (h the case's spacing; c tau the CFL limit)."""
+    h = case.numerics.node_spacing_m
+    h_cfl = max(s.bar_wave_speed_m_s for s in case.string.sections) * case.numerics.time_step_s
+    h_min = max(ratio * h, h_cfl * (1 + 1e-9))
+    order = np.argsort(-depths_m, kind="stable")
+    out: list[tuple[int, list]] = []
+    for i in order:
+        d = depths_m[i]
+        if out and d / (out[-1][0] - 1) >= h_min:
+            out[-1][1].append(i)
+        else:
+            out.append((nodes_for(d, h), [i]))
+    return [(n, np.array(ix)) for n, ix in out]
+
+
+def run_candidates(cases: Sequence[Case], depths_m: np.ndarray, request: ReachRequest, engine: str, arch: str,
+                   threads: int | None, on_batch=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """Dynamic runs of `cases[i]` at `depths_m[i]` (flat, B), top force H_min - block weight, starting in steady
+    sliding at W0 -> (window-mean WOB (B,), limit-hit codes (B,) str or '', W0 (B,), batch records)."""
+    from ..simulate import simulate
+
+    b = len(cases)
+    wob = np.full(b, np.nan)
+    w0 = np.zeros(b)
+    why = [""] * b
+    records = []
+    for n, ix in group_candidates(depths_m, cases[0], request.min_spacing_ratio):
+        cs, gs = grids_at([cases[i] for i in ix], depths_m[ix], n, tools=True)
+        st = Stacked.of(cs, gs)
+        top = np.array([request.min_hook_load_n - c.drilling.block_weight_n for c in cs])
+        w, lock = tools_off_wob_n(st, top, np.full(len(cs), request.wob_target_n))
+        run = [dataclasses.replace(c, drilling=dataclasses.replace(c.drilling, initial_state="sliding",
+                                                                    initial_wob_n=float(wi), top_force_n=float(t)))
+               for c, wi, t in zip(cs, w, top)]
+        t0 = time.perf_counter()
+        res = simulate(run, engine=engine, arch=arch, threads=threads, baselines=False)
+        sec = time.perf_counter() - t0
+        mean = np.asarray(res.data["wob_mean_n"], dtype=float)
+        load = np.maximum(np.asarray(res.data["max_tension_n"]), -np.asarray(res.data["min_tension_n"]))
+        for j, (i, c, g) in enumerate(zip(ix, cs, gs)):
+            wob[i], w0[i] = mean[j], w[j]
+            y = yield_force_per_node_n(c, g)
+            why[i] = "yield" if np.any(load[j] > y) else "helical_lockup" if lock[j] else ""
+        records.append({"nodes": int(n), "instances": int(len(ix)), "seconds": sec,
+                        "spacing_m": [float(depths_m[ix].min() / (n - 1)), float(depths_m[ix].max() / (n - 1))]})
+        if on_batch is not None:
+            on_batch()
+    return wob, np.array(why, dtype=object), w0, records
+
+
+def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.ndarray, engine: str = "taichi",
+                  arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None
+                  ) -> tuple[np.ndarray, tuple[str, ...], list]:
+    """The reach with the tools of each case, searched from its reach without tools `reach0_m` (M,).
+
+    Per step K candidates per draw (all draws in one batch or a few): the first spans [reach0, reach0 + span],
+    later ones sit around the linear interpolation of WOB - target in the bracket, until the bracket is within
+    the tolerance -> (reach (M,), limited_by (M,), step records)."""
+    c0 = cases[0]
+    start, stop = search_range_m(c0, request)
+    tol = request.tolerance_m or c0.numerics.node_spacing_m
+    k = request.candidates
+    m = len(cases)
+    base = np.where(np.isfinite(reach0_m), reach0_m, start)
+    span = np.full(m, request.span_m) if request.span_m else np.maximum(0.25 * base, 4 * tol)
+    seen: list[list[tuple[float, float, str]]] = [[] for _ in range(m)]  # (depth, wob - target, limit)
+    done = np.zeros(m, dtype=bool)
+    reach = np.full(m, np.nan)
+    limit = ["hook_load"] * m
+    steps = []
+    lo_b, hi_b = np.full(m, np.nan), np.full(m, np.nan)
+    for step in range(request.max_steps):
+        cand = []
+        for i in range(m):
+            if done[i]:
+                cand.append(None)
+                continue
+            if step == 0:
+                d = base[i] + span[i] * np.linspace(0.0, 1.0, k)
+            elif np.isnan(hi_b[i]):   # everything feasible so far: go deeper
+                top_seen = max(x[0] for x in seen[i])
+                d = top_seen + span[i] * (2.0 ** step) * np.linspace(1.0 / k, 1.0, k)
+            elif np.isnan(lo_b[i]):   # nothing feasible: go shallower
+                low_seen = min(x[0] for x in seen[i])
+                d = low_seen - span[i] * (2.0 ** step) * np.linspace(1.0 / k, 1.0, k)
+            else:
+                lo, hi = lo_b[i], hi_b[i]
+                g_lo = next(x[1] for x in seen[i] if x[0] == lo)
+                g_hi = next(x[1] for x in seen[i] if x[0] == hi)
+                est = lo + (g_lo / (g_lo - g_hi) if np.isfinite(g_hi) and g_lo > g_hi else 0.5) * (hi - lo)
+                delta = max(tol / 2, (hi - lo) / (4 * k))
+                d = est + delta * (np.arange(k) - (k - 1) / 2)
+                d = np.clip(d, lo + 0.25 * tol, hi - 0.25 * tol)
+            cand.append(np.unique(np.clip(d, start, stop)))
+        idx = [i for i in range(m) if cand[i] is not None]
+        if not idx:
+            break
+        flat_case = [cases[i] for i in idx for _ in cand[i]]
+        flat_depth = np.concatenate([cand[i] for i in idx])
+        owner = np.concatenate([[i] * len(cand[i]) for i in idx])
+        t0 = time.perf_counter()
+        wob, why, _, records = run_candidates(flat_case, flat_depth, request, engine, arch, threads)
+        steps.append({"step": step + 1, "instances": int(flat_depth.size), "batches": records,
+                      "seconds": time.perf_counter() - t0})
+        for i, d, w, y in zip(owner, flat_depth, wob, why):
+            g = (w - request.wob_target_n) if not y else -math.inf
+            seen[i].append((float(d), float(g) if np.isfinite(g) else -math.inf, y or "hook_load"))
+        for i in idx:
+            pts = sorted(seen[i])
+            bad = [p for p in pts if not p[1] >= 0]
+            hi = bad[0] if bad else None
+            good = [p for p in pts if p[1] >= 0 and (hi is None or p[0] < hi[0])]
+            lo = good[-1] if good else None
+            lo_b[i] = lo[0] if lo else np.nan
+            hi_b[i] = hi[0] if hi else np.nan
+            if hi is None and max(p[0] for p in pts) >= stop - 1e-9:
+                done[i], reach[i], limit[i] = True, stop, "search_range"
+            elif lo is None and min(p[0] for p in pts) <= start + 1e-9:
+                done[i], reach[i], limit[i] = True, math.nan, hi[2]
+            elif lo is not None and hi is not None:
+                limit[i] = hi[2]
+                if hi[0] - lo[0] <= tol:
+                    done[i] = True
+        if progress is not None:
+            progress(step + 1, request.max_steps, f"{int(done.sum())}/{m} draws bracketed")
+    for i in range(m):
+        if not np.isnan(reach[i]) or limit[i] == "search_range" or np.isnan(lo_b[i]):
+            continue
+        lo = lo_b[i]
+        pts = dict((p[0], p[1]) for p in seen[i])
+        if np.isnan(hi_b[i]):
+            reach[i] = lo
+            continue
+        hi = hi_b[i]
+        g_lo, g_hi = pts[lo], pts[hi]
+        reach[i] = lo + (g_lo / (g_lo - g_hi)) * (hi - lo) if np.isfinite(g_hi) and g_lo > g_hi else lo
+    return reach, tuple(limit), steps
+
+
+# ----------------------------------------------------------------------------- friction draws and the whole search
+
+
+def friction_draws(case: Case, n: int, mean: float, std: float, seed: int = 0, sampling: str = "random") -> list[Case]:
+    """`n` copies of `case` with mu_d ~ normal(mean, std) truncated at >= 0.01 (the sweep's Monte-Carlo, same seed
+    -> same draws) and mu_s keeping the case's mu_s / mu_d."""
+    from ..studies.sweepfile import Distribution, MonteCarlo
+
+    if n < 1 or not (std > 0) or not (mean > 0):
+        raise InputError(f"--friction-mc {n}:{mean:g}:{std:g}: give N >= 1, mean > 0 and std > 0")
+    mc = MonteCarlo(n=n, seed=seed, sampling=sampling,
+                    params=(("friction.dynamic", Distribution("normal", {"mean": mean, "std": std, "low": 0.01})),))
+    return monte_carlo_cases(case, mc)
+
+
+def monte_carlo_cases(case: Case, mc) -> list[Case]:
+    """The cases of a sweep's `[monte_carlo]` block (`studies.sweepfile.MonteCarlo`) over friction.dynamic and/or
+    friction.static (a dynamic draw alone keeps the case's mu_s / mu_d)."""
+    from ..studies.sweepfile import monte_carlo_samples
+
+    keys = [k for k, _ in mc.params]
+    for k in keys:
+        if k not in ("friction.dynamic", "friction.static"):
+            raise InputError(f"monte_carlo.params.{k!r}: the reach draws friction only (friction.dynamic, "
+                             "friction.static)")
+    x = monte_carlo_samples(mc)
+    out = []
+    for row in x:
+        v = dict(zip(keys, (float(a) for a in row)))
+        dyn = v.get("friction.dynamic", case.friction.dynamic)
+        stat = v.get("friction.static")
+        if stat is not None and dyn > stat:
+            dyn = stat
+        out.append(with_friction(case, dyn, stat))
+    return out
+
+
+def reach(cases: Case | Sequence[Case], request: ReachRequest, tools: bool = True, engine: str = "taichi",
+          arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None) -> ReachResult:
+    """The reach of `cases` (one, or one per friction draw) without the tools and, with `tools` and a case that
+    has them, with them."""
+    cases = [cases] if isinstance(cases, Case) else list(cases)
+    if not cases:
+        raise InputError("no case to search")
+    t0 = time.perf_counter()
+    c0 = cases[0]
+    rng = search_range_m(c0, request)
+    tol = request.tolerance_m or c0.numerics.node_spacing_m
+    r0, lim0 = quasi_static_reach(cases, request)
+    m = len(cases)
+    if tools and c0.tools.active:
+        r1, lim1, steps = dynamic_reach(cases, request, r0, engine, arch, threads, progress)
+    else:
+        r1, lim1, steps = np.full(m, np.nan), ("",) * m, []
+    return ReachResult(
+        friction_dynamic=np.array([c.friction.dynamic for c in cases]),
+        friction_static=np.array([c.friction.static for c in cases]),
+        reach_without_tools_m=r0, reach_with_tools_m=r1, limited_by_without=lim0, limited_by_with=lim1,
+        search_range_m=rng, tolerance_m=tol, batches=sum(len(s["batches"]) for s in steps),
+        instances=sum(s["instances"] for s in steps), elapsed_s=time.perf_counter() - t0, steps=tuple(steps))
+
+
+def plan_text(cases: Sequence[Case], request: ReachRequest) -> list[str]:
+    """The planned search, one line each (for --dry-run): range, tolerance, steps and instances per step."""
+    c0 = cases[0]
+    start, stop = search_range_m(c0, request)
+    tol = request.tolerance_m or c0.numerics.node_spacing_m
+    n = c0.numerics
+    lines = [f"search     {start:g} .. {stop:g} m, tolerance {tol:g} m, {len(cases)} friction draw(s)",
+             "no tools   bisection, one march of all draws per iteration "
+             f"(~{math.ceil(math.log2(max((stop - start) / tol, 2))) + 2} marches)"]
+    if c0.tools.active:
+        lines.append(f"tools      up to {request.max_steps} search steps, each one batch of {request.candidates} "
+                     f"candidates x {len(cases)} draws = {request.candidates * len(cases)} instances "
+                     f"(split where one node count cannot hold the depths), {n.n_steps} time steps of "
+                     f"{n.time_step_s:g} s")
+    else:
+        lines.append("tools      none in the case: the reach with tools is not searched")
+    return lines
+
+
+__all__ = ["LIMITED_BY", "ReachRequest", "ReachResult", "case_at_depth", "dynamic_reach", "friction_draws",
+           "monte_carlo_cases", "quasi_static_reach", "reach", "sliding_hook_load_n", "with_friction",
+           "march_locked"]
