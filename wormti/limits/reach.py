@@ -42,6 +42,10 @@ LOCKUP_FACTOR = 10.0
 """A march whose compression exceeds this many times (WOB + the string's buoyed weight + its lateral weight) has
 run away: helical lockup (see `march_locked`)."""
 
+QS_SPACING_RATIO = 0.9
+"""With several friction draws, the refining marches of the reach without tools group the draws' depths by node
+count with every spacing in [0.9 h, h] (one march per group); one draw: its own grid, as `wormti td`."""
+
 ProgressFn = Callable[[int, int, str], None]
 """progress(done, total, note): search steps (batches) done of the most planned."""
 
@@ -88,6 +92,7 @@ class ReachResult:
     reach_with_tools_m: np.ndarray          # NaN where the tools were not searched (tools off)
     limited_by_without: tuple[str, ...]
     limited_by_with: tuple[str, ...]
+    capped: np.ndarray                      # bool: the reach with tools sits at D0 (see `dynamic_reach`)
     search_range_m: tuple[float, float]
     tolerance_m: float
     batches: int                            # engine launches
@@ -268,24 +273,28 @@ def nodes_for(depth_m: float, spacing_m: float) -> int:
     return max(2, math.ceil(depth_m / spacing_m - 1e-9) + 1)
 
 
-def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n: float
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n: float,
+                        spacing_ratio: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hook load (B,) of sliding with `wob_n` at the bit (the sliding march: mu_d N and the drag C_p ROP
-    uphole), each case at its depth on its own grid (the case's node spacing), and where it locks up (B,) and
-    yields (B,). Cases at one depth share one march; so do cases whose grids have one node count."""
+    uphole), each case at its depth, and where it locks up (B,) and yields (B,). `spacing_ratio` None: each on
+    its own grid (the case's node spacing, the grid of `wormti td`), cases at one depth or of one node count in
+    one march; a ratio r: one march per group of one node count, every spacing in [r h, h] (`group_candidates`)."""
     depths_m = np.asarray(depths_m, dtype=float)
     b = depths_m.size
     hook, lock, yld = np.zeros(b), np.zeros(b, dtype=bool), np.zeros(b, dtype=bool)
     groups: dict[int, list[int]] = {}
-    for i, d in enumerate(depths_m):
-        groups.setdefault(nodes_for(d, cases[i].numerics.node_spacing_m), []).append(i)
-    for ix in groups.values():
+    if spacing_ratio is None:
+        for i, d in enumerate(depths_m):
+            groups.setdefault(nodes_for(d, cases[i].numerics.node_spacing_m), []).append(i)
+    else:
+        groups = {n: list(ix) for n, ix in group_candidates(depths_m, cases[0], spacing_ratio, cfl=False)}
+    for n_nodes, ix in groups.items():
         cs, gs = [], []
         grid_of: dict[float, tuple] = {}
         for i in ix:  # one grid per depth (the draws differ in friction only)
             d = float(depths_m[i])
             if d not in grid_of:
-                grid_of[d] = grids_at([cases[i]], [d], None, tools=False)
+                grid_of[d] = grids_at([cases[i]], [d], None if spacing_ratio is None else n_nodes, tools=False)
             c1, g1 = grid_of[d]
             cs.append(dataclasses.replace(c1[0], friction=cases[i].friction))
             gs.append(g1[0])
@@ -338,10 +347,10 @@ def quasi_static_reach(cases: Sequence[Case], request: ReachRequest) -> tuple[np
     m = len(cases)
     pts: list[dict[float, tuple]] = [{} for _ in range(m)]  # depth -> (ok, hook, limit)
 
-    def evaluate(rows: list[int], depths: list[float]) -> None:
+    def evaluate(rows: list[int], depths: list[float], ratio: float | None = None) -> None:
         if not rows:
             return
-        hook, lock, yld = sliding_hook_load_n([cases[i] for i in rows], depths, w)
+        hook, lock, yld = sliding_hook_load_n([cases[i] for i in rows], depths, w, ratio)
         for i, d, hk, lk, yl in zip(rows, depths, hook, lock, yld):
             pts[i][float(d)] = (bool(hk >= hmin and not lk and not yl), float(hk), _limit(lk, yl))
 
@@ -373,7 +382,7 @@ def quasi_static_reach(cases: Sequence[Case], request: ReachRequest) -> tuple[np
                     depths.append(float(d))
         if not rows:
             break
-        evaluate(rows, depths)
+        evaluate(rows, depths, None if m == 1 else QS_SPACING_RATIO)
     reach, limit = np.full(m, np.nan), ["hook_load"] * m
     for i in range(m):
         lo, hi = bracket(i)
@@ -418,11 +427,14 @@ def tools_off_wob_n(stacked: Stacked, top_force_n: np.ndarray, guess_n: np.ndarr
     return w_b, lock
 
 
-def group_candidates(depths_m: np.ndarray, case: Case, ratio: float) -> list[tuple[int, np.ndarray]]:
+def group_candidates(depths_m: np.ndarray, case: Case, ratio: float, cfl: bool = True
+                     ) -> list[tuple[int, np.ndarray]]:
     """Split candidate depths (flat) into batches of one node count: [(N, indices)], deepest first. In a batch
-    every spacing D / (N - 1) lies in [max(ratio h, c tau), h] (h the case's spacing; c tau the CFL limit)."""
+    every spacing D / (N - 1) lies in [max(ratio h, c tau), h] (h the case's spacing; c tau the CFL limit,
+    unless `cfl` is False)."""
+    depths_m = np.asarray(depths_m, dtype=float)
     h = case.numerics.node_spacing_m
-    h_cfl = max(s.bar_wave_speed_m_s for s in case.string.sections) * case.numerics.time_step_s
+    h_cfl = max(s.bar_wave_speed_m_s for s in case.string.sections) * case.numerics.time_step_s if cfl else 0.0
     h_min = max(ratio * h, h_cfl * (1 + 1e-9))
     order = np.argsort(-depths_m, kind="stable")
     out: list[tuple[int, list]] = []
@@ -436,14 +448,15 @@ def group_candidates(depths_m: np.ndarray, case: Case, ratio: float) -> list[tup
 
 
 def run_candidates(cases: Sequence[Case], depths_m: np.ndarray, request: ReachRequest, engine: str, arch: str,
-                   threads: int | None, on_batch=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+                   threads: int | None, on_batch=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list]:
     """Dynamic runs of `cases[i]` at `depths_m[i]` (flat, B), top force H_min - block weight, starting in steady
-    sliding at W0 -> (window-mean WOB (B,), limit-hit codes (B,) str or '', W0 (B,), batch records)."""
+    sliding at W0 -> (window-mean WOB (B,), limit-hit codes (B,) str or '', W0 (B,), steady (B,), batch records)."""
     from ..simulate import simulate
 
     b = len(cases)
     wob = np.full(b, np.nan)
     w0 = np.zeros(b)
+    steady = np.ones(b, dtype=bool)
     why = [""] * b
     records = []
     for n, ix in group_candidates(depths_m, cases[0], request.min_spacing_ratio):
@@ -451,69 +464,115 @@ def run_candidates(cases: Sequence[Case], depths_m: np.ndarray, request: ReachRe
         st = Stacked.of(cs, gs)
         top = np.array([request.min_hook_load_n - c.drilling.block_weight_n for c in cs])
         w, lock = tools_off_wob_n(st, top, np.full(len(cs), request.wob_target_n))
-        run = [dataclasses.replace(c, drilling=dataclasses.replace(c.drilling, initial_state="sliding",
-                                                                    initial_wob_n=float(wi), top_force_n=float(t)))
-               for c, wi, t in zip(cs, w, top)]
-        t0 = time.perf_counter()
-        res = simulate(run, engine=engine, arch=arch, threads=threads, baselines=False)
-        sec = time.perf_counter() - t0
-        mean = np.asarray(res.data["wob_mean_n"], dtype=float)
-        load = np.maximum(np.asarray(res.data["max_tension_n"]), -np.asarray(res.data["min_tension_n"]))
-        for j, (i, c, g) in enumerate(zip(ix, cs, gs)):
-            wob[i], w0[i] = mean[j], w[j]
-            y = yield_force_per_node_n(c, g)
-            why[i] = "yield" if np.any(load[j] > y) else "helical_lockup" if lock[j] else ""
-        records.append({"nodes": int(n), "instances": int(len(ix)), "seconds": sec,
+        w0[ix] = w
+        # where even W0 = 0 needs more push than the minimum hook load gives, the string cannot slide to bottom
+        # without the tools: the sliding protocol has no steady start there and the depth counts as not reached
+        live = [j for j in range(len(cs)) if w[j] > 0 and not lock[j]]
+        for j, i in enumerate(ix):
+            if j not in live:
+                wob[i], why[i] = 0.0, "helical_lockup" if lock[j] else "hook_load"
+        sec = 0.0
+        if live:
+            run = [dataclasses.replace(cs[j], drilling=dataclasses.replace(
+                cs[j].drilling, initial_state="sliding", initial_wob_n=float(w[j]), top_force_n=float(top[j])))
+                for j in live]
+            t0 = time.perf_counter()
+            res = simulate(run, engine=engine, arch=arch, threads=threads, baselines=False)
+            sec = time.perf_counter() - t0
+            mean = np.asarray(res.data["wob_mean_n"], dtype=float)
+            load = np.maximum(np.asarray(res.data["max_tension_n"]), -np.asarray(res.data["min_tension_n"]))
+            for r, j in enumerate(live):
+                i = ix[j]
+                wob[i] = mean[r]
+                steady[i] = bool(res.data["steady"][r] == 1)
+                why[i] = "yield" if np.any(load[r] > yield_force_per_node_n(cs[j], gs[j])) else ""
+        records.append({"nodes": int(n), "instances": len(live), "skipped": len(ix) - len(live), "seconds": sec,
                         "spacing_m": [float(depths_m[ix].min() / (n - 1)), float(depths_m[ix].max() / (n - 1))]})
         if on_batch is not None:
             on_batch()
-    return wob, np.array(why, dtype=object), w0, records
+    return wob, np.array(why, dtype=object), w0, steady, records
 
 
 def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.ndarray, engine: str = "taichi",
                   arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None
-                  ) -> tuple[np.ndarray, tuple[str, ...], list]:
+                  ) -> tuple[np.ndarray, tuple[str, ...], np.ndarray, list]:
     """The reach with the tools of each case, searched from its reach without tools `reach0_m` (M,).
 
-    Per step K candidates per draw (all draws in one batch or a few): the first spans [reach0, reach0 + span],
-    later ones sit around the linear interpolation of WOB - target in the bracket, until the bracket is within
-    the tolerance -> (reach (M,), limited_by (M,), step records)."""
+    The bracket starts at [reach0, D0], D0 the depth where even W0 = 0 needs more push than the minimum hook
+    load gives (the reach without tools of a vanishing WOB: beyond it the string cannot slide to bottom without
+    tools, so it counts as not reached). Step 1 runs K candidates spread over the bracket; later steps K
+    candidates around the secant root of WOB - target (through the bracket's ends, or the two deepest reached
+    depths), until the bracket is within the tolerance. The reach is that root in the final bracket.
+    -> (reach (M,), limited_by (M,), capped (M,): the reach is D0 with the tools' WOB still above the target
+    there (a lower bound), step records)."""
     c0 = cases[0]
     start, stop = search_range_m(c0, request)
     tol = request.tolerance_m or c0.numerics.node_spacing_m
     k = request.candidates
     m = len(cases)
+    zero, zero_lim = quasi_static_reach(cases, dataclasses.replace(request, wob_target_n=1.0))
     base = np.where(np.isfinite(reach0_m), reach0_m, start)
-    span = np.full(m, request.span_m) if request.span_m else np.maximum(0.25 * base, 4 * tol)
-    seen: list[list[tuple[float, float, str]]] = [[] for _ in range(m)]  # (depth, wob - target, limit)
+    ceiling = np.where(np.isfinite(zero), zero, base)
+    # (depth, wob - target, limit) per draw; the ceiling is known not reached (not run)
+    seen: list[list[tuple[float, float, str]]] = [[] for _ in range(m)]
+    for i in range(m):
+        if zero_lim[i] != "search_range" and ceiling[i] > base[i]:
+            seen[i].append((float(ceiling[i]), -math.inf, zero_lim[i]))
     done = np.zeros(m, dtype=bool)
     reach = np.full(m, np.nan)
     limit = ["hook_load"] * m
     steps = []
-    lo_b, hi_b = np.full(m, np.nan), np.full(m, np.nan)
+
+    def bracket(i):
+        pts = sorted(seen[i])
+        bad = [p for p in pts if not p[1] >= 0]
+        hi = bad[0] if bad else None
+        good = [p for p in pts if p[1] >= 0 and (hi is None or p[0] < hi[0])]
+        return (good[-1] if good else None), hi
+
+    def root(i, lo, hi):
+        """Secant root of WOB - target: through lo and hi if both ran, else the two deepest reached depths."""
+        a, b = lo, hi
+        if not np.isfinite(hi[1]):
+            good = [p for p in sorted(seen[i]) if p[1] >= 0 and p[0] <= lo[0]]
+            if len(good) < 2:
+                return 0.5 * (lo[0] + hi[0])
+            a, b = good[-2], good[-1]
+        if a[1] == b[1]:
+            return 0.5 * (lo[0] + hi[0])
+        x = a[0] + a[1] / (a[1] - b[1]) * (b[0] - a[0])
+        if x >= hi[0] and not np.isfinite(hi[1]):
+            return None  # the tools' WOB still above the target at the ceiling: look just below it
+        return x if lo[0] < x < hi[0] else 0.5 * (lo[0] + hi[0])
+
     for step in range(request.max_steps):
         cand = []
         for i in range(m):
             if done[i]:
                 cand.append(None)
                 continue
+            lo, hi = bracket(i)
             if step == 0:
-                d = base[i] + span[i] * np.linspace(0.0, 1.0, k)
-            elif np.isnan(hi_b[i]):   # everything feasible so far: go deeper
-                top_seen = max(x[0] for x in seen[i])
-                d = top_seen + span[i] * (2.0 ** step) * np.linspace(1.0 / k, 1.0, k)
-            elif np.isnan(lo_b[i]):   # nothing feasible: go shallower
-                low_seen = min(x[0] for x in seen[i])
-                d = low_seen - span[i] * (2.0 ** step) * np.linspace(1.0 / k, 1.0, k)
+                top = ceiling[i] if ceiling[i] > base[i] else base[i] + (request.span_m or 0.25 * base[i])
+                d = base[i] + (top - base[i]) * np.arange(k) / k
+            elif lo is None:      # nothing reached: go shallower
+                low = min(p[0] for p in seen[i])
+                d = low - (request.span_m or 0.25 * low) * np.linspace(1.0 / k, 1.0, k) * 2.0 ** (step - 1)
+            elif hi is None:      # everything reached (no ceiling in the range): go deeper
+                d = lo[0] + (request.span_m or 0.25 * lo[0]) * np.linspace(1.0 / k, 1.0, k) * 2.0 ** (step - 1)
             else:
-                lo, hi = lo_b[i], hi_b[i]
-                g_lo = next(x[1] for x in seen[i] if x[0] == lo)
-                g_hi = next(x[1] for x in seen[i] if x[0] == hi)
-                est = lo + (g_lo / (g_lo - g_hi) if np.isfinite(g_hi) and g_lo > g_hi else 0.5) * (hi - lo)
-                delta = max(tol / 2, (hi - lo) / (4 * k))
-                d = est + delta * (np.arange(k) - (k - 1) / 2)
-                d = np.clip(d, lo + 0.25 * tol, hi - 0.25 * tol)
-            cand.append(np.unique(np.clip(d, start, stop)))
+                est = root(i, lo, hi)
+                if est is None:
+                    d = hi[0] - 0.5 * tol * np.arange(1, k + 1) / k
+                else:
+                    delta = max(tol / 2, (hi[0] - lo[0]) / (4 * k))
+                    d = est + delta * (np.arange(k) - (k - 1) / 2)
+                d = np.clip(d, lo[0] + 0.1 * tol, hi[0] - 0.1 * tol)
+            d = np.unique(np.clip(d, start, stop))
+            d = d[[all(abs(x - p[0]) > 1e-6 for p in seen[i]) for x in d]]
+            cand.append(d if d.size else None)
+            if not d.size:
+                done[i] = True
         idx = [i for i in range(m) if cand[i] is not None]
         if not idx:
             break
@@ -521,42 +580,37 @@ def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.nda
         flat_depth = np.concatenate([cand[i] for i in idx])
         owner = np.concatenate([[i] * len(cand[i]) for i in idx])
         t0 = time.perf_counter()
-        wob, why, _, records = run_candidates(flat_case, flat_depth, request, engine, arch, threads)
-        steps.append({"step": step + 1, "instances": int(flat_depth.size), "batches": records,
-                      "seconds": time.perf_counter() - t0})
+        wob, why, w0, steady, records = run_candidates(flat_case, flat_depth, request, engine, arch, threads)
+        steps.append({"step": step + 1, "instances": int(sum(r["instances"] for r in records)),
+                      "batches": records, "seconds": time.perf_counter() - t0, "draw": owner.tolist(),
+                      "depth_m": flat_depth.tolist(), "wob_mean_n": wob.tolist(), "tools_off_wob_n": w0.tolist(),
+                      "steady": steady.tolist()})
         for i, d, w, y in zip(owner, flat_depth, wob, why):
             g = (w - request.wob_target_n) if not y else -math.inf
-            seen[i].append((float(d), float(g) if np.isfinite(g) else -math.inf, y or "hook_load"))
+            seen[i].append((float(d), float(g), y or "hook_load"))
         for i in idx:
-            pts = sorted(seen[i])
-            bad = [p for p in pts if not p[1] >= 0]
-            hi = bad[0] if bad else None
-            good = [p for p in pts if p[1] >= 0 and (hi is None or p[0] < hi[0])]
-            lo = good[-1] if good else None
-            lo_b[i] = lo[0] if lo else np.nan
-            hi_b[i] = hi[0] if hi else np.nan
-            if hi is None and max(p[0] for p in pts) >= stop - 1e-9:
+            lo, hi = bracket(i)
+            if hi is None and max(p[0] for p in seen[i]) >= stop - 1e-9:
                 done[i], reach[i], limit[i] = True, stop, "search_range"
-            elif lo is None and min(p[0] for p in pts) <= start + 1e-9:
+            elif lo is None and min(p[0] for p in seen[i]) <= start + 1e-9:
                 done[i], reach[i], limit[i] = True, math.nan, hi[2]
             elif lo is not None and hi is not None:
                 limit[i] = hi[2]
-                if hi[0] - lo[0] <= tol:
-                    done[i] = True
+                done[i] = hi[0] - lo[0] <= tol
         if progress is not None:
-            progress(step + 1, request.max_steps, f"{int(done.sum())}/{m} draws bracketed")
+            progress(step + 1, request.max_steps, f"{int(done.sum())}/{m} draws within {tol:g} m")
+        if done.all():
+            break
+    capped = np.zeros(m, dtype=bool)
     for i in range(m):
-        if not np.isnan(reach[i]) or limit[i] == "search_range" or np.isnan(lo_b[i]):
+        lo, hi = bracket(i)
+        if limit[i] == "search_range" or lo is None:
             continue
-        lo = lo_b[i]
-        pts = dict((p[0], p[1]) for p in seen[i])
-        if np.isnan(hi_b[i]):
-            reach[i] = lo
-            continue
-        hi = hi_b[i]
-        g_lo, g_hi = pts[lo], pts[hi]
-        reach[i] = lo + (g_lo / (g_lo - g_hi)) * (hi - lo) if np.isfinite(g_hi) and g_lo > g_hi else lo
-    return reach, tuple(limit), steps
+        limit[i] = hi[2] if hi is not None else "search_range"
+        x = None if hi is None or not np.isfinite(hi[1]) else root(i, lo, hi)
+        reach[i] = lo[0] if x is None else x
+        capped[i] = hi is not None and abs(hi[0] - ceiling[i]) < 1e-6 and not np.isfinite(hi[1])
+    return reach, tuple(limit), capped, steps
 
 
 # ----------------------------------------------------------------------------- friction draws and the whole search
@@ -610,13 +664,14 @@ def reach(cases: Case | Sequence[Case], request: ReachRequest, tools: bool = Tru
     r0, lim0 = quasi_static_reach(cases, request)
     m = len(cases)
     if tools and c0.tools.active:
-        r1, lim1, steps = dynamic_reach(cases, request, r0, engine, arch, threads, progress)
+        r1, lim1, capped, steps = dynamic_reach(cases, request, r0, engine, arch, threads, progress)
     else:
-        r1, lim1, steps = np.full(m, np.nan), ("",) * m, []
+        r1, lim1, capped, steps = np.full(m, np.nan), ("",) * m, np.zeros(m, dtype=bool), []
     return ReachResult(
         friction_dynamic=np.array([c.friction.dynamic for c in cases]),
         friction_static=np.array([c.friction.static for c in cases]),
         reach_without_tools_m=r0, reach_with_tools_m=r1, limited_by_without=lim0, limited_by_with=lim1,
+        capped=capped,
         search_range_m=rng, tolerance_m=tol, batches=sum(len(s["batches"]) for s in steps),
         instances=sum(s["instances"] for s in steps), elapsed_s=time.perf_counter() - t0, steps=tuple(steps))
 
