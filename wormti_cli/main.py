@@ -11,6 +11,7 @@ from wormti import __version__
 from .common import ARRANGEMENTS_EPILOG
 from .optimize import optimize
 from .plot import plot
+from .reach import reach
 from .reproduce import reproduce
 from .run import bench, run, statics
 from .sweep import info, sweep, table
@@ -38,6 +39,7 @@ cli.add_command(plot)
 cli.add_command(reproduce)
 cli.add_command(verify)
 cli.add_command(td)
+cli.add_command(reach)
 
 
 def main() -> None:

@@ -311,18 +311,20 @@ def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n:
 # ----------------------------------------------------------------------------- without tools
 
 
-def search_range_m(case: Case, request: ReachRequest) -> tuple[float, float]:
-    """(start, stop) of the depth search; InputError where it does not fit the well or the tools."""
+def search_range_m(case: Case, request: ReachRequest, tools: bool = True) -> tuple[float, float]:
+    """(start, stop) of the depth search; InputError where it does not fit the well or (`tools`) the tools.
+    The default start: half the TD, or deeper where the tool layout needs it."""
     td = case.length_m
-    start = 0.5 * td if request.start_m is None else float(request.start_m)
+    tools_top = max(above_bit_m(case), default=0.0) + case.tools.shaker_length_m / 2
+    start = max(0.5 * td, tools_top + 2 * case.numerics.node_spacing_m) if request.start_m is None \
+        else float(request.start_m)
     stop = min(3.0 * td, max_depth_m(case)) if request.stop_m is None else float(request.stop_m)
     if not (case.numerics.node_spacing_m * 2 <= start < stop):
         raise InputError(f"--depths {start:g}:{stop:g}: give START < STOP, START >= two node spacings "
                          f"({2 * case.numerics.node_spacing_m:g} m)")
     if stop > max_depth_m(case) + 1e-9:
         case_at_depth(case, stop)  # the one-line error for a survey well
-    tools_top = max(above_bit_m(case), default=0.0) + case.tools.shaker_length_m / 2
-    if case.tools.active and start < tools_top:
+    if tools and case.tools.active and start < tools_top:
         raise InputError(f"--depths START {start:g} m is shallower than the tool layout reaches ({tools_top:g} m "
                          "above the bit); start deeper")
     return start, stop
@@ -341,7 +343,7 @@ def quasi_static_reach(cases: Sequence[Case], request: ReachRequest) -> tuple[np
     at that depth (that of `wormti td`). The hook-load limit is interpolated in the final bracket; NaN where even
     the start fails, the stop where it does not fail."""
     c0 = cases[0]
-    start, stop = search_range_m(c0, request)
+    start, stop = search_range_m(c0, request, tools=False)
     tol = request.tolerance_m or c0.numerics.node_spacing_m
     w, hmin = request.wob_target_n, request.min_hook_load_n
     m = len(cases)
@@ -659,7 +661,7 @@ def reach(cases: Case | Sequence[Case], request: ReachRequest, tools: bool = Tru
         raise InputError("no case to search")
     t0 = time.perf_counter()
     c0 = cases[0]
-    rng = search_range_m(c0, request)
+    rng = search_range_m(c0, request, tools and c0.tools.active)
     tol = request.tolerance_m or c0.numerics.node_spacing_m
     r0, lim0 = quasi_static_reach(cases, request)
     m = len(cases)

@@ -1,0 +1,175 @@
+"""Reach without and with tools (engineering.md §14): wormti.limits.reach and `wormti reach`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from wormti.errors import InputError
+from wormti.limits.reach import (
+    ReachRequest,
+    case_at_depth,
+    dynamic_reach,
+    friction_draws,
+    quasi_static_reach,
+    reach,
+)
+from wormti.model.casefile import load_case
+from wormti.numerics.loadcases import hook_load_table
+from wormti_cli.main import cli
+
+LATERAL = [  # a short lateral: vertical to 300 m, 10 deg/30 m to horizontal, two earthworm shakers above the bit
+    'well.profile="build"', "well.td_m=1500", "well.kickoff_m=300", "well.build_rate_deg_per_30m=10",
+    "well.landing_inc_deg=90", 'drilling.initial_state="sliding"', "drilling.initial_wob_n=5000",
+    'tools.arrangement="earthworm"', "tools.shaker_above_bit_m=[150, 400]", "tools.frequency_hz=30",
+    "tools.pressure_amplitude_pa=2e6", "tools.start_s=0.2", "numerics.node_spacing_m=20", "numerics.time_step_s=2e-3",
+    "numerics.duration_s=3", "numerics.settle_s=1", "numerics.output_interval_s=0.02",
+]
+WOB = 5000.0
+
+
+def lateral(*sets):
+    case, _ = load_case(None, [*LATERAL, *sets])
+    return case
+
+
+def sliding_hook(case, depth, wob):
+    c = dataclasses.replace(case, drilling=dataclasses.replace(case.drilling, initial_wob_n=wob))
+    return float(hook_load_table(c, ("sliding",), (None,), [depth]).hook_load_n[0])
+
+
+@pytest.mark.parametrize("h_min", [0.0, 20e3])
+def test_quasi_static_reach_brackets_the_td_hook_load(h_min):
+    """Without mud drag the sliding march is the T&D sliding load case: its hook load at the reach -+ one node
+    spacing is just above / just below the minimum."""
+    case = lateral("fluid.drag_n_s_m2=0", "well.td_m=6000")  # T&D trips the string up from TD
+    req = ReachRequest(wob_target_n=WOB, min_hook_load_n=h_min, start_m=800, stop_m=6000)
+    r, lim = quasi_static_reach([case], req)
+    assert lim == ("hook_load",)
+    h = case.numerics.node_spacing_m
+    assert sliding_hook(case, r[0] - h, WOB) >= h_min > sliding_hook(case, r[0] + h, WOB)
+
+
+def test_quasi_static_reach_search_range_and_yield():
+    case = lateral()
+    r, lim = quasi_static_reach([case], ReachRequest(wob_target_n=WOB, start_m=800, stop_m=1200))
+    assert lim == ("search_range",) and r[0] == 1200
+    r, lim = quasi_static_reach([case], ReachRequest(wob_target_n=WOB, min_hook_load_n=1e9, start_m=800,
+                                                     stop_m=2000))
+    assert np.isnan(r[0])
+    r_ok, _ = quasi_static_reach([case], ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000))
+    sec = dataclasses.replace(case.string.sections[0], yield_strength_pa=2.18e7)  # ~74 kN pipe-body yield
+    weak = dataclasses.replace(case, string=dataclasses.replace(case.string, sections=(sec,)))
+    r, lim = quasi_static_reach([weak], ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000))
+    assert lim == ("yield",) and 800 < r[0] < r_ok[0]
+
+
+def test_case_at_depth_keeps_the_tools_above_the_bit():
+    case = lateral()
+    for d in (1000.0, 1500.0, 3200.0):
+        c = case_at_depth(case, d)
+        assert c.length_m == d
+        assert sorted(d - x for x in c.tools.shaker_positions_m) == [150.0, 400.0]
+        assert not case_at_depth(case, d, tools=False).tools.active
+    with pytest.raises(InputError, match="too shallow"):
+        case_at_depth(case, 300.0)
+    survey, _ = load_case("sweeps/cases/survey_example.toml")
+    last = float(survey.well.survey.md_m[-1])
+    with pytest.raises(InputError, match="last station"):
+        case_at_depth(survey, last + 100)
+
+
+def test_dynamic_reach_with_silent_tools_is_the_quasi_static_reach():
+    """Steady sliding is the sliding march: with the tools at zero amplitude the dynamic search finds the
+    reach without tools within the tolerance."""
+    case = lateral("tools.pressure_amplitude_pa=0")
+    req = ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000)
+    r0, _ = quasi_static_reach([case], req)
+    r1, lim, capped, steps = dynamic_reach([case], req, r0, engine="reference")
+    assert abs(r1[0] - r0[0]) <= case.numerics.node_spacing_m
+    assert lim == ("hook_load",) and not capped[0]
+    assert len(steps) <= req.max_steps
+
+
+def test_dynamic_reach_grows_with_the_tool_amplitude():
+    req = ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000)
+    out = []
+    for amp in (0.0, 1e6, 3e6):
+        res = reach(lateral(f"tools.pressure_amplitude_pa={amp}"), req, engine="reference")
+        out.append(res.reach_with_tools_m[0])
+    tol = lateral().numerics.node_spacing_m
+    assert out[1] >= out[0] - tol and out[2] >= out[1] - tol
+    assert out[2] > out[0] + tol
+
+
+def test_one_batch_per_search_step():
+    res = reach(lateral(), ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000), engine="reference")
+    assert all(len(s["batches"]) == 1 for s in res.steps)
+    assert res.batches == len(res.steps) <= 6
+
+
+def test_monte_carlo_percentiles_reproducible_with_a_seed():
+    case = lateral()
+    req = ReachRequest(wob_target_n=WOB, start_m=800, stop_m=8000)
+    a = friction_draws(case, 6, 0.25, 0.05, seed=3)
+    b = friction_draws(case, 6, 0.25, 0.05, seed=3)
+    assert [c.friction for c in a] == [c.friction for c in b]
+    assert all(abs(c.friction.static / c.friction.dynamic - 0.35 / 0.25) < 1e-12 for c in a)
+    pa = reach(a, req, tools=False).percentiles(2500.0)
+    pb = reach(b, req, tools=False).percentiles(2500.0)
+    assert pa["without_tools"] == pb["without_tools"]
+    other = reach(friction_draws(case, 6, 0.25, 0.05, seed=4), req, tools=False).percentiles()
+    assert other["without_tools"] != pa["without_tools"]
+    assert 0.0 <= pa["p_reach_planned_td_without_tools"] <= 1.0
+
+
+def test_cli_reach_json_and_figure(tmp_path):
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    fig, out = tmp_path / "reach.png", tmp_path / "reach.json"
+    res = CliRunner().invoke(cli, ["reach", *sets, "--wob-target", "5 kN", "--depths", "800:6000", "--engine",
+                                   "reference", "--json", "--plot", str(fig), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    j = json.loads(res.stdout)
+    assert {"reach_without_tools_m", "reach_with_tools_m", "gain_m", "limited_by"} <= set(j)
+    assert j["gain_m"] == pytest.approx(j["reach_with_tools_m"] - j["reach_without_tools_m"])
+    assert fig.stat().st_size > 0 and json.loads(out.read_text())["steps"]
+
+
+def test_cli_reach_monte_carlo_field_units():
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    args = ["reach", *sets, "--wob-target", "1.1 klbf", "--depths", "800:8000", "--no-tools", "--friction-mc",
+            "5:0.25:0.05", "--seed", "2", "--planned-td", "8000 ft"]
+    a = CliRunner().invoke(cli, [*args, "--json"])
+    b = CliRunner().invoke(cli, [*args, "--json"])
+    assert a.exit_code == 0, a.output
+    ja, jb = json.loads(a.stdout), json.loads(b.stdout)
+    assert ja["percentiles"] == jb["percentiles"] and len(ja["draw"]["friction_dynamic"]) == 5
+    text = CliRunner().invoke(cli, [*args, "--units", "field"])
+    assert text.exit_code == 0 and " ft" in text.stdout and "P10 / P50 / P90" in text.stdout
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--wob-target", "5 m"], "not a force"),
+    (["--wob-target", "5000", "--depths", "100"], "START:STOP"),
+    (["--wob-target", "5000", "--friction-mc", "3:0.2"], "N:MEAN:STD"),
+    (["--wob-target", "5000", "--depths", "800:6000", "-o", "OUT/x.txt"], ".json"),
+    (["--wob-target", "0"], "--wob-target"),
+])
+def test_cli_reach_bad_input_one_line(tmp_path, args, msg):
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    args = [a.replace("OUT", str(tmp_path)) for a in args]
+    res = CliRunner().invoke(cli, ["reach", *sets, *args])
+    assert res.exit_code == 2
+    assert msg in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not list(tmp_path.rglob("x.txt"))
+
+
+def test_cli_reach_dry_run_runs_nothing():
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    res = CliRunner().invoke(cli, ["reach", *sets, "--wob-target", "5000", "--depths", "800:6000", "--dry-run",
+                                   "--friction-mc", "8:0.25:0.05"])
+    assert res.exit_code == 0 and "32 instances" in res.stdout
