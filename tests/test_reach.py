@@ -172,4 +172,14 @@ def test_cli_reach_dry_run_runs_nothing():
     sets = [a for s in LATERAL for a in ("--set", s)]
     res = CliRunner().invoke(cli, ["reach", *sets, "--wob-target", "5000", "--depths", "800:6000", "--dry-run",
                                    "--friction-mc", "8:0.25:0.05"])
-    assert res.exit_code == 0 and "32 instances" in res.stdout
+    assert res.exit_code == 0 and "32 instances" in res.stdout and "3 x the draws" in res.stdout
+
+
+def test_cli_reach_friction_list_shares_the_batches():
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    res = CliRunner().invoke(cli, ["reach", *sets, "--wob-target", "5 kN", "--depths", "800:6000", "--engine",
+                                   "reference", "--friction", "0.2", "--friction", "0.3", "--json"])
+    assert res.exit_code == 0, res.output
+    j = json.loads(res.stdout)
+    assert len(j["reach_without_tools_m"]) == 2 and j["reach_without_tools_m"][0] > j["reach_without_tools_m"][1]
+    assert j["batches"] >= 1 and len(j["limited_by"]) == 2

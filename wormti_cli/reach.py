@@ -80,6 +80,9 @@ def _mc_block(path: str):
 @click.option("--monte-carlo", "mc_file", default=None, type=click.Path(dir_okay=False),
               help="Monte-Carlo over friction from the [monte_carlo] table of this file (the sweep file syntax; "
                    "friction.dynamic and/or friction.static).")
+@click.option("--friction", "frictions", multiple=True, type=click.FloatRange(min=0.0, min_open=True), metavar="MU",
+              help="Search at this dynamic friction (repeatable; mu_s keeps the case's mu_s/mu_d): every friction's "
+                   "candidates share the batches; one line each.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of --friction-mc.")
 @click.option("--planned-td", default=None, metavar="LENGTH", help="Planned TD: the probability of reaching it.")
 @click.option("--no-tools", is_flag=True, help="Only the reach without tools (quasi-static, no engine run).")
@@ -94,7 +97,7 @@ def _mc_block(path: str):
 @json_option
 @handles_errors
 def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candidates, max_steps, friction_mc, mc_file,
-          seed, planned_td, no_tools, plot, output, dry_run, engine, arch, threads, unit_system, as_json):
+          frictions, seed, planned_td, no_tools, plot, output, dry_run, engine, arch, threads, unit_system, as_json):
     """The reach of CASE_FILE (default: the built-in case): the deepest bit depth at which sliding with the
     target WOB still needs a hook load >= the minimum, with no helical lockup or yield (engineering.md §14).
 
@@ -103,7 +106,7 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
     deepest depth whose window-mean WOB reaches the target. Tools keep their distances above the bit.
     """
     from wormti.io.files import atomic_path, check_writable
-    from wormti.limits.reach import ReachRequest, friction_draws, monte_carlo_cases, plan_text
+    from wormti.limits.reach import ReachRequest, friction_draws, monte_carlo_cases, plan_text, with_friction
     from wormti.limits.reach import reach as search
     from wormti.model.casefile import load_case
     from wormti.units import display_unit
@@ -115,9 +118,11 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
                        tolerance_m=_length(tolerance, "--tolerance") if tolerance else None,
                        candidates=candidates, max_steps=max_steps)
     td_plan = _length(planned_td, "--planned-td") if planned_td else None
-    if friction_mc and mc_file:
-        fail("give --friction-mc or --monte-carlo, not both")
-    if friction_mc:
+    if sum(map(bool, (friction_mc, mc_file, frictions))) > 1:
+        fail("give one of --friction-mc, --monte-carlo and --friction")
+    if frictions:
+        cases = [with_friction(case, mu) for mu in frictions]
+    elif friction_mc:
         n, mean, std = _friction_mc(friction_mc)
         cases = friction_draws(case, n, mean, std, seed)
     elif mc_file:
@@ -142,7 +147,7 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
                      progress=lambda k, n, note: update(k, n, note))
     import numpy as np
 
-    mc = len(cases) > 1
+    mc = len(cases) > 1 and not frictions
     pick = (lambda x: float(np.median(x))) if mc else (lambda x: float(x[0]))  # noqa: E731
 
     tools_run = not no_tools and case.tools.active
@@ -158,15 +163,27 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
         "tolerance_m": res.tolerance_m, "draws": len(cases), "batches": res.batches, "instances": res.instances,
         "elapsed_s": res.elapsed_s,
     }
-    if mc:
-        out["statistic"] = "P50 over the friction draws"
-        out["percentiles"] = res.percentiles(td_plan)
+    if len(cases) > 1:
         out["draw"] = {"friction_dynamic": res.friction_dynamic, "friction_static": res.friction_static,
                        "reach_without_tools_m": res.reach_without_tools_m,
                        "reach_with_tools_m": res.reach_with_tools_m, "limited_by_without_tools":
                        list(res.limited_by_without), "limited_by_with_tools": list(res.limited_by_with),
-                       "capped": res.capped}
-    elif td_plan is not None:
+                       "capped": res.capped, "gain_m": res.gain_m}
+    if frictions:
+        for key in ("reach_without_tools_m", "reach_with_tools_m", "gain_m"):
+            out[key] = out["draw"][key]
+        out["friction_dynamic"] = list(frictions)
+        out["limited_by"] = out["draw"]["limited_by_with_tools"] if tools_run else out["draw"][
+            "limited_by_without_tools"]
+        out["limited_by_without_tools"] = out["draw"]["limited_by_without_tools"]
+        out["capped"] = out["draw"]["capped"]
+    if mc:
+        out["statistic"] = "P50 over the friction draws"
+        out["percentiles"] = res.percentiles(td_plan)
+        if not tools_run:
+            out["percentiles"] = {k: v for k, v in out["percentiles"].items() if "with_tools" not in k
+                                  and k != "gain" or "without" in k}
+    elif td_plan is not None and not frictions:
         out["planned_td_m"] = td_plan
         out["reaches_planned_td_without_tools"] = bool(r0 >= td_plan)
         out["reaches_planned_td_with_tools"] = bool(r1 >= td_plan) if tools_run else None
@@ -194,6 +211,19 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
     fu, ff = display_unit("N", unit_system)
     click.echo(f"case          {case.name}: sliding with WOB {req.wob_target_n * ff:g} {fu}, hook load >= "
                f"{req.min_hook_load_n * ff:g} {fu}{f', {len(cases)} friction draws' if mc else ''}")
+    if frictions:
+        click.echo(f"   mu_d   {'without tools (' + lu + ')':>20}   {'with tools (' + lu + ')':>18}   "
+                   f"{'gain (' + lu + ')':>10}   limited by")
+        for i, mu in enumerate(frictions):
+            a, b = res.reach_without_tools_m[i], res.reach_with_tools_m[i]
+            cap = " (capped)" if res.capped[i] else ""
+            click.echo(f"   {mu:<6g} {a * lf:20.0f}   {b * lf:18.0f}   {(b - a) * lf:10.0f}   "
+                       f"{res.limited_by_with[i] if tools_run else res.limited_by_without[i]}{cap}")
+        click.echo(f"search        {res.batches} batches, {res.instances} instances, {res.elapsed_s:.0f} s")
+        for label, path in (("figure", plot), ("result", output)):
+            if path is not None:
+                click.echo(f"{label:<13} {path}")
+        return
     what = "P50 " if mc else ""
     click.echo(f"without tools {what}{r0 * lf:.0f} {lu}  (limited by {out['limited_by_without_tools']})")
     if tools_run:
@@ -204,14 +234,16 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
     else:
         click.echo("with tools    not searched (" + ("--no-tools" if no_tools else "the case has no tools") + ")")
     if mc:
-        for key, label in (("without_tools", "without tools"), ("with_tools", "with tools"), ("gain", "gain")):
+        for key, label in (("without_tools", "without tools"), ("with_tools", "with tools"), ("gain", "gain"))[
+                :3 if tools_run else 1]:
             p = out["percentiles"][key]
             click.echo(f"{label:<13} P10 / P50 / P90 {p['p10_m'] * lf:.0f} / {p['p50_m'] * lf:.0f} / "
                        f"{p['p90_m'] * lf:.0f} {lu}")
         if td_plan is not None:
             p = out["percentiles"]
+            with_ = f", {p['p_reach_planned_td_with_tools']:.2f} with" if tools_run else ""
             click.echo(f"planned TD    {td_plan * lf:.0f} {lu}: P(reach) {p['p_reach_planned_td_without_tools']:.2f} "
-                       f"without tools, {p['p_reach_planned_td_with_tools']:.2f} with")
+                       f"without tools{with_}")
     if plot is not None:
         click.echo(f"figure        {plot}")
     if output is not None:

@@ -46,6 +46,9 @@ QS_SPACING_RATIO = 0.9
 """With several friction draws, the refining marches of the reach without tools group the draws' depths by node
 count with every spacing in [0.9 h, h] (one march per group); one draw: its own grid, as `wormti td`."""
 
+ZERO_WOB_N = 1.0
+"""The 'vanishing' WOB of the search's ceiling: the reach without tools at 1 N on the bit."""
+
 ProgressFn = Callable[[int, int, str], None]
 """progress(done, total, note): search steps (batches) done of the most planned."""
 
@@ -62,7 +65,8 @@ class ReachRequest:
     start_m: float | None = None        # search range (None: half the case's TD)
     stop_m: float | None = None         # None: 3 TD (a profile well), the last station (a survey)
     tolerance_m: float | None = None    # None: the case's node spacing
-    candidates: int = 4                 # K candidate depths per draw and search step
+    candidates: int = 4                 # K candidate depths per draw in the first search step
+    refine_candidates: int = 3          # per draw in the later steps (around the secant root, +-tol apart)
     max_steps: int = 6                  # search steps (batches) with tools at most
     span_m: float | None = None         # first step's candidates: [qs reach, + span] (None: 25 % of it)
     min_spacing_ratio: float = 0.5      # in one batch every spacing D / (N - 1) >= this x the case's
@@ -72,8 +76,9 @@ class ReachRequest:
             raise InputError(f"--wob-target must be a finite WOB > 0 N (got {self.wob_target_n:g})")
         if not math.isfinite(self.min_hook_load_n):
             raise InputError("--min-hook-load must be finite")
-        if self.candidates < 2:
-            raise InputError(f"candidates per search step must be >= 2 (got {self.candidates})")
+        if self.candidates < 2 or self.refine_candidates < 2:
+            raise InputError(f"candidates per search step must be >= 2 (got {self.candidates}, "
+                             f"{self.refine_candidates})")
         if self.max_steps < 1:
             raise InputError(f"search steps must be >= 1 (got {self.max_steps})")
         if self.tolerance_m is not None and not self.tolerance_m > 0:
@@ -273,7 +278,7 @@ def nodes_for(depth_m: float, spacing_m: float) -> int:
     return max(2, math.ceil(depth_m / spacing_m - 1e-9) + 1)
 
 
-def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n: float,
+def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n: float | Sequence[float],
                         spacing_ratio: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hook load (B,) of sliding with `wob_n` at the bit (the sliding march: mu_d N and the drag C_p ROP
     uphole), each case at its depth, and where it locks up (B,) and yields (B,). `spacing_ratio` None: each on
@@ -281,6 +286,7 @@ def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n:
     one march; a ratio r: one march per group of one node count, every spacing in [r h, h] (`group_candidates`)."""
     depths_m = np.asarray(depths_m, dtype=float)
     b = depths_m.size
+    wob_all = np.broadcast_to(np.asarray(wob_n, dtype=float), (b,))
     hook, lock, yld = np.zeros(b), np.zeros(b, dtype=bool), np.zeros(b, dtype=bool)
     groups: dict[int, list[int]] = {}
     if spacing_ratio is None:
@@ -299,7 +305,7 @@ def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n:
             cs.append(dataclasses.replace(c1[0], friction=cases[i].friction))
             gs.append(g1[0])
         st = Stacked.of(cs, gs)
-        wob = np.full(len(cs), float(wob_n))
+        wob = wob_all[ix]
         with np.errstate(over="ignore", invalid="ignore"):
             te, top = st.march(wob)
         hook[ix] = top + np.array([c.drilling.block_weight_n for c in cs])
@@ -334,8 +340,10 @@ def _limit(locked: bool, yld: bool) -> str:
     return "helical_lockup" if locked else "yield" if yld else "hook_load"
 
 
-def quasi_static_reach(cases: Sequence[Case], request: ReachRequest) -> tuple[np.ndarray, tuple[str, ...]]:
+def quasi_static_reach(cases: Sequence[Case], request: ReachRequest, wob_n: Sequence[float] | None = None
+                       ) -> tuple[np.ndarray, tuple[str, ...]]:
     """The reach without tools of each case (one per friction draw) -> (reach (M,) m, limited_by (M,)).
+    `wob_n` (M,): each case's WOB (None: the request's target).
 
     A scan of common depths (every draw in one march per depth) brackets each draw's reach; then per draw the
     linear interpolation of the hook load in the bracket and a check at +-tol/2 around it, until the bracket is
@@ -345,18 +353,19 @@ def quasi_static_reach(cases: Sequence[Case], request: ReachRequest) -> tuple[np
     c0 = cases[0]
     start, stop = search_range_m(c0, request, tools=False)
     tol = request.tolerance_m or c0.numerics.node_spacing_m
-    w, hmin = request.wob_target_n, request.min_hook_load_n
+    hmin = request.min_hook_load_n
     m = len(cases)
+    w = np.full(m, request.wob_target_n) if wob_n is None else np.asarray(wob_n, dtype=float)
     pts: list[dict[float, tuple]] = [{} for _ in range(m)]  # depth -> (ok, hook, limit)
 
     def evaluate(rows: list[int], depths: list[float], ratio: float | None = None) -> None:
         if not rows:
             return
-        hook, lock, yld = sliding_hook_load_n([cases[i] for i in rows], depths, w, ratio)
+        hook, lock, yld = sliding_hook_load_n([cases[i] for i in rows], depths, w[rows], ratio)
         for i, d, hk, lk, yl in zip(rows, depths, hook, lock, yld):
             pts[i][float(d)] = (bool(hk >= hmin and not lk and not yl), float(hk), _limit(lk, yl))
 
-    n_scan = 5 if m == 1 else 33
+    n_scan = 5 if m <= 2 else 33  # one draw (and its ceiling): bisect from few points
     for d in np.linspace(start, stop, n_scan):
         evaluate(list(range(m)), [float(d)] * m)
 
@@ -384,7 +393,7 @@ def quasi_static_reach(cases: Sequence[Case], request: ReachRequest) -> tuple[np
                     depths.append(float(d))
         if not rows:
             break
-        evaluate(rows, depths, None if m == 1 else QS_SPACING_RATIO)
+        evaluate(rows, depths, None if m <= 2 else QS_SPACING_RATIO)
     reach, limit = np.full(m, np.nan), ["hook_load"] * m
     for i in range(m):
         lo, hi = bracket(i)
@@ -496,13 +505,14 @@ def run_candidates(cases: Sequence[Case], depths_m: np.ndarray, request: ReachRe
 
 
 def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.ndarray, engine: str = "taichi",
-                  arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None
+                  arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None,
+                  zero: tuple[np.ndarray, tuple[str, ...]] | None = None
                   ) -> tuple[np.ndarray, tuple[str, ...], np.ndarray, list]:
     """The reach with the tools of each case, searched from its reach without tools `reach0_m` (M,).
 
     The bracket starts at [reach0, D0], D0 the depth where even W0 = 0 needs more push than the minimum hook
     load gives (the reach without tools of a vanishing WOB: beyond it the string cannot slide to bottom without
-    tools, so it counts as not reached). Step 1 runs K candidates spread over the bracket; later steps K
+    tools, so it counts as not reached). Step 1 runs K candidates spread over the bracket; later steps
     candidates around the secant root of WOB - target (through the bracket's ends, or the two deepest reached
     depths), until the bracket is within the tolerance. The reach is that root in the final bracket.
     -> (reach (M,), limited_by (M,), capped (M,): the reach is D0 with the tools' WOB still above the target
@@ -512,7 +522,7 @@ def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.nda
     tol = request.tolerance_m or c0.numerics.node_spacing_m
     k = request.candidates
     m = len(cases)
-    zero, zero_lim = quasi_static_reach(cases, dataclasses.replace(request, wob_target_n=1.0))
+    zero, zero_lim = zero or quasi_static_reach(cases, request, np.full(m, ZERO_WOB_N))
     base = np.where(np.isfinite(reach0_m), reach0_m, start)
     ceiling = np.where(np.isfinite(zero), zero, base)
     # (depth, wob - target, limit) per draw; the ceiling is known not reached (not run)
@@ -565,10 +575,11 @@ def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.nda
             else:
                 est = root(i, lo, hi)
                 if est is None:
-                    d = hi[0] - 0.5 * tol * np.arange(1, k + 1) / k
+                    d = hi[0] - 0.5 * tol * np.arange(1, 3) / 2
                 else:
-                    delta = max(tol / 2, (hi[0] - lo[0]) / (4 * k))
-                    d = est + delta * (np.arange(k) - (k - 1) / 2)
+                    kr = request.refine_candidates
+                    delta = max(0.99 * tol, (hi[0] - lo[0]) / (8 * kr))  # a root within +-tol closes the bracket
+                    d = est + delta * (np.arange(kr) - (kr - 1) / 2)
                 d = np.clip(d, lo[0] + 0.1 * tol, hi[0] - 0.1 * tol)
             d = np.unique(np.clip(d, start, stop))
             d = d[[all(abs(x - p[0]) > 1e-6 for p in seen[i]) for x in d]]
@@ -663,11 +674,15 @@ def reach(cases: Case | Sequence[Case], request: ReachRequest, tools: bool = Tru
     c0 = cases[0]
     rng = search_range_m(c0, request, tools and c0.tools.active)
     tol = request.tolerance_m or c0.numerics.node_spacing_m
-    r0, lim0 = quasi_static_reach(cases, request)
     m = len(cases)
     if tools and c0.tools.active:
-        r1, lim1, capped, steps = dynamic_reach(cases, request, r0, engine, arch, threads, progress)
+        # the reach at the target and at a vanishing WOB (the search's ceiling) in the same marches
+        both, lim = quasi_static_reach(cases + cases, request, [request.wob_target_n] * m + [ZERO_WOB_N] * m)
+        r0, lim0 = both[:m], lim[:m]
+        r1, lim1, capped, steps = dynamic_reach(cases, request, r0, engine, arch, threads, progress,
+                                                zero=(both[m:], lim[m:]))
     else:
+        r0, lim0 = quasi_static_reach(cases, request)
         r1, lim1, capped, steps = np.full(m, np.nan), ("",) * m, np.zeros(m, dtype=bool), []
     return ReachResult(
         friction_dynamic=np.array([c.friction.dynamic for c in cases]),
@@ -685,13 +700,13 @@ def plan_text(cases: Sequence[Case], request: ReachRequest) -> list[str]:
     tol = request.tolerance_m or c0.numerics.node_spacing_m
     n = c0.numerics
     lines = [f"search     {start:g} .. {stop:g} m, tolerance {tol:g} m, {len(cases)} friction draw(s)",
-             "no tools   bisection, one march of all draws per iteration "
-             f"(~{math.ceil(math.log2(max((stop - start) / tol, 2))) + 2} marches)"]
+             f"no tools   a scan of {5 if len(cases) == 1 else 33} depths (one march of all draws each), then "
+             "per draw the interpolated root checked at +-tol/2 (marches of one node count)"]
     if c0.tools.active:
-        lines.append(f"tools      up to {request.max_steps} search steps, each one batch of {request.candidates} "
-                     f"candidates x {len(cases)} draws = {request.candidates * len(cases)} instances "
-                     f"(split where one node count cannot hold the depths), {n.n_steps} time steps of "
-                     f"{n.time_step_s:g} s")
+        lines.append(f"tools      up to {request.max_steps} search steps: the first one batch of {request.candidates} "
+                     f"candidates x {len(cases)} draws = {request.candidates * len(cases)} instances, the later "
+                     f"ones {request.refine_candidates} x the draws not yet within the tolerance (a step splits "
+                     f"where one node count cannot hold its depths), {n.n_steps} time steps of {n.time_step_s:g} s")
     else:
         lines.append("tools      none in the case: the reach with tools is not searched")
     return lines
