@@ -69,7 +69,7 @@ class ReachRequest:
     refine_candidates: int = 3          # per draw in the later steps (around the secant root, +-tol apart)
     max_steps: int = 6                  # search steps (batches) with tools at most
     span_m: float | None = None         # first step's candidates: [qs reach, + span] (None: 25 % of it)
-    min_spacing_ratio: float = 0.5      # in one batch every spacing D / (N - 1) >= this x the case's
+    min_spacing_ratio: float = 0.85     # in one batch every spacing D / (N - 1) >= this x the case's
 
     def __post_init__(self) -> None:
         if not (self.wob_target_n > 0 and math.isfinite(self.wob_target_n)):
