@@ -504,6 +504,17 @@ def run_candidates(cases: Sequence[Case], depths_m: np.ndarray, request: ReachRe
     return wob, np.array(why, dtype=object), w0, steady, records
 
 
+def reserve_engine(n_instances: int, n_nodes: int, n_shakers: int, arch: str, threads: int | None) -> None:
+    """Build the Taichi engine for the largest batch up front: the engine runtime reuses an engine whose fields
+    fit a batch, so the search's batches (of varying size and node count) compile the kernels once."""
+    from ..engine import backend
+
+    backend.init(arch, threads)
+    from ..engine.engine import engine_for
+
+    engine_for(n_instances, n_nodes, max(n_shakers, 1))
+
+
 def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.ndarray, engine: str = "taichi",
                   arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None,
                   zero: tuple[np.ndarray, tuple[str, ...]] | None = None
@@ -557,6 +568,9 @@ def dynamic_reach(cases: Sequence[Case], request: ReachRequest, reach0_m: np.nda
             return None  # the tools' WOB still above the target at the ceiling: look just below it
         return x if lo[0] < x < hi[0] else 0.5 * (lo[0] + hi[0])
 
+    if engine == "taichi":  # one engine (compiled once) that every batch of the search fits
+        reserve_engine(m * max(k, request.refine_candidates), nodes_for(stop, c0.numerics.node_spacing_m),
+                       max(len(c.tools.shaker_positions_m) for c in cases), arch, threads)
     for step in range(request.max_steps):
         cand = []
         for i in range(m):
