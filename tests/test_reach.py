@@ -183,3 +183,28 @@ def test_cli_reach_friction_list_shares_the_batches():
     j = json.loads(res.stdout)
     assert len(j["reach_without_tools_m"]) == 2 and j["reach_without_tools_m"][0] > j["reach_without_tools_m"][1]
     assert j["batches"] >= 1 and len(j["limited_by"]) == 2
+
+
+def test_batches_of_one_node_count_keep_the_spacing_and_the_cfl_limit():
+    from wormti.limits.reach import group_candidates
+
+    case = lateral()
+    depths = np.array([900.0, 1000.0, 1700.0, 2000.0, 5000.0])
+    groups = group_candidates(depths, case, 0.85)
+    assert sorted(np.concatenate([ix for _, ix in groups]).tolist()) == list(range(5))
+    c_tau = max(s.bar_wave_speed_m_s for s in case.string.sections) * case.numerics.time_step_s
+    for n, ix in groups:
+        h = depths[ix] / (n - 1)
+        assert np.all(h <= case.numerics.node_spacing_m + 1e-9) and np.all(h >= 0.85 * case.numerics.node_spacing_m)
+        assert np.all(h >= c_tau)
+
+
+def test_lockup_is_a_runaway_march():
+    from wormti.limits.reach import Stacked, grids_at, march_locked
+
+    cs, gs = grids_at([lateral()], [1500.0], None, tools=False)
+    st = Stacked.of(cs, gs)
+    te, top = st.march(np.array([WOB]))
+    assert not march_locked(te, top, st, np.array([WOB]))[0]
+    assert march_locked(te * 1e3, top, st, np.array([WOB]))[0]
+    assert march_locked(te, np.array([np.nan]), st, np.array([WOB]))[0]
