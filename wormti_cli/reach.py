@@ -233,6 +233,10 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
                    f"instances, {res.elapsed_s:.0f} s)")
     else:
         click.echo("with tools    not searched (" + ("--no-tools" if no_tools else "the case has no tools") + ")")
+    if not mc and td_plan is not None:
+        yes = {True: "reached", False: "not reached", None: "not searched"}
+        click.echo(f"planned TD    {td_plan * lf:.0f} {lu}: {yes[out['reaches_planned_td_without_tools']]} without "
+                   f"tools, {yes[out['reaches_planned_td_with_tools']]} with")
     if mc:
         for key, label in (("without_tools", "without tools"), ("with_tools", "with tools"), ("gain", "gain"))[
                 :3 if tools_run else 1]:
