@@ -4,14 +4,16 @@ Reach = the largest bit depth at which sliding with the target WOB still needs a
 (default 0 N: no push from surface), with no helical lockup and no pipe-body yield.
 
 - Without tools (quasi-static): the sliding march (engineering.md §11: mu_d N and the drag C_p ROP uphole,
-  the target WOB at the bit) gives the hook load H(D) at bit depth D; the reach is found by bisection on D to
-  `tolerance_m` (default: the case's node spacing), per friction draw, all draws' trial depths in one march.
+  the target WOB at the bit) gives the hook load H(D) at bit depth D; a scan of common depths (all friction
+  draws in one march per depth) brackets each draw's reach, which is then refined by linear interpolation and a
+  check at +-tol/2 to `tolerance_m` (default: the case's node spacing).
 - With the tools (dynamic): at each candidate depth the top force is held at H_min - block weight and the run
   starts in steady sliding at the WOB W0(D) that the sliding march gives at that top force (so with the tools
   off the WOB stays W0: only the tools change it). The reach is the largest depth whose window-mean WOB
-  reaches the target. Each search step runs the candidates of every draw as one batch (or a few, see
-  `group_candidates`): the engine needs one node count per batch, so a batch's instances share N and each
-  takes the spacing D / (N - 1) (never coarser than the case's).
+  reaches the target, searched between the reach without tools and the depth D0 where the string cannot
+  slide to bottom without tools. Each search step runs the candidates of every draw together, one batch per
+  node count (`group_candidates`): the engine needs one node count per batch, so a batch's instances share N
+  and each takes the spacing D / (N - 1), within `min_spacing_ratio`-1 of the case's.
 
 The case at depth D is the well extended (the top string section longer, the last hole section deeper) or
 tripped (`numerics.loadcases.trip`) to D, the tools kept at their distances above the bit.
