@@ -183,6 +183,10 @@ def test_cli_reach_friction_list_shares_the_batches():
     j = json.loads(res.stdout)
     assert len(j["reach_without_tools_m"]) == 2 and j["reach_without_tools_m"][0] > j["reach_without_tools_m"][1]
     assert j["batches"] >= 1 and len(j["limited_by"]) == 2
+    one = CliRunner().invoke(cli, ["reach", *sets, "--wob-target", "5 kN", "--depths", "800:6000", "--no-tools",
+                                   "--friction", "0.2", "--json"])
+    assert one.exit_code == 0, one.output
+    assert json.loads(one.stdout)["reach_without_tools_m"][0] == pytest.approx(j["reach_without_tools_m"][0], abs=1.0)
 
 
 def test_batches_of_one_node_count_keep_the_spacing_and_the_cfl_limit():

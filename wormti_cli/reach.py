@@ -163,7 +163,7 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
         "tolerance_m": res.tolerance_m, "draws": len(cases), "batches": res.batches, "instances": res.instances,
         "elapsed_s": res.elapsed_s,
     }
-    if len(cases) > 1:
+    if len(cases) > 1 or frictions:
         out["draw"] = {"friction_dynamic": res.friction_dynamic, "friction_static": res.friction_static,
                        "reach_without_tools_m": res.reach_without_tools_m,
                        "reach_with_tools_m": res.reach_with_tools_m, "limited_by_without_tools":
