@@ -212,3 +212,14 @@ def test_lockup_is_a_runaway_march():
     assert not march_locked(te, top, st, np.array([WOB]))[0]
     assert march_locked(te * 1e3, top, st, np.array([WOB]))[0]
     assert march_locked(te, np.array([np.nan]), st, np.array([WOB]))[0]
+
+
+def test_monte_carlo_candidates_of_a_step_share_one_batch():
+    """Draws of similar reach: step 1 runs draws x K candidates as one batch of one node count."""
+    from wormti.limits.reach import with_friction
+
+    cases = [with_friction(lateral(), mu) for mu in (0.25, 0.26)]
+    res = reach(cases, ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000), engine="reference")
+    first = res.steps[0]
+    assert len(first["batches"]) == 1 and first["instances"] == 2 * 4
+    assert np.all(res.reach_with_tools_m >= res.reach_without_tools_m)
