@@ -30,6 +30,8 @@ class Claim:
     verdict: str
     finding: str
     numbers: dict[str, Any] = field(default_factory=dict)
+    protocol: str = ""
+    """The starting protocol of the store it was judged on (engineering.md §11)."""
 
 
 QUOTES = {

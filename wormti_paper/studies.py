@@ -1,9 +1,14 @@
 """The paper's studies, in one table: each study's file (package data), its figures and its verdicts, and
-how `wormti reproduce` runs (or reuses) its store. Adding a study: its TOML in `data/` and a row in STUDIES.
+how `wormti reproduce` runs (or reuses) its stores. Adding a study: its TOML in `data/` and a row in STUDIES.
+
+Each study runs under every starting protocol (engineering.md §11) its folder has a file for: `NAME.toml`
+(the paper's, `static_limit`) and, where present, `NAME_sliding.toml` (the same study drilling ahead in
+steady sliding), into `NAME.h5` and `NAME_sliding.h5`.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -44,6 +49,20 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
 )}
 """The studies in the report's order."""
 
+VARIANTS = ("", "_sliding")
+"""File-name suffixes of a study's protocol variants, in the report's order: the paper's file first."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One protocol variant of a study: its file suffix, its starting protocol (the resolved
+    `drilling.initial_state`) and what `load_study` read (a Sweep or a placement Problem)."""
+
+    suffix: str
+    protocol: str
+    loaded: Any
+
+
 QUICK_SETS = ("numerics.duration_s=3.5", "numerics.settle_s=1.0")
 QUICK_MAX_ITER = 2
 """`wormti reproduce --quick`: short runs, the default drag only, two optimiser iterations, no global start."""
@@ -66,6 +85,14 @@ def find_studies(given: str | Path | None = None) -> Path:
 
 def store_name(study: str, quick: bool) -> str:
     return f"{study}{'-quick' if quick else ''}.h5"
+
+
+def variant_store(store: Path, suffix: str) -> Path:
+    """The store of a study's variant beside the paper's: `NAME.h5` -> `NAME_sliding.h5`, `NAME-quick.h5` ->
+    `NAME_sliding-quick.h5`."""
+    name = store.name
+    cut = name.find("-quick") if "-quick" in name else len(name) - len(store.suffix)
+    return store.with_name(name[:cut] + suffix + name[cut:])
 
 
 def only_default_drag(sw):
@@ -91,66 +118,129 @@ def _refuse_other(out: Path, same: bool, force: bool) -> None:
                              "or pass --force to overwrite it")
 
 
-def load_study(path: Path, sets, quick: bool, quick_max_iter: int = QUICK_MAX_ITER):
-    """The study file at `path` with the overrides `sets`: a Sweep (with --quick, its drag axis cut to the
-    default), or for an optimisation study a placement Problem (with --quick, `quick_max_iter` iterations and
-    no global start). Raises the loaders' one-line errors."""
+def _load_one(path: Path, study: Study | None, sets, quick: bool, quick_max_iter: int):
+    from wormti.model.casefile import build_case, resolve
     from wormti.placement.problem import load_problem
     from wormti.studies.sweepfile import load_sweep
 
-    study = STUDIES.get(Path(path).stem)
     if study is not None and study.optimization:
         prob = load_problem(path, list(sets), quick_max_iter if quick else None)
-        return replace(prob, options=replace(prob.options, global_n=0)) if quick else prob
+        prob = replace(prob, options=replace(prob.options, global_n=0)) if quick else prob
+        return prob, prob.case.drilling.initial_state
     sw = load_sweep(path, list(sets))
-    return only_default_drag(sw) if quick else sw
+    case = build_case(resolve(copy.deepcopy(sw.base_raw)))
+    return (only_default_drag(sw) if quick else sw), case.drilling.initial_state
 
 
-def run_study_sweep(sw, out: Path, arch: str = "cpu", threads: int | None = None,
+def load_study(path: Path, sets, quick: bool, quick_max_iter: int = QUICK_MAX_ITER) -> tuple[Variant, ...]:
+    """The study file at `path` and its protocol variants beside it (`NAME_sliding.toml`), each with the
+    overrides `sets`: a Sweep (with --quick, its drag axis cut to the default), or for an optimisation study a
+    placement Problem (with --quick, `quick_max_iter` iterations and no global start). Raises the loaders'
+    one-line errors."""
+    path = Path(path)
+    study = STUDIES.get(path.stem)
+    out = []
+    for suffix in VARIANTS:
+        p = path.with_name(path.stem + suffix + path.suffix)
+        if suffix and not p.is_file():
+            continue
+        loaded, protocol = _load_one(p, study, sets, quick, quick_max_iter)
+        out.append(Variant(suffix, protocol, loaded))
+    return tuple(out)
+
+
+def run_study_sweep(variants: tuple[Variant, ...], out: Path, arch: str = "cpu", threads: int | None = None,
                     batch_size: int | None = None, force: bool = False,
-                    progress: Callable[[float, int], None] | None = None) -> dict:
-    """Run (or reuse, when `out` holds the same sweep) one sweep study (from `load_study`) into `out`."""
+                    progress: Callable[..., None] | None = None) -> dict:
+    """Run (or reuse, where a store holds the same sweep) each variant of one sweep study (from `load_study`)
+    into `out` and its variant stores beside it. Every store is checked before anything runs."""
     from wormti.engine import backend
     from wormti.simulate import sweep_provenance
     from wormti.studies.plan import default_batch_size, plan
     from wormti.studies.runner import run_sweep, started_batch_size, store_of
 
-    pl = plan(sw, batch_size or started_batch_size(out, sw) or default_batch_size(arch))
-    _refuse_other(out, store_of(out, sw), force)
+    jobs = []
+    for v in variants:
+        store = variant_store(out, v.suffix)
+        pl = plan(v.loaded, batch_size or started_batch_size(store, v.loaded) or default_batch_size(arch))
+        _refuse_other(store, store_of(store, v.loaded), force)
+        jobs.append((v, store, pl))
     backend.init(arch, threads)
-    return run_sweep(sw, pl, out, arch=arch, threads=threads, force=force, progress=progress,
-                     provenance=sweep_provenance(sw, arch))
+    done = {"n": 0, "total": sum(len(pl.cases) for _, _, pl in jobs)}
+    summaries = {}
+    for v, store, pl in jobs:
+        offset = done["n"]
+
+        def step(n, total=None, *note, _offset=offset):
+            if progress is not None:
+                progress(_offset + n, done["total"], *note)
+
+        summaries[v.protocol] = run_sweep(v.loaded, pl, store, arch=arch, threads=threads, force=force,
+                                          progress=step, provenance=sweep_provenance(v.loaded, arch))
+        done["n"] += len(pl.cases)
+    return summaries
 
 
-def run_study_optimization(prob, out: Path, sets, quick: bool, arch: str = "cpu",
+def run_study_optimization(variants: tuple[Variant, ...], out: Path, sets, quick: bool, arch: str = "cpu",
                            threads: int | None = None, force: bool = False) -> dict:
-    """Run (or reuse, when `out` holds the same problem and settings) an optimisation study (from
-    `load_study` with the same `sets` and `quick`)."""
+    """Run (or reuse, where a record holds the same problem and settings) each variant of an optimisation
+    study (from `load_study` with the same `sets` and `quick`) into `out` and its variant records beside it."""
     from wormti.engine import backend
     from wormti.io.results import ResultsError, read_attrs
     from wormti.placement.record import optimise_and_record
     from wormti.simulate import provenance
 
     settings = json.dumps({"sets": list(sets), "quick": bool(quick)})
-    same = False
-    if out.exists():
-        try:
-            attrs = read_attrs(out, optimization=True)
-            same = attrs.get("problem_toml") == prob.text and attrs.get("reproduce_settings") == settings
-        except ResultsError:
-            same = False
-        if same:
-            return {"output": str(out), "reused": True, "elapsed_s": 0.0}
-    _refuse_other(out, same, force)
-    backend.init(arch, threads)
-    _, summary = optimise_and_record(prob, out, provenance(prob.resolved, arch), arch, threads,
-                                     extra_attrs={"reproduce_settings": settings})
-    return {"output": str(out), "reused": False, "elapsed_s": summary["elapsed_s"]}
+    todo = []
+    for v in variants:
+        store = variant_store(out, v.suffix)
+        same = False
+        if store.exists():
+            try:
+                attrs = read_attrs(store, optimization=True)
+                same = attrs.get("problem_toml") == v.loaded.text and attrs.get("reproduce_settings") == settings
+            except ResultsError:
+                same = False
+        _refuse_other(store, same, force)
+        if not same:
+            todo.append((v, store))
+    result = {}
+    if todo:
+        backend.init(arch, threads)
+    for v in variants:
+        result[v.protocol] = {"output": str(variant_store(out, v.suffix)), "reused": True, "elapsed_s": 0.0}
+    for v, store in todo:
+        _, summary = optimise_and_record(v.loaded, store, provenance(v.loaded.resolved, arch), arch, threads,
+                                         extra_attrs={"reproduce_settings": settings,
+                                                      "reproduce_protocol": v.protocol})
+        result[v.protocol] = {"output": str(store), "reused": False, "elapsed_s": summary["elapsed_s"]}
+    return result
 
 
-def open_study(study: str, store: Path):
-    """A study's store opened for its figures and verdicts: Results, or (tables, attrs, runs)."""
+def open_study(study: str, store: Path) -> dict[str, Any]:
+    """A study's stores opened for its figures and verdicts, {protocol: store} in VARIANTS order (the
+    paper's store and each variant store found beside it): Results, or (tables, attrs, runs)."""
     from wormti.analysis import open_store
     from wormti.io.results import open_optimization
 
-    return open_optimization(store) if STUDIES[study].optimization else open_store(store)
+    out: dict[str, Any] = {}
+    for suffix in VARIANTS:
+        path = variant_store(Path(store), suffix)
+        if suffix and not path.exists():
+            continue
+        obj = open_optimization(path) if STUDIES[study].optimization else open_store(path)
+        out.setdefault(protocol_of(obj, "static_limit" if not suffix else suffix.lstrip("_")), obj)
+    return out
+
+
+def protocol_of(obj, default: str) -> str:
+    """The starting protocol of a sweep store (Results) or an optimisation record (tables, attrs, runs)."""
+    from wormti.io.results import Results
+
+    if isinstance(obj, Results):
+        states = set(obj.strings.get("initial_state", []))
+        return states.pop() if len(states) == 1 else default
+    attrs = obj[1]
+    if attrs.get("reproduce_protocol"):
+        return str(attrs["reproduce_protocol"])
+    return protocol_of(obj[2], default) if obj[2] is not None else default
