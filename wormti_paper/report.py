@@ -26,6 +26,16 @@ PROTOCOL_TITLES = {"static_limit": "static_limit (the paper's start: impending s
                    "sliding": "sliding (drilling ahead at the ROP, WOB_0 at the bit)"}
 
 
+PROTOCOL_FIGURES = (
+    ("protocols_top_force.png", "delta_wob and the mean WOB with the tools off and on against the top force around "
+     "each protocol's hook load (BHA-3, 4 MPa, 24 Hz, c = 50 N s/m2; wormti_paper/data/top_force_*.toml)"),
+    ("protocols_frequency_converged.png", "delta_wob against frequency to 300 Hz at h = 5, 2.5 and 1.25 m under both "
+     "protocols (BHA-3, 2 MPa, c = 50 N s/m2; wormti_paper/data/frequency_converged.toml)"),
+)
+"""Figures of the two protocol studies that `wormti reproduce` does not run (their commands and wall times are in
+docs/paper-studies.md): shown in a last section when they are in the report's folder."""
+
+
 def _by_protocol(obj) -> dict[str, Any]:
     """{protocol: store}: a study's stores as `open_study` gives them, or one bare store."""
     from .studies import protocol_of
@@ -68,6 +78,11 @@ def reproduce_report(stores: Mapping[str, Any], outdir: str | Path, notes: Mappi
             all_claims += claims
             parts.append((protocol, figs, claims, steady, res))
         sections.append((study, parts, side_by_side(parts)))
+    extra = [(name, cap) for name, cap in PROTOCOL_FIGURES if (outdir / name).is_file()]
+    if extra:
+        sections.append(("the two protocols: top-force sensitivity and a grid-converged frequency study",
+                         [("drawn from the stores of docs/paper-studies.md's commands, not by this run", extra,
+                           [], None, None)], ([], [])))
     md = _markdown(sections, notes or {})
     (outdir / "report.md").write_text(md)
     (outdir / "report.html").write_text(_html(sections, notes or {}, outdir))
@@ -118,6 +133,8 @@ def side_by_side(parts) -> tuple[list[str], list[list[str]]]:
     """One table of a study's protocols next to each other: (header, rows), matched on the swept keys'
     values (an optimisation: start, local search, best)."""
     if not parts:
+        return [], []
+    if parts[0][4] is None:
         return [], []
     opt = not isinstance(parts[0][4], Results)
     per = [(p, _opt_rows(res) if opt else _sweep_rows(res)) for p, _, _, _, res in parts]
