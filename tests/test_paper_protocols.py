@@ -49,11 +49,12 @@ def test_each_study_loads_in_both_protocols_and_the_papers_stay_static_limit():
 def test_protocol_study_files():
     """The top-force files step around each protocol's own hook load (the exact value at offset 0); the
     converged frequency study reaches 300 Hz under both protocols."""
-    for protocol in ("static_limit", "sliding"):
-        sw = load_sweep(data_dir() / f"top_force_{protocol}.toml")
-        assert _case(sw).drilling.initial_state == protocol
-        forces = np.array([v[0] for v in sw.axes[0].values])
-        assert forces.size >= 15 and np.ptp(forces) == 4000.0
+    for case in ("", "well_4200_"):
+        for protocol in ("static_limit", "sliding"):
+            sw = load_sweep(data_dir() / f"top_force_{case}{protocol}.toml")
+            assert _case(sw).drilling.initial_state == protocol
+            forces = np.array([v[0] for v in sw.axes[0].values])
+            assert forces.size >= 15 and abs(np.ptp(forces) - 4000.0) < 1e-6
     sw = load_sweep(data_dir() / "frequency_converged.toml")
     states = {v[0] for a in sw.axes if a.keys[0] == "drilling.initial_state" for v in a.values}
     freqs = [v[0] for a in sw.axes if a.keys == ("tools.frequency_hz",) for v in a.values]
