@@ -176,7 +176,7 @@ def top_force_sensitivity(stores: dict[str, Results], outdir: Path,
         a2.plot(off[o], d["wob_mean_n"][idx][o] * 1e-3, label=f"{protocol}, tools on", ms=3, ls="-", **st)
     for a, yl in ((a1, "delta_wob (kN)"), (a2, "mean WOB (kN)")):
         a.axvline(0.0, ls=":", color="0.3")
-        a.set_xlabel("top force - the protocol's hook load (kN; negative = more push)")
+        a.set_xlabel("top force - the protocol's hook load (kN; negative = more slack-off)")
         a.set_ylabel(yl)
         a.grid(alpha=0.3)
         a.legend(fontsize=8)

@@ -29,6 +29,8 @@ PROTOCOL_TITLES = {"static_limit": "static_limit (the paper's start: impending s
 PROTOCOL_FIGURES = (
     ("protocols_top_force.png", "delta_wob and the mean WOB with the tools off and on against the top force around "
      "each protocol's hook load (BHA-3, 4 MPa, 24 Hz, c = 50 N s/m2; wormti_paper/data/top_force_*.toml)"),
+    ("protocols_top_force_well_4200.png", "the same on well_4200 with the paper's starting layout (1740 / 2945 / "
+     "3700 m, 4 MPa, 30 Hz, c = 50 N s/m2; wormti_paper/data/top_force_well_4200_*.toml)"),
     ("protocols_frequency_converged.png", "delta_wob against frequency to 300 Hz at h = 5, 2.5 and 1.25 m under both "
      "protocols (BHA-3, 2 MPa, c = 50 N s/m2; wormti_paper/data/frequency_converged.toml)"),
 )
