@@ -153,7 +153,8 @@ def run_study_sweep(variants: tuple[Variant, ...], out: Path, arch: str = "cpu",
                     batch_size: int | None = None, force: bool = False,
                     progress: Callable[..., None] | None = None) -> dict:
     """Run (or reuse, where a store holds the same sweep) each variant of one sweep study (from `load_study`)
-    into `out` and its variant stores beside it. Every store is checked before anything runs."""
+    into `out` and its variant stores beside it: {protocol: run_sweep's summary}. Every store is checked
+    before anything runs; `progress(done, total)` counts the instances of all variants."""
     from wormti.engine import backend
     from wormti.simulate import sweep_provenance
     from wormti.studies.plan import default_batch_size, plan
@@ -166,18 +167,17 @@ def run_study_sweep(variants: tuple[Variant, ...], out: Path, arch: str = "cpu",
         _refuse_other(store, store_of(store, v.loaded), force)
         jobs.append((v, store, pl))
     backend.init(arch, threads)
-    done = {"n": 0, "total": sum(len(pl.cases) for _, _, pl in jobs)}
-    summaries = {}
+    total = sum(len(pl.cases) for _, _, pl in jobs)
+    summaries, offset = {}, 0
     for v, store, pl in jobs:
-        offset = done["n"]
 
-        def step(n, total=None, *note, _offset=offset):
+        def step(n, _total=None, *note, _offset=offset):
             if progress is not None:
-                progress(_offset + n, done["total"], *note)
+                progress(_offset + n, total, *note)
 
         summaries[v.protocol] = run_sweep(v.loaded, pl, store, arch=arch, threads=threads, force=force,
                                           progress=step, provenance=sweep_provenance(v.loaded, arch))
-        done["n"] += len(pl.cases)
+        offset += len(pl.cases)
     return summaries
 
 
