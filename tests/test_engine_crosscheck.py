@@ -13,7 +13,7 @@ import pytest
 
 from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
-from wormti.numerics.outputs import BIG, RawOutputs
+from wormti.numerics.outputs import BIG, RawOutputs, reduce_outputs
 from wormti.simulate import run_raw
 
 BASE = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0",  # the paper's start unless set
@@ -41,6 +41,12 @@ VARIANTS = {
                            "well.kickoff_m=200", "tools.shaker_positions_m=[400.0, 702.5, 997.5]"),
     "sliding_dirichlet_single": ("drilling.initial_state='sliding'", "drilling.bit_bc='dirichlet'",
                                  "tools.arrangement='single'", "tools.shaker_positions_m=[807.7]"),
+    # helical contact (engineering.md §14) with the tools on: 220 kN on the bit of a build-and-hold string, the
+    # compression near the horizontal part's F_h (~223 kN), so nodes go in and out of helical buckling; its group
+    # runs every node through the general body, the other lanes of that group included (batch invariance below)
+    "helical_build_tools": ("drilling.initial_state='sliding'", "drilling.initial_wob_n=2.2e5", "well.profile='build'",
+                            "well.kickoff_m=200", "well.build_rate_deg_per_30m=6",
+                            "tools.shaker_positions_m=[400.0, 702.5, 997.5]", "friction.buckling_contact='helical'"),
 }
 LAWS = ("stick_slip", "seed_literal")
 
@@ -89,6 +95,26 @@ def test_taichi_matches_reference(law_runs):
     # the runs are not trivial: the tools moved the string and friction stuck part of it some of the time
     assert np.all(ref.max_velocity_m_s.max(axis=1) > 1e-3)
     assert ref.stuck_fraction[:, 1:].min() < 1.0
+
+
+def test_helical_fraction_of_the_kernel_is_the_references(law_runs):
+    """The window's helical fraction (engineering.md §14): the kernel's count is the reference's exactly; 1 on nodes
+    whose window maximum tension stays at or beyond -F_h, 0 where the window minimum stays above it, in between
+    only where the window's range straddles it."""
+    law, b, cases, tai, ref = law_runs
+    i = list(VARIANTS).index("helical_build_tools")
+    assert b.helical_per_n2[i].min() > 0 and np.all(np.delete(b.helical_per_n2, i, axis=0) == 0.0)
+    np.testing.assert_array_equal(tai.helical_steps, ref.helical_steps)
+    frac = reduce_outputs(tai, np.arange(b.n_instances))["helical_fraction"]
+    fh = b.helical_critical_n
+    always = -tai.max_tension_eval_n >= fh
+    never = -tai.min_tension_eval_n < fh
+    assert np.all(frac[always] == 1.0) and np.all(frac[never] == 0.0)
+    between = ~always & ~never
+    assert np.all((frac[between] > 0) & (frac[between] < 1))
+    # the helical instance covers all three, in straight and curved hole
+    assert always[i].any() and never[i].any() and (between[i] & b.grids[i].curved).any()
+    assert (between[i] & ~b.grids[i].curved).any()
 
 
 def test_stick_slip_and_seed_literal_differ():

@@ -33,8 +33,9 @@ PROBE = textwrap.dedent("""
     assert abs(x[0] - 2.0 ** 0.5) < 1e-15
 """)
 
-# the engine cross-check's batch (one instance per feature, both laws), run on the GPU kernel with the default
-# block shape and, for stick_slip, with several nodes per thread; then the batch reversed
+# the engine cross-check's batch (one instance per feature, both laws; helical contact and the helical fraction
+# included), run on the GPU kernel with the default block shape and, for stick_slip, with several nodes per
+# thread; then the batch reversed
 SCRIPT = textwrap.dedent("""
     import json, sys
     import numpy as np
@@ -56,6 +57,7 @@ SCRIPT = textwrap.dedent("""
             eng.block_threads = bt
             gpu = run_raw(b, "taichi", arch)
             worst, exact = 0.0, True
+            helical = bool(np.array_equal(gpu.helical_steps, ref.helical_steps))
             for f in fields(gpu):
                 a, r = getattr(gpu, f.name), getattr(ref, f.name)
                 if not isinstance(a, np.ndarray) or a.dtype.kind != "f":
@@ -64,7 +66,8 @@ SCRIPT = textwrap.dedent("""
                 worst = max(worst, float(np.max(np.abs(a - r)) / scale))
                 exact = exact and bool(np.array_equal(a[tools_off], r[tools_off]))
             report["checks"].append({{"law": law, "block": list(kernels.block_shape(b.n_nodes, bt)),
-                                      "worst": worst, "tools_off_identical": exact}})
+                                      "worst": worst, "tools_off_identical": exact,
+                                      "helical_steps_identical": helical}})
         eng.block_threads = None  # `gpu` came from the last shape: equality below also spans block shapes
         perm = np.arange(b.n_instances)[::-1]
         flipped = run_raw(b.select(perm), "taichi", arch)
@@ -114,7 +117,7 @@ WHY = {"vulkan": "no Vulkan device with float64 shaders ({why}); `apt install me
        "cuda": "no CUDA GPU here ({why}); the CPU/GPU agreement check needs one"}
 
 
-# lavapipe compiles the GPU kernel's shaders on one core: several minutes since the kernel holds 30 node slots, so
+# lavapipe compiles the GPU kernel's shaders on one core: several minutes since the kernel holds 33 node slots, so
 # the Vulkan run is `slow` (pytest -m slow); on a CUDA machine the check runs by default (scripts/gpu-check.sh)
 @pytest.mark.parametrize("arch", [pytest.param("vulkan", marks=pytest.mark.slow), "cuda"])
 def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
@@ -136,6 +139,8 @@ def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
             # or c_minus by one ulp in the reference moves its outputs by at most 7e-12. A stick/slip decision
             # flipped by one would jump by ~1e-3; a wrong kernel by O(1). 1e-9 lies between, with margin.
             assert check["worst"] < 1e-9, check
+            # the window's helical step counts (engineering.md §14): a count one off would be 6e-4 of its scale
+            assert check["helical_steps_identical"], check
             if "llvmpipe" in report["device"]:
                 # lavapipe neither fuses nor reorders, and the tools-off instance uses no sine: the kernel does
                 # the reference's arithmetic in its order, bit for bit

@@ -16,6 +16,11 @@ Speed measures (each keeps the result bit-identical):
   short path: only its tension is recorded (v, w and the other accumulators cannot change). In curved
   hole that test runs on the squared contact force with a 1e-12 margin, so the sqrt is only taken when
   a lane may slide;
+- helical contact (engineering.md §14, friction.buckling_contact = "helical"): a node with a helical coefficient
+  in some lane takes the general body (curved, tool and helical contact: RUN_ALL), whose contact force varies
+  with T in straight hole too; with the switch off no run has that kind and the other bodies are as before. The
+  window's helical step count tests the tension record against a per-node threshold (`layout.helical_threshold`),
+  so straight hole still forms no node tension;
 - the accumulator record is specialised by phase: inside the evaluation window (M_EVAL) the max/min
   tension goes to the eval pair only and the [t_on, t_end] extremes are max/min of both pairs at the
   end; before it (M_MIXED, a few percent of a run) per-lane masks; so a run compiles two kernels;
@@ -64,6 +69,9 @@ from .layout import (
     N_EAH,
     N_F,
     N_FFS,
+    N_HC,
+    N_HCNT,
+    N_HTHR,
     N_INVD,
     N_KA,
     N_KP,
@@ -87,6 +95,7 @@ from .layout import (
     N_VMAXE,
     N_W,
     RUN_CURVED,
+    RUN_TOOL,
     STICK_FACTOR,
     runs,
     to_lanes,
@@ -99,6 +108,7 @@ from .physics import (
     friction_force,
     friction_literal,
     friction_stick_slip,
+    helical_force,
     node_velocity,
     shaker_force,
     vmax,
@@ -117,9 +127,12 @@ class CpuKernel:
     """The CPU kernel and its host-side preparation; mixed into `Engine`, whose fields it uses."""
 
     def _load_runs(self, batch: Batch, pad: np.ndarray, G: int, N: int) -> None:
-        """The CPU kernel's node runs per group: curved hole in any lane, a tool force in any lane."""
+        """The CPU kernel's node runs per group: curved hole in any lane, a tool force in any lane, helical contact
+        in any lane."""
         L = LANES
         curved = to_lanes((batch.ka != 0.0) | (batch.kp != 0.0), pad, G).any(axis=-1)  # (G, N)
+        hel = np.asarray(batch.helical_per_n2) != 0.0
+        helical = to_lanes(hel, pad, G).any(axis=-1) if hel.any() else None
         tool = np.zeros((G, N), dtype=bool)
         gi = np.repeat(np.arange(G), L)
         rows, slots = np.nonzero(np.asarray(batch.sh_amp_n)[pad] != 0.0)
@@ -130,7 +143,7 @@ class CpuKernel:
         rk = np.zeros(self.run_kind.shape, dtype=np.int32)
         nr = np.zeros(self.n_runs.shape, dtype=np.int32)
         for g in range(G):
-            starts, kinds = runs(curved[g], tool[g], N)
+            starts, kinds = runs(curved[g], tool[g], N, None if helical is None else helical[g])
             rs[g, :starts.size] = starts
             rk[g, :kinds.size] = kinds
             nr[g] = kinds.size
@@ -238,6 +251,13 @@ class CpuKernel:
 
     @ti.func
     def record_tension(self, g, p, tn, ton, ev, mode: ti.template()):
+        """The tension extremes (of the record `tn`: ds for an interior node, T at the ends) and the window's count
+        of steps at or beyond the helical limit (engineering.md §14: record <= N_HTHR is -T >= F_h exactly)."""
+        hon = tn <= self.ld(g, p, N_HTHR)
+        if ti.static(mode == M_MIXED):
+            self.st(g, p, N_HCNT, self.ld(g, p, N_HCNT) + ti.select(ev & hon, 1.0, 0.0))
+        else:
+            self.st(g, p, N_HCNT, self.ld(g, p, N_HCNT) + ti.select(hon, 1.0, 0.0))
         if ti.static(mode == M_MIXED):
             self.st(g, p, N_TMAX, ti.select(ton, vmax(self.ld(g, p, N_TMAX), tn), self.ld(g, p, N_TMAX)))
             self.st(g, p, N_TMIN, ti.select(ton, vmin(self.ld(g, p, N_TMIN), tn), self.ld(g, p, N_TMIN)))
@@ -270,12 +290,14 @@ class CpuKernel:
 
     @ti.func
     def interior(self, g, p, d_left, w0, inv_tau, tau, on, ton, ev, curved: ti.template(),
-                 tool: ti.template(), mode: ti.template(), law: ti.template()):
+                 tool: ti.template(), helical: ti.template(), mode: ti.template(), law: ti.template()):
         """Node p (0 < p < N-1), in place: element p's tension uses w[p], w[p+1] before either moves.
 
         w0 = w[p] (carried from the previous node). Returns (element p's tension increment, old w[p+1]).
         A node that is stuck in every lane and stays stuck (|Q| within static friction) only records its
         tension: its velocity, displacement and the other accumulators do not change (bit for bit).
+        `helical` (with curved and tool): the contact force gains the helical term (engineering.md §14), so the
+        stuck test needs the contact force itself: it takes the sqrt and the exact test |Q| <= mu_s N (1 + tol).
         """
         w1 = self.ld(g, p + 1, N_W)
         mus, mud = self.ld(g, p, N_MUS), self.ld(g, p, N_MUD)  # the node's own (its hole section's, §13)
@@ -285,7 +307,24 @@ class CpuKernel:
         if ti.static(tool):
             r = r + self.ld(g, p, N_F)
         v_old = self.ld(g, p, N_V)
-        if ti.static(curved):
+        if ti.static(helical):
+            tn = self.ld(g, p, N_TN0) + 0.5 * ds
+            x = contact_sq(tn, self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_LATS))
+            nf = ti.sqrt(x) + helical_force(tn, self.ld(g, p, N_HC), ds <= self.ld(g, p, N_HTHR))
+            if ti.static(law == 0):
+                stickn = mus * nf * STICK_FACTOR
+                held = all_lanes(v_old == 0.0)
+                if held:
+                    held = all_lanes(ti.abs(r) <= stickn)  # Q = r exactly when v_old = 0: slide's own test
+                if held:
+                    self.record_friction(g, p, r, nf, ev, mode, True)
+                    self.record_tension(g, p, ds, ton, ev, mode)
+                else:
+                    self.slide(g, p, r, ds, w0, v_old, nf, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
+                               law)
+            else:
+                self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+        elif ti.static(curved):
             tn = self.ld(g, p, N_TN0) + 0.5 * ds
             x = contact_sq(tn, self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_LATS))
             if ti.static(law == 0):
@@ -348,9 +387,10 @@ class CpuKernel:
                 r = self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F)
                 v_old = self.ld(g, 0, N_V)
                 mus, mud = self.ld(g, 0, N_MUS), self.ld(g, 0, N_MUD)
+                hel = helical_force(tn, self.ld(g, 0, N_HC), tn <= self.ld(g, 0, N_HTHR))  # exact 0 when off
                 q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
                                                self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
-                                               mus, mud, law)
+                                               hel, mus, mud, law)
                 ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
                 self.record(g, 0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
                 self.st(g, 0, N_V, v_top)
@@ -363,15 +403,19 @@ class CpuKernel:
                     if kind == 0:
                         for p in range(p0, p1):
                             d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
-                                                        False, False, mode, law)
+                                                        False, False, False, mode, law)
                     elif kind == RUN_CURVED:
                         for p in range(p0, p1):
                             d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
-                                                        True, False, mode, law)
-                    else:
+                                                        True, False, False, mode, law)
+                    elif kind == RUN_CURVED | RUN_TOOL:
                         for p in range(p0, p1):
                             d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
-                                                        True, True, mode, law)
+                                                        True, True, False, mode, law)
+                    else:  # RUN_ALL: helical contact (engineering.md §14)
+                        for p in range(p0, p1):
+                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
+                                                        True, True, True, mode, law)
                 # bit node against the hole bottom (spec §5, §8)
                 tn = self.ld(g, b, N_TN0) + d_left
                 wb = self.ld(g, b, N_W)
@@ -379,8 +423,9 @@ class CpuKernel:
                 v_old = self.ld(g, b, N_V)
                 invd = self.ld(g, b, N_INVD)
                 mus, mud = self.ld(g, b, N_MUS), self.ld(g, b, N_MUD)
+                hel = helical_force(tn, self.ld(g, b, N_HC), tn <= self.ld(g, b, N_HTHR))
                 q, nf, vfree = node_velocity(r, v_old, self.ld(g, b, N_CM), invd, tn, self.ld(g, b, N_KA),
-                                                 self.ld(g, b, N_KP), self.ld(g, b, N_LATS), mus, mud, law)
+                                             self.ld(g, b, N_KP), self.ld(g, b, N_LATS), hel, mus, mud, law)
                 v_new, wob, ffb = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
                                               dirichlet, law)
                 self.record(g, b, v_new, v_old, tn, ffb, nf, inv_tau, ton, ev, mode, True)

@@ -41,6 +41,8 @@ from .layout import (
     LANES,
     N_CM,
     N_EAH,
+    N_HC,
+    N_HTHR,
     N_INVD,
     N_KA,
     N_KP,
@@ -64,11 +66,15 @@ from .layout import (
     STICK_FACTOR,
     block_shape,
     engine_capacity,
+    helical_threshold,
     tension_extreme,
     to_lanes,
 )
 
 ti = taichi()
+
+SLOT_UNROLL = 16
+"""Node slots copied per unrolled piece in `_put_nodes` / `_get_nodes` (the same code as one loop of N_SLOTS)."""
 
 
 @ti.data_oriented
@@ -115,7 +121,9 @@ class Engine(CpuKernel, GpuKernel):
                           (N_TN0, batch.tn0_n), (N_KA, batch.ka), (N_KP, batch.kp),
                           (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
                           (N_MUDN, batch.mu_d * nf0), (N_STKN, batch.mu_s * nf0 * STICK_FACTOR),
-                          (N_MUS, batch.mu_s), (N_MUD, batch.mu_d)):
+                          (N_MUS, batch.mu_s), (N_MUD, batch.mu_d),
+                          (N_HTHR, helical_threshold(batch.tn0_n, batch.helical_critical_n)),
+                          (N_HC, batch.helical_per_n2)):
             nd[:G, :N, slot] = lanes(arr)
         nd[:G, :N, N_V] = lanes(np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1))
         nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
@@ -230,7 +238,7 @@ class Engine(CpuKernel, GpuKernel):
         out.n_late = np.maximum(batch.n_steps - batch.k_mid, 0).astype(np.int64)
         out.n_on = np.maximum(batch.n_steps - batch.k_on, 0).astype(np.int64)
         out.n_eval = np.maximum(batch.n_steps - batch.k_eval, 0).astype(np.int64)
-        out.straight_normal(batch.lat, batch.ka, batch.kp)
+        out.straight_normal(batch.lat, batch.ka, batch.kp, batch.helical_per_n2)
         out.final_w = per_instance(nd[:, :, N_W])
         out.final_v = per_instance(nd[:, :, N_V])
         return out
@@ -240,16 +248,18 @@ class Engine(CpuKernel, GpuKernel):
     def _put_nodes(self, a: ti.types.ndarray(dtype=ti.f64, ndim=4)):
         """Node slots of the first G groups and N nodes from a (G, N, slot, lane) array."""
         for g, p in ti.ndrange(a.shape[0], a.shape[1]):
-            for c in ti.static(range(N_SLOTS)):
-                for ln in ti.static(range(LANES)):
-                    self.nd[g, p][c, ln] = a[g, p, c, ln]
+            for c0 in ti.static(range(0, N_SLOTS, SLOT_UNROLL)):  # unrolled in pieces: Taichi warns past 32
+                for c in ti.static(range(c0, min(c0 + SLOT_UNROLL, N_SLOTS))):
+                    for ln in ti.static(range(LANES)):
+                        self.nd[g, p][c, ln] = a[g, p, c, ln]
 
     @ti.kernel
     def _get_nodes(self, a: ti.types.ndarray(dtype=ti.f64, ndim=4)):
         for g, p in ti.ndrange(a.shape[0], a.shape[1]):
-            for c in ti.static(range(N_SLOTS)):
-                for ln in ti.static(range(LANES)):
-                    a[g, p, c, ln] = self.nd[g, p][c, ln]
+            for c0 in ti.static(range(0, N_SLOTS, SLOT_UNROLL)):
+                for c in ti.static(range(c0, min(c0 + SLOT_UNROLL, N_SLOTS))):
+                    for ln in ti.static(range(LANES)):
+                        a[g, p, c, ln] = self.nd[g, p][c, ln]
 
 
 def engine_for(B: int, N: int, S: int, runtime: backend.Runtime | None = None) -> Engine:

@@ -32,7 +32,18 @@ from .layout import (
     N_MUD,
     N_MUS,
 )
-from .physics import accumulate, bit_contact, friction_force, lane, node_velocity, set_lane, shaker_force, vmax, vmin
+from .physics import (
+    accumulate,
+    bit_contact,
+    friction_force,
+    helical_force,
+    lane,
+    node_velocity,
+    set_lane,
+    shaker_force,
+    vmax,
+    vmin,
+)
 
 ti = taichi()
 
@@ -52,7 +63,10 @@ class GpuKernel:
         barrier of step k - 1, i.e. finished reading buffer k % 2 at step k - 2). The shaker forces of a
         step are computed once, by threads 0..S-1, into shared memory. Per-node physics: the same @ti.func
         as the CPU kernel, on scalars, always with the full contact force (no per-warp branches); the CPU
-        kernel's stuck short path and straight-hole constants are bit-identical shortcuts of it.
+        kernel's stuck short path and straight-hole constants are bit-identical shortcuts of it. The helical
+        contact (engineering.md §14) is always added (an exact zero with the switch off: its coefficient is 0),
+        and the window's helical step count tests the tension record against the node's threshold as the CPU
+        kernel does.
         """
         M = ti.static(T * NPT)
         SC = ti.static(self.cap_s)
@@ -87,16 +101,17 @@ class GpuKernel:
             ti.simt.block.sync()
             zero = ti.Vector([0.0] * NPT)
             w, v, invd, cm, r0, eah, eahl, tn0 = zero, zero, zero, zero, zero, zero, zero, zero
-            ka, kp, lats = zero, zero, zero
+            ka, kp, lats, hthr, hc = zero, zero, zero, zero, zero
             mus, mud = zero, zero  # per node (hole sections, engineering.md §13)
             vmx, v2s, amx, a2s, tmx, tmn, temx, temn = zero, zero, zero, zero, zero, zero, zero, zero
-            vme, v2e, ame, a2e, ffs, nfs = zero, zero, zero, zero, zero, zero
+            vme, v2e, ame, a2e, ffs, nfs, hcnt = zero, zero, zero, zero, zero, zero, zero
             tool = ti.Vector([0] * NPT)
             for j in ti.static(range(NPT)):
                 p = ti.min(t + j * T, N - 1)  # threads past the bit mirror it and never store
                 # (a tuple bound to a name would copy the vectors: the zips name them in place)
-                for c, x in ti.static(zip(BLOCK_LOADED, (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, vmx, v2s, amx,
-                                                         a2s, tmx, tmn, temx, temn, ffs, nfs, vme, v2e, ame, a2e))):
+                for c, x in ti.static(zip(BLOCK_LOADED, (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx,
+                                                         v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt, vme,
+                                                         v2e, ame, a2e))):
                     x[j] = lane(self.nd, ti.Vector([g, p]), c, ln)
                 eahl[j] = lane(self.nd, ti.Vector([g, ti.max(p - 1, 0)]), N_EAH, ln)
                 mus[j] = lane(self.nd, ti.Vector([g, p]), N_MUS, ln)
@@ -144,17 +159,23 @@ class GpuKernel:
                         v_new = v_old
                         rec = 0.0  # the tension record: ds for interior nodes, the tension at the ends
                         ff, nf = 0.0, 0.0  # the friction applied and the contact force
+                        # the helical test on the tension record (T at the ends, ds inside: layout.helical_threshold)
+                        hon = False
                         if p == 0:
                             tn = tn0[j] + d_right
+                            hon = tn <= hthr[j]
                             q, nf, v_new = node_velocity(r0[j] + d_right + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                         kp[j], lats[j], mus[j], mud[j], law)
+                                                         kp[j], lats[j], helical_force(tn, hc[j], hon), mus[j],
+                                                         mud[j], law)
                             ff = friction_force(q, v_new, mud[j] * nf, nf, mus[j], mud[j], v_old, law)
                             rec = tn
                             v_top = v_new
                         elif p == N - 1:
                             tn = tn0[j] + d_left
+                            hon = tn <= hthr[j]
                             q, nfb, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                          kp[j], lats[j], mus[j], mud[j], law)
+                                                          kp[j], lats[j], helical_force(tn, hc[j], hon), mus[j],
+                                                          mud[j], law)
                             v_new, wob, ff = bit_contact(q, nfb, mus[j], mud[j], vfree, v_old, invd[j], w0,
                                                          rop * ((k + 1) * tau), tau, dirichlet, law)
                             nf = nfb
@@ -164,8 +185,10 @@ class GpuKernel:
                             r = r0[j] + d_right - d_left
                             if tool[j]:
                                 r = r + f
-                            q, nf, v_new = node_velocity(r, v_old, cm[j], invd[j], tn0[j] + 0.5 * ds, ka[j],
-                                                         kp[j], lats[j], mus[j], mud[j], law)
+                            tn = tn0[j] + 0.5 * ds
+                            hon = ds <= hthr[j]
+                            q, nf, v_new = node_velocity(r, v_old, cm[j], invd[j], tn, ka[j], kp[j], lats[j],
+                                                         helical_force(tn, hc[j], hon), mus[j], mud[j], law)
                             ff = friction_force(q, v_new, mud[j] * nf, nf, mus[j], mud[j], v_old, law)
                             rec = ds
                         # before the window into the first set, the window into the second (folded on the host)
@@ -175,6 +198,7 @@ class GpuKernel:
                                                                     inv_tau, ev, True)
                         ffs[j] = ffs[j] + ti.select(ev, ff, 0.0)
                         nfs[j] = nfs[j] + ti.select(ev, nf, 0.0)
+                        hcnt[j] = hcnt[j] + ti.select(ev & hon, 1.0, 0.0)
                         tmx[j] = ti.select(ton, vmax(tmx[j], rec), tmx[j])
                         tmn[j] = ti.select(ton, vmin(tmn[j], rec), tmn[j])
                         temx[j] = ti.select(ev, vmax(temx[j], rec), temx[j])
@@ -209,7 +233,7 @@ class GpuKernel:
                 p = t + j * T
                 if p < N:
                     for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
-                                                            vme, v2e, ame, a2e))):
+                                                            hcnt, vme, v2e, ame, a2e))):
                         set_lane(self.nd, ti.Vector([g, p]), c, ln, x[j])
                 if p == N - 1:
                     for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML),

@@ -13,14 +13,18 @@ import numpy as np
 
 from ..numerics.batch import STICK_TOLERANCE
 
+BIG_THRESHOLD = 1e299
+"""The helical threshold of a node without a limit (below every tension a run can have; finite for the kernels)."""
+
 SAMPLES_PER_CHUNK = 256
 """Output samples held on the device between two read-backs (one kernel launch advances at most these)."""
 LANES = 4
 """Instances per SIMD group (4 doubles = one AVX2 register)."""
 MAX_BLOCK_THREADS = 512
-"""Default cap on threads per block: each thread holds ~23 float64 per node in registers (65536 32-bit
-registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA; the two per-node
-friction coefficients of §13 added two, not yet timed on a CUDA device)."""
+"""Default cap on threads per block: each thread holds ~26 float64 per node in registers (65536 32-bit
+registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA). The two per-node
+friction coefficients of §13 added two, the helical limit, coefficient and step count of §14 three more (from
+~23): neither addition has been timed on a CUDA device; at two nodes per thread (N > 512) ptxas may now spill."""
 STICK_FACTOR = 1.0 + STICK_TOLERANCE
 MIN_CAPACITY = (32, 1024, 8)
 """An engine's smallest (instances, nodes, shakers): generous, so one engine (one set of compiled kernels)
@@ -28,22 +32,26 @@ serves most batches."""
 
 # per-node slots (each an L-vector): hot ones first
 (N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
- N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS,
+ N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS, N_HTHR, N_HCNT,
  N_VMAXE, N_V2E, N_AMAXE, N_A2E,
- N_KA, N_KP, N_LATS, N_NF0, N_MUS, N_MUD) = range(30)
-N_SLOTS = 30
+ N_KA, N_KP, N_LATS, N_NF0, N_MUS, N_MUD, N_HC) = range(33)
+N_SLOTS = 33
 """N_VMAX .. N_A2 hold the steps of [t_on, t_end] before the evaluation window, N_VMAXE .. N_A2E the window's
 (folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15), next
 to the window's tension pair: a held node touches one more cache line, not two. In straight hole the contact force
-is the constant |lat|: its sum is n_eval |lat| on the host (`outputs.straight_normal`) and the CPU kernel skips it."""
+is the constant |lat|: its sum is n_eval |lat| on the host (`outputs.straight_normal`) and the CPU kernel skips it.
+N_HCNT counts the window's steps at or beyond the helical limit (engineering.md §14), tested on the tension record
+against N_HTHR (`helical_threshold`: exact, so straight hole needs no node tension); N_HC is the helical contact
+coefficient r cell / (4 E I) (0 with friction.buckling_contact = "none")."""
 ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2,
                 "max_velocity_eval_m_s": N_VMAXE, "sum_v2_eval": N_V2E, "max_acceleration_eval_m_s2": N_AMAXE,
-                "sum_a2_eval": N_A2E, "sum_friction_n": N_FFS, "sum_normal_n": N_NS}
-BLOCK_LOADED = (N_W, N_V, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_KA, N_KP, N_LATS,
-                N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS,
-                N_VMAXE, N_V2E, N_AMAXE, N_A2E)
-"""Node slots the GPU kernel holds in registers, and those it writes back."""
-BLOCK_SAVED = BLOCK_LOADED[:2] + BLOCK_LOADED[-14:]
+                "sum_a2_eval": N_A2E, "sum_friction_n": N_FFS, "sum_normal_n": N_NS, "helical_steps": N_HCNT}
+BLOCK_CONSTANTS = (N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_KA, N_KP, N_LATS, N_HTHR, N_HC)
+BLOCK_SAVED = (N_W, N_V, N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS, N_HCNT,
+               N_VMAXE, N_V2E, N_AMAXE, N_A2E)
+BLOCK_LOADED = BLOCK_SAVED[:2] + BLOCK_CONSTANTS + BLOCK_SAVED[2:]
+"""Node slots the GPU kernel holds in registers (the state, its constants, the accumulators), and those it
+writes back (the state and the accumulators)."""
 # per-instance slots
 I_MUS, I_MUD, I_ROP, I_FREQ, I_U0, I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML = range(10)
 I_SLOTS = 10
@@ -54,8 +62,10 @@ J_SLOTS = 5
 H_FU, H_FL, H_AMP, H_DELAY = range(4)
 K_JU, K_JL = range(2)
 SERIES = ("wob_n", "top_velocity_m_s", "top_displacement_m", "stuck_fraction")
-# node-run kinds: bit 0 curved hole (contact-force sqrt), bit 1 tool force present
-RUN_CURVED, RUN_TOOL = 1, 2
+# node-run kinds: bit 0 curved hole (contact-force sqrt), bit 1 tool force present, bit 2 helical contact (its
+# runs take all three: one more loop body, not four)
+RUN_CURVED, RUN_TOOL, RUN_HELICAL = 1, 2, 4
+RUN_ALL = RUN_CURVED | RUN_TOOL | RUN_HELICAL
 # accumulator phases
 M_EVAL, M_MIXED = range(2)
 
@@ -71,15 +81,54 @@ def block_shape(N: int, max_threads: int | None = None) -> tuple[int, int]:
     return T, npt
 
 
-def runs(curved: np.ndarray, tool: np.ndarray, N: int):
-    """Run starts and kinds over the interior nodes 1..N-2 of one group."""
+def runs(curved: np.ndarray, tool: np.ndarray, N: int, helical: np.ndarray | None = None):
+    """Run starts and kinds over the interior nodes 1..N-2 of one group. `helical` (N,): nodes with a helical
+    contact coefficient in some lane (None: none); they take the general body (RUN_ALL), whose contact force
+    varies with T even in straight hole."""
     # a tool node takes the curved body (exact in straight hole too: sqrt(lat^2) = |lat|): three bodies, not four
     kind = (curved[1:N - 1] | tool[1:N - 1]).astype(np.int32) * RUN_CURVED | tool[1:N - 1].astype(np.int32) * RUN_TOOL
+    if helical is not None:
+        # the tool force N_F is 0.0 where no shaker acts and r + 0.0 = r: the general body is exact for every node
+        kind = np.where(helical[1:N - 1], RUN_ALL, kind).astype(np.int32)
     if kind.size == 0:
         return np.array([1, 1], np.int32), np.zeros(0, np.int32)
     cut = np.flatnonzero(np.diff(kind)) + 1
     starts = np.concatenate([[0], cut, [kind.size]]) + 1
     return starts.astype(np.int32), kind[starts[:-1] - 1].astype(np.int32)
+
+
+def helical_threshold(tn0: np.ndarray, critical_n: np.ndarray) -> np.ndarray:
+    """(B, N) the kernels' helical test `record <= threshold`, equal to -T >= F_h as the reference computes T.
+
+    The end nodes record their tension T: threshold -F_h. An interior node records ds, its tension being
+    T = tn0 + 0.5 ds as rounded (monotone in ds): the threshold is the largest double ds with fl(tn0 + 0.5 ds)
+    <= -F_h, found by bisection over the doubles' order, so straight hole never forms T. -BIG where F_h is
+    not finite (no limit: the kernels assume finite values)."""
+    tn0 = np.asarray(tn0, dtype=float)
+    c = -np.asarray(critical_n, dtype=float)
+    out = np.where(np.isfinite(c), c, -BIG_THRESHOLD)
+    t0, ci = tn0[:, 1:-1], out[:, 1:-1]
+
+    def key(x):  # doubles -> int64 keys in the doubles' order (-0.0 and +0.0 adjacent, which is harmless here)
+        i = np.asarray(x, dtype=np.float64).view(np.int64)
+        return np.where(i < 0, np.int64(-0x8000000000000000) - i - 1, i)
+
+    def unkey(k):
+        return np.where(k < 0, np.int64(-0x8000000000000000) - k - 1, k).view(np.float64)
+
+    def ok(k):  # fl(tn0 + 0.5 ds) <= -F_h for the ds of key k
+        return t0 + 0.5 * unkey(k) <= ci
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        lo = key(np.full(t0.shape, -BIG_THRESHOLD))  # ok: the tension there is ~-5e299
+        hi = key(np.full(t0.shape, BIG_THRESHOLD))   # not ok unless F_h <= -5e299: never
+        for _ in range(66):  # bisection on the keys: 2^64 of them
+            mid = (lo >> 1) + (hi >> 1) + (lo & hi & 1)  # floor((lo + hi) / 2) without int64 overflow
+            good = ok(mid)
+            lo, hi = np.where(good, mid, lo), np.where(good, hi, mid)
+        inner = np.where(np.isfinite(c[:, 1:-1]), unkey(lo), -BIG_THRESHOLD)
+    out[:, 1:-1] = inner
+    return out
 
 
 def to_lanes(a, pad: np.ndarray, G: int) -> np.ndarray:
@@ -109,9 +158,9 @@ def engine_capacity(B: int, N: int, S: int) -> tuple[int, int, int]:
     return tuple(capacity(n, lo) for n, lo in zip((B, N, S), MIN_CAPACITY))
 
 
-HOST_NODE_ARRAYS = 44
-"""Float64 arrays of one node per instance on the host while a batch runs: the batch's inputs (9), the raw
-outputs (16), the reduced profiles (15), and slack for the grid and temporaries."""
+HOST_NODE_ARRAYS = 48
+"""Float64 arrays of one node per instance on the host while a batch runs: the batch's inputs (11), the raw
+outputs (17), the reduced profiles (16), and slack for the grid and temporaries."""
 HOST_SERIES_COPIES = 2
 """Each output series is held twice on the host: the raw outputs and the results."""
 

@@ -33,6 +33,13 @@ def contact(tn, ka, kp, lat_s):
 
 
 @ti.func
+def helical_force(tn, hc, on):
+    """Mitchell's helical contact force of a node (N, engineering.md §14): hc T^2 where `on` (the compression
+    reaches the helical limit), else 0; hc = r cell / (4 E I), 0 with the switch off (an exact zero then)."""
+    return ti.select(on, hc * tn * tn, 0.0)
+
+
+@ti.func
 def friction_stick_slip(q, mudn, stickn, v_old, invd):
     """Velocity after the friction decision of spec §4 (stick_slip).
 
@@ -97,10 +104,11 @@ def pulse(shape, phase):
 
 
 @ti.func
-def node_velocity(r, v_old, cm, invd, tn, ka, kp, lats, mus, mud, law: ti.template()):
-    """Any node with its full contact force (the end nodes on the CPU, every node on the GPU): (q, N, v_new)."""
+def node_velocity(r, v_old, cm, invd, tn, ka, kp, lats, hel, mus, mud, law: ti.template()):
+    """Any node with its full contact force (the end nodes on the CPU, every node on the GPU), `hel` its helical
+    part (`helical_force`): (q, N, v_new)."""
     q = r + cm * v_old
-    nf = contact(tn, ka, kp, lats)
+    nf = contact(tn, ka, kp, lats) + hel
     return q, nf, friction_update(q, nf, mus, mud, v_old, invd, law)
 
 

@@ -22,6 +22,11 @@ def contact(tn, ka, kp, lat, sign):
     return np.sqrt((tn * ka - sign * lat) ** 2 + (tn * kp) ** 2)
 
 
+def helical_on(tn, critical_n):
+    """Where the compression -T reaches the helical limit F_h (engineering.md §14)."""
+    return -tn >= critical_n
+
+
 def friction_update(q, nf, mus, mud, v_old, invd, law: int):
     """Velocity after the friction decision of spec §4 (stick_slip) or Eq 11/21 (seed_literal)."""
     if law == 0:
@@ -56,6 +61,7 @@ class Reference:
         self.w = np.zeros((B, N))
         self.v = np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1)  # sliding: ROP, else 0
         self.k = 0
+        self.helical = np.zeros((B, N), dtype=bool)
 
     def tool_forces(self, t: float) -> np.ndarray:
         """Nodal tool forces (B, N) at time t: each shaker's pair spread by linear interpolation."""
@@ -75,7 +81,8 @@ class Reference:
         return self.b.ea_h[:, :-1] * (self.w[:, 1:] - self.w[:, :-1])
 
     def step(self):
-        """Advance one step; returns (v_new, v_old, node tension used, wob, friction applied, contact force)."""
+        """Advance one step; returns (v_new, v_old, node tension used, wob, friction applied, contact force);
+        `self.helical` is then the step's (B, N) mask of nodes at or beyond their helical limit."""
         b = self.b
         k = self.k
         t = k * b.time_step_s
@@ -90,7 +97,9 @@ class Reference:
         tn = b.tn0_n + 0.5 * (dl + dr)
         tn[:, 0] = b.tn0_n[:, 0] + dr[:, 0]
         tn[:, -1] = b.tn0_n[:, -1] + dl[:, -1]
-        nf = contact(tn, b.ka, b.kp, b.lat, b.sign[:, None])
+        hel = helical_on(tn, b.helical_critical_n)
+        # Mitchell's helical contact (engineering.md §14); 0 * T^2 = 0 with the switch off adds an exact zero
+        nf = contact(tn, b.ka, b.kp, b.lat, b.sign[:, None]) + np.where(hel, b.helical_per_n2 * tn * tn, 0.0)
         q = r + b.c_minus * self.v
         law = LAWS[b.law]
         v_new = friction_update(q, nf, b.mu_s, b.mu_d, self.v, b.inv_d, law)
@@ -115,6 +124,7 @@ class Reference:
         v_old = self.v
         self.v = v_new
         self.k += 1
+        self.helical = hel
         return v_new, v_old, tn, wob, ff, nf
 
     def run(self, progress=None) -> RawOutputs:
@@ -150,6 +160,7 @@ class Reference:
             out.sum_a2_eval += np.where(ev, acc * acc, 0.0)
             out.sum_friction_n += np.where(ev, ff, 0.0)
             out.sum_normal_n += np.where(ev, nf, 0.0)
+            out.helical_steps += np.where(ev & self.helical, 1.0, 0.0)
             out.max_tension_n = np.where(ton, np.maximum(out.max_tension_n, tn), out.max_tension_n)
             out.min_tension_n = np.where(ton, np.minimum(out.min_tension_n, tn), out.min_tension_n)
             out.max_tension_eval_n = np.where(ev, np.maximum(out.max_tension_eval_n, tn), out.max_tension_eval_n)
@@ -173,7 +184,7 @@ class Reference:
         out.n_late = np.maximum(b.n_steps - b.k_mid, 0)
         if fold:
             out.fold_window()
-        out.straight_normal(b.lat, b.ka, b.kp)
+        out.straight_normal(b.lat, b.ka, b.kp, b.helical_per_n2)
         out.final_w = self.w.copy()
         out.final_v = self.v.copy()
         return out

@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.case import Case, Fluid, n_elements
 from ..model.tools import PULSE_SHAPES, Tools
+from .buckling import buckling_limits
 from .discretise import (
     Grid,
     discretise,
@@ -75,6 +76,10 @@ class Batch:
     sh_fl: np.ndarray
     sh_amp_n: np.ndarray
     sh_delay_s: np.ndarray
+    # (B, N) helical buckling (engineering.md §14): the window's helical fraction counts the steps with
+    # -T >= helical_critical_n (always); helical_per_n2 > 0 only with friction.buckling_contact = "helical"
+    helical_critical_n: np.ndarray  # F_h of each node (inf where the string fills the hole: it cannot buckle)
+    helical_per_n2: np.ndarray      # r cell / (4 E I): the node's helical contact force is this times T^2
     grids: list[Grid] = field(default_factory=list)
     statics: list[StaticState] = field(default_factory=list)
 
@@ -141,15 +146,30 @@ def with_baselines(cases: Sequence[Case]) -> tuple[list[Case], list[bool], np.nd
     return allc, [False] * len(cases) + [True] * (len(allc) - len(cases)), index
 
 
+def helical_per_node(case: Case, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """(F_h (N,), helical contact coefficient (N,), 0 unless friction.buckling_contact = "helical") of a case.
+    A string that fills the hole somewhere (no radial clearance) has no buckling limit: F_h = inf there, unless
+    the helical contact is switched on (buckling_limits' InputError names the node)."""
+    try:
+        lim = buckling_limits(case, grid)
+    except InputError:
+        if case.friction.buckling_contact == "helical":
+            raise
+        return np.full(grid.n_nodes, np.inf), np.zeros(grid.n_nodes)
+    per = lim.helical_contact_per_n2 if case.friction.buckling_contact == "helical" else np.zeros(grid.n_nodes)
+    return lim.helical_critical_n, per
+
+
 def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     """Discretise `cases` (all sharing node count, time step, duration, output interval and law)."""
     if not cases:
         raise InputError("a batch needs at least one case")
     baseline = baseline or [False] * len(cases)
-    grids, tables, stats, frictions = [], [], [], []
+    grids, tables, stats, frictions, helicals = [], [], [], [], []
     # a grid depends on the geometry and numerics only; its static state also on friction and initial WOB
     grid_cache: dict[tuple, Grid] = {}
     stat_cache: dict[tuple, StaticState] = {}
+    hel_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
     checked: set[tuple] = set()
     for c in cases:
         key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
@@ -167,6 +187,10 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
             if what not in checked:
                 warn(arg)
                 checked.add(what)
+        hkey = (key, c.friction.buckling_contact)  # the limits depend on the grid key only (well, string, mud)
+        if hkey not in hel_cache:
+            hel_cache[hkey] = helical_per_node(c, g)
+        helicals.append(hel_cache[hkey])
         grids.append(g)
         stats.append(stat_cache[skey])
         frictions.append(node_friction(c, g))  # per hole section (engineering.md §13), as the initial state
@@ -227,6 +251,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         initial_wob_n=np.array([c.drilling.initial_wob_n for c in cases]),
         v0_m_s=np.array([initial_velocity_m_s(c) for c in cases]),
         sh_ju=sh[0].astype(np.int32), sh_fu=sh[1], sh_jl=sh[2].astype(np.int32), sh_fl=sh[3],
-        sh_amp_n=sh[4], sh_delay_s=sh[5], grids=grids, statics=stats,
+        sh_amp_n=sh[4], sh_delay_s=sh[5], helical_critical_n=arr(lambda i: helicals[i][0]),
+        helical_per_n2=arr(lambda i: helicals[i][1]), grids=grids, statics=stats,
     )
 

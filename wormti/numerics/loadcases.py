@@ -11,6 +11,10 @@ tension rule as the dynamics) with the node's T&D friction factor `mu` acting ag
 The friction factor of a node is its hole section's dynamic coefficient (`node_friction(...).mu_d`) unless a
 value is given. The hook load is the top tension plus `drilling.block_weight_n` (positive = tension).
 NumPy only; the modes and friction factors of one bit depth share one batched march.
+
+With `friction.buckling_contact = "helical"` the march adds Mitchell's helical contact where a node's compression
+reaches its helical limit (engineering.md §14); a load case that locks up has a top tension and hook load of -inf
+(`LoadCases.locked_up`, `statics.locked_up`) and non-finite tensions from the lockup point up.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from ..model.drillstring import DrillString
 from ..model.tools import Tools
 from ..model.well import Survey
 from .discretise import Grid, discretise, node_friction
-from .statics import contact_force, march, node_tension
+from .statics import contact_force, helical_contact, helical_term, locked_up, march, node_tension
 
 MODES = ("pickup", "slackoff", "rotating", "sliding")
 DEFAULT_MODES = ("pickup", "slackoff", "rotating")
@@ -57,7 +61,12 @@ class LoadCases:
     tension_n: np.ndarray        # (B, N) node tension, positive in tension
     normal_force_n: np.ndarray   # (B, N) contact force N_p of each control volume
     top_tension_n: np.ndarray    # (B,) the top force of the march
-    hook_load_n: np.ndarray      # (B,) top tension + block weight
+    hook_load_n: np.ndarray      # (B,) top tension + block weight (-inf: locked up)
+
+    @property
+    def locked_up(self) -> np.ndarray:
+        """(B,) bool: the load case locked up (helical contact; its required push grows without bound)."""
+        return locked_up(self.top_tension_n)
 
 
 def load_cases(case: Case, grid: Grid, modes: Sequence[str], mu: np.ndarray | None = None) -> LoadCases:
@@ -70,9 +79,13 @@ def load_cases(case: Case, grid: Grid, modes: Sequence[str], mu: np.ndarray | No
     signed = mu_b * np.array([DIRECTION[m] for m in modes])[:, None]
     wob = np.array([bit_wob_n(case, m) for m in modes])
     sign = case.friction.sign
-    te, top = march(grid, signed, wob, sign)
+    hel = helical_contact(case, grid)  # None unless friction.buckling_contact = "helical"
+    te, top = march(grid, signed, wob, sign, helical=hel)
     tn = node_tension(te)
-    normal = contact_force(tn, grid.ka_cell, grid.kp_cell, grid.lateral_weight_n, sign)
+    with np.errstate(invalid="ignore"):  # a locked-up row's -inf tensions give NaN contact forces above the lockup
+        normal = contact_force(tn, grid.ka_cell, grid.kp_cell, grid.lateral_weight_n, sign)
+        if hel is not None:
+            normal = normal + helical_term(tn, hel.critical_n, hel.per_n2)
     return LoadCases(modes=modes, md_m=grid.s_m, mu=mu_b, tension_n=tn, normal_force_n=normal, top_tension_n=top,
                      hook_load_n=top + case.drilling.block_weight_n)
 

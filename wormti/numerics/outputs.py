@@ -53,6 +53,7 @@ class RawOutputs:
     sum_a2_eval: np.ndarray
     sum_friction_n: np.ndarray              # (B, N) friction applied, summed over the window's steps (+ uphole)
     sum_normal_n: np.ndarray                # (B, N) contact force N_p, summed over the window's steps
+    helical_steps: np.ndarray               # (B, N) the window's steps with -T >= F_h (engineering.md §14), a count
     wob_sum: np.ndarray
     wob_sum2: np.ndarray
     wob_min: np.ndarray
@@ -74,6 +75,7 @@ class RawOutputs:
             max_tension_eval_n=np.full((B, N), -BIG), min_tension_eval_n=np.full((B, N), BIG),
             max_velocity_eval_m_s=z(B, N), sum_v2_eval=z(B, N), max_acceleration_eval_m_s2=z(B, N),
             sum_a2_eval=z(B, N), sum_friction_n=z(B, N), sum_normal_n=z(B, N),
+            helical_steps=z(B, N),
             wob_sum=z(B), wob_sum2=z(B), wob_min=np.full(B, BIG), wob_max=np.full(B, -BIG),
             wob_sum_late=z(B), n_late=np.zeros(B, dtype=np.int64),
             n_on=np.zeros(B, dtype=np.int64), n_eval=np.zeros(B, dtype=np.int64), final_w=z(B, N), final_v=z(B, N),
@@ -88,10 +90,14 @@ class RawOutputs:
         self.max_tension_n = np.maximum(self.max_tension_n, self.max_tension_eval_n)
         self.min_tension_n = np.minimum(self.min_tension_n, self.min_tension_eval_n)
 
-    def straight_normal(self, lat: np.ndarray, ka: np.ndarray, kp: np.ndarray) -> None:
-        """In straight hole (ka = kp = 0) the contact force is the constant |lat| (spec §3): its window sum is
-        n_eval |lat| (in place; the CPU kernel does not accumulate it there). (B, N) inputs of the batch."""
+    def straight_normal(self, lat: np.ndarray, ka: np.ndarray, kp: np.ndarray,
+                        helical_per_n2: np.ndarray | None = None) -> None:
+        """In straight hole (ka = kp = 0) without helical contact (`helical_per_n2` = 0; None: none anywhere) the
+        contact force is the constant |lat| (spec §3): its window sum is n_eval |lat| (in place; the CPU kernel
+        does not accumulate it there). (B, N) inputs of the batch."""
         straight = (np.asarray(ka) == 0.0) & (np.asarray(kp) == 0.0)
+        if helical_per_n2 is not None:
+            straight = straight & (np.asarray(helical_per_n2) == 0.0)
         self.sum_normal_n = np.where(straight, self.n_eval.astype(float)[:, None] * np.abs(lat), self.sum_normal_n)
 
     def select(self, idx) -> RawOutputs:
@@ -140,6 +146,8 @@ def reduce_outputs(raw: RawOutputs, baseline_index: np.ndarray) -> dict[str, np.
         # engineering.md §12: friction applied over contact force, per node and for the whole string
         "effective_friction": _div(raw.sum_friction_n, raw.sum_normal_n),
         "effective_friction_string": _div(raw.sum_friction_n.sum(axis=1), raw.sum_normal_n.sum(axis=1)),
+        # engineering.md §14: the fraction of the window's steps each node spends at or beyond its helical limit
+        "helical_fraction": _div(raw.helical_steps, n_ev),
     })
     out["baseline_wob_mean_n"] = mean[baseline_index]
     out["delta_wob_n"] = mean - mean[baseline_index]

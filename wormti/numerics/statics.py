@@ -5,6 +5,11 @@
 ROP, friction `mu_d N_p` and drag `C_p ROP` act uphole, the bit carries `WOB_0`. Tensions are marched
 from the bit to the top through every control volume with the same `g^p`, `N_p` and node-tension rule as
 the engine, so an unexcited run stays at rest (or in steady translation) to round-off.
+
+With `friction.buckling_contact = "helical"` (engineering.md §14) a node whose compression `F = -T` reaches its
+helical critical compression F_h adds Mitchell's helical contact force `r F^2 / (4 E I)` per length (times its
+cell) to `N_p`. That can make the march diverge (lockup: the push the string needs grows without bound): the
+march then returns a top force of -inf (`locked_up`), and `solve_statics` raises `LockupError`.
 """
 
 from __future__ import annotations
@@ -13,7 +18,51 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+from .buckling import buckling_limits
 from .discretise import Grid, node_friction
+
+HELICAL_ITERATIONS = 2000
+"""Fixed-point iterations per node with helical contact before a node that has not converged counts as locked up:
+with the contact force growing as T^2 the iteration's contraction factor mu r cell F / (4 E I) tends to 1 where
+the root disappears, so a node that needs more lies within a cell of the lockup point (the "none" march keeps 200:
+its contact force is at most linear in T)."""
+
+
+class LockupError(InputError):
+    """The string locks up: with helical contact (engineering.md §14) the required push grows without bound."""
+
+
+@dataclass(frozen=True)
+class HelicalContact:
+    """Mitchell's helical contact per node (engineering.md §14), (N,) each: where the compression -T >= critical_n
+    the node's contact force N_p gains per_n2 * T^2 (N; per_n2 = r cell / (4 E I), 1/N)."""
+
+    critical_n: np.ndarray
+    per_n2: np.ndarray
+
+
+def helical_contact(case, grid: Grid) -> HelicalContact | None:
+    """The case's helical contact on `grid` when `friction.buckling_contact = "helical"`, else None."""
+    if case.friction.buckling_contact != "helical":
+        return None
+    lim = buckling_limits(case, grid)
+    return HelicalContact(critical_n=lim.helical_critical_n, per_n2=lim.helical_contact_per_n2)
+
+
+def locked_up(top_force_n) -> np.ndarray:
+    """(B,) bool: True where a march (`march`, `loadcases.load_cases`) locked up: its top force is not finite
+    (-inf: no finite push from surface moves the string)."""
+    return ~np.isfinite(np.asarray(top_force_n, dtype=float))
+
+
+def lockup_md_m(grid: Grid, element_tension_n: np.ndarray) -> np.ndarray:
+    """(B,) the measured depth (m) of the deepest element whose tension the march could not reach (the lockup
+    point: every element above it is -inf too); NaN where the march did not lock up. `element_tension_n` (B, N-1)."""
+    bad = ~np.isfinite(np.atleast_2d(element_tension_n))
+    deepest = bad.shape[1] - 1 - np.argmax(bad[:, ::-1], axis=1)
+    mid = 0.5 * (grid.s_m[:-1] + grid.s_m[1:])
+    return np.where(bad.any(axis=1), mid[deepest], np.nan)
 
 
 @dataclass(frozen=True)
@@ -44,8 +93,15 @@ def contact_force(t_node, ka_cell, kp_cell, lateral, sign):
     return np.sqrt((t_node * ka_cell - sign * lateral) ** 2 + (t_node * kp_cell) ** 2)
 
 
+def helical_term(t_node, critical_n, per_n2):
+    """The helical contact force (N) of control volumes with node tensions `t_node`: per_n2 T^2 where -T >=
+    critical_n, else 0 (the engine's arithmetic: (per_n2 * T) * T)."""
+    return np.where(-t_node >= critical_n, per_n2 * t_node * t_node, 0.0)
+
+
 def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
-          drag_force_n: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+          drag_force_n: np.ndarray | None = None,
+          helical: HelicalContact | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The discrete equilibrium `T_{p-1/2} = T_{p+1/2} + g^p - mu_p N_p - D_p`, marched from the bit to the top
     for B instances on one grid at once (iterating each node to round-off where N_p depends on T).
 
@@ -53,7 +109,12 @@ def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
     string moving down; < 0 downhole: moving up; 0: none). `wob_n` (B,): the force on the bit (> 0 pushes;
     < 0 a pull). `drag_force_n` (N,): an uphole drag D_p per node (None: 0). Returns the element tensions
     (B, N-1) and the top force (B,). Every instance takes exactly the arithmetic of a march of its own (the
-    iteration of an instance that has converged is frozen), so batching changes no value."""
+    iteration of an instance that has converged is frozen), so batching changes no value.
+
+    `helical` (None: no helical contact, the march as before bit for bit): Mitchell's helical contact added to
+    N_p where a node's compression reaches its critical value. An instance whose march locks up (a node's
+    fixed point runs off to -inf, or does not converge in HELICAL_ITERATIONS) gets -inf for every element from
+    there up and for its top force: test with `locked_up(top)`, locate with `lockup_md_m`."""
     n = grid.n_nodes
     mu = np.asarray(mu, dtype=float)
     wob = np.asarray(wob_n, dtype=float)
@@ -61,16 +122,23 @@ def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
     g = grid.gravity_n
     ka, kp, lat = grid.ka_cell, grid.kp_cell, grid.lateral_weight_n
     te = np.zeros((wob.size, n - 1))
+    fh = hc = None
+    if helical is not None:
+        fh, hc = np.asarray(helical.critical_n, dtype=float), np.asarray(helical.per_n2, dtype=float)
+    locked = np.zeros(wob.size, dtype=bool)
 
-    def fixed_point(f, x0):
+    def fixed_point(f, x0, iterations=200):
+        """(x, converged (B,)). A non-finite iterate is frozen (helical lockup; it cannot converge)."""
         x = np.array(x0, dtype=float)
         out = done = None  # instances frozen at their own convergence, once some (not all) have converged
-        for _ in range(200):
+        for _ in range(iterations):
             x_new = f(x)
             conv = (x_new == x) | (np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0))
+            if hc is not None:
+                conv = conv | ~np.isfinite(x_new)
             if done is None:
                 if conv.all():
-                    return x_new
+                    return x_new, conv
                 if conv.any():
                     out, done = x_new.copy(), conv
                 x = x_new
@@ -79,43 +147,70 @@ def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
             out[new] = x_new[new]
             done = done | new
             if done.all():
-                return out
+                return out, done
             x = np.where(done, x, x_new)
         if done is None:
-            return x_new
+            return x_new, np.zeros(x_new.shape, dtype=bool)
         out[~done] = x_new[~done]
-        return out
+        return out, done
 
     def n_at(p, t):
-        return contact_force(t, ka[p], kp[p], lat[p], sign)
+        nf = contact_force(t, ka[p], kp[p], lat[p], sign)
+        if hc is not None and hc[p] != 0.0:
+            nf = nf + helical_term(t, fh[p], hc[p])
+        return nf
 
     # a straight cell's N does not depend on T (T * 0 drops out exactly): the fixed point is f(x0) itself, the
-    # value the iteration returns on its second step, so it is taken at once
+    # value the iteration returns on its second step, so it is taken at once (not with helical contact: T^2)
     straight = (ka == 0) & (kp == 0)
+    if hc is not None:
+        straight = straight & (hc == 0.0)
 
     def solve(p, f, x0):
-        return f(x0) if straight[p] else fixed_point(f, x0)
+        if straight[p]:
+            return f(x0)
+        if hc is None:
+            return fixed_point(f, x0)[0]
+        # a locked-up instance is carried as 0 through the arithmetic (instances do not mix) and set to -inf
+        with np.errstate(over="ignore", invalid="ignore"):
+            x, conv = fixed_point(f, np.where(locked, 0.0, x0), HELICAL_ITERATIONS)
+        locked[:] = locked | ~np.isfinite(x) | ~conv
+        return np.where(locked, -np.inf, x)
+
+    def ahead(tp):  # the tension below, a locked-up instance's as 0 (its result is -inf whatever it is)
+        return tp if hc is None else np.where(locked, 0.0, tp)
 
     # bit node: -T_last + g - WOB0 - mu N(T_last) - D = 0
     te[:, -1] = solve(n - 1, lambda t: g[-1] - wob - mu[:, -1] * n_at(n - 1, t) - d[-1], -wob)
     for p in range(n - 2, 0, -1):
-        tp = te[:, p]
+        tp = ahead(te[:, p])
         te[:, p - 1] = solve(p, lambda t, tp=tp, p=p: tp + g[p] - mu[:, p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
-    top = te[:, 0] + g[0] - mu[:, 0] * n_at(0, te[:, 0]) - d[0]
+    with np.errstate(over="ignore", invalid="ignore"):
+        t0 = ahead(te[:, 0])
+        top = t0 + g[0] - mu[:, 0] * n_at(0, t0) - d[0]
+    if hc is not None:
+        top = np.where(locked | ~np.isfinite(top), -np.inf, top)
     return te, top
 
 
 def solve_statics(grid: Grid, mu_static: float | np.ndarray, initial_wob_n: float = 0.0, sign: float = 1.0,
-                  drag_force_n: np.ndarray | None = None) -> StaticState:
+                  drag_force_n: np.ndarray | None = None, helical: HelicalContact | None = None) -> StaticState:
     """The march of `march` for one instance. `mu_static` (a number or (N,) per node) is the friction
     coefficient acting uphole (mu_s for the static limit, mu_d for sliding); `drag_force_n` (N,) the uphole
     drag D_p = C_p ROP of each node while sliding (None: 0, the static limit; subtracting 0.0 leaves every
-    value bit for bit)."""
+    value bit for bit); `helical` the helical contact (None: none). LockupError where the march locks up."""
     mu = np.broadcast_to(np.asarray(mu_static, dtype=float), (grid.n_nodes,))[None, :]
-    te2, top = march(grid, mu, np.array([float(initial_wob_n)]), sign, drag_force_n)
+    te2, top = march(grid, mu, np.array([float(initial_wob_n)]), sign, drag_force_n, helical)
+    if locked_up(top)[0]:
+        at = float(lockup_md_m(grid, te2)[0]) if not np.all(np.isfinite(te2)) else float(grid.s_m[0])
+        raise LockupError(f"the string locks up in helical buckling near {at:g} m MD: the push it needs grows without "
+                          "bound (friction.buckling_contact = \"helical\"); lower drilling.initial_wob_n or the "
+                          "friction, or shorten the string")
     te = te2[0]
     tn = node_tension(te)
     normal = contact_force(tn, grid.ka_cell, grid.kp_cell, grid.lateral_weight_n, sign)
+    if helical is not None:
+        normal = normal + helical_term(tn, helical.critical_n, helical.per_n2)
     u = np.zeros(grid.n_nodes)
     u[:-1] = -np.cumsum((te / grid.ea_per_h_n_m)[::-1])[::-1]
     return StaticState(element_tension_n=te, node_tension_n=tn, normal_force_n=normal, displacement_m=u,
@@ -123,17 +218,19 @@ def solve_statics(grid: Grid, mu_static: float | np.ndarray, initial_wob_n: floa
 
 
 def solve_initial_state(grid: Grid, case) -> StaticState:
-    """The case's initial state by its protocol `drilling.initial_state` (engineering.md §11).
+    """The case's initial state by its protocol `drilling.initial_state` (engineering.md §11), with the case's
+    helical contact (`friction.buckling_contact`; LockupError where the string locks up).
 
     Sliding: the velocity update keeps `v = ROP` exactly when `R_p = mu_d N_p + C_p ROP` (model.md §6 with
     `v^{k+1/2} = v^{k-1/2} = ROP`), so the march runs with mu_d and the drag of each cell at the ROP; the
     bit then carries `R_b - mu_d N_b - C_b ROP = WOB_0`."""
     dr = case.drilling
     mu = node_friction(case, grid)  # per hole section (engineering.md §13); [friction]'s without [[well.hole]]
+    hel = helical_contact(case, grid)
     if dr.initial_state == "sliding":
         drag = case.fluid.drag_n_s_m2 * grid.cell_m * dr.rop_m_s
-        return solve_statics(grid, mu.mu_d, dr.initial_wob_n, case.friction.sign, drag)
-    return solve_statics(grid, mu.mu_s, dr.initial_wob_n, case.friction.sign)
+        return solve_statics(grid, mu.mu_d, dr.initial_wob_n, case.friction.sign, drag, hel)
+    return solve_statics(grid, mu.mu_s, dr.initial_wob_n, case.friction.sign, None, hel)
 
 
 def initial_velocity_m_s(case) -> float:
