@@ -121,16 +121,18 @@ PUSHED = ("well.profile='horizontal'", "well.td_m=1000", *NO_TOOLS, "numerics.du
 def test_initial_states_with_helical_contact_hold_to_round_off(engine):
     """Tools off: the static limit stays at rest and the sliding state in steady translation (§11) with part of
     the string helically buckled; the helical fraction is 1 there and 0 below F_h."""
-    cases = [load_case(None, [*PUSHED, f"drilling.initial_state='{p}'"])[0] for p in ("static_limit", "sliding")]
+    # the static limit with a hole bottom that does not move (rop 0), the sliding state at the default ROP
+    cases = [load_case(None, [*PUSHED, "drilling.initial_state='static_limit'", "drilling.rop_m_s=0"])[0],
+             load_case(None, [*PUSHED, "drilling.initial_state='sliding'"])[0]]
     b = build_batch(cases)
     for st, fh in zip(b.statics, b.helical_critical_n):
         hel = -st.node_tension_n >= fh
         assert 0.3 < hel.mean() < 0.9  # part of the string helical, part not
     raw = run_raw(b, engine)
-    # static limit: nothing moves (stuck exactly: the march's contact force is the kernels', to round-off, and the
-    # stick test has a 1e-9 tolerance)
+    # static limit: nothing moves (stuck exactly, as in test_dynamics: the march's contact force is the kernels' to
+    # round-off and the stick test has a 1e-9 tolerance); the WOB is the residual of an exact balance of ~5e5 N
     assert raw.stuck_fraction[0].min() == 1.0 and np.all(raw.final_v[0] == 0.0) and np.all(raw.final_w[0] == 0.0)
-    np.testing.assert_array_equal(raw.wob_n[0], 2e5)
+    np.testing.assert_allclose(raw.wob_n[0], 2e5, rtol=0, atol=1e-9 * (abs(b.hook_load_n[0]) + 2e5))
     # sliding: v = ROP at every node, WOB = WOB_0; round-off as in test_sliding (~1e-13 relative per step, bounded)
     assert np.abs(raw.final_v[1] / 1e-3 - 1.0).max() < 1e-9 and raw.stuck_fraction[1].max() == 0.0
     scale = abs(b.hook_load_n[1]) + 2e5
@@ -153,3 +155,29 @@ def test_helical_contact_raises_the_hook_load_push():
     off = solve_initial_state(discretise(c0), c0)
     assert on.hook_load_n < off.hook_load_n - 1e3
     assert np.all(on.normal_force_n >= off.normal_force_n)
+
+
+def test_kernel_matches_reference_with_helical_contact_in_curved_hole():
+    """The cross-check's helical instance (tools on) with its build's F_h lowered to a quarter, so the helical
+    contact also acts in curved hole, next to a "none" instance in the same SIMD group (which then runs the
+    general body too): the CPU kernel against the reference at the cross-check's tolerance, the counts exactly."""
+    from test_engine_crosscheck import BASE, VARIANTS, _scale
+
+    c = load_case(None, [*BASE, *VARIANTS["helical_build_tools"]])[0]
+    c0 = replace(c, friction=replace(c.friction, buckling_contact="none"))
+    b = build_batch([c, c0])
+    curved = np.stack([g.curved for g in b.grids])
+    b.helical_critical_n = np.where(curved, 0.25, 1.0) * b.helical_critical_n
+    tai, ref = run_raw(b, "taichi"), run_raw(b, "reference")
+    for name, r in ref.__dict__.items():
+        a = getattr(tai, name)
+        # as test_engine_crosscheck: the same float64 arithmetic in the same order (observed bit-identical);
+        # rtol 1e-9 leaves room for libm sin and FMA contraction grown over the run, atol 1e-9 of the instance's scale
+        atol = (1e-9 * np.maximum(_scale(r), 1e-300)).reshape((-1,) + (1,) * (np.ndim(r) - 1))
+        assert not np.any(np.abs(a - r) > 1e-9 * np.abs(r) + atol), name
+    np.testing.assert_array_equal(tai.helical_steps, ref.helical_steps)
+    frac = reduce_outputs(tai, np.arange(2))["helical_fraction"]
+    assert np.any(curved[0] & (frac[0] > 0) & (frac[0] < 1)) and np.any(curved[0] & (frac[0] == 1))
+    # the helical contact acted: the curved nodes' contact force exceeds the "none" instance's
+    assert np.all(tai.sum_normal_n[0][curved[0]] >= tai.sum_normal_n[1][curved[0]])
+    assert np.any(tai.sum_normal_n[0][curved[0]] > 1.01 * tai.sum_normal_n[1][curved[0]])
