@@ -58,7 +58,8 @@ def locked_up(top_force_n) -> np.ndarray:
 
 def lockup_md_m(grid: Grid, element_tension_n: np.ndarray) -> np.ndarray:
     """(B,) the measured depth (m) of the deepest element whose tension the march could not reach (the lockup
-    point: every element above it is -inf too); NaN where the march did not lock up. `element_tension_n` (B, N-1)."""
+    point: every element above it is -inf too); NaN where every element is finite (no lockup, or one at the top node
+    itself, which shows in the top force only). `element_tension_n` (B, N-1)."""
     bad = ~np.isfinite(np.atleast_2d(element_tension_n))
     deepest = bad.shape[1] - 1 - np.argmax(bad[:, ::-1], axis=1)
     mid = 0.5 * (grid.s_m[:-1] + grid.s_m[1:])
