@@ -181,3 +181,23 @@ def test_kernel_matches_reference_with_helical_contact_in_curved_hole():
     # the helical contact acted: the curved nodes' contact force exceeds the "none" instance's
     assert np.all(tai.sum_normal_n[0][curved[0]] >= tai.sum_normal_n[1][curved[0]])
     assert np.any(tai.sum_normal_n[0][curved[0]] > 1.01 * tai.sum_normal_n[1][curved[0]])
+
+
+def test_kernel_threshold_is_the_references_helical_test():
+    """The kernels test `record <= threshold` (layout.helical_threshold) in place of the reference's -T >= F_h, with
+    T = tn0 + 0.5 ds inside (as rounded) and T itself at the ends: the same answer for every double, so the counts
+    agree exactly. Checked at the threshold, one ulp either side and on random records around it."""
+    from wormti.engine.layout import helical_threshold
+
+    rng = np.random.default_rng(7)
+    tn0 = rng.normal(0.0, 3e5, (40, 60)) * rng.choice([1e-6, 1.0, 1e3], (40, 60))
+    fh = np.abs(rng.normal(2e5, 1e5, (40, 60)))
+    thr = helical_threshold(tn0, fh)
+    t0, f, d = tn0[:, 1:-1], fh[:, 1:-1], thr[:, 1:-1]
+    for ds in (d, np.nextafter(d, np.inf), np.nextafter(d, -np.inf), d * (1 + rng.normal(0, 1e-12, d.shape)),
+               2 * (-f - t0) + rng.normal(0, 1.0, d.shape)):
+        np.testing.assert_array_equal(ds <= d, -(t0 + 0.5 * ds) >= f)
+    assert np.all(-(t0 + 0.5 * d) >= f) and not np.any(-(t0 + 0.5 * np.nextafter(d, np.inf)) >= f)
+    np.testing.assert_array_equal(thr[:, [0, -1]], -fh[:, [0, -1]])  # the ends record T: -T >= F_h is T <= -F_h
+    # no limit (a string filling the hole): never helical, and finite for the kernels
+    assert helical_threshold(tn0[:1], np.full((1, 60), np.inf)).max() < -1e298
