@@ -113,6 +113,11 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
     click.echo(f"friction    {s['effective_friction']:10.3f}      effective over the window "
                f"(friction / contact force; mu_d = {s['friction_dynamic']:g})")
     click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} {f_unit}")
+    if s.get("helical_length_m") is not None:
+        hf = s.get("max_helical_fraction")
+        line = buckling_line(s, unit_system, "buckling")
+        click.echo(line.replace("buckling          ", "buckling    ", 1) + " at the window's min tension"
+                   + (f"; helical up to {hf:.0%} of the window" if hf is not None else ""))
     if protocol == "static_limit":
         click.echo(HANG_UP_NOTE)
     click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "
@@ -131,6 +136,7 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
 def statics(case_file, sets, unit_system, as_json):
     """The initial state of CASE_FILE by its protocol (drilling.initial_state): steady sliding at the ROP
     (mu_d and drag uphole) or the paper's impending slack-off (mu_s uphole), and the hook load it implies."""
+    from wormti.numerics.buckling import buckling_limits, buckling_state, state_names, summarise
     from wormti.numerics.discretise import discretise
     from wormti.numerics.statics import solve_initial_state
     from wormti.units import RAD_TO_DEG, display_unit
@@ -140,10 +146,15 @@ def statics(case_file, sets, unit_system, as_json):
     st = solve_initial_state(grid, case)
     fn = st.normal_force_n / grid.cell_m
     protocol = case.drilling.initial_state
+    lim = buckling_limits(case, grid)
+    states = buckling_state(st.node_tension_n, lim)
+    bk = summarise(st.node_tension_n, lim, states=states).row()
     if as_json:
         emit_json({
             "initial_state": protocol, "hook_load_n": st.hook_load_n, "top_displacement_m": st.top_displacement_m,
             "md_m": grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": fn,
+            "sinusoidal_critical_n": lim.sinusoidal_critical_n, "helical_critical_n": lim.helical_critical_n,
+            "buckling_state": state_names(states), "yield_force_n": lim.yield_force_n, "buckling": bk,
         })
         return
     (lu, lf), (fu, ff), (cu, cf) = (display_unit(u, unit_system) for u in ("m", "N", "N/m"))
@@ -156,6 +167,20 @@ def statics(case_file, sets, unit_system, as_json):
     for p in sorted(set(list(range(0, grid.n_nodes, max(1, grid.n_nodes // 12))) + [grid.n_nodes - 1])):
         click.echo(f"{grid.s_m[p] * lf:9.1f}   {st.node_tension_n[p] * ff:12.2f}   {fn[p] * cf:19.2f}   "
                    f"{grid.inc_rad[p] * RAD_TO_DEG:17.2f}")
+    click.echo(buckling_line(bk, unit_system))
+
+
+def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") -> str:
+    """One line of a buckling summary (`numerics.buckling.BucklingSummary.row`), lengths in the unit system's."""
+    from wormti.units import display_unit
+
+    lu, lf = display_unit("m", unit_system)
+    deepest = bk["deepest_helical_md_m"]
+    where = f", deepest helical at {deepest * lf:.1f} {lu} MD" if deepest is not None else ""
+    ratio = bk["max_compression_ratio"]
+    return (f"{label:<17} sinusoidal {bk['sinusoidal_length_m'] * lf:.1f} {lu}, helical "
+            f"{bk['helical_length_m'] * lf:.1f} {lu}{where}; max F/F_h {ratio:.3f}; yield "
+            f"{'EXCEEDED' if bk['yielded'] else 'ok'} (max |T|/yield {bk['max_yield_ratio']:.3f})")
 
 
 @click.command()
