@@ -158,16 +158,22 @@ def test_helical_contact_raises_the_hook_load_push():
 
 
 def test_kernel_matches_reference_with_helical_contact_in_curved_hole():
-    """The cross-check's helical instance (tools on) with its build's F_h lowered to a quarter, so the helical
-    contact also acts in curved hole, next to a "none" instance in the same SIMD group (which then runs the
-    general body too): the CPU kernel against the reference at the cross-check's tolerance, the counts exactly."""
+    """The cross-check's helical instance (tools on) with its build's F_h replaced (the curvature puts the real one
+    out of reach), so the helical contact also acts in curved hole, next to a "none" instance in the same SIMD group
+    (which then runs the general body too): the CPU kernel against the reference at the cross-check's tolerance,
+    the counts exactly."""
     from test_engine_crosscheck import BASE, VARIANTS, _scale
 
     c = load_case(None, [*BASE, *VARIANTS["helical_build_tools"]])[0]
     c0 = replace(c, friction=replace(c.friction, buckling_contact="none"))
     b = build_batch([c, c0])
     curved = np.stack([g.curved for g in b.grids])
-    b.helical_critical_n = np.where(curved, 0.25, 1.0) * b.helical_critical_n
+    # curved nodes: F_h at the initial compression on every other node (the tools take them in and out of helical
+    # buckling) and at half of it on the others (helical throughout); independent of numerics.buckling's forms
+    f0 = np.maximum(-b.tn0_n, 1.0)
+    alt = (np.arange(b.n_nodes) % 2 == 0)[None, :]
+    b.helical_critical_n = np.where(curved, np.where(alt, 1.0, 0.5) * f0, b.helical_critical_n)
+    assert np.all(-b.tn0_n[0][curved[0]] > 1e4)  # the build is in compression (a pushed string)
     tai, ref = run_raw(b, "taichi"), run_raw(b, "reference")
     for name, r in ref.__dict__.items():
         a = getattr(tai, name)
