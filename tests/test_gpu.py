@@ -117,7 +117,7 @@ WHY = {"vulkan": "no Vulkan device with float64 shaders ({why}); `apt install me
        "cuda": "no CUDA GPU here ({why}); the CPU/GPU agreement check needs one"}
 
 
-# lavapipe compiles the GPU kernel's shaders on one core: several minutes since the kernel holds 33 node slots, so
+# lavapipe compiles the GPU kernel's shaders on one core: several minutes since the kernel holds 34 node slots, so
 # the Vulkan run is `slow` (pytest -m slow); on a CUDA machine the check runs by default (scripts/gpu-check.sh)
 @pytest.mark.parametrize("arch", [pytest.param("vulkan", marks=pytest.mark.slow), "cuda"])
 def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):

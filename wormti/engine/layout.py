@@ -34,15 +34,19 @@ serves most batches."""
 (N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
  N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS, N_HTHR, N_HCNT,
  N_VMAXE, N_V2E, N_AMAXE, N_A2E,
- N_KA, N_KP, N_LATS, N_NF0, N_MUS, N_MUD, N_HC) = range(33)
-N_SLOTS = 33
+ N_KA, N_KP, N_LATS, N_NF0, N_MUS, N_MUD, N_HC, N_PAD) = range(34)
+N_SLOTS = 34
 """N_VMAX .. N_A2 hold the steps of [t_on, t_end] before the evaluation window, N_VMAXE .. N_A2E the window's
 (folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15), next
 to the window's tension pair: a held node touches one more cache line, not two. In straight hole the contact force
 is the constant |lat|: its sum is n_eval |lat| on the host (`outputs.straight_normal`) and the CPU kernel skips it.
 N_HCNT counts the window's steps at or beyond the helical limit (engineering.md §14), tested on the tension record
 against N_HTHR (`helical_threshold`: exact, so straight hole needs no node tension); N_HC is the helical contact
-coefficient r cell / (4 E I) (0 with friction.buckling_contact = "none")."""
+coefficient r cell / (4 E I) (0 with friction.buckling_contact = "none"). N_PAD is unused: an even slot count keeps
+a node's stride a whole number of 64-byte lines, so the slot pairs (N_TEMAX, N_TEMIN), (N_FFS, N_NS), (N_HTHR,
+N_HCNT) each share one line at every node of a line-aligned field, as with the 30 slots before (33 shifted odd
+nodes by half a line; in alternated engine-only timings on the shared 2-core machine the padded layout was as fast
+or faster in 3 rounds of 4, within that machine's noise)."""
 ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2,
                 "max_velocity_eval_m_s": N_VMAXE, "sum_v2_eval": N_V2E, "max_acceleration_eval_m_s2": N_AMAXE,
                 "sum_a2_eval": N_A2E, "sum_friction_n": N_FFS, "sum_normal_n": N_NS, "helical_steps": N_HCNT}
