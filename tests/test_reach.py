@@ -203,15 +203,25 @@ def test_batches_of_one_node_count_keep_the_spacing_and_the_cfl_limit():
         assert np.all(h >= c_tau)
 
 
-def test_lockup_is_a_runaway_march():
-    from wormti.limits.reach import Stacked, grids_at, march_locked
-
-    cs, gs = grids_at([lateral()], [1500.0], None, tools=False)
-    st = Stacked.of(cs, gs)
-    te, top = st.march(np.array([WOB]))
-    assert not march_locked(te, top, st, np.array([WOB]))[0]
-    assert march_locked(te * 1e3, top, st, np.array([WOB]))[0]
-    assert march_locked(te, np.array([np.nan]), st, np.array([WOB]))[0]
+def test_quasi_static_reach_ends_at_helical_lockup():
+    """With helical contact and any push allowed, 300 kN on the bit of the lateral (F_h ~ 223 kN: helical from the
+    bit) locks up ~1.4 km of horizontal hole above it (Mitchell's blow-up): the reach is limited by lockup, the T&D
+    sliding march finite one node spacing shallower and locked up (-inf) one deeper."""
+    strong = "string.sections.0.yield_strength_pa=1e12"  # out of the way: G-105 yields ~180 m before lockup
+    case = lateral('friction.buckling_contact="helical"', "fluid.drag_n_s_m2=0", "well.td_m=4000", strong)
+    wob = 3e5
+    req = ReachRequest(wob_target_n=wob, min_hook_load_n=-1e12, start_m=800, stop_m=4000)
+    r, lim = quasi_static_reach([case], req)
+    assert lim == ("helical_lockup",)
+    h = case.numerics.node_spacing_m
+    assert np.isfinite(sliding_hook(case, r[0] - h, wob)) and sliding_hook(case, r[0] + h, wob) == -np.inf
+    # with the pipe's own yield the compression running up to lockup (F ~ tan) passes yield first, shallower
+    ry, limy = quasi_static_reach([lateral('friction.buckling_contact="helical"', "fluid.drag_n_s_m2=0",
+                                           "well.td_m=4000")], req)
+    assert limy == ("yield",) and ry[0] < r[0]
+    # without the helical contact the same string slides on (friction linear in the contact force)
+    r0, lim0 = quasi_static_reach([lateral("fluid.drag_n_s_m2=0", "well.td_m=4000")], req)
+    assert lim0 == ("search_range",) and r0[0] > r[0]
 
 
 def test_monte_carlo_candidates_of_a_step_share_one_batch():

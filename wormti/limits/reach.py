@@ -35,15 +35,11 @@ from ..model.drillstring import DrillString
 from ..model.tools import Tools
 from ..numerics.discretise import Grid, discretise, node_friction, yield_force_per_node_n
 from ..numerics.loadcases import trip
-from ..numerics.statics import contact_force
+from ..numerics.statics import HelicalContact, StackedGrid, helical_contact, locked_up, march
 
 LIMITED_BY = ("hook_load", "helical_lockup", "yield", "search_range")
 """Why the reach ends there: the hook load reached the minimum (the WOB fell below the target, with tools), the
 required push diverged (helical lockup), the pipe body yielded, or the search range ended (a lower bound)."""
-LOCKUP_FACTOR = 10.0
-"""A march whose compression exceeds this many times (WOB + the string's buoyed weight + its lateral weight) has
-run away: helical lockup (see `march_locked`)."""
-
 QS_SPACING_RATIO = 0.9
 """With several friction draws, the refining marches of the reach without tools group the draws' depths by node
 count with every spacing in [0.9 h, h] (one march per group); one draw: its own grid, as `wormti td`."""
@@ -182,69 +178,40 @@ def with_friction(case: Case, dynamic: float, static: float | None = None) -> Ca
 
 @dataclass(frozen=True)
 class Stacked:
-    """B grids of one node count N stacked for one march: arrays (N, B) (node first, for the march's loop)."""
+    """B cases on grids of one node count N, for one sliding march of `statics.march` (a `StackedGrid`)."""
 
-    gravity_n: np.ndarray
-    ka: np.ndarray
-    kp: np.ndarray
-    lat: np.ndarray
-    drag_n: np.ndarray     # C_p ROP per node
-    mu: np.ndarray         # dynamic friction per node
+    grid: StackedGrid
+    drag_n: np.ndarray     # (B, N) C_p ROP per node
+    mu: np.ndarray         # (B, N) dynamic friction per node
     sign: np.ndarray       # (B,)
+    helical: HelicalContact | None  # per node (B, N), zero where a case has no helical contact; None: none has
 
     @classmethod
     def of(cls, cases: Sequence[Case], grids: Sequence[Grid]) -> Stacked:
-        n = {g.n_nodes for g in grids}
-        if len(n) != 1:
-            raise ValueError("stacked grids must share the node count")
-
-        def col(fn):
-            return np.ascontiguousarray(np.stack([fn(c, g) for c, g in zip(cases, grids)], axis=1))
-
-        return cls(gravity_n=col(lambda c, g: g.gravity_n), ka=col(lambda c, g: g.ka_cell),
-                   kp=col(lambda c, g: g.kp_cell), lat=col(lambda c, g: g.lateral_weight_n),
-                   drag_n=col(lambda c, g: c.fluid.drag_n_s_m2 * g.cell_m * c.drilling.rop_m_s),
-                   mu=col(lambda c, g: node_friction(c, g).mu_d), sign=np.array([c.friction.sign for c in cases]))
+        hel = [helical_contact(c, g) for c, g in zip(cases, grids)]
+        helical = None
+        if any(h is not None for h in hel):
+            zero = [np.zeros(g.n_nodes) for g in grids]
+            helical = HelicalContact(
+                critical_n=np.stack([z if h is None else h.critical_n for h, z in zip(hel, zero)]),
+                per_n2=np.stack([z if h is None else h.per_n2 for h, z in zip(hel, zero)]))
+        return cls(grid=StackedGrid.of(grids),
+                   drag_n=np.stack([c.fluid.drag_n_s_m2 * g.cell_m * c.drilling.rop_m_s for c, g in zip(cases, grids)]),
+                   mu=np.stack([node_friction(c, g).mu_d for c, g in zip(cases, grids)]),
+                   sign=np.array([c.friction.sign for c in cases]), helical=helical)
 
     def march(self, wob_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The sliding march of `statics.march` (mu_d N and the drag uphole, `wob_n` (B,) at the bit) for the B
-        grids at once -> element tensions (N-1, B) and the top force (B,)."""
-        g, ka, kp, lat, d, mu, sign = self.gravity_n, self.ka, self.kp, self.lat, self.drag_n, self.mu, self.sign
-        n, b = g.shape
-        wob = np.broadcast_to(np.asarray(wob_n, dtype=float), (b,))
-        te = np.zeros((n - 1, b))
-
-        def nf(p, t):
-            return contact_force(t, ka[p], kp[p], lat[p], sign)
-
-        def fixed_point(f, x):
-            for _ in range(200):
-                x_new = f(x)
-                if np.all(np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0)):
-                    return x_new
-                x = x_new
-            return x_new
-
-        te[-1] = fixed_point(lambda t: g[-1] - wob - mu[-1] * nf(n - 1, t) - d[-1], -wob)
-        for p in range(n - 2, 0, -1):
-            tp = te[p]
-            if not (ka[p].any() or kp[p].any()):  # straight for every grid: N does not depend on T
-                te[p - 1] = tp + g[p] - mu[p] * nf(p, tp) - d[p]
-            else:
-                te[p - 1] = fixed_point(lambda t, tp=tp, p=p: tp + g[p] - mu[p] * nf(p, 0.5 * (tp + t)) - d[p], tp)
-        top = te[0] + g[0] - mu[0] * nf(0, te[0]) - d[0]
-        return te, top
+        """The sliding march (mu_d N and the drag uphole, `wob_n` (B,) at the bit) of the B cases at once ->
+        element tensions (N-1, B) and the top force (B,; -inf where it locks up)."""
+        wob = np.broadcast_to(np.asarray(wob_n, dtype=float), self.sign.shape)
+        te, top = march(self.grid, self.mu, wob, self.sign, self.drag_n, self.helical)
+        return te.T, top
 
 
-def march_locked(te: np.ndarray, top: np.ndarray, stacked: Stacked, wob_n: np.ndarray) -> np.ndarray:
-    """(B,) True where the march ran away (helical lockup): a non-finite tension or a compression beyond
-    LOCKUP_FACTOR x (WOB + buoyed weight + lateral weight). `te` (N-1, B), `top` (B,). The one place to re-point
-    at a march that reports lockup itself."""
-    scale = np.abs(wob_n) + np.abs(stacked.gravity_n).sum(axis=0) + np.abs(stacked.lat).sum(axis=0)
-    bad = ~np.isfinite(top) | ~np.all(np.isfinite(te), axis=0)
-    with np.errstate(invalid="ignore"):
-        bad |= (-np.nanmin(te, axis=0) > LOCKUP_FACTOR * scale) | (-top > LOCKUP_FACTOR * scale)
-    return bad
+def march_locked(te: np.ndarray, top: np.ndarray) -> np.ndarray:
+    """(B,) True where the march locked up in helical buckling (`statics.locked_up`: its top force is -inf).
+    `te` (N-1, B), `top` (B,)."""
+    return locked_up(top) | ~np.all(np.isfinite(te), axis=0)
 
 
 def yielded(te: np.ndarray, cases: Sequence[Case], grids: Sequence[Grid]) -> np.ndarray:
@@ -311,7 +278,7 @@ def sliding_hook_load_n(cases: Sequence[Case], depths_m: Sequence[float], wob_n:
         with np.errstate(over="ignore", invalid="ignore"):
             te, top = st.march(wob)
         hook[ix] = top + np.array([c.drilling.block_weight_n for c in cs])
-        lock[ix] = march_locked(te, top, st, wob)
+        lock[ix] = march_locked(te, top)
         yld[ix] = yielded(te, cs, gs)
     return hook, lock, yld
 
@@ -436,7 +403,7 @@ def tools_off_wob_n(stacked: Stacked, top_force_n: np.ndarray, guess_n: np.ndarr
                 break
             w_a, t_a, w_b = w_b, t_b, w_c
             te, t_b = stacked.march(w_b)
-        lock = march_locked(te, t_b, stacked, w_b)
+        lock = march_locked(te, t_b)
     return w_b, lock
 
 

@@ -100,11 +100,34 @@ def helical_term(t_node, critical_n, per_n2):
     return np.where(-t_node >= critical_n, per_n2 * t_node * t_node, 0.0)
 
 
-def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
+@dataclass(frozen=True)
+class StackedGrid:
+    """The march's view of B grids of one node count N (strings of different lengths, one march): the per-node
+    arrays `march` reads, each (B, N)."""
+
+    gravity_n: np.ndarray
+    ka_cell: np.ndarray
+    kp_cell: np.ndarray
+    lateral_weight_n: np.ndarray
+
+    @property
+    def n_nodes(self) -> int:
+        return self.gravity_n.shape[1]
+
+    @classmethod
+    def of(cls, grids) -> StackedGrid:
+        if len({g.n_nodes for g in grids}) != 1:
+            raise ValueError("stacked grids must share the node count")
+        return cls(*(np.stack([getattr(g, k) for g in grids]) for k in
+                     ("gravity_n", "ka_cell", "kp_cell", "lateral_weight_n")))
+
+
+def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: float | np.ndarray = 1.0,
           drag_force_n: np.ndarray | None = None,
           helical: HelicalContact | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The discrete equilibrium `T_{p-1/2} = T_{p+1/2} + g^p - mu_p N_p - D_p`, marched from the bit to the top
-    for B instances on one grid at once (iterating each node to round-off where N_p depends on T).
+    for B instances on one grid (or on B grids of one node count, `StackedGrid`) at once (iterating each node to
+    round-off where N_p depends on T). Every per-node input is (N,) or (B, N), `sign` a number or (B,).
 
     `mu` (B, N): the friction coefficient of each node, signed by the direction it acts in (> 0 uphole: the
     string moving down; < 0 downhole: moving up; 0: none). `wob_n` (B,): the force on the bit (> 0 pushes;
@@ -117,16 +140,21 @@ def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
     fixed point runs off to -inf, or does not converge in HELICAL_ITERATIONS) gets -inf for every element from
     there up and for its top force: test with `locked_up(top)`, locate with `lockup_md_m`."""
     n = grid.n_nodes
-    mu = np.asarray(mu, dtype=float)
     wob = np.asarray(wob_n, dtype=float)
-    d = np.zeros(n) if drag_force_n is None else np.asarray(drag_force_n, dtype=float)
-    g = grid.gravity_n
-    ka, kp, lat = grid.ka_cell, grid.kp_cell, grid.lateral_weight_n
-    te = np.zeros((wob.size, n - 1))
+    b = wob.size
+
+    def nodes_first(a):  # (N,) or (B, N) -> (N, B): row p holds node p of every instance (the same floats)
+        return np.broadcast_to(np.asarray(a, dtype=float), (b, n)).T
+
+    mu = nodes_first(mu)
+    d = nodes_first(0.0 if drag_force_n is None else drag_force_n)
+    g, ka, kp, lat = (nodes_first(a) for a in (grid.gravity_n, grid.ka_cell, grid.kp_cell, grid.lateral_weight_n))
+    sign = np.broadcast_to(np.asarray(sign, dtype=float), (b,))
+    te = np.zeros((b, n - 1))
     fh = hc = None
     if helical is not None:
-        fh, hc = np.asarray(helical.critical_n, dtype=float), np.asarray(helical.per_n2, dtype=float)
-    locked = np.zeros(wob.size, dtype=bool)
+        fh, hc = nodes_first(helical.critical_n), nodes_first(helical.per_n2)
+    locked = np.zeros(b, dtype=bool)
 
     def fixed_point(f, x0, iterations=200):
         """(x, converged (B,)). A non-finite iterate is frozen (helical lockup; it cannot converge)."""
@@ -157,15 +185,16 @@ def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
 
     def n_at(p, t):
         nf = contact_force(t, ka[p], kp[p], lat[p], sign)
-        if hc is not None and hc[p] != 0.0:
+        if hc is not None and np.any(hc[p] != 0.0):
             nf = nf + helical_term(t, fh[p], hc[p])
         return nf
 
     # a straight cell's N does not depend on T (T * 0 drops out exactly): the fixed point is f(x0) itself, the
     # value the iteration returns on its second step, so it is taken at once (not with helical contact: T^2)
-    straight = (ka == 0) & (kp == 0)
+    flat = (ka == 0) & (kp == 0)
     if hc is not None:
-        straight = straight & (hc == 0.0)
+        flat = flat & (hc == 0.0)
+    straight = np.all(flat, axis=1)  # (N,): straight in every instance
 
     def solve(p, f, x0):
         if straight[p]:
@@ -182,13 +211,13 @@ def march(grid: Grid, mu: np.ndarray, wob_n: np.ndarray, sign: float = 1.0,
         return tp if hc is None else np.where(locked, 0.0, tp)
 
     # bit node: -T_last + g - WOB0 - mu N(T_last) - D = 0
-    te[:, -1] = solve(n - 1, lambda t: g[-1] - wob - mu[:, -1] * n_at(n - 1, t) - d[-1], -wob)
+    te[:, -1] = solve(n - 1, lambda t: g[-1] - wob - mu[-1] * n_at(n - 1, t) - d[-1], -wob)
     for p in range(n - 2, 0, -1):
         tp = ahead(te[:, p])
-        te[:, p - 1] = solve(p, lambda t, tp=tp, p=p: tp + g[p] - mu[:, p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
+        te[:, p - 1] = solve(p, lambda t, tp=tp, p=p: tp + g[p] - mu[p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
     with np.errstate(over="ignore", invalid="ignore"):
         t0 = ahead(te[:, 0])
-        top = t0 + g[0] - mu[:, 0] * n_at(0, t0) - d[0]
+        top = t0 + g[0] - mu[0] * n_at(0, t0) - d[0]
     if hc is not None:
         top = np.where(locked | ~np.isfinite(top), -np.inf, top)
     return te, top
