@@ -10,6 +10,7 @@ import numpy as np
 from wormti.analysis import arrangement_label, source_title
 from wormti.io.results import Results
 from wormti.viz.figures import optimization_plot, profile_plot, save_figure, sweep_plot, wob_plot
+from wormti.viz.figures import pyplot as _pyplot
 
 from .claims import BHA, DEFAULT_DRAG, DRAG_KEY, PAPER_OPTIMUM_M
 
@@ -135,15 +136,6 @@ def optimization(record, outdir: Path) -> Saved:
 
 
 # ----------------------------------------------------------------------------- the two protocols
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 PROTOCOL_STYLE = {"static_limit": dict(color="C3", marker="o"), "sliding": dict(color="C0", marker="s")}
 

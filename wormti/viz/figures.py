@@ -39,6 +39,11 @@ def _pyplot():
     return plt
 
 
+pyplot = _pyplot
+"""matplotlib.pyplot on the Agg backend, for figures drawn on top of wormti.viz (the paper's): matplotlib stays
+in this layer."""
+
+
 # ----------------------------------------------------------------------------- labels and units
 
 KEY_LABELS: dict[str, str] = {
