@@ -221,10 +221,11 @@ def test_a_swallowed_ctrl_c_still_stops_the_sweep(tmp_path, monkeypatch):
     monkeypatch.setattr(study, "run_batch_results", swallowed)
     p = sweep_file(tmp_path, GRID)
     out = tmp_path / "int.h5"
+    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN when started in the background
     r = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(out), "--batch-size", "4"])
     assert r.exit_code == 130 and "interrupted" in r.stderr
     assert not out.exists() and len(glob.glob(str(out) + ".shards/batch-*.h5")) == 1
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is before  # restored
 
 
 def test_dry_run_counts_the_work_and_runs_nothing(tmp_path):
