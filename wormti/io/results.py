@@ -17,6 +17,14 @@ import h5py
 import numpy as np
 
 from ..errors import FileError
+from ..numerics.buckling import (
+    FLAG_MEANINGS,
+    FLAG_VALUES,
+    BucklingLimits,
+    buckling_limits,
+    buckling_state,
+    summarise,
+)
 from .files import atomic_path, check_writable
 
 FORMAT = "wormti-results"
@@ -112,32 +120,23 @@ INT8 = ("buckling_state", "yielded")
 
 def buckling_data(batch, red: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The buckling datasets of a batch (engineering.md §14) from its reduced outputs: the state per node at the
-    evaluation window's minimum tension (`min_tension_eval_n`), the limits, `helical_fraction` (the engine's,
-    when its reduced outputs hold it; else NaN), and the per-instance scalars (yield from the window's max
-    |T|)."""
-    from ..numerics.buckling import buckling_limits, summarise
-
-    lims = [buckling_limits(c, g) for c, g in zip(batch.cases, batch.grids)]
+    evaluation window's minimum tension (`min_tension_eval_n`), the limits, the engine's `helical_fraction`, and
+    the per-instance scalars (yield from the window's max |T|)."""
+    limits: dict[int, BucklingLimits] = {}  # one per grid: the batch's instances share its cached grids
+    for c, g in zip(batch.cases, batch.grids):
+        if id(g) not in limits:
+            limits[id(g)] = buckling_limits(c, g)
+    lims = [limits[id(g)] for g in batch.grids]
     t_min, t_max = red["min_tension_eval_n"], red["max_tension_eval_n"]
-    out: dict[str, list] = {k: [] for k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n",
-                                             "yield_force_n", *BUCKLING_KEYS)}
-    from ..numerics.buckling import buckling_state
-
-    for i, lim in enumerate(lims):
-        st = buckling_state(t_min[i], lim)
-        summ = summarise(t_min[i], lim, max_tension_n=t_max[i], states=st)
-        out["buckling_state"].append(st)
-        out["sinusoidal_critical_n"].append(lim.sinusoidal_critical_n)
-        out["helical_critical_n"].append(lim.helical_critical_n)
-        out["yield_force_n"].append(lim.yield_force_n)
-        for k in BUCKLING_KEYS:
-            out[k].append(getattr(summ, k))
-    data = {k: np.stack(v) if k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n",
-                                    "yield_force_n") else np.array(v) for k, v in out.items()}
-    data["buckling_state"] = data["buckling_state"].astype(np.int8)
+    states = [buckling_state(t_min[i], lim) for i, lim in enumerate(lims)]
+    summ = [summarise(t_min[i], lim, max_tension_n=t_max[i], states=st)
+            for i, (lim, st) in enumerate(zip(lims, states))]
+    data = {"buckling_state": np.stack(states).astype(np.int8),
+            **{k: np.stack([getattr(lim, k) for lim in lims])
+               for k in ("sinusoidal_critical_n", "helical_critical_n", "yield_force_n")},
+            **{k: np.array([getattr(x, k) for x in summ]) for k in BUCKLING_KEYS},
+            "helical_fraction": np.asarray(red["helical_fraction"], dtype=float)}
     data["yielded"] = data["yielded"].astype(np.int8)
-    data["helical_fraction"] = np.asarray(red["helical_fraction"], dtype=float) if "helical_fraction" in red \
-        else np.full(t_min.shape, np.nan)
     return data
 
 
@@ -241,6 +240,21 @@ def _write_coord(f: h5py.File, name: str, values: np.ndarray, units: str, long_n
     return ds
 
 
+def _write_var(f: h5py.File, name: str, arr: np.ndarray, dims: tuple[str, ...], units: str, long_name: str,
+               scales: dict[str, h5py.Dataset]) -> h5py.Dataset:
+    """One data variable with its `units`, `long_name`, dimension scales (large 2-D arrays gzipped) and, for
+    `buckling_state`, the CF flag attributes."""
+    ds = f.create_dataset(name, data=arr, compression="gzip" if np.ndim(arr) == 2 and np.size(arr) > 4096 else None)
+    ds.attrs["units"] = units
+    ds.attrs["long_name"] = long_name
+    if name == "buckling_state":
+        ds.attrs["flag_values"] = FLAG_VALUES
+        ds.attrs["flag_meanings"] = FLAG_MEANINGS
+    for axis, dim in enumerate(dims):
+        ds.dims[axis].attach_scale(scales[dim])
+    return ds
+
+
 def _write_atomic(path: str | Path, fill) -> Path:
     """Create the HDF5 file at `path` whole or not at all: `fill(h5py.File)` writes a temporary file that is
     then renamed into place (`files.atomic_path`)."""
@@ -327,16 +341,7 @@ def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any],
             arr = np.where(np.isnan(arr), -1, arr).astype(np.int8) if np.issubdtype(np.asarray(arr).dtype,
                                                                                      np.floating) else arr
             arr = np.asarray(arr, dtype=np.int8)
-        ds = f.create_dataset(name, data=arr, compression="gzip" if np.ndim(arr) == 2 and arr.size > 4096 else None)
-        ds.attrs["units"] = units
-        ds.attrs["long_name"] = long_name
-        if name == "buckling_state":
-            from ..numerics.buckling import FLAG_MEANINGS, FLAG_VALUES
-
-            ds.attrs["flag_values"] = FLAG_VALUES
-            ds.attrs["flag_meanings"] = FLAG_MEANINGS
-        for axis, dim in enumerate(dims):
-            ds.dims[axis].attach_scale(scales[dim])
+        _write_var(f, name, arr, dims, units, long_name, scales)
     for name, vals in results.strings.items():
         ds = f.create_dataset(name, data=np.array(vals, dtype=object), dtype=h5py.string_dtype())
         ds.attrs["units"] = "1"

@@ -17,8 +17,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from ..numerics.buckling import FLAG_MEANINGS, FLAG_VALUES
-from .results import _read_checked, _write_atomic, _write_coord
+from .results import _read_checked, _write_atomic, _write_coord, _write_var
 
 TD_FORMAT = "wormti-td"
 TD_FORMAT_VERSION = 2
@@ -88,15 +87,7 @@ def write_td(path: str | Path, store: TDStore) -> Path:
         for name, arr in store.data.items():
             dims, units, long_name = TD_SCHEMA[name]
             kind = np.int8 if name in INT_DATASETS else float
-            ds = f.create_dataset(name, data=np.asarray(arr, dtype=kind),
-                                  compression="gzip" if np.ndim(arr) == 2 and np.size(arr) > 4096 else None)
-            ds.attrs["units"] = units
-            ds.attrs["long_name"] = long_name
-            if name == "buckling_state":
-                ds.attrs["flag_values"] = FLAG_VALUES
-                ds.attrs["flag_meanings"] = FLAG_MEANINGS
-            for axis, dim in enumerate(dims):
-                ds.dims[axis].attach_scale(scales[dim])
+            _write_var(f, name, np.asarray(arr, dtype=kind), dims, units, long_name, scales)
         for name, vals in store.strings.items():
             dim, long_name = STRINGS[name]
             ds = f.create_dataset(name, data=np.array(vals, dtype=object), dtype=h5py.string_dtype())
