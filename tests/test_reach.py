@@ -233,3 +233,12 @@ def test_monte_carlo_candidates_of_a_step_share_one_batch():
     first = res.steps[0]
     assert len(first["batches"]) == 1 and first["instances"] == 2 * 4
     assert np.all(res.reach_with_tools_m >= res.reach_without_tools_m)
+
+
+def test_cli_says_none_when_not_even_the_first_depth_is_reached():
+    """The default case is horizontal from the surface: sliding with 20 klbf needs a push at every depth, so with
+    no push allowed there is no reach; the text says 'none' and what to change, not 'nan'."""
+    r = CliRunner().invoke(cli, ["reach", "--wob-target", "20 klbf", "--no-tools", "--units", "field"])
+    assert r.exit_code == 0, r.output
+    assert "without tools none ft" in r.stdout and "nan" not in r.stdout.lower()
+    assert "negative --min-hook-load" in r.stdout

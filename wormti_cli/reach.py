@@ -191,8 +191,9 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
         from wormti.viz.figures import save_figure
         from wormti.viz.reach import reach_figure
 
+        wu, wf = display_unit("N", unit_system)
         fig, _ = reach_figure(res.reach_without_tools_m, res.reach_with_tools_m, td_plan, unit_system,
-                              title=f"{case.name}: reach with WOB {req.wob_target_n * 1e-3:g} kN")
+                              title=f"{case.name}: reach with WOB {req.wob_target_n * wf:.4g} {wu}")
         save_figure(fig, plot)
         out["figure"] = str(plot)
     if output is not None:
@@ -209,6 +210,11 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
         return
     lu, lf = display_unit("m", unit_system)
     fu, ff = display_unit("N", unit_system)
+    start = res.search_range_m[0] * lf
+
+    def depth(x_m: float, width: int = 0) -> str:  # NaN: not even the search's first depth is reached
+        return f"{x_m * lf:{width}.0f}" if math.isfinite(x_m) else f"{'none':>{width}}"
+
     click.echo(f"case          {case.name}: sliding with WOB {req.wob_target_n * ff:g} {fu}, hook load >= "
                f"{req.min_hook_load_n * ff:g} {fu}{f', {len(cases)} friction draws' if mc else ''}")
     if frictions:
@@ -217,7 +223,7 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
         for i, mu in enumerate(frictions):
             a, b = res.reach_without_tools_m[i], res.reach_with_tools_m[i]
             cap = " (capped)" if res.capped[i] else ""
-            click.echo(f"   {mu:<6g} {a * lf:20.0f}   {b * lf:18.0f}   {(b - a) * lf:10.0f}   "
+            click.echo(f"   {mu:<6g} {depth(a, 20)}   {depth(b, 18)}   {depth(b - a, 10)}   "
                        f"{res.limited_by_with[i] if tools_run else res.limited_by_without[i]}{cap}")
         click.echo(f"search        {res.batches} batches, {res.instances} instances, {res.elapsed_s:.0f} s")
         for label, path in (("figure", plot), ("result", output)):
@@ -225,14 +231,18 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
                 click.echo(f"{label:<13} {path}")
         return
     what = "P50 " if mc else ""
-    click.echo(f"without tools {what}{r0 * lf:.0f} {lu}  (limited by {out['limited_by_without_tools']})")
+    click.echo(f"without tools {what}{depth(r0)} {lu}  (limited by {out['limited_by_without_tools']})")
     if tools_run:
         cap = "; at the depth where the string cannot slide without tools: a lower bound" if out["capped"] else ""
-        click.echo(f"with tools    {what}{r1 * lf:.0f} {lu}  (limited by {out['limited_by']}{cap})")
-        click.echo(f"gain          {what}{(r1 - r0) * lf:.0f} {lu}  ({res.batches} batches, {res.instances} "
+        click.echo(f"with tools    {what}{depth(r1)} {lu}  (limited by {out['limited_by']}{cap})")
+        click.echo(f"gain          {what}{depth(r1 - r0)} {lu}  ({res.batches} batches, {res.instances} "
                    f"instances, {res.elapsed_s:.0f} s)")
     else:
         click.echo("with tools    not searched (" + ("--no-tools" if no_tools else "the case has no tools") + ")")
+    if not (math.isfinite(r0) and (math.isfinite(r1) or not tools_run)):
+        click.echo(f"note          'none': not even the search's first depth ({start:.0f} {lu}) is reached "
+                   f"({out['limited_by_without_tools']}); give a shallower --depths START, a lower --wob-target "
+                   "or a negative --min-hook-load (push from surface)")
     if not mc and td_plan is not None:
         yes = {True: "reached", False: "not reached", None: "not searched"}
         click.echo(f"planned TD    {td_plan * lf:.0f} {lu}: {yes[out['reaches_planned_td_without_tools']]} without "

@@ -32,7 +32,8 @@ def reach_figure(without_m: np.ndarray, with_m: np.ndarray, planned_td_m: float 
         p10, p50, p90 = np.percentile(x, [10, 50, 90])
         ax_h.hist(x, bins=bins, alpha=0.6, color=color, label=f"{label}: P50 {p50:.0f} {lu}")
         xs = np.sort(x)
-        ax_c.step(xs, np.arange(1, xs.size + 1) / xs.size, where="post", color=color,
+        # the ECDF from 0 (a point before the first draw, so one draw still draws its step from 0 to 1)
+        ax_c.step(np.concatenate([[xs[0] - pad], xs]), np.arange(xs.size + 1) / xs.size, where="post", color=color,
                   label=f"{label}: P10/P50/P90 {p10:.0f}/{p50:.0f}/{p90:.0f} {lu}")
     for ax in (ax_h, ax_c):
         if planned_td_m is not None:
