@@ -31,7 +31,13 @@ Speed measures (each keeps the result bit-identical):
   test; friction_stick_slip in 15 vector ops (min/max for the sign tests, one select for the kept/broken
   away velocity, see there);
 - max/min of the accumulators as a plain compare-select (no NaN fix-up), the stuck count only at output
-  samples, the tool forces (one sin per shaker and step) computed once per step.
+  samples, the tool forces (one sin per shaker and step) computed once per step;
+- vertical hole (no contact force in any lane of a group: RUN_FREE) takes a frictionless body, v = Q invd, with no
+  friction decision and no friction sum (both exact there, see `interior`);
+- the friction applied comes from the stick-slip decision's own masks (`friction_stick_slip_ff`), the window's
+  helical step count is loaded and stored only when some lane reaches the limit, the acceleration accumulators
+  hold the velocity change (scaled by 1/tau on the host), and a curved node's held test reads its
+  (mu_s (1 + tol))^2 margin from a slot (N_C2M).
 """
 
 import numpy as np
@@ -65,6 +71,7 @@ from .layout import (
     N_A2E,
     N_AMAX,
     N_AMAXE,
+    N_C2M,
     N_CM,
     N_EAH,
     N_F,
@@ -95,6 +102,7 @@ from .layout import (
     N_VMAXE,
     N_W,
     RUN_CURVED,
+    RUN_FREE,
     RUN_TOOL,
     STICK_FACTOR,
     runs,
@@ -103,11 +111,12 @@ from .layout import (
 from .physics import (
     accumulate,
     all_lanes,
+    any_lanes,
     bit_contact,
     contact_sq,
     friction_force,
     friction_literal,
-    friction_stick_slip,
+    friction_stick_slip_ff,
     helical_force,
     node_velocity,
     shaker_force,
@@ -117,9 +126,6 @@ from .physics import (
 
 ti = taichi()
 
-HELD_MARGIN = 1.0 - 1e-12
-"""Curved hole, node at rest: Q^2 <= (mu_s (1 + tol))^2 F^2 HELD_MARGIN proves |Q| <= mu_s F (1 + tol) as
-computed (round-off is ~1e-15 relative) without the sqrt; inside the margin the exact test decides."""
 HELD_MIN_SQ = 1e-250
 
 
@@ -133,6 +139,7 @@ class CpuKernel:
         curved = to_lanes((batch.ka != 0.0) | (batch.kp != 0.0), pad, G).any(axis=-1)  # (G, N)
         hel = np.asarray(batch.helical_per_n2) != 0.0
         helical = to_lanes(hel, pad, G).any(axis=-1) if hel.any() else None
+        free = to_lanes(np.asarray(batch.lat) == 0.0, pad, G).all(axis=-1)  # no contact force: no friction
         tool = np.zeros((G, N), dtype=bool)
         gi = np.repeat(np.arange(G), L)
         rows, slots = np.nonzero(np.asarray(batch.sh_amp_n)[pad] != 0.0)
@@ -143,7 +150,7 @@ class CpuKernel:
         rk = np.zeros(self.run_kind.shape, dtype=np.int32)
         nr = np.zeros(self.n_runs.shape, dtype=np.int32)
         for g in range(G):
-            starts, kinds = runs(curved[g], tool[g], N, None if helical is None else helical[g])
+            starts, kinds = runs(curved[g], tool[g], N, None if helical is None else helical[g], free[g])
             rs[g, :starts.size] = starts
             rk[g, :kinds.size] = kinds
             nr[g] = kinds.size
@@ -215,26 +222,31 @@ class CpuKernel:
                 self.nd[g, jl + 1][N_F, ln] = 0.0
 
     @ti.func
-    def record(self, g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode: ti.template(),
+    def record(self, g, p, v_new, v_old, tn, ff, nf, ton, ev, mode: ti.template(),
                with_n: ti.template()):
         """Per-node accumulators of spec §8 and engineering.md §12, §15 for this step (phase `mode`): the
         steps before the window (`ton`) into the first set, the window's (`ev`) into the second (M_EVAL: every
         lane in the window, only the second, unmasked); folded on the host."""
+        self.record_motion(g, p, v_new, v_old, ton, ev, mode)
+        self.record_friction(g, p, ff, nf, ev, mode, with_n)
+        self.record_tension(g, p, tn, ton, ev, mode)
+
+    @ti.func
+    def record_motion(self, g, p, v_new, v_old, ton, ev, mode: ti.template()):
+        """The velocity and acceleration accumulators of `record`."""
         if ti.static(mode == M_MIXED):
             vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAX), self.ld(g, p, N_V2), self.ld(g, p, N_AMAX),
-                                        self.ld(g, p, N_A2), v_new, v_old, inv_tau, ton, True)
+                                        self.ld(g, p, N_A2), v_new, v_old, ton, True)
             self.st(g, p, N_VMAX, vm)
             self.st(g, p, N_V2, v2)
             self.st(g, p, N_AMAX, am)
             self.st(g, p, N_A2, a2)
         vm, v2, am, a2 = accumulate(self.ld(g, p, N_VMAXE), self.ld(g, p, N_V2E), self.ld(g, p, N_AMAXE),
-                                    self.ld(g, p, N_A2E), v_new, v_old, inv_tau, ev, mode == M_MIXED)
+                                    self.ld(g, p, N_A2E), v_new, v_old, ev, mode == M_MIXED)
         self.st(g, p, N_VMAXE, vm)
         self.st(g, p, N_V2E, v2)
         self.st(g, p, N_AMAXE, am)
         self.st(g, p, N_A2E, a2)
-        self.record_friction(g, p, ff, nf, ev, mode, with_n)
-        self.record_tension(g, p, tn, ton, ev, mode)
 
     @ti.func
     def record_friction(self, g, p, ff, nf, ev, mode: ti.template(), with_n: ti.template()):
@@ -255,8 +267,8 @@ class CpuKernel:
         of steps at or beyond the helical limit (engineering.md §14: record <= N_HTHR is -T >= F_h exactly)."""
         hon = tn <= self.ld(g, p, N_HTHR)
         if ti.static(mode == M_MIXED):
-            self.st(g, p, N_HCNT, self.ld(g, p, N_HCNT) + ti.select(ev & hon, 1.0, 0.0))
-        else:
+            hon = ev & hon
+        if any_lanes(hon):  # rare (a compression at the helical limit): the count's load and store only then
             self.st(g, p, N_HCNT, self.ld(g, p, N_HCNT) + ti.select(hon, 1.0, 0.0))
         if ti.static(mode == M_MIXED):
             self.st(g, p, N_TMAX, ti.select(ton, vmax(self.ld(g, p, N_TMAX), tn), self.ld(g, p, N_TMAX)))
@@ -268,29 +280,28 @@ class CpuKernel:
             self.st(g, p, N_TEMIN, vmin(self.ld(g, p, N_TEMIN), tn))
 
     @ti.func
-    def slide(self, g, p, r, tn, w0, v_old, nf, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved: ti.template(),
+    def slide(self, g, p, r, tn, w0, v_old, nf, stickn, mus, mud, tau, on, ton, ev, curved: ti.template(),
               mode: ti.template(), law: ti.template()):
         """The full update of an interior node: friction decision, record, new v and w."""
         q = r + self.ld(g, p, N_CM) * v_old
         invd = self.ld(g, p, N_INVD)
         v_new = v_old
-        mudn = nf
+        ff = q
         if ti.static(law == 1):
             v_new = friction_literal(q, nf, mus, mud, v_old, invd)
+            ff = friction_force(q, v_new, nf, nf, mus, mud, v_old, law)
         elif ti.static(curved):
-            mudn = mud * nf
-            v_new = friction_stick_slip(q, mudn, stickn, v_old, invd)
+            v_new, ff = friction_stick_slip_ff(q, mud * nf, stickn, v_old, invd)
         else:
-            mudn = self.ld(g, p, N_MUDN)
-            v_new = friction_stick_slip(q, mudn, stickn, v_old, invd)
-        ff = friction_force(q, v_new, mudn, nf, mus, mud, v_old, law)
-        self.record(g, p, v_new, v_old, tn, ff, nf, inv_tau, ton, ev, mode, curved)
+            v_new, ff = friction_stick_slip_ff(q, self.ld(g, p, N_MUDN), stickn, v_old, invd)
+        self.record(g, p, v_new, v_old, tn, ff, nf, ton, ev, mode, curved)
         self.st(g, p, N_V, v_new)
         self.st(g, p, N_W, w0 + tau * v_new)
 
     @ti.func
-    def interior(self, g, p, d_left, w0, inv_tau, tau, on, ton, ev, curved: ti.template(),
-                 tool: ti.template(), helical: ti.template(), mode: ti.template(), law: ti.template()):
+    def interior(self, g, p, d_left, w0, tau, on, ton, ev, curved: ti.template(),
+                 tool: ti.template(), helical: ti.template(), mode: ti.template(), law: ti.template(),
+                 free: ti.template() = False):
         """Node p (0 < p < N-1), in place: element p's tension uses w[p], w[p+1] before either moves.
 
         w0 = w[p] (carried from the previous node). Returns (element p's tension increment, old w[p+1]).
@@ -298,6 +309,9 @@ class CpuKernel:
         tension: its velocity, displacement and the other accumulators do not change (bit for bit).
         `helical` (with curved and tool): the contact force gains the helical term (engineering.md §14), so the
         stuck test needs the contact force itself: it takes the sqrt and the exact test |Q| <= mu_s N (1 + tol).
+        `free` (straight hole, no contact force in any lane: vertical hole): friction cannot act, so either law's
+        update is v = Q invd (equal to the reference's up to the sign of a zero velocity) and the friction sum
+        stays 0 (the reference's adds +-0: the friction applied is +-mu_d 0, or Q = 0 at rest).
         """
         w1 = self.ld(g, p + 1, N_W)
         mus, mud = self.ld(g, p, N_MUS), self.ld(g, p, N_MUD)  # the node's own (its hole section's, §13)
@@ -307,7 +321,13 @@ class CpuKernel:
         if ti.static(tool):
             r = r + self.ld(g, p, N_F)
         v_old = self.ld(g, p, N_V)
-        if ti.static(helical):
+        if ti.static(free):
+            v_new = (r + self.ld(g, p, N_CM) * v_old) * self.ld(g, p, N_INVD)
+            self.record_motion(g, p, v_new, v_old, ton, ev, mode)
+            self.record_tension(g, p, ds, ton, ev, mode)
+            self.st(g, p, N_V, v_new)
+            self.st(g, p, N_W, w0 + tau * v_new)
+        elif ti.static(helical):
             tn = self.ld(g, p, N_TN0) + 0.5 * ds
             x = contact_sq(tn, self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_LATS))
             nf = ti.sqrt(x) + helical_force(tn, self.ld(g, p, N_HC), ds <= self.ld(g, p, N_HTHR))
@@ -320,28 +340,27 @@ class CpuKernel:
                     self.record_friction(g, p, r, nf, ev, mode, True)
                     self.record_tension(g, p, ds, ton, ev, mode)
                 else:
-                    self.slide(g, p, r, ds, w0, v_old, nf, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
+                    self.slide(g, p, r, ds, w0, v_old, nf, stickn, mus, mud, tau, on, ton, ev, curved, mode,
                                law)
             else:
-                self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+                self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, tau, on, ton, ev, curved, mode, law)
         elif ti.static(curved):
             tn = self.ld(g, p, N_TN0) + 0.5 * ds
             x = contact_sq(tn, self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_LATS))
             if ti.static(law == 0):
                 held = all_lanes(v_old == 0.0)  # a node that moved in a lane slides: skip the rest of the test
                 if held:
-                    c2m = (mus * STICK_FACTOR) * (mus * STICK_FACTOR) * HELD_MARGIN
-                    held = all_lanes((r * r <= c2m * x) & (x >= HELD_MIN_SQ))
+                    held = all_lanes((r * r <= self.ld(g, p, N_C2M) * x) & (x >= HELD_MIN_SQ))
                 if held:  # friction Q = r (v_old = 0), the contact force needs its sqrt here only
                     self.record_friction(g, p, r, ti.sqrt(x), ev, mode, True)
                     self.record_tension(g, p, ds, ton, ev, mode)
                 else:
                     nf = ti.sqrt(x)
-                    self.slide(g, p, r, ds, w0, v_old, nf, mus * nf * STICK_FACTOR, mus, mud, inv_tau, tau, on, ton,
+                    self.slide(g, p, r, ds, w0, v_old, nf, mus * nf * STICK_FACTOR, mus, mud, tau, on, ton,
                                ev, curved, mode, law)
             else:
                 nf = ti.sqrt(x)
-                self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+                self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, tau, on, ton, ev, curved, mode, law)
         elif ti.static(law == 0):
             stickn = self.ld(g, p, N_STKN)
             held = all_lanes(v_old == 0.0)
@@ -351,11 +370,11 @@ class CpuKernel:
                 self.record_friction(g, p, r, r, ev, mode, False)
                 self.record_tension(g, p, ds, ton, ev, mode)
             else:
-                self.slide(g, p, r, ds, w0, v_old, stickn, stickn, mus, mud, inv_tau, tau, on, ton, ev, curved, mode,
+                self.slide(g, p, r, ds, w0, v_old, stickn, stickn, mus, mud, tau, on, ton, ev, curved, mode,
                            law)
         else:
             nf = self.ld(g, p, N_NF0)
-            self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
+            self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, tau, on, ton, ev, curved, mode, law)
         return d_right, w1
 
     @ti.kernel
@@ -363,7 +382,6 @@ class CpuKernel:
                  every: ti.i32, law: ti.template(), mode: ti.template(), fold: ti.template()):
         ti.loop_config(block_dim=1)
         for g in range(G):
-            inv_tau = 1.0 / tau
             kon, kev = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV)
             dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
             wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
@@ -392,7 +410,7 @@ class CpuKernel:
                                                self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
                                                hel, mus, mud, law)
                 ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
-                self.record(g, 0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
+                self.record(g, 0, v_top, v_old, tn, ff0, nf0, ton, ev, mode, True)
                 self.st(g, 0, N_V, v_top)
                 self.st(g, 0, N_W, w0 + tau * v_top)
                 d_left = d_right
@@ -402,19 +420,23 @@ class CpuKernel:
                     p0, p1, kind = self.run_start[g, ri], self.run_start[g, ri + 1], self.run_kind[g, ri]
                     if kind == 0:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
                                                         False, False, False, mode, law)
                     elif kind == RUN_CURVED:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
                                                         True, False, False, mode, law)
                     elif kind == RUN_CURVED | RUN_TOOL:
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
                                                         True, True, False, mode, law)
+                    elif kind == RUN_FREE:
+                        for p in range(p0, p1):
+                            d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
+                                                        False, False, False, mode, law, True)
                     else:  # RUN_ALL: helical contact (engineering.md §14)
                         for p in range(p0, p1):
-                            d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
+                            d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
                                                         True, True, True, mode, law)
                 # bit node against the hole bottom (spec §5, §8)
                 tn = self.ld(g, b, N_TN0) + d_left
@@ -428,7 +450,7 @@ class CpuKernel:
                                              self.ld(g, b, N_KP), self.ld(g, b, N_LATS), hel, mus, mud, law)
                 v_new, wob, ffb = bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, rop * ((k + 1) * tau), tau,
                                               dirichlet, law)
-                self.record(g, b, v_new, v_old, tn, ffb, nf, inv_tau, ton, ev, mode, True)
+                self.record(g, b, v_new, v_old, tn, ffb, nf, ton, ev, mode, True)
                 self.st(g, b, N_V, v_new)
                 self.st(g, b, N_W, wb + tau * v_new)
                 self.clear_tool_forces(g, S)

@@ -19,6 +19,7 @@ from .layout import (
     H_DELAY,
     H_FL,
     H_FU,
+    HELD_MARGIN,
     I_FREQ,
     I_MUD,
     I_MUS,
@@ -39,6 +40,7 @@ from .layout import (
     K_JL,
     K_JU,
     LANES,
+    N_C2M,
     N_CM,
     N_EAH,
     N_HC,
@@ -122,6 +124,7 @@ class Engine(CpuKernel, GpuKernel):
                           (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
                           (N_MUDN, batch.mu_d * nf0), (N_STKN, batch.mu_s * nf0 * STICK_FACTOR),
                           (N_MUS, batch.mu_s), (N_MUD, batch.mu_d),
+                          (N_C2M, (batch.mu_s * STICK_FACTOR) * (batch.mu_s * STICK_FACTOR) * HELD_MARGIN),
                           (N_HTHR, helical_threshold(batch.tn0_n, batch.helical_critical_n)),
                           (N_HC, batch.helical_per_n2)):
             nd[:G, :N, slot] = lanes(arr)
@@ -229,6 +232,7 @@ class Engine(CpuKernel, GpuKernel):
         temin = tension_extreme(nd[:, :, N_TEMIN], tn0, B, BIG)
         out.max_tension_n, out.min_tension_n = tmax, tmin
         out.max_tension_eval_n, out.min_tension_eval_n = temax, temin
+        out.scale_accelerations(batch.time_step_s)
         if self._fold:  # the [t_on, t_end] statistics from the steps before the window and the window's
             out.fold_window()
         ins = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)[:B]

@@ -82,7 +82,6 @@ class GpuKernel:
             cnt = ti.simt.block.SharedArray((1,), ti.i32)
             g = i // LANES
             ln = i % LANES
-            inv_tau = 1.0 / tau
             rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
             kon, kev = lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln)
             dirichlet, shape = lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln)
@@ -193,9 +192,9 @@ class GpuKernel:
                             rec = ds
                         # before the window into the first set, the window into the second (folded on the host)
                         vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
-                                                                    inv_tau, ton, True)
+                                                                    ton, True)
                         vme[j], v2e[j], ame[j], a2e[j] = accumulate(vme[j], v2e[j], ame[j], a2e[j], v_new, v_old,
-                                                                    inv_tau, ev, True)
+                                                                    ev, True)
                         ffs[j] = ffs[j] + ti.select(ev, ff, 0.0)
                         nfs[j] = nfs[j] + ti.select(ev, nf, 0.0)
                         hcnt[j] = hcnt[j] + ti.select(ev & hon, 1.0, 0.0)

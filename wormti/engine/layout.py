@@ -31,22 +31,22 @@ MIN_CAPACITY = (32, 1024, 8)
 serves most batches."""
 
 # per-node slots (each an L-vector): hot ones first
-(N_W, N_V, N_F, N_INVD, N_CM, N_R0, N_EAH, N_TN0, N_MUDN, N_STKN,
- N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_TEMAX, N_TEMIN, N_FFS, N_NS, N_HTHR, N_HCNT,
- N_VMAXE, N_V2E, N_AMAXE, N_A2E,
- N_KA, N_KP, N_LATS, N_NF0, N_MUS, N_MUD, N_HC, N_PAD) = range(34)
+(N_W, N_V, N_R0, N_EAH, N_STKN, N_HTHR, N_TEMAX, N_TEMIN, N_FFS, N_HCNT,
+ N_TN0, N_KA, N_KP, N_LATS, N_NS, N_C2M,
+ N_CM, N_INVD, N_MUDN, N_MUD, N_VMAXE, N_V2E, N_AMAXE, N_A2E, N_F, N_NF0,
+ N_VMAX, N_V2, N_AMAX, N_A2, N_TMAX, N_TMIN, N_HC, N_MUS) = range(34)
 N_SLOTS = 34
-"""N_VMAX .. N_A2 hold the steps of [t_on, t_end] before the evaluation window, N_VMAXE .. N_A2E the window's
-(folded on the host); N_FFS, N_NS the window's sums of friction and contact force (engineering.md §12, §15), next
-to the window's tension pair: a held node touches one more cache line, not two. In straight hole the contact force
-is the constant |lat|: its sum is n_eval |lat| on the host (`outputs.straight_normal`) and the CPU kernel skips it.
-N_HCNT counts the window's steps at or beyond the helical limit (engineering.md §14), tested on the tension record
-against N_HTHR (`helical_threshold`: exact, so straight hole needs no node tension); N_HC is the helical contact
-coefficient r cell / (4 E I) (0 with friction.buckling_contact = "none"). N_PAD is unused: an even slot count keeps
-a node's stride a whole number of 64-byte lines, so the slot pairs (N_TEMAX, N_TEMIN), (N_FFS, N_NS), (N_HTHR,
-N_HCNT) each share one line at every node of a line-aligned field, as with the 30 slots before (33 shifted odd
-nodes by half a line; in alternated engine-only timings on the shared 2-core machine the padded layout was as fast
-or faster in 3 rounds of 4, within that machine's noise)."""
+"""Slot order: the slots a held straight node touches first (N_W .. N_HCNT: five 64-byte lines of a line-aligned
+field), then those of a held curved node, then the sliding ones. N_VMAX .. N_A2 hold the steps of [t_on, t_end]
+before the evaluation window, N_VMAXE .. N_A2E the window's (folded on the host); the acceleration pair holds the
+velocity change (max |dv|, sum dv^2; `RawOutputs.scale_accelerations`). N_FFS, N_NS: the window's sums of friction
+and contact force (engineering.md §12, §15). In straight hole the contact force is the constant |lat|: its sum is
+n_eval |lat| on the host (`outputs.straight_normal`) and the CPU kernel skips it. N_HCNT counts the window's steps at
+or beyond the helical limit (engineering.md §14), tested on the tension record against N_HTHR (`helical_threshold`:
+exact, so straight hole needs no node tension); N_HC is the helical contact coefficient r cell / (4 E I) (0 with
+friction.buckling_contact = "none"); N_C2M the held test's (mu_s (1 + tol))^2 HELD_MARGIN of a curved node. An even
+slot count keeps a node's stride a whole number of 64-byte lines. In the engine's instruction mix the order
+mattered little (alternated engine-only timings: within the shared machine's noise)."""
 ACCUMULATORS = {"max_velocity_m_s": N_VMAX, "sum_v2": N_V2, "max_acceleration_m_s2": N_AMAX, "sum_a2": N_A2,
                 "max_velocity_eval_m_s": N_VMAXE, "sum_v2_eval": N_V2E, "max_acceleration_eval_m_s2": N_AMAXE,
                 "sum_a2_eval": N_A2E, "sum_friction_n": N_FFS, "sum_normal_n": N_NS, "helical_steps": N_HCNT}
@@ -67,9 +67,14 @@ H_FU, H_FL, H_AMP, H_DELAY = range(4)
 K_JU, K_JL = range(2)
 SERIES = ("wob_n", "top_velocity_m_s", "top_displacement_m", "stuck_fraction")
 # node-run kinds: bit 0 curved hole (contact-force sqrt), bit 1 tool force present, bit 2 helical contact (its
-# runs take all three: one more loop body, not four)
-RUN_CURVED, RUN_TOOL, RUN_HELICAL = 1, 2, 4
+# runs take all three: one more loop body, not four); RUN_FREE: straight hole without contact force in every lane
+# (vertical hole: lat = 0), where friction cannot act
+RUN_CURVED, RUN_TOOL, RUN_HELICAL, RUN_FREE = 1, 2, 4, 8
 RUN_ALL = RUN_CURVED | RUN_TOOL | RUN_HELICAL
+HELD_MARGIN = 1.0 - 1e-12
+"""Curved hole, node at rest: Q^2 <= (mu_s (1 + tol))^2 F^2 HELD_MARGIN (the slot N_C2M holds the factor before F^2)
+proves |Q| <= mu_s F (1 + tol) as computed (round-off is ~1e-15 relative) without the sqrt; inside the margin the
+exact test decides."""
 # accumulator phases
 M_EVAL, M_MIXED = range(2)
 
@@ -85,12 +90,16 @@ def block_shape(N: int, max_threads: int | None = None) -> tuple[int, int]:
     return T, npt
 
 
-def runs(curved: np.ndarray, tool: np.ndarray, N: int, helical: np.ndarray | None = None):
+def runs(curved: np.ndarray, tool: np.ndarray, N: int, helical: np.ndarray | None = None,
+         free: np.ndarray | None = None):
     """Run starts and kinds over the interior nodes 1..N-2 of one group. `helical` (N,): nodes with a helical
     contact coefficient in some lane (None: none); they take the general body (RUN_ALL), whose contact force
-    varies with T even in straight hole."""
+    varies with T even in straight hole. `free` (N,): nodes without contact force in every lane (None: none);
+    those that are neither curved nor tool nodes take the frictionless body (RUN_FREE)."""
     # a tool node takes the curved body (exact in straight hole too: sqrt(lat^2) = |lat|): three bodies, not four
     kind = (curved[1:N - 1] | tool[1:N - 1]).astype(np.int32) * RUN_CURVED | tool[1:N - 1].astype(np.int32) * RUN_TOOL
+    if free is not None:
+        kind = np.where(free[1:N - 1] & (kind == 0), RUN_FREE, kind).astype(np.int32)
     if helical is not None:
         # the tool force N_F is 0.0 where no shaker acts and r + 0.0 = r: the general body is exact for every node
         kind = np.where(helical[1:N - 1], RUN_ALL, kind).astype(np.int32)

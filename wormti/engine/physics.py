@@ -58,6 +58,21 @@ def friction_stick_slip(q, mudn, stickn, v_old, invd):
 
 
 @ti.func
+def friction_stick_slip_ff(q, mudn, stickn, v_old, invd):
+    """`friction_stick_slip` and the friction it applied (`friction_force`'s stick_slip value) from its own masks:
+    (v_new, Ff). Sliding (kept or broken away) the new motion has the sign of q: a kept a > 0 needs q > mu_d N, a
+    kept b < 0 q < -mu_d N, a break-away |q| > mu_s N (1 + tol) >= mu_d N (the cases keep mu_s >= mu_d at every
+    node), so Ff = +-mu_d N by q's sign; otherwise v_new = 0 and Ff = q. Equal to `friction_force` of the velocity
+    unless (q -+ mu_d N) invd underflows to zero (|q -+ mu_d N| < 1e-300 N)."""
+    a = (q - mudn) * invd
+    b = (q + mudn) * invd
+    keep = (vmin(v_old, a) > 0.0) | (vmax(v_old, b) < 0.0)
+    qpos = q > 0.0
+    moving = keep | (ti.abs(q) > stickn)
+    return ti.select(moving, ti.select(qpos, a, b), 0.0), ti.select(moving, ti.select(qpos, mudn, -mudn), q)
+
+
+@ti.func
 def friction_literal(q, nf, mus, mud, v_old, invd):
     """Eq 11/21 as printed (seed_literal): no true sticking."""
     mu = ti.select(v_old <= 0.0, mus, mud)
@@ -133,10 +148,11 @@ def bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, bottom, tau, dirichlet,
 
 
 @ti.func
-def accumulate(vm, v2, am, a2, v_new, v_old, inv_tau, on, masked: ti.template()):
-    """One step of the velocity / acceleration accumulators of spec §8: (max|v|, sum v^2, max|a|, sum a^2).
-    `masked`: only lanes with `on` set count this step."""
-    a = (v_new - v_old) * inv_tau
+def accumulate(vm, v2, am, a2, v_new, v_old, on, masked: ti.template()):
+    """One step of the velocity / velocity-change accumulators of spec §8: (max|v|, sum v^2, max|dv|, sum dv^2),
+    dv = v_new - v_old; the host scales the last two by 1/tau and 1/tau^2 (`RawOutputs.scale_accelerations`: one
+    multiply less per node and step). `masked`: only lanes with `on` set count this step."""
+    a = v_new - v_old
     vm1 = vmax(vm, ti.abs(v_new))
     am1 = vmax(am, ti.abs(a))
     v21 = v2 + v_new * v_new
@@ -239,4 +255,12 @@ def all_lanes(mask):
     out = mask[0]
     for ln in ti.static(range(1, LANES)):
         out = out & mask[ln]
+    return out
+
+
+@ti.func
+def any_lanes(mask):
+    out = mask[0]
+    for ln in ti.static(range(1, LANES)):
+        out = out | mask[ln]
     return out

@@ -140,7 +140,7 @@ class Reference:
         s = 1
         for k in range(b.n_steps):
             v_new, v_old, tn, wob, ff, nf = self.step()
-            acc = (v_new - v_old) * (1.0 / tau)
+            acc = v_new - v_old  # dv: scaled to the acceleration at the end, as the kernels' accumulators are
             on = (k >= b.k_on)[:, None]
             ev = (k >= b.k_eval)[:, None]
             # the [t_on, t_end] statistics hold the steps before the window (`ton`), folded with the window's at
@@ -182,6 +182,7 @@ class Reference:
         out.n_on = np.maximum(b.n_steps - b.k_on, 0)
         out.n_eval = np.maximum(b.n_steps - b.k_eval, 0)
         out.n_late = np.maximum(b.n_steps - b.k_mid, 0)
+        out.scale_accelerations(tau)
         if fold:
             out.fold_window()
         out.straight_normal(b.lat, b.ka, b.kp, b.helical_per_n2)

@@ -81,6 +81,16 @@ class RawOutputs:
             n_on=np.zeros(B, dtype=np.int64), n_eval=np.zeros(B, dtype=np.int64), final_w=z(B, N), final_v=z(B, N),
         )
 
+    def scale_accelerations(self, time_step_s: float) -> None:
+        """The engines accumulate max|dv| and sum dv^2 per node (dv = the step's velocity change): to max|a| and
+        sum a^2 (in place, before `fold_window`). max|dv| / tau is max|a| exactly (scaling is monotone as
+        rounded); the sums differ from sum (dv / tau)^2 by round-off."""
+        inv = 1.0 / time_step_s
+        self.max_acceleration_m_s2 = self.max_acceleration_m_s2 * inv
+        self.max_acceleration_eval_m_s2 = self.max_acceleration_eval_m_s2 * inv
+        self.sum_a2 = self.sum_a2 * (inv * inv)
+        self.sum_a2_eval = self.sum_a2_eval * (inv * inv)
+
     def fold_window(self) -> None:
         """[t_on, t_end] statistics from those of the steps before the window and of the window (in place)."""
         self.max_velocity_m_s = np.maximum(self.max_velocity_m_s, self.max_velocity_eval_m_s)
