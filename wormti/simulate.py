@@ -38,6 +38,26 @@ def run_raw(batch: Batch, engine: str = "taichi", arch: str = "cpu", threads: in
     return run_batch(batch, cb)
 
 
+def run_raw_many(batches: Sequence[Batch], engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+                 progress: ProgressFn | None = None) -> list[RawOutputs]:
+    """Advance batches that share time step, step count, output interval and law (`engine.launch_key`) but may
+    differ in node count, in one Taichi engine launch (per output chunk) -> one RawOutputs per batch, each that of
+    `run_raw` of the batch alone, bit for bit. The reference runs them one by one."""
+    batches = list(batches)
+    if not batches:
+        return []
+    n_steps = batches[0].n_steps
+    cb = None if progress is None else (lambda k: progress(k, n_steps))
+    if engine == "reference":
+        return [run_raw(b, engine, arch, threads, progress) for b in batches]
+    if engine != "taichi":
+        raise InputError(f"engine {engine!r}: choose taichi or reference")
+    backend.init(arch, threads)
+    from .engine.engine import run_batches
+
+    return run_batches(batches, cb)
+
+
 def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
              progress: ProgressFn | None = None, baselines: bool = True) -> Results:
     """Simulate one or many cases in one batch (plus baselines) -> Results with an `instance` axis."""
@@ -54,6 +74,40 @@ def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "
     warn_unsteady(res)
     warn_yield(res, batch)
     return res
+
+
+def simulate_many(groups: Sequence[Sequence[Case]], engine: str = "taichi", arch: str = "cpu",
+                  threads: int | None = None, progress: ProgressFn | None = None, baselines: bool = True
+                  ) -> list[Results]:
+    """`simulate` of each list of cases in `groups` (each one batch: one node count), the batches that share time
+    step, step count, output interval and law in one engine launch -> one Results per group, each equal to
+    `simulate(group)` (bit for bit; `elapsed_s` is that of the launch)."""
+    from .engine.engine import launch_key
+
+    built = []
+    for cases in groups:
+        cases = list(cases)
+        if baselines:
+            allc, flags, index = with_baselines(cases)
+        else:
+            allc, flags, index = cases, [False] * len(cases), np.arange(len(cases))
+        built.append((build_batch(allc, flags), index))
+    launches: dict[tuple, list[int]] = {}
+    for i, (b, _) in enumerate(built):
+        launches.setdefault(launch_key(b), []).append(i)
+    out: list[Results | None] = [None] * len(built)
+    label = arch if engine == "taichi" else "numpy-reference"
+    for ix in launches.values():
+        t0 = time.perf_counter()
+        raws = run_raw_many([built[i][0] for i in ix], engine, arch, threads, progress)
+        elapsed = time.perf_counter() - t0
+        for i, raw in zip(ix, raws):
+            batch, index = built[i]
+            res = Results.from_raw(batch, raw, index, elapsed_s=elapsed, arch=label)
+            warn_unsteady(res)
+            warn_yield(res, batch)
+            out[i] = res
+    return out
 
 
 def warn_yield(res: Results, batch: Batch) -> None:

@@ -36,7 +36,6 @@ Speed measures (each keeps the result bit-identical):
 
 import numpy as np
 
-from ..numerics.batch import Batch
 from .backend import taichi
 from .layout import (
     H_AMP,
@@ -126,27 +125,30 @@ HELD_MIN_SQ = 1e-250
 class CpuKernel:
     """The CPU kernel and its host-side preparation; mixed into `Engine`, whose fields it uses."""
 
-    def _load_runs(self, batch: Batch, pad: np.ndarray, G: int, N: int) -> None:
+    def _load_runs(self, parts, N: int) -> None:
         """The CPU kernel's node runs per group: curved hole in any lane, a tool force in any lane, helical contact
-        in any lane."""
+        in any lane. `parts`: per batch of the launch (batch, pad, first group, groups, top node); its groups run
+        over the nodes top .. N-1 (shaker nodes shifted by top, `Engine.load_many`)."""
         L = LANES
-        curved = to_lanes((batch.ka != 0.0) | (batch.kp != 0.0), pad, G).any(axis=-1)  # (G, N)
-        hel = np.asarray(batch.helical_per_n2) != 0.0
-        helical = to_lanes(hel, pad, G).any(axis=-1) if hel.any() else None
-        tool = np.zeros((G, N), dtype=bool)
-        gi = np.repeat(np.arange(G), L)
-        rows, slots = np.nonzero(np.asarray(batch.sh_amp_n)[pad] != 0.0)
-        for col in (np.asarray(batch.sh_ju)[pad], np.asarray(batch.sh_jl)[pad]):
-            for off in (0, 1):
-                tool[gi[rows], np.minimum(col[rows, slots] + off, N - 1)] = True
         rs = np.zeros(self.run_start.shape, dtype=np.int32)
         rk = np.zeros(self.run_kind.shape, dtype=np.int32)
         nr = np.zeros(self.n_runs.shape, dtype=np.int32)
-        for g in range(G):
-            starts, kinds = runs(curved[g], tool[g], N, None if helical is None else helical[g])
-            rs[g, :starts.size] = starts
-            rk[g, :kinds.size] = kinds
-            nr[g] = kinds.size
+        for batch, pad, g0, G, t0 in parts:
+            Nb = N - t0
+            curved = to_lanes((batch.ka != 0.0) | (batch.kp != 0.0), pad, G).any(axis=-1)  # (G, Nb)
+            hel = np.asarray(batch.helical_per_n2) != 0.0
+            helical = to_lanes(hel, pad, G).any(axis=-1) if hel.any() else None
+            tool = np.zeros((G, Nb), dtype=bool)
+            gi = np.repeat(np.arange(G), L)
+            rows, slots = np.nonzero(np.asarray(batch.sh_amp_n)[pad] != 0.0)
+            for col in (np.asarray(batch.sh_ju)[pad], np.asarray(batch.sh_jl)[pad]):
+                for off in (0, 1):
+                    tool[gi[rows], np.minimum(col[rows, slots] + off, Nb - 1)] = True
+            for g in range(G):
+                starts, kinds = runs(curved[g], tool[g], Nb, None if helical is None else helical[g])
+                rs[g0 + g, :starts.size] = starts + t0
+                rk[g0 + g, :kinds.size] = kinds
+                nr[g0 + g] = kinds.size
         self.run_start.from_numpy(rs)
         self.run_kind.from_numpy(rk)
         self.n_runs.from_numpy(nr)
@@ -370,6 +372,8 @@ class CpuKernel:
             wmin, wmax = self.ld_ins(g, I_WMIN), self.ld_ins(g, I_WMAX)
             wsuml, kmid = self.ld_ins(g, I_WSUML), self.ld_insi(g, J_KMID)
             nrun = self.n_runs[g]
+            t0 = self.top[g]  # the group's top node (0 unless a launch of several node counts)
+            nb = N - t0  # the group's node count
             b = N - 1
             for kk in range(nsteps):
                 k = k0 + kk
@@ -380,23 +384,23 @@ class CpuKernel:
                     ton = on & (k < kev)  # eval steps go to the eval pair only; folded at the end
                 t = k * tau
                 self.tool_forces(g, t, S)
-                # top node
-                w0 = self.ld(g, 0, N_W)
-                d_right = self.ld(g, 0, N_EAH) * (self.ld(g, 1, N_W) - w0)
-                tn = self.ld(g, 0, N_TN0) + d_right
-                r = self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F)
-                v_old = self.ld(g, 0, N_V)
-                mus, mud = self.ld(g, 0, N_MUS), self.ld(g, 0, N_MUD)
-                hel = helical_force(tn, self.ld(g, 0, N_HC), tn <= self.ld(g, 0, N_HTHR))  # exact 0 when off
-                q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, 0, N_CM), self.ld(g, 0, N_INVD), tn,
-                                               self.ld(g, 0, N_KA), self.ld(g, 0, N_KP), self.ld(g, 0, N_LATS),
+                # top node: node t0 (a group of a shorter batch in a launch of several sits below t0 inert nodes)
+                w0 = self.ld(g, t0, N_W)
+                d_right = self.ld(g, t0, N_EAH) * (self.ld(g, t0 + 1, N_W) - w0)
+                tn = self.ld(g, t0, N_TN0) + d_right
+                r = self.ld(g, t0, N_R0) + d_right + self.ld(g, t0, N_F)
+                v_old = self.ld(g, t0, N_V)
+                mus, mud = self.ld(g, t0, N_MUS), self.ld(g, t0, N_MUD)
+                hel = helical_force(tn, self.ld(g, t0, N_HC), tn <= self.ld(g, t0, N_HTHR))  # exact 0 when off
+                q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, t0, N_CM), self.ld(g, t0, N_INVD), tn,
+                                               self.ld(g, t0, N_KA), self.ld(g, t0, N_KP), self.ld(g, t0, N_LATS),
                                                hel, mus, mud, law)
                 ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
-                self.record(g, 0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
-                self.st(g, 0, N_V, v_top)
-                self.st(g, 0, N_W, w0 + tau * v_top)
+                self.record(g, t0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
+                self.st(g, t0, N_V, v_top)
+                self.st(g, t0, N_W, w0 + tau * v_top)
                 d_left = d_right
-                w_c = self.ld(g, 1, N_W)
+                w_c = self.ld(g, t0 + 1, N_W)
                 # interior nodes, run by run
                 for ri in range(nrun):
                     p0, p1, kind = self.run_start[g, ri], self.run_start[g, ri + 1], self.run_kind[g, ri]
@@ -446,15 +450,15 @@ class CpuKernel:
                 if (k + 1) % every == 0:
                     s = (k + 1) // every - s_base - 1
                     stuck = ti.Vector([0] * LANES)
-                    for p in range(N):
+                    for p in range(t0, N):
                         stuck += ti.select(self.ld(g, p, N_V) == 0.0, 1, 0)
-                    w_top = self.ld(g, 0, N_W)
+                    w_top = self.ld(g, t0, N_W)
                     for ln in ti.static(range(LANES)):
                         i = g * LANES + ln
                         self.wob_n[i, s] = wob[ln]
                         self.top_velocity_m_s[i, s] = v_top[ln]
                         self.top_displacement_m[i, s] = self.ins[g][I_U0, ln] + w_top[ln]
-                        self.stuck_fraction[i, s] = stuck[ln] / N
+                        self.stuck_fraction[i, s] = stuck[ln] / nb
             for ln in ti.static(range(LANES)):
                 self.ins[g][I_WSUM, ln] = wsum[ln]
                 self.ins[g][I_WSUM2, ln] = wsum2[ln]

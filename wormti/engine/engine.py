@@ -5,6 +5,8 @@
 (`backend.RUNTIME`), which also keeps the compiled engines (`engine_for`). No I/O here.
 """
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from ..numerics.batch import LAWS, Batch
@@ -98,6 +100,8 @@ class Engine(CpuKernel, GpuKernel):
         self.run_start = ti.field(i32, shape=(cap_g, cap_n + 1))
         self.run_kind = ti.field(i32, shape=(cap_g, cap_n))
         self.n_runs = ti.field(i32, shape=cap_g)
+        self.top = ti.field(i32, shape=cap_g)
+        """Per group: its top node, the launch's node count N less its batch's N_b (0 for a batch alone)."""
         for name in SERIES:
             setattr(self, name, ti.field(f64, shape=(cap_g * L, SAMPLES_PER_CHUNK)))
 
@@ -106,59 +110,92 @@ class Engine(CpuKernel, GpuKernel):
 
     # -- host side ----------------------------------------------------------------------------
     def load(self, batch: Batch) -> None:
-        B, N, S = batch.n_instances, batch.n_nodes, batch.n_shakers
-        L, G = LANES, (B + LANES - 1) // LANES
-        # pad to whole groups with copies of instance 0 (never read back)
-        pad = np.concatenate([np.arange(B), np.zeros(G * L - B, dtype=np.int64)])
+        """Load one batch (its instances in groups 0 .. G-1, lanes in instance order)."""
+        self.load_many([batch])
 
-        def lanes(a):
-            return to_lanes(a, pad, G)
-
-        law = LAWS[batch.law]
-        nf0 = np.abs(batch.lat)
+    def load_many(self, batches: Sequence[Batch]) -> None:
+        """Load several batches of one launch (`launch_key` equal: time step, steps, output interval, law, fold)
+        that may differ in node count and shaker slots. Batch b takes whole groups of its own (dummy lanes: copies
+        of its first instance, never read back), so a group has one node count N_b: its nodes sit at the top of
+        the engine's N = max N_b, left-padded by top[g] = N - N_b inert nodes (zeros, never touched by the
+        kernels, which start a group at node top[g]); its shaker nodes shift by top[g]. One batch: top = 0, the
+        layout of a batch alone."""
+        batches = list(batches)
+        if not batches:
+            raise ValueError("load_many: no batch")
+        keys = {launch_key(b) for b in batches}
+        if len(keys) != 1:
+            raise ValueError("batches of one launch must share time step, step count, output interval, friction "
+                             f"law and window fold (got {sorted(keys)})")
+        L = LANES
+        N = max(b.n_nodes for b in batches)
+        S = max(b.n_shakers for b in batches)
+        sizes = [(b.n_instances + L - 1) // L for b in batches]
+        g0s = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        G = int(g0s[-1])
         nd = np.zeros((G, N, N_SLOTS, L))  # only the used part: an engine may be far larger than the batch
-        for slot, arr in ((N_INVD, batch.inv_d), (N_CM, batch.c_minus), (N_R0, batch.r0_n), (N_EAH, batch.ea_h),
-                          (N_TN0, batch.tn0_n), (N_KA, batch.ka), (N_KP, batch.kp),
-                          (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
-                          (N_MUDN, batch.mu_d * nf0), (N_STKN, batch.mu_s * nf0 * STICK_FACTOR),
-                          (N_MUS, batch.mu_s), (N_MUD, batch.mu_d),
-                          (N_HTHR, helical_threshold(batch.tn0_n, batch.helical_critical_n)),
-                          (N_HC, batch.helical_per_n2)):
-            nd[:G, :N, slot] = lanes(arr)
-        nd[:G, :N, N_V] = lanes(np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1))
         nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
-        self._put_nodes(nd)
-
         ins = np.zeros(self.ins.shape + (I_SLOTS, L))
-        # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
-        for slot, arr in ((I_MUS, batch.mu_s[:, 0]), (I_MUD, batch.mu_d[:, 0]), (I_ROP, batch.rop_m_s),
-                          (I_FREQ, batch.freq_hz), (I_U0, batch.u0_top_m)):
-            ins[:G, slot] = lanes(arr)
         ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG
-        self.ins.from_numpy(ins)
         insi = np.zeros(self.insi.shape + (J_SLOTS, L), dtype=np.int32)
-        for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_KMID, batch.k_mid),
-                          (J_DIR, batch.dirichlet), (J_SHAPE, batch.shape)):
-            insi[:G, slot] = lanes(arr)
-        self.insi.from_numpy(insi)
-
         sh = np.zeros(self.sh.shape + (4, L))
         shi = np.zeros(self.shi.shape + (2, L), dtype=np.int32)
-        for slot, arr in ((H_FU, batch.sh_fu), (H_FL, batch.sh_fl), (H_AMP, batch.sh_amp_n),
-                          (H_DELAY, batch.sh_delay_s)):
-            sh[:G, :S, slot] = lanes(arr)
-        shi[:G, :S, K_JU] = lanes(batch.sh_ju)
-        shi[:G, :S, K_JL] = lanes(batch.sh_jl)
+        top = np.zeros(self.top.shape, dtype=np.int32)
+        parts = []
+        for batch, g0, Gb in zip(batches, g0s[:-1], sizes):
+            B, Nb, Sb = batch.n_instances, batch.n_nodes, batch.n_shakers
+            gs, t0 = slice(g0, g0 + Gb), N - Nb
+            # pad to whole groups with copies of instance 0 (never read back)
+            pad = np.concatenate([np.arange(B), np.zeros(Gb * L - B, dtype=np.int64)])
+
+            def lanes(a, pad=pad, Gb=Gb):
+                return to_lanes(a, pad, Gb)
+
+            nf0 = np.abs(batch.lat)
+            for slot, arr in ((N_INVD, batch.inv_d), (N_CM, batch.c_minus), (N_R0, batch.r0_n), (N_EAH, batch.ea_h),
+                              (N_TN0, batch.tn0_n), (N_KA, batch.ka), (N_KP, batch.kp),
+                              (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
+                              (N_MUDN, batch.mu_d * nf0), (N_STKN, batch.mu_s * nf0 * STICK_FACTOR),
+                              (N_MUS, batch.mu_s), (N_MUD, batch.mu_d),
+                              (N_HTHR, helical_threshold(batch.tn0_n, batch.helical_critical_n)),
+                              (N_HC, batch.helical_per_n2)):
+                nd[gs, t0:, slot] = lanes(arr)
+            nd[gs, t0:, N_V] = lanes(np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], Nb, axis=1))
+            # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
+            for slot, arr in ((I_MUS, batch.mu_s[:, 0]), (I_MUD, batch.mu_d[:, 0]), (I_ROP, batch.rop_m_s),
+                              (I_FREQ, batch.freq_hz), (I_U0, batch.u0_top_m)):
+                ins[gs, slot] = lanes(arr)
+            for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_KMID, batch.k_mid),
+                              (J_DIR, batch.dirichlet), (J_SHAPE, batch.shape)):
+                insi[gs, slot] = lanes(arr)
+            for slot, arr in ((H_FU, batch.sh_fu), (H_FL, batch.sh_fl), (H_AMP, batch.sh_amp_n),
+                              (H_DELAY, batch.sh_delay_s)):
+                sh[gs, :Sb, slot] = lanes(arr)
+            shi[gs, :Sb, K_JU] = lanes(np.asarray(batch.sh_ju) + t0)
+            shi[gs, :Sb, K_JL] = lanes(np.asarray(batch.sh_jl) + t0)
+            shi[gs, Sb:S] = t0  # unused slots (amplitude 0, an exact zero force) on the group's top node
+            top[gs] = t0
+            parts.append((batch, pad, int(g0), Gb, t0))
+        self._put_nodes(nd)
+        self.ins.from_numpy(ins)
+        self.insi.from_numpy(insi)
         self.sh.from_numpy(sh)
         self.shi.from_numpy(shi)
+        self.top.from_numpy(top)
 
         if self.arch not in GPU_ARCHS:  # the GPU kernel has no node runs
-            self._load_runs(batch, pad, G, N)
+            self._load_runs(parts, N)
 
-        self._dims = (B, N, S)
-        self._law = law
+        self._parts = parts
+        self._groups = G
+        last = parts[-1]
+        # instances (GPU blocks) to advance: every slot up to the last batch's last instance
+        self._dims = (last[2] * L + last[0].n_instances, N, S)
+        batch = batches[0]
+        self._law = LAWS[batch.law]
         self._tau, self._every = float(batch.time_step_s), int(batch.output_every)
-        kon, kev = np.asarray(batch.k_on), np.asarray(batch.k_eval)
+        kon = np.concatenate([np.asarray(b.k_on) for b in batches])
+        kev = np.concatenate([np.asarray(b.k_eval) for b in batches])
         # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
         self._fold = bool(np.all(kev >= kon))
         self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
@@ -185,9 +222,8 @@ class Engine(CpuKernel, GpuKernel):
                     f"({str(exc).strip().splitlines()[0][:160]}); `wormti bench --block-threads` tries other "
                     "block sizes") from exc
             return
-        G = (B + LANES - 1) // LANES
         for a, n, mode in self._segments(k0, nsteps):
-            self._advance(a, n, k0 // every, G, N, S, tau, every, law, mode, self._fold)
+            self._advance(a, n, k0 // every, self._groups, N, S, tau, every, law, mode, self._fold)
 
     def chunks(self, k0: int, n_steps: int):
         """(first step, steps) of the launches advancing the loaded batch from step k0 by n_steps: each holds
@@ -198,40 +234,63 @@ class Engine(CpuKernel, GpuKernel):
 
     def run(self, batch: Batch, progress=None) -> RawOutputs:
         """Advance the loaded batch to its end, in chunks of SAMPLES_PER_CHUNK output samples."""
-        self.load(batch)
-        B, N, S = self._dims
+        return self.run_many([batch], progress)[0]
+
+    def run_many(self, batches: Sequence[Batch], progress=None) -> list[RawOutputs]:
+        """Several batches of one `launch_key` (differing in node count and shakers) in one launch per chunk ->
+        one RawOutputs per batch, each bit-identical to running that batch alone (instances never interact)."""
+        batches = list(batches)
+        self.load_many(batches)
         L = LANES
-        out = RawOutputs.empty(B, N, batch.n_samples)
-        out.wob_n[:, 0] = batch.initial_wob_n
-        out.top_displacement_m[:, 0] = batch.u0_top_m
-        out.stuck_fraction[:, 0] = np.asarray(batch.v0_m_s) == 0.0
-        every = batch.output_every
-        for k, n in self.chunks(0, batch.n_steps):
+        outs = []
+        for batch in batches:
+            out = RawOutputs.empty(batch.n_instances, batch.n_nodes, batch.n_samples)
+            out.wob_n[:, 0] = batch.initial_wob_n
+            out.top_displacement_m[:, 0] = batch.u0_top_m
+            out.stuck_fraction[:, 0] = np.asarray(batch.v0_m_s) == 0.0
+            outs.append(out)
+        rows = [g0 * L + np.arange(b.n_instances) for b, _, g0, _, _ in self._parts]
+        one = len(batches) == 1
+        batch0 = batches[0]
+        every = batch0.output_every
+        for k, n in self.chunks(0, batch0.n_steps):
             self.advance(k, n)
             s0 = k // every + 1
             ns = (k + n) // every - k // every
             for name in SERIES:
-                getattr(out, name)[:, s0 : s0 + ns] = getattr(self, name).to_numpy()[:B, :ns]
+                x = getattr(self, name).to_numpy()
+                for out, r in zip(outs, rows):
+                    getattr(out, name)[:, s0 : s0 + ns] = x[: r.size, :ns] if one else x[r, :ns]
             if progress is not None:
                 progress(k + n)
-        G = (B + L - 1) // L
+        G, N = self._groups, self._dims[1]
         nd = np.empty((G, N, N_SLOTS, L))
         self._get_nodes(nd)
+        ins_all = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)
+        for (batch, _, _, _, t0), out, r in zip(self._parts, outs, rows):
+            self._read_back(batch, out, nd, ins_all, r, t0)
+        return outs
 
-        def per_instance(x):  # (G, N, L) -> (B, N)
-            return np.ascontiguousarray(np.moveaxis(x, -1, 1).reshape(G * L, N)[:B])
+    def _read_back(self, batch: Batch, out: RawOutputs, nd: np.ndarray, ins_all: np.ndarray, rows: np.ndarray,
+                   t0: int) -> None:
+        """Batch `batch`'s accumulators (its slots `rows`, its nodes from t0) from the node and instance slots."""
+        G, N, _, L = nd.shape
+        B = batch.n_instances
+
+        def per_instance(x):  # (G, N, L) -> (B, N_b): the batch's slots, its own nodes
+            x = np.moveaxis(x, -1, 1).reshape(G * L, N)
+            return np.ascontiguousarray(x[:B, t0:] if rows[0] == 0 and t0 == 0 else x[rows, t0:])
 
         for name, slot in ACCUMULATORS.items():
             setattr(out, name, per_instance(nd[:, :, slot]))
         tn0 = np.asarray(batch.tn0_n)
-        tmax, tmin = tension_extreme(nd[:, :, N_TMAX], tn0, B, -BIG), tension_extreme(nd[:, :, N_TMIN], tn0, B, BIG)
-        temax = tension_extreme(nd[:, :, N_TEMAX], tn0, B, -BIG)
-        temin = tension_extreme(nd[:, :, N_TEMIN], tn0, B, BIG)
-        out.max_tension_n, out.min_tension_n = tmax, tmin
-        out.max_tension_eval_n, out.min_tension_eval_n = temax, temin
+        out.max_tension_n = tension_extreme(per_instance(nd[:, :, N_TMAX]), tn0, -BIG)
+        out.min_tension_n = tension_extreme(per_instance(nd[:, :, N_TMIN]), tn0, BIG)
+        out.max_tension_eval_n = tension_extreme(per_instance(nd[:, :, N_TEMAX]), tn0, -BIG)
+        out.min_tension_eval_n = tension_extreme(per_instance(nd[:, :, N_TEMIN]), tn0, BIG)
         if self._fold:  # the [t_on, t_end] statistics from the steps before the window and the window's
             out.fold_window()
-        ins = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)[:B]
+        ins = ins_all[rows]
         out.wob_sum, out.wob_sum2 = ins[:, I_WSUM].copy(), ins[:, I_WSUM2].copy()
         out.wob_min, out.wob_max = ins[:, I_WMIN].copy(), ins[:, I_WMAX].copy()
         out.wob_sum_late = ins[:, I_WSUML].copy()
@@ -241,7 +300,6 @@ class Engine(CpuKernel, GpuKernel):
         out.straight_normal(batch.lat, batch.ka, batch.kp, batch.helical_per_n2)
         out.final_w = per_instance(nd[:, :, N_W])
         out.final_v = per_instance(nd[:, :, N_V])
-        return out
 
     # -- device side --------------------------------------------------------------------------
     @ti.kernel
@@ -278,3 +336,25 @@ def engine_for(B: int, N: int, S: int, runtime: backend.Runtime | None = None) -
 def run_batch(batch: Batch, progress=None, runtime: backend.Runtime | None = None) -> RawOutputs:
     """Run `batch` on the Taichi engine of the (initialised) runtime."""
     return engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
+
+
+def launch_key(batch: Batch) -> tuple:
+    """What the batches of one launch must share: time step, step count, output interval, friction law and
+    whether the window statistics fold (`Engine.load_many`); node count and shakers may differ."""
+    fold = bool(np.all(np.asarray(batch.k_eval) >= np.asarray(batch.k_on)))
+    return (float(batch.time_step_s), int(batch.n_steps), int(batch.output_every), batch.law, fold)
+
+
+def launch_slots(batches: Sequence[Batch]) -> int:
+    """Instance slots of one launch of `batches`: each batch in whole groups of LANES."""
+    return sum((b.n_instances + LANES - 1) // LANES for b in batches) * LANES
+
+
+def run_batches(batches: Sequence[Batch], progress=None, runtime: backend.Runtime | None = None
+                ) -> list[RawOutputs]:
+    """Run batches of one `launch_key` (node counts may differ) in one engine launch per chunk -> one RawOutputs
+    per batch, each bit-identical to `run_batch` of that batch alone."""
+    batches = list(batches)
+    eng = engine_for(launch_slots(batches), max(b.n_nodes for b in batches), max(b.n_shakers for b in batches),
+                     runtime)
+    return eng.run_many(batches, progress)

@@ -82,6 +82,8 @@ class GpuKernel:
             cnt = ti.simt.block.SharedArray((1,), ti.i32)
             g = i // LANES
             ln = i % LANES
+            t0 = self.top[g]  # the instance's top node: nodes below it are a shorter batch's inert padding
+            n = N - t0  # its node count; p below is its own node index, t0 + p the engine's
             inv_tau = 1.0 / tau
             rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
             kon, kev = lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln)
@@ -94,7 +96,7 @@ class GpuKernel:
                 gs = ti.Vector([g, t])
                 amp, delay = lane(self.sh, gs, H_AMP, ln), lane(self.sh, gs, H_DELAY, ln)
                 s_fu[t], s_fl[t] = lane(self.sh, gs, H_FU, ln), lane(self.sh, gs, H_FL, ln)
-                s_ju[t], s_jl[t] = lane(self.shi, gs, K_JU, ln), lane(self.shi, gs, K_JL, ln)
+                s_ju[t], s_jl[t] = lane(self.shi, gs, K_JU, ln) - t0, lane(self.shi, gs, K_JL, ln) - t0
                 s_on[t] = ti.select(amp != 0.0, 1, 0)
             if t == 0:
                 cnt[0] = 0
@@ -107,15 +109,15 @@ class GpuKernel:
             vme, v2e, ame, a2e, ffs, nfs, hcnt = zero, zero, zero, zero, zero, zero, zero
             tool = ti.Vector([0] * NPT)
             for j in ti.static(range(NPT)):
-                p = ti.min(t + j * T, N - 1)  # threads past the bit mirror it and never store
+                p = ti.min(t + j * T, n - 1)  # threads past the bit mirror it and never store
                 # (a tuple bound to a name would copy the vectors: the zips name them in place)
                 for c, x in ti.static(zip(BLOCK_LOADED, (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx,
                                                          v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt, vme,
                                                          v2e, ame, a2e))):
-                    x[j] = lane(self.nd, ti.Vector([g, p]), c, ln)
-                eahl[j] = lane(self.nd, ti.Vector([g, ti.max(p - 1, 0)]), N_EAH, ln)
-                mus[j] = lane(self.nd, ti.Vector([g, p]), N_MUS, ln)
-                mud[j] = lane(self.nd, ti.Vector([g, p]), N_MUD, ln)
+                    x[j] = lane(self.nd, ti.Vector([g, t0 + p]), c, ln)
+                eahl[j] = lane(self.nd, ti.Vector([g, t0 + ti.max(p - 1, 0)]), N_EAH, ln)
+                mus[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUS, ln)
+                mud[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUD, ln)
                 for s in range(S):
                     if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
                         tool[j] = 1
@@ -135,7 +137,7 @@ class GpuKernel:
                 ti.simt.block.sync()
                 for j in ti.static(range(NPT)):
                     p = t + j * T
-                    if p < N:
+                    if p < n:
                         f = 0.0
                         if tool[j]:
                             # node p's share of the shaker forces, in the CPU kernel's (and reference's) order:
@@ -154,7 +156,7 @@ class GpuKernel:
                                     f = f + fsh[buf * SC + s] * s_fl[s]
                         w0 = w[j]
                         d_left = eahl[j] * (w0 - wsh[buf * M + ti.max(p - 1, 0)])
-                        d_right = eah[j] * (wsh[buf * M + ti.min(p + 1, N - 1)] - w0)
+                        d_right = eah[j] * (wsh[buf * M + ti.min(p + 1, n - 1)] - w0)
                         v_old = v[j]
                         v_new = v_old
                         rec = 0.0  # the tension record: ds for interior nodes, the tension at the ends
@@ -170,7 +172,7 @@ class GpuKernel:
                             ff = friction_force(q, v_new, mud[j] * nf, nf, mus[j], mud[j], v_old, law)
                             rec = tn
                             v_top = v_new
-                        elif p == N - 1:
+                        elif p == n - 1:
                             tn = tn0[j] + d_left
                             hon = tn <= hthr[j]
                             q, nfb, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
@@ -215,27 +217,27 @@ class GpuKernel:
                     s = (k + 1) // every - s_base - 1
                     stuck = 0
                     for j in ti.static(range(NPT)):
-                        if t + j * T < N and v[j] == 0.0:
+                        if t + j * T < n and v[j] == 0.0:
                             stuck += 1
                     ti.atomic_add(cnt[0], stuck)
                     ti.simt.block.sync()
                     if t == 0:
-                        self.stuck_fraction[i, s] = cnt[0] / N
+                        self.stuck_fraction[i, s] = cnt[0] / n
                         self.top_velocity_m_s[i, s] = v_top
                         self.top_displacement_m[i, s] = u0 + w[0]
                     for j in ti.static(range(NPT)):
-                        if t + j * T == N - 1:
+                        if t + j * T == n - 1:
                             self.wob_n[i, s] = wob
                     ti.simt.block.sync()
                     if t == 0:
                         cnt[0] = 0
             for j in ti.static(range(NPT)):
                 p = t + j * T
-                if p < N:
+                if p < n:
                     for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
                                                             hcnt, vme, v2e, ame, a2e))):
-                        set_lane(self.nd, ti.Vector([g, p]), c, ln, x[j])
-                if p == N - 1:
+                        set_lane(self.nd, ti.Vector([g, t0 + p]), c, ln, x[j])
+                if p == n - 1:
                     for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML),
                                               (wsum, wsum2, wmin, wmax, wsuml))):
                         set_lane(self.ins, g, c, ln, x)

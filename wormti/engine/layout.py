@@ -141,12 +141,12 @@ def to_lanes(a, pad: np.ndarray, G: int) -> np.ndarray:
     return np.moveaxis(a.reshape(G, LANES, *a.shape[1:]), 1, -1)
 
 
-def tension_extreme(x: np.ndarray, tn0: np.ndarray, B: int, init: float) -> np.ndarray:
-    """A tension extreme (B, N) from its slot (G, N, L): the interior nodes hold the extreme of
-    ds = d_left + d_right, whose tension tn0 + 0.5 ds (the kernel's arithmetic, monotone in ds) is the
-    extreme tension bit for bit; the end nodes hold the tension itself; `init` marks no step recorded."""
-    G, N, L = x.shape
-    x = np.ascontiguousarray(np.moveaxis(x, -1, 1).reshape(G * L, N)[:B])
+def tension_extreme(x: np.ndarray, tn0: np.ndarray, init: float) -> np.ndarray:
+    """A tension extreme (B, N) from its slot's values per instance (B, N, its own nodes): the interior nodes hold
+    the extreme of ds = d_left + d_right, whose tension tn0 + 0.5 ds (the kernel's arithmetic, monotone in ds) is
+    the extreme tension bit for bit; the end nodes hold the tension itself; `init` marks no step recorded."""
+    x = np.array(x, dtype=float)
+    N = x.shape[1]
     inner = x[:, 1:N - 1]
     x[:, 1:N - 1] = np.where(inner == init, init, tn0[:, 1:N - 1] + 0.5 * inner)
     return x

@@ -1,0 +1,123 @@
+"""Batches of different node counts in one engine launch (`engine.run_batches`, `simulate.simulate_many`).
+
+Each batch's groups sit at the top of the launch's node range, left-padded by inert nodes (`Engine.load_many`):
+every batch's raw outputs must equal that batch run alone, bit for bit, and the NumPy reference to the engine
+cross-check's tolerance. The batches here fit the cross-check's engine (<= 32 instance slots, <= 1024 nodes,
+<= 8 shakers), so the kernels compiled there serve these tests too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from wormti.model.casefile import load_case
+from wormti.numerics.batch import build_batch
+from wormti.numerics.outputs import BIG, RawOutputs
+from wormti.simulate import run_raw, run_raw_many, simulate, simulate_many
+
+BASE = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0", "numerics.duration_s=0.6",
+        "numerics.settle_s=0.2", "tools.start_s=0.1", "numerics.output_interval_s=0.0015")
+# per depth: straight earthworm, a build (curved hole) with a pulse offset, helical contact in a build, tools off
+FEATURES = {
+    "earthworm": lambda td: (f"tools.shaker_positions_m=[{0.25 * td}, {0.75 * td}]",),
+    "build": lambda td: ("well.profile='build'", "well.kickoff_m=200", "tools.pulse_shape='offset_25_75'",
+                         f"tools.shaker_positions_m=[{0.4 * td}, {td - 2.5}]", "drilling.initial_wob_n=2e4"),
+    "helical": lambda td: ("drilling.initial_state='sliding'", "drilling.initial_wob_n=2.2e5", "well.profile='build'",
+                           "well.kickoff_m=200", "well.build_rate_deg_per_30m=6",
+                           f"tools.shaker_positions_m=[{0.5 * td}]", "friction.buckling_contact='helical'"),
+    "no_tools": lambda td: ("tools.arrangement='none'", "tools.shaker_positions_m=[]", "drilling.top_force_n=-2e5"),
+}
+
+
+def cases_at(td, names, law="stick_slip"):
+    return [load_case(None, [*BASE, f"well.td_m={td}", *FEATURES[n](td), f"friction.law='{law}'"])[0] for n in names]
+
+
+def batches(law):
+    """Three node counts: 201, 202 (one more) and 121 (many fewer); 3, 1 and 5 instances (dummy lanes in the
+    groups of 3 and 5, a batch of one)."""
+    specs = [(1000, ("earthworm", "build", "helical")), (1005, ("build",)),
+             (600, ("no_tools", "earthworm", "build", "helical", "earthworm"))]
+    if law == "seed_literal":
+        specs = [(1000, ("earthworm", "build")), (600, ("build", "no_tools", "earthworm"))]
+    return [build_batch(cases_at(td, names, law)) for td, names in specs]
+
+
+def assert_identical(a: RawOutputs, b: RawOutputs, what: str) -> None:
+    for f in fields(RawOutputs):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        assert x.shape == y.shape, (what, f.name)
+        np.testing.assert_array_equal(x, y, err_msg=f"{what}: {f.name}")
+
+
+def _scale(a: np.ndarray) -> np.ndarray:
+    a = np.where(np.abs(a) >= BIG, 0.0, np.abs(a.astype(float)))
+    return a.reshape(a.shape[0], -1).max(axis=1) if a.ndim > 1 else a
+
+
+def assert_close(a: RawOutputs, r: RawOutputs, what: str) -> None:
+    """tests/test_engine_crosscheck.py's tolerance: the same float64 arithmetic in the same order (observed bit for
+    bit on CPU); rtol 1e-9 and 1e-9 of each instance's own scale of a quantity leave room for libm sin and FMA
+    contraction grown over the run."""
+    for f in fields(RawOutputs):
+        x, y = getattr(a, f.name), getattr(r, f.name)
+        assert x.shape == y.shape, (what, f.name)
+        atol = (1e-9 * np.maximum(_scale(y), 1e-300)).reshape((-1,) + (1,) * (y.ndim - 1))
+        bad = np.abs(x - y) > 1e-9 * np.abs(y) + atol
+        assert not bad.any(), f"{what}: {f.name} differs in instances {np.unique(np.nonzero(bad)[0])}"
+
+
+@pytest.fixture(scope="module", params=["stick_slip", "seed_literal"])
+def mixed(request):
+    bs = batches(request.param)
+    return request.param, bs, run_raw_many(bs)
+
+
+def test_mixed_launch_equals_each_batch_alone(mixed):
+    law, bs, outs = mixed
+    assert len({b.n_nodes for b in bs}) == len(bs)
+    for i, (b, out) in enumerate(zip(bs, outs)):
+        assert_identical(out, run_raw(b, "taichi"), f"{law}: batch {i} (N = {b.n_nodes})")
+    # the runs are not trivial: the tools moved the strings, friction stuck part of them some of the time
+    for out in outs:
+        assert out.max_velocity_m_s.max() > 1e-3 and out.stuck_fraction[:, 1:].min() < 1.0
+
+
+def test_mixed_launch_matches_the_reference(mixed):
+    law, bs, outs = mixed
+    for i, (b, out) in enumerate(zip(bs, outs)):
+        assert_close(out, run_raw(b, "reference"), f"{law}: batch {i} (N = {b.n_nodes})")
+
+
+def test_mixed_launch_in_another_order(mixed):
+    """Batch order (so each batch's groups and top node) changes nothing; a batch of one alone with a long one."""
+    law, bs, outs = mixed
+    order = list(range(len(bs)))[::-1]
+    for j, out in zip(order, run_raw_many([bs[j] for j in order])):
+        assert_identical(out, outs[j], f"{law}: batch {j} reversed")
+    if law == "stick_slip":
+        one, long = bs[1].select([0]), bs[2]
+        a, b = run_raw_many([one, long])
+        assert_identical(a, outs[1], "one instance")
+        assert_identical(b, outs[2], "five instances")
+
+
+def test_simulate_many_equals_simulate():
+    """Results of several case lists in one launch (baselines included) are those of simulating each."""
+    groups = [cases_at(1000, ("earthworm",)), cases_at(600, ("build", "earthworm"))]
+    many = simulate_many(groups)
+    for cs, res in zip(groups, many):
+        one = simulate(cs)
+        for k in ("wob_mean_n", "delta_wob_n", "max_tension_n", "wob_n"):
+            np.testing.assert_array_equal(np.asarray(res.data[k]), np.asarray(one.data[k]), err_msg=k)
+
+
+def test_mixed_launch_refuses_different_time_steps():
+    a = build_batch(cases_at(600, ("earthworm",)))
+    b = build_batch([load_case(None, [*BASE, "well.td_m=1000", *FEATURES["earthworm"](1000),
+                                      "numerics.time_step_s=0.00025"])[0]])
+    with pytest.raises(ValueError, match="share time step"):
+        run_raw_many([a, b])
