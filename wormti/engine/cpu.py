@@ -81,6 +81,7 @@ from .layout import (
     N_NF0,
     N_NS,
     N_R0,
+    N_SLOTS,
     N_STKN,
     N_TEMAX,
     N_TEMIN,
@@ -125,30 +126,30 @@ HELD_MIN_SQ = 1e-250
 class CpuKernel:
     """The CPU kernel and its host-side preparation; mixed into `Engine`, whose fields it uses."""
 
-    def _load_runs(self, parts, N: int) -> None:
+    def _load_runs(self, batch, pad: np.ndarray, G: int, N: int, top: np.ndarray) -> None:
         """The CPU kernel's node runs per group: curved hole in any lane, a tool force in any lane, helical contact
-        in any lane. `parts`: per batch of the launch (batch, pad, first group, groups, top node); its groups run
-        over the nodes top .. N-1 (shaker nodes shifted by top, `Engine.load_many`)."""
+        in any lane. `batch`: the launch's per-instance arrays (a Batch, or `Engine.load_many`'s bottom-aligned
+        (B, N) node arrays and shifted shaker nodes); `top` (G,): each group's top node, its interior runs over
+        nodes top + 1 .. N - 2."""
         L = LANES
+        curved = to_lanes((batch.ka != 0.0) | (batch.kp != 0.0), pad, G).any(axis=-1)  # (G, N)
+        hel = np.asarray(batch.helical_per_n2) != 0.0
+        helical = to_lanes(hel, pad, G).any(axis=-1) if hel.any() else None
+        tool = np.zeros((G, N), dtype=bool)
+        gi = np.repeat(np.arange(G), L)
+        rows, slots = np.nonzero(np.asarray(batch.sh_amp_n)[pad] != 0.0)
+        for col in (np.asarray(batch.sh_ju)[pad], np.asarray(batch.sh_jl)[pad]):
+            for off in (0, 1):
+                tool[gi[rows], np.minimum(col[rows, slots] + off, N - 1)] = True
         rs = np.zeros(self.run_start.shape, dtype=np.int32)
         rk = np.zeros(self.run_kind.shape, dtype=np.int32)
         nr = np.zeros(self.n_runs.shape, dtype=np.int32)
-        for batch, pad, g0, G, t0 in parts:
-            Nb = N - t0
-            curved = to_lanes((batch.ka != 0.0) | (batch.kp != 0.0), pad, G).any(axis=-1)  # (G, Nb)
-            hel = np.asarray(batch.helical_per_n2) != 0.0
-            helical = to_lanes(hel, pad, G).any(axis=-1) if hel.any() else None
-            tool = np.zeros((G, Nb), dtype=bool)
-            gi = np.repeat(np.arange(G), L)
-            rows, slots = np.nonzero(np.asarray(batch.sh_amp_n)[pad] != 0.0)
-            for col in (np.asarray(batch.sh_ju)[pad], np.asarray(batch.sh_jl)[pad]):
-                for off in (0, 1):
-                    tool[gi[rows], np.minimum(col[rows, slots] + off, Nb - 1)] = True
-            for g in range(G):
-                starts, kinds = runs(curved[g], tool[g], Nb, None if helical is None else helical[g])
-                rs[g0 + g, :starts.size] = starts + t0
-                rk[g0 + g, :kinds.size] = kinds
-                nr[g0 + g] = kinds.size
+        for g in range(G):
+            t0 = int(top[g])
+            starts, kinds = runs(curved[g, t0:], tool[g, t0:], N - t0, None if helical is None else helical[g, t0:])
+            rs[g, :starts.size] = starts + t0
+            rk[g, :kinds.size] = kinds
+            nr[g] = kinds.size
         self.run_start.from_numpy(rs)
         self.run_kind.from_numpy(rk)
         self.n_runs.from_numpy(nr)
@@ -360,6 +361,29 @@ class CpuKernel:
             self.slide(g, p, r, ds, w0, v_old, nf, nf, mus, mud, inv_tau, tau, on, ton, ev, curved, mode, law)
         return d_right, w1
 
+    @ti.func
+    def ld_keep(self, g, ln, c: ti.template()):
+        return ti.Vector([self.keep[g, ln][c, j] for j in ti.static(range(LANES))])
+
+    @ti.func
+    def top_node(self, g, t0, inv_tau, tau, ton, ev, mode: ti.template(), law: ti.template()):
+        """The top node t0 of every lane, in place -> (its velocity, element t0's tension increment)."""
+        w0 = self.ld(g, t0, N_W)
+        d_right = self.ld(g, t0, N_EAH) * (self.ld(g, t0 + 1, N_W) - w0)
+        tn = self.ld(g, t0, N_TN0) + d_right
+        r = self.ld(g, t0, N_R0) + d_right + self.ld(g, t0, N_F)
+        v_old = self.ld(g, t0, N_V)
+        mus, mud = self.ld(g, t0, N_MUS), self.ld(g, t0, N_MUD)
+        hel = helical_force(tn, self.ld(g, t0, N_HC), tn <= self.ld(g, t0, N_HTHR))  # exact 0 when off
+        q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, t0, N_CM), self.ld(g, t0, N_INVD), tn,
+                                       self.ld(g, t0, N_KA), self.ld(g, t0, N_KP), self.ld(g, t0, N_LATS),
+                                       hel, mus, mud, law)
+        ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
+        self.record(g, t0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
+        self.st(g, t0, N_V, v_top)
+        self.st(g, t0, N_W, w0 + tau * v_top)
+        return v_top, d_right
+
     @ti.kernel
     def _advance(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, G: ti.i32, N: ti.i32, S: ti.i32, tau: ti.f64,
                  every: ti.i32, law: ti.template(), mode: ti.template(), fold: ti.template()):
@@ -373,7 +397,11 @@ class CpuKernel:
             wsuml, kmid = self.ld_ins(g, I_WSUML), self.ld_insi(g, J_KMID)
             nrun = self.n_runs[g]
             t0 = self.top[g]  # the group's top node (0 unless a launch of several node counts)
-            nb = N - t0  # the group's node count
+            tl = ti.Vector([self.top_l[g, ln] for ln in ti.static(range(LANES))])  # each lane's
+            lane = ti.Vector([ln for ln in ti.static(range(LANES))])
+            shorter = False
+            for ln in ti.static(range(LANES)):
+                shorter = shorter | (tl[ln] > t0)
             b = N - 1
             for kk in range(nsteps):
                 k = k0 + kk
@@ -384,21 +412,18 @@ class CpuKernel:
                     ton = on & (k < kev)  # eval steps go to the eval pair only; folded at the end
                 t = k * tau
                 self.tool_forces(g, t, S)
-                # top node: node t0 (a group of a shorter batch in a launch of several sits below t0 inert nodes)
-                w0 = self.ld(g, t0, N_W)
-                d_right = self.ld(g, t0, N_EAH) * (self.ld(g, t0 + 1, N_W) - w0)
-                tn = self.ld(g, t0, N_TN0) + d_right
-                r = self.ld(g, t0, N_R0) + d_right + self.ld(g, t0, N_F)
-                v_old = self.ld(g, t0, N_V)
-                mus, mud = self.ld(g, t0, N_MUS), self.ld(g, t0, N_MUD)
-                hel = helical_force(tn, self.ld(g, t0, N_HC), tn <= self.ld(g, t0, N_HTHR))  # exact 0 when off
-                q0, nf0, v_top = node_velocity(r, v_old, self.ld(g, t0, N_CM), self.ld(g, t0, N_INVD), tn,
-                                               self.ld(g, t0, N_KA), self.ld(g, t0, N_KP), self.ld(g, t0, N_LATS),
-                                               hel, mus, mud, law)
-                ff0 = friction_force(q0, v_top, mud * nf0, nf0, mus, mud, v_old, law)
-                self.record(g, t0, v_top, v_old, tn, ff0, nf0, inv_tau, ton, ev, mode, True)
-                self.st(g, t0, N_V, v_top)
-                self.st(g, t0, N_W, w0 + tau * v_top)
+                # top node: node t0, the group's; a lane whose instance is shorter (a launch of several node
+                # counts) has inert pad nodes above its own top node, which the interior loop passes
+                v_top, d_right = self.top_node(g, t0, inv_tau, tau, ton, ev, mode, law)
+                if shorter:
+                    for ln in range(LANES):
+                        p = self.top_l[g, ln]
+                        if p > t0:  # its top node's update, kept aside while the interior loop passes it
+                            old = self.nd[g, p]
+                            v_l, _ = self.top_node(g, p, inv_tau, tau, ton, ev, mode, law)
+                            self.keep[g, ln] = self.nd[g, p]
+                            self.nd[g, p] = old
+                            v_top = ti.select(lane == ln, v_l, v_top)
                 d_left = d_right
                 w_c = self.ld(g, t0 + 1, N_W)
                 # interior nodes, run by run
@@ -420,6 +445,14 @@ class CpuKernel:
                         for p in range(p0, p1):
                             d_left, w_c = self.interior(g, p, d_left, w_c, inv_tau, tau, on, ton, ev,
                                                         True, True, True, mode, law)
+                if shorter:  # the lanes' own top nodes (the interior loop took them for interior nodes)
+                    for ln in range(LANES):
+                        p = self.top_l[g, ln]
+                        if p > t0:
+                            m = lane == ln
+                            for c0 in ti.static(range(0, N_SLOTS, 16)):  # unrolled in pieces (as _put_nodes)
+                                for c in ti.static(range(c0, min(c0 + 16, N_SLOTS))):
+                                    self.st(g, p, c, ti.select(m, self.ld_keep(g, ln, c), self.ld(g, p, c)))
                 # bit node against the hole bottom (spec §5, §8)
                 tn = self.ld(g, b, N_TN0) + d_left
                 wb = self.ld(g, b, N_W)
@@ -451,14 +484,13 @@ class CpuKernel:
                     s = (k + 1) // every - s_base - 1
                     stuck = ti.Vector([0] * LANES)
                     for p in range(t0, N):
-                        stuck += ti.select(self.ld(g, p, N_V) == 0.0, 1, 0)
-                    w_top = self.ld(g, t0, N_W)
+                        stuck += ti.select((self.ld(g, p, N_V) == 0.0) & (p >= tl), 1, 0)
                     for ln in ti.static(range(LANES)):
                         i = g * LANES + ln
                         self.wob_n[i, s] = wob[ln]
                         self.top_velocity_m_s[i, s] = v_top[ln]
-                        self.top_displacement_m[i, s] = self.ins[g][I_U0, ln] + w_top[ln]
-                        self.stuck_fraction[i, s] = stuck[ln] / nb
+                        self.top_displacement_m[i, s] = self.ins[g][I_U0, ln] + self.nd[g, tl[ln]][N_W, ln]
+                        self.stuck_fraction[i, s] = stuck[ln] / (N - tl[ln])
             for ln in ti.static(range(LANES)):
                 self.ins[g][I_WSUM, ln] = wsum[ln]
                 self.ins[g][I_WSUM2, ln] = wsum2[ln]

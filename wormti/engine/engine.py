@@ -6,6 +6,7 @@
 """
 
 from collections.abc import Sequence
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -100,8 +101,13 @@ class Engine(CpuKernel, GpuKernel):
         self.run_start = ti.field(i32, shape=(cap_g, cap_n + 1))
         self.run_kind = ti.field(i32, shape=(cap_g, cap_n))
         self.n_runs = ti.field(i32, shape=cap_g)
+        self.top_l = ti.field(i32, shape=(cap_g, L))
+        """Per lane: its top node, the launch's node count N less its batch's N_b (0 for a batch alone)."""
         self.top = ti.field(i32, shape=cap_g)
-        """Per group: its top node, the launch's node count N less its batch's N_b (0 for a batch alone)."""
+        """Per group: the smallest of its lanes' top nodes (where its interior runs start)."""
+        self.keep = ti.Matrix.field(N_SLOTS, L, f64, shape=(cap_g, L))
+        """CPU kernel: the top node of a lane below its group's top, updated (column `lane`) while the interior
+        loop passes that node (`_advance`)."""
         for name in SERIES:
             setattr(self, name, ti.field(f64, shape=(cap_g * L, SAMPLES_PER_CHUNK)))
 
@@ -115,11 +121,12 @@ class Engine(CpuKernel, GpuKernel):
 
     def load_many(self, batches: Sequence[Batch]) -> None:
         """Load several batches of one launch (`launch_key` equal: time step, steps, output interval, law, fold)
-        that may differ in node count and shaker slots. Batch b takes whole groups of its own (dummy lanes: copies
-        of its first instance, never read back), so a group has one node count N_b: its nodes sit at the top of
-        the engine's N = max N_b, left-padded by top[g] = N - N_b inert nodes (zeros, never touched by the
-        kernels, which start a group at node top[g]); its shaker nodes shift by top[g]. One batch: top = 0, the
-        layout of a batch alone."""
+        that may differ in node count and shaker slots. Every instance's nodes sit at the bottom of the engine's
+        N = max N_b nodes (the bit at N - 1), left-padded by top = N - N_b inert nodes (zeros; `top_l` per lane,
+        `top` the group's smallest); its shaker nodes shift by top. Several batches: the instances are packed by
+        node count, deepest first, so a group's lanes differ little in N (the pad nodes of a shorter lane run
+        through the interior loop as inert nodes); dummy lanes copy a member of their group. One batch: the
+        layout of a batch alone (instances in order, top 0)."""
         batches = list(batches)
         if not batches:
             raise ValueError("load_many: no batch")
@@ -130,72 +137,99 @@ class Engine(CpuKernel, GpuKernel):
         L = LANES
         N = max(b.n_nodes for b in batches)
         S = max(b.n_shakers for b in batches)
-        sizes = [(b.n_instances + L - 1) // L for b in batches]
-        g0s = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-        G = int(g0s[-1])
+        counts = [b.n_instances for b in batches]
+        offs = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+        B = int(offs[-1])
+        G = (B + L - 1) // L
+        top_i = np.concatenate([np.full(b.n_instances, N - b.n_nodes, dtype=np.int64) for b in batches])
+        # slots -> instances: instance order (one batch), or by node count, deepest first; the last group's
+        # dummy lanes copy its first member (never read back)
+        order = np.arange(B) if len(batches) == 1 else np.argsort(top_i, kind="stable")
+        pad = np.concatenate([order, np.full(G * L - B, order[(G - 1) * L], dtype=np.int64)])
+        slot_of = np.empty(B, dtype=np.int64)
+        slot_of[order] = np.arange(B)
+
+        def lanes(a):
+            return to_lanes(a, pad, G)
+
+        def nodes(name):  # (B, N): every instance's node array at the bottom, zeros above its top
+            if len(batches) == 1:
+                return np.asarray(name(batches[0]))
+            out = np.zeros((B, N))
+            for b, o in zip(batches, offs):
+                out[o:o + b.n_instances, N - b.n_nodes:] = name(b)
+            return out
+
+        def flat(name):  # (B, ...) per instance
+            return np.concatenate([np.asarray(name(b)) for b in batches])
+
+        def shakers(name, fill=0.0):  # (B, S): every instance's shaker slots, unused ones `fill`
+            out = np.full((B, S), fill, dtype=np.asarray(name(batches[0])).dtype)
+            for b, o in zip(batches, offs):
+                out[o:o + b.n_instances, :b.n_shakers] = name(b)
+            return out
+
         nd = np.zeros((G, N, N_SLOTS, L))  # only the used part: an engine may be far larger than the batch
+        for slot, fn in ((N_INVD, lambda b: b.inv_d), (N_CM, lambda b: b.c_minus), (N_R0, lambda b: b.r0_n),
+                         (N_EAH, lambda b: b.ea_h), (N_TN0, lambda b: b.tn0_n), (N_KA, lambda b: b.ka),
+                         (N_KP, lambda b: b.kp), (N_LATS, lambda b: b.sign[:, None] * b.lat),
+                         (N_NF0, lambda b: np.abs(b.lat)), (N_MUDN, lambda b: b.mu_d * np.abs(b.lat)),
+                         (N_STKN, lambda b: b.mu_s * np.abs(b.lat) * STICK_FACTOR),
+                         (N_MUS, lambda b: b.mu_s), (N_MUD, lambda b: b.mu_d),
+                         (N_HTHR, lambda b: helical_threshold(b.tn0_n, b.helical_critical_n)),
+                         (N_HC, lambda b: b.helical_per_n2),
+                         (N_V, lambda b: np.repeat(np.asarray(b.v0_m_s, dtype=float)[:, None], b.n_nodes, axis=1))):
+            nd[:, :, slot] = lanes(nodes(fn))
         nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
+        self._put_nodes(nd)
+
         ins = np.zeros(self.ins.shape + (I_SLOTS, L))
+        # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
+        for slot, fn in ((I_MUS, lambda b: b.mu_s[:, 0]), (I_MUD, lambda b: b.mu_d[:, 0]),
+                         (I_ROP, lambda b: b.rop_m_s), (I_FREQ, lambda b: b.freq_hz), (I_U0, lambda b: b.u0_top_m)):
+            ins[:G, slot] = lanes(flat(fn))
         ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG
+        self.ins.from_numpy(ins)
         insi = np.zeros(self.insi.shape + (J_SLOTS, L), dtype=np.int32)
+        for slot, fn in ((J_KON, lambda b: b.k_on), (J_KEV, lambda b: b.k_eval), (J_KMID, lambda b: b.k_mid),
+                         (J_DIR, lambda b: b.dirichlet), (J_SHAPE, lambda b: b.shape)):
+            insi[:G, slot] = lanes(flat(fn))
+        self.insi.from_numpy(insi)
+
         sh = np.zeros(self.sh.shape + (4, L))
         shi = np.zeros(self.shi.shape + (2, L), dtype=np.int32)
-        top = np.zeros(self.top.shape, dtype=np.int32)
-        parts = []
-        for batch, g0, Gb in zip(batches, g0s[:-1], sizes):
-            B, Nb, Sb = batch.n_instances, batch.n_nodes, batch.n_shakers
-            gs, t0 = slice(g0, g0 + Gb), N - Nb
-            # pad to whole groups with copies of instance 0 (never read back)
-            pad = np.concatenate([np.arange(B), np.zeros(Gb * L - B, dtype=np.int64)])
-
-            def lanes(a, pad=pad, Gb=Gb):
-                return to_lanes(a, pad, Gb)
-
-            nf0 = np.abs(batch.lat)
-            for slot, arr in ((N_INVD, batch.inv_d), (N_CM, batch.c_minus), (N_R0, batch.r0_n), (N_EAH, batch.ea_h),
-                              (N_TN0, batch.tn0_n), (N_KA, batch.ka), (N_KP, batch.kp),
-                              (N_LATS, batch.sign[:, None] * batch.lat), (N_NF0, nf0),
-                              (N_MUDN, batch.mu_d * nf0), (N_STKN, batch.mu_s * nf0 * STICK_FACTOR),
-                              (N_MUS, batch.mu_s), (N_MUD, batch.mu_d),
-                              (N_HTHR, helical_threshold(batch.tn0_n, batch.helical_critical_n)),
-                              (N_HC, batch.helical_per_n2)):
-                nd[gs, t0:, slot] = lanes(arr)
-            nd[gs, t0:, N_V] = lanes(np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], Nb, axis=1))
-            # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
-            for slot, arr in ((I_MUS, batch.mu_s[:, 0]), (I_MUD, batch.mu_d[:, 0]), (I_ROP, batch.rop_m_s),
-                              (I_FREQ, batch.freq_hz), (I_U0, batch.u0_top_m)):
-                ins[gs, slot] = lanes(arr)
-            for slot, arr in ((J_KON, batch.k_on), (J_KEV, batch.k_eval), (J_KMID, batch.k_mid),
-                              (J_DIR, batch.dirichlet), (J_SHAPE, batch.shape)):
-                insi[gs, slot] = lanes(arr)
-            for slot, arr in ((H_FU, batch.sh_fu), (H_FL, batch.sh_fl), (H_AMP, batch.sh_amp_n),
-                              (H_DELAY, batch.sh_delay_s)):
-                sh[gs, :Sb, slot] = lanes(arr)
-            shi[gs, :Sb, K_JU] = lanes(np.asarray(batch.sh_ju) + t0)
-            shi[gs, :Sb, K_JL] = lanes(np.asarray(batch.sh_jl) + t0)
-            shi[gs, Sb:S] = t0  # unused slots (amplitude 0, an exact zero force) on the group's top node
-            top[gs] = t0
-            parts.append((batch, pad, int(g0), Gb, t0))
-        self._put_nodes(nd)
-        self.ins.from_numpy(ins)
-        self.insi.from_numpy(insi)
+        for slot, fn in ((H_FU, lambda b: b.sh_fu), (H_FL, lambda b: b.sh_fl), (H_AMP, lambda b: b.sh_amp_n),
+                         (H_DELAY, lambda b: b.sh_delay_s)):
+            sh[:G, :S, slot] = lanes(shakers(fn))
+        # shaker nodes below the instance's top; unused slots (amplitude 0: an exact zero force) on its top node
+        ju = shakers(lambda b: b.sh_ju, 0) + top_i[:, None]
+        jl = shakers(lambda b: b.sh_jl, 0) + top_i[:, None]
+        shi[:G, :S, K_JU] = lanes(ju)
+        shi[:G, :S, K_JL] = lanes(jl)
         self.sh.from_numpy(sh)
         self.shi.from_numpy(shi)
-        self.top.from_numpy(top)
+        tl = np.zeros(self.top_l.shape, dtype=np.int32)
+        tl[:G] = lanes(top_i)
+        self.top_l.from_numpy(tl)
+        tg = np.zeros(self.top.shape, dtype=np.int32)
+        tg[:G] = tl[:G].min(axis=1)
+        self.top.from_numpy(tg)
 
         if self.arch not in GPU_ARCHS:  # the GPU kernel has no node runs
-            self._load_runs(parts, N)
+            helical = nodes(lambda b: b.helical_per_n2)
+            self._load_runs(SimpleNamespace(ka=nodes(lambda b: b.ka), kp=nodes(lambda b: b.kp),
+                                            helical_per_n2=helical, sh_amp_n=shakers(lambda b: b.sh_amp_n),
+                                            sh_ju=ju, sh_jl=jl), pad, G, N, tg[:G])
 
-        self._parts = parts
+        self._rows = [slot_of[o:o + b.n_instances] for b, o in zip(batches, offs)]
+        self._tops = [N - b.n_nodes for b in batches]
         self._groups = G
-        last = parts[-1]
-        # instances (GPU blocks) to advance: every slot up to the last batch's last instance
-        self._dims = (last[2] * L + last[0].n_instances, N, S)
+        # instances (GPU blocks) to advance: every slot up to the last instance
+        self._dims = (B if len(batches) == 1 else G * L, N, S)
         batch = batches[0]
         self._law = LAWS[batch.law]
         self._tau, self._every = float(batch.time_step_s), int(batch.output_every)
-        kon = np.concatenate([np.asarray(b.k_on) for b in batches])
-        kev = np.concatenate([np.asarray(b.k_eval) for b in batches])
+        kon, kev = flat(lambda b: b.k_on), flat(lambda b: b.k_eval)
         # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
         self._fold = bool(np.all(kev >= kon))
         self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
@@ -249,7 +283,7 @@ class Engine(CpuKernel, GpuKernel):
             out.top_displacement_m[:, 0] = batch.u0_top_m
             out.stuck_fraction[:, 0] = np.asarray(batch.v0_m_s) == 0.0
             outs.append(out)
-        rows = [g0 * L + np.arange(b.n_instances) for b, _, g0, _, _ in self._parts]
+        rows = self._rows
         one = len(batches) == 1
         batch0 = batches[0]
         every = batch0.output_every
@@ -267,7 +301,7 @@ class Engine(CpuKernel, GpuKernel):
         nd = np.empty((G, N, N_SLOTS, L))
         self._get_nodes(nd)
         ins_all = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)
-        for (batch, _, _, _, t0), out, r in zip(self._parts, outs, rows):
+        for batch, out, r, t0 in zip(batches, outs, rows, self._tops):
             self._read_back(batch, out, nd, ins_all, r, t0)
         return outs
 
@@ -279,7 +313,7 @@ class Engine(CpuKernel, GpuKernel):
 
         def per_instance(x):  # (G, N, L) -> (B, N_b): the batch's slots, its own nodes
             x = np.moveaxis(x, -1, 1).reshape(G * L, N)
-            return np.ascontiguousarray(x[:B, t0:] if rows[0] == 0 and t0 == 0 else x[rows, t0:])
+            return np.ascontiguousarray(x[:B] if t0 == 0 and np.array_equal(rows, np.arange(B)) else x[rows, t0:])
 
         for name, slot in ACCUMULATORS.items():
             setattr(out, name, per_instance(nd[:, :, slot]))

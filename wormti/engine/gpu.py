@@ -82,7 +82,7 @@ class GpuKernel:
             cnt = ti.simt.block.SharedArray((1,), ti.i32)
             g = i // LANES
             ln = i % LANES
-            t0 = self.top[g]  # the instance's top node: nodes below it are a shorter batch's inert padding
+            t0 = self.top_l[g, ln]  # the instance's top node: nodes below it are a shorter batch's inert padding
             n = N - t0  # its node count; p below is its own node index, t0 + p the engine's
             inv_tau = 1.0 / tau
             rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
