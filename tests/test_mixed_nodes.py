@@ -121,3 +121,55 @@ def test_mixed_launch_refuses_different_time_steps():
                                       "numerics.time_step_s=0.00025"])[0]])
     with pytest.raises(ValueError, match="share time step"):
         run_raw_many([a, b])
+
+
+# ----------------------------------------------------------------------------- reach: one launch per search step
+
+LATERAL = ['well.profile="build"', "well.td_m=1500", "well.kickoff_m=300", "well.build_rate_deg_per_30m=10",
+           "well.landing_inc_deg=90", 'drilling.initial_state="sliding"', "drilling.initial_wob_n=5000",
+           'tools.arrangement="earthworm"', "tools.shaker_above_bit_m=[150, 400]", "tools.frequency_hz=30",
+           "tools.pressure_amplitude_pa=2e6", "tools.start_s=0.2", "numerics.node_spacing_m=20",
+           "numerics.time_step_s=2e-3", "numerics.duration_s=3", "numerics.settle_s=1",
+           "numerics.output_interval_s=0.02"]
+
+
+@pytest.mark.parametrize("helical", [False, True])
+def test_stacked_march_of_different_node_counts_is_each_own_march(helical):
+    """`Stacked.mixed`: one sliding march of grids of different node counts, each case's top force and element
+    tensions those of its own march bit for bit (helical contact included)."""
+    from wormti.limits.reach import Stacked, grids_at, with_friction
+
+    sets = [*LATERAL, 'friction.buckling_contact="helical"'] if helical else LATERAL
+    case = load_case(None, sets)[0]
+    depths = [1500.0, 1515.0, 2400.0, 900.0, 2400.0]
+    draws = [with_friction(case, mu) for mu in (0.2, 0.25, 0.3, 0.2, 0.35)]
+    cs, gs = [], []
+    for c, d in zip(draws, depths):
+        c1, g1 = grids_at([c], [d], None, tools=True)
+        cs.append(c1[0])
+        gs.append(g1[0])
+    assert len({g.n_nodes for g in gs}) == 4
+    wob = np.array([5e3, 2e4, 1e3, 3e5, 8e3])
+    st = Stacked.mixed(cs, gs)
+    te, top = st.march(wob)
+    for i in range(len(cs)):
+        te1, top1 = Stacked.of([cs[i]], [gs[i]]).march(wob[i:i + 1])
+        np.testing.assert_array_equal(top[i], top1[0])
+        np.testing.assert_array_equal(te[te.shape[0] - te1.shape[0]:, i], te1[:, 0])
+
+
+def test_reach_runs_each_search_step_as_one_launch():
+    """Two draws of different reach: every search step is one launch, its candidates on their own grids (several
+    node counts), each spacing at most the case's."""
+    from wormti.limits.reach import ReachRequest, reach, with_friction
+
+    case = load_case(None, LATERAL)[0]
+    cases = [with_friction(case, mu) for mu in (0.2, 0.3)]
+    res = reach(cases, ReachRequest(wob_target_n=5000.0, start_m=800, stop_m=6000), engine="reference")
+    assert res.batches == len(res.steps) >= 2
+    first = res.steps[0]
+    assert len(first["batches"]) == 1 and first["instances"] + first["batches"][0]["skipped"] == 2 * 4
+    rec = first["batches"][0]
+    assert rec["node_counts"] > 1 and rec["nodes"][0] < rec["nodes"][1]
+    assert rec["spacing_m"][1] <= case.numerics.node_spacing_m + 1e-9
+    assert np.all(res.reach_with_tools_m >= res.reach_without_tools_m)

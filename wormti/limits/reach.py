@@ -11,9 +11,10 @@ Reach = the largest bit depth at which sliding with the target WOB still needs a
   starts in steady sliding at the WOB W0(D) that the sliding march gives at that top force (so with the tools
   off the WOB stays W0: only the tools change it). The reach is the largest depth whose window-mean WOB
   reaches the target, searched between the reach without tools and the depth D0 where the string cannot
-  slide to bottom without tools. Each search step runs the candidates of every draw together, one batch per
-  node count (`group_candidates`): the engine needs one node count per batch, so a batch's instances share N
-  and each takes the spacing D / (N - 1), within `min_spacing_ratio`-1 of the case's.
+  slide to bottom without tools. Each search step runs the candidates of every draw together in one engine
+  launch (`simulate.simulate_many`), each candidate on its own grid (the case's node spacing, N = ceil(D / h) + 1,
+  the grid of `wormti td`): the engine takes batches of different node counts in one launch. Their W0 come
+  from one sliding march of all candidates (`Stacked.mixed`, each bit for bit its own grid's march).
 
 The case at depth D is the well extended (the top string section longer, the last hole section deeper) or
 tripped (`numerics.loadcases.trip`) to D, the tools kept at their distances above the bit.
@@ -67,7 +68,6 @@ class ReachRequest:
     refine_candidates: int = 3          # per draw in the later steps (around the secant root, +-tol apart)
     max_steps: int = 6                  # search steps (batches) with tools at most
     span_m: float | None = None         # first step's candidates: [qs reach, + span] (None: 25 % of it)
-    min_spacing_ratio: float = 0.85     # in one batch every spacing D / (N - 1) >= this x the case's
 
     def __post_init__(self) -> None:
         if not (self.wob_target_n > 0 and math.isfinite(self.wob_target_n)):
@@ -81,8 +81,6 @@ class ReachRequest:
             raise InputError(f"search steps must be >= 1 (got {self.max_steps})")
         if self.tolerance_m is not None and not self.tolerance_m > 0:
             raise InputError(f"the reach tolerance must be > 0 m (got {self.tolerance_m:g})")
-        if not 0 < self.min_spacing_ratio <= 1:
-            raise InputError("min_spacing_ratio must lie in (0, 1]")
 
 
 @dataclass(frozen=True)
@@ -101,7 +99,7 @@ class ReachResult:
     batches: int                            # engine launches
     instances: int                          # engine instances over all batches
     elapsed_s: float
-    steps: tuple[dict, ...] = ()            # per search step: batches, instances, node counts, seconds
+    steps: tuple[dict, ...] = ()            # per search step: its launch (node counts, instances, seconds)
 
     @property
     def gain_m(self) -> np.ndarray:
@@ -185,6 +183,37 @@ class Stacked:
     mu: np.ndarray         # (B, N) dynamic friction per node
     sign: np.ndarray       # (B,)
     helical: HelicalContact | None  # per node (B, N), zero where a case has no helical contact; None: none has
+    top: np.ndarray | None = None  # (B,) each case's top node: grids of different node counts (`mixed`); None: 0
+
+    @classmethod
+    def mixed(cls, cases: Sequence[Case], grids: Sequence[Grid]) -> Stacked:
+        """B cases on grids of any node counts, each at the bottom of N = the largest (its bit at N - 1), zeros
+        above its top node N - N_i (`statics.march`'s `top_node`): one march for all, each case's values those of
+        its own march bit for bit."""
+        n = max(g.n_nodes for g in grids)
+        one = cls.of(cases, grids) if len({g.n_nodes for g in grids}) == 1 else None
+        if one is not None:
+            return one
+
+        def pad(rows):
+            out = np.zeros((len(rows), n))
+            for i, r in enumerate(rows):
+                out[i, n - r.size:] = r
+            return out
+
+        parts = [cls.of([c], [g]) for c, g in zip(cases, grids)]
+        helical = None
+        if any(p.helical is not None for p in parts):
+            helical = HelicalContact(
+                critical_n=pad([np.zeros(g.n_nodes) if p.helical is None else p.helical.critical_n[0]
+                                for p, g in zip(parts, grids)]),
+                per_n2=pad([np.zeros(g.n_nodes) if p.helical is None else p.helical.per_n2[0]
+                            for p, g in zip(parts, grids)]))
+        grid = StackedGrid(*(pad([getattr(p.grid, k)[0] for p in parts])
+                             for k in ("gravity_n", "ka_cell", "kp_cell", "lateral_weight_n")))
+        return cls(grid=grid, drag_n=pad([p.drag_n[0] for p in parts]), mu=pad([p.mu[0] for p in parts]),
+                   sign=np.array([c.friction.sign for c in cases]), helical=helical,
+                   top=np.array([n - g.n_nodes for g in grids]))
 
     @classmethod
     def of(cls, cases: Sequence[Case], grids: Sequence[Grid]) -> Stacked:
@@ -202,9 +231,12 @@ class Stacked:
 
     def march(self, wob_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The sliding march (mu_d N and the drag uphole, `wob_n` (B,) at the bit) of the B cases at once ->
-        element tensions (N-1, B) and the top force (B,; -inf where it locks up)."""
+        element tensions (N-1, B; a case of fewer nodes in its last rows, zeros above) and the top force (B,;
+        -inf where it locks up)."""
         wob = np.broadcast_to(np.asarray(wob_n, dtype=float), self.sign.shape)
-        te, top = march(self.grid, self.mu, wob, self.sign, self.drag_n, self.helical)
+        te, top = march(self.grid, self.mu, wob, self.sign, self.drag_n, self.helical, self.top)
+        if self.top is not None:  # the columns above a case's top node are not its own: zero
+            te[np.arange(te.shape[1])[None, :] < self.top[:, None]] = 0.0
         return te.T, top
 
 
@@ -429,47 +461,56 @@ def group_candidates(depths_m: np.ndarray, case: Case, ratio: float, cfl: bool =
 
 def run_candidates(cases: Sequence[Case], depths_m: np.ndarray, request: ReachRequest, engine: str, arch: str,
                    threads: int | None, on_batch=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list]:
-    """Dynamic runs of `cases[i]` at `depths_m[i]` (flat, B), top force H_min - block weight, starting in steady
-    sliding at W0 -> (window-mean WOB (B,), limit-hit codes (B,) str or '', W0 (B,), steady (B,), batch records)."""
-    from ..simulate import simulate
+    """Dynamic runs of `cases[i]` at `depths_m[i]` (flat, B), each on its own grid (the case's node spacing, as
+    `wormti td`), top force H_min - block weight, starting in steady sliding at W0, all in one engine launch
+    (`simulate.simulate_many`: one batch per node count, the batches in one launch) -> (window-mean WOB (B,),
+    limit-hit codes (B,) str or '', W0 (B,), steady (B,), the launch's record)."""
+    from ..simulate import simulate_many
 
     b = len(cases)
     wob = np.full(b, np.nan)
-    w0 = np.zeros(b)
     steady = np.ones(b, dtype=bool)
     why = [""] * b
-    records = []
-    for n, ix in group_candidates(depths_m, cases[0], request.min_spacing_ratio):
-        cs, gs = grids_at([cases[i] for i in ix], depths_m[ix], n, tools=True)
-        st = Stacked.of(cs, gs)
-        top = np.array([request.min_hook_load_n - c.drilling.block_weight_n for c in cs])
-        w, lock = tools_off_wob_n(st, top, np.full(len(cs), request.wob_target_n))
-        w0[ix] = w
-        # where even W0 = 0 needs more push than the minimum hook load gives, the string cannot slide to bottom
-        # without the tools: the sliding protocol has no steady start there and the depth counts as not reached
-        live = [j for j in range(len(cs)) if w[j] > 0 and not lock[j]]
-        for j, i in enumerate(ix):
-            if j not in live:
-                wob[i], why[i] = 0.0, "helical_lockup" if lock[j] else "hook_load"
-        sec = 0.0
-        if live:
-            run = [dataclasses.replace(cs[j], drilling=dataclasses.replace(
-                cs[j].drilling, initial_state="sliding", initial_wob_n=float(w[j]), top_force_n=float(top[j])))
-                for j in live]
-            t0 = time.perf_counter()
-            res = simulate(run, engine=engine, arch=arch, threads=threads, baselines=False)
-            sec = time.perf_counter() - t0
+    cs, gs = [], []
+    for c, d in zip(cases, depths_m):
+        c1, g1 = grids_at([c], [d], None, tools=True)
+        cs.append(c1[0])
+        gs.append(g1[0])
+    st = Stacked.mixed(cs, gs)  # W0 of every candidate in one march (each on its own grid)
+    top = np.array([request.min_hook_load_n - c.drilling.block_weight_n for c in cs])
+    w0, lock = tools_off_wob_n(st, top, np.full(b, request.wob_target_n))
+    # where even W0 = 0 needs more push than the minimum hook load gives, the string cannot slide to bottom
+    # without the tools: the sliding protocol has no steady start there and the depth counts as not reached
+    live = [j for j in range(b) if w0[j] > 0 and not lock[j]]
+    for j in range(b):
+        if j not in live:
+            wob[j], why[j] = 0.0, "helical_lockup" if lock[j] else "hook_load"
+    groups: dict[int, list[int]] = {}
+    for j in live:
+        groups.setdefault(gs[j].n_nodes, []).append(j)
+    sec = 0.0
+    if live:
+        run = {j: dataclasses.replace(cs[j], drilling=dataclasses.replace(
+            cs[j].drilling, initial_state="sliding", initial_wob_n=float(w0[j]), top_force_n=float(top[j])))
+            for j in live}
+        t0 = time.perf_counter()
+        results = simulate_many([[run[j] for j in ix] for ix in groups.values()], engine=engine, arch=arch,
+                                threads=threads, baselines=False)
+        sec = time.perf_counter() - t0
+        for ix, res in zip(groups.values(), results):
             mean = np.asarray(res.data["wob_mean_n"], dtype=float)
             load = np.maximum(np.asarray(res.data["max_tension_n"]), -np.asarray(res.data["min_tension_n"]))
-            for r, j in enumerate(live):
-                i = ix[j]
-                wob[i] = mean[r]
-                steady[i] = bool(res.data["steady"][r] == 1)
-                why[i] = "yield" if np.any(load[r] > yield_force_per_node_n(cs[j], gs[j])) else ""
-        records.append({"nodes": int(n), "instances": len(live), "skipped": len(ix) - len(live), "seconds": sec,
-                        "spacing_m": [float(depths_m[ix].min() / (n - 1)), float(depths_m[ix].max() / (n - 1))]})
-        if on_batch is not None:
-            on_batch()
+            for r, j in enumerate(ix):
+                wob[j] = mean[r]
+                steady[j] = bool(res.data["steady"][r] == 1)
+                why[j] = "yield" if np.any(load[r] > yield_force_per_node_n(cs[j], gs[j])) else ""
+    nodes = sorted(groups)
+    spacing = [float(depths_m[j] / (gs[j].n_nodes - 1)) for j in live]
+    records = [{"nodes": [nodes[0], nodes[-1]] if nodes else [], "node_counts": len(nodes),
+                "instances": len(live), "skipped": b - len(live), "seconds": sec,
+                "spacing_m": [min(spacing), max(spacing)] if spacing else []}]
+    if on_batch is not None:
+        on_batch()
     return wob, np.array(why, dtype=object), w0, steady, records
 
 
@@ -688,8 +729,8 @@ def plan_text(cases: Sequence[Case], request: ReachRequest) -> list[str]:
     if c0.tools.active:
         lines.append(f"tools      up to {request.max_steps} search steps: the first one batch of {request.candidates} "
                      f"candidates x {len(cases)} draws = {request.candidates * len(cases)} instances, the later "
-                     f"ones {request.refine_candidates} x the draws not yet within the tolerance (a step splits "
-                     f"where one node count cannot hold its depths), {n.n_steps} time steps of {n.time_step_s:g} s")
+                     f"ones {request.refine_candidates} x the draws not yet within the tolerance (each candidate on "
+                     f"its own grid, one engine launch per step), {n.n_steps} time steps of {n.time_step_s:g} s")
     else:
         lines.append("tools      none in the case: the reach with tools is not searched")
     return lines

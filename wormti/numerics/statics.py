@@ -124,7 +124,7 @@ class StackedGrid:
 
 def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: float | np.ndarray = 1.0,
           drag_force_n: np.ndarray | None = None,
-          helical: HelicalContact | None = None) -> tuple[np.ndarray, np.ndarray]:
+          helical: HelicalContact | None = None, top_node: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The discrete equilibrium `T_{p-1/2} = T_{p+1/2} + g^p - mu_p N_p - D_p`, marched from the bit to the top
     for B instances on one grid (or on B grids of one node count, `StackedGrid`) at once (iterating each node to
     round-off where N_p depends on T). Every per-node input is (N,) or (B, N), `sign` a number or (B,).
@@ -138,7 +138,12 @@ def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: flo
     `helical` (None: no helical contact, the march as before bit for bit): Mitchell's helical contact added to
     N_p where a node's compression reaches its critical value. An instance whose march locks up (a node's
     fixed point runs off to -inf, or does not converge in HELICAL_ITERATIONS) gets -inf for every element from
-    there up and for its top force: test with `locked_up(top)`, locate with `lockup_md_m`."""
+    there up and for its top force: test with `locked_up(top)`, locate with `lockup_md_m`.
+
+    `top_node` (B,) int (None: 0): grids of different node counts, each at the bottom of the N columns (the bit at
+    N - 1) below top_node[i] unused columns (zeros): instance i's top force is taken at its node top_node[i], its
+    element tensions are te[i, top_node[i]:], each as its own march's, bit for bit (the columns above are not
+    meaningful)."""
     n = grid.n_nodes
     wob = np.asarray(wob_n, dtype=float)
     b = wob.size
@@ -212,12 +217,26 @@ def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: flo
 
     # bit node: -T_last + g - WOB0 - mu N(T_last) - D = 0
     te[:, -1] = solve(n - 1, lambda t: g[-1] - wob - mu[-1] * n_at(n - 1, t) - d[-1], -wob)
+    tops = None if top_node is None else np.asarray(top_node)
+    early = np.zeros(b) if tops is not None else None  # the top force of an instance whose top node is p > 0
+    early_locked = np.zeros(b, dtype=bool)
+
+    def top_force(p):
+        with np.errstate(over="ignore", invalid="ignore"):
+            t0 = ahead(te[:, p])
+            return t0 + g[p] - mu[p] * n_at(p, t0) - d[p]
+
     for p in range(n - 2, 0, -1):
+        if tops is not None and np.any(tops == p):
+            here = tops == p
+            early[here] = top_force(p)[here]
+            early_locked[here] = locked[here]
         tp = ahead(te[:, p])
         te[:, p - 1] = solve(p, lambda t, tp=tp, p=p: tp + g[p] - mu[p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
-    with np.errstate(over="ignore", invalid="ignore"):
-        t0 = ahead(te[:, 0])
-        top = t0 + g[0] - mu[0] * n_at(0, t0) - d[0]
+    top = top_force(0)
+    if tops is not None and np.any(tops > 0):
+        top = np.where(tops > 0, early, top)
+        locked[:] = np.where(tops > 0, early_locked, locked)
     if hc is not None:
         top = np.where(locked | ~np.isfinite(top), -np.inf, top)
     return te, top
