@@ -77,6 +77,14 @@ SCRIPT = textwrap.dedent("""
         report["checks"].append({{"law": law, "permutation_identical": all(
             np.array_equal(getattr(flipped, n), np.asarray(getattr(gpu, n))[perm]) for n in arrays),
             "alone_identical": all(np.array_equal(getattr(alone, n)[0], getattr(gpu, n)[2]) for n in arrays)}})
+    # batches of different node counts in one launch (tests/test_mixed_nodes.py): each as its batch alone
+    from wormti.simulate import run_raw_many
+    from test_mixed_nodes import batches
+    bs = batches("stick_slip")
+    many = run_raw_many(bs, "taichi", arch)
+    report["checks"].append({{"mixed_identical": all(
+        np.array_equal(getattr(m, f.name), getattr(run_raw(x, "taichi", arch), f.name))
+        for m, x in zip(many, bs) for f in fields(m))}})
     # `wormti run` end to end on this arch (results file, provenance), against the reference's summary
     import tempfile
     from click.testing import CliRunner
@@ -145,6 +153,8 @@ def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
                 # lavapipe neither fuses nor reorders, and the tools-off instance uses no sine: the kernel does
                 # the reference's arithmetic in its order, bit for bit
                 assert check["tools_off_identical"], check
+        elif "mixed_identical" in check:  # node counts mixed in one launch: each batch as alone
+            assert check["mixed_identical"], check
         else:  # blocks are independent: batch invariance
             assert check["permutation_identical"] and check["alone_identical"], check
 

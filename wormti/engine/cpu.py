@@ -32,6 +32,13 @@ Speed measures (each keeps the result bit-identical):
   away velocity, see there);
 - max/min of the accumulators as a plain compare-select (no NaN fix-up), the stuck count only at output
   samples, the tool forces (one sin per shaker and step) computed once per step.
+
+Several node counts in one launch (`Engine.load_many`): every lane's instance sits at the bottom of the launch's N
+nodes (the bit at N - 1) below its top node `top_l` (inert zero nodes above it); a group starts at its lanes'
+smallest top `top[g]`. A lane whose top node lies deeper (a shorter string packed with longer ones) has that node
+updated by the top-node code at its own index, kept aside in `keep` while the interior loop passes it (the loop's
+carry out of it, d_right and the old w, is the top node's own) and put back after the loop: bit for bit its batch
+alone. A group of one node count (every batch alone) skips all of that on one scalar test per step.
 """
 
 import numpy as np

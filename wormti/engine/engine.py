@@ -1,7 +1,9 @@
 """The host side of the Taichi engine: fields sized for a batch, loading, chunked runs, reading back.
 
 `Engine` holds the fields and mixes in the two kernels over them: `CpuKernel._advance` (cpu.py) and
-`GpuKernel._advance_block` (gpu.py, cuda and vulkan). An engine is built for the runtime's arch
+`GpuKernel._advance_block` (gpu.py, cuda and vulkan). One launch may hold several batches of different node
+counts (`run_batches`, `Engine.run_many`): each instance at the bottom of the launch's nodes below its own top
+node, each batch's outputs those of the batch alone. An engine is built for the runtime's arch
 (`backend.RUNTIME`), which also keeps the compiled engines (`engine_for`). No I/O here.
 """
 
@@ -380,8 +382,8 @@ def launch_key(batch: Batch) -> tuple:
 
 
 def launch_slots(batches: Sequence[Batch]) -> int:
-    """Instance slots of one launch of `batches`: each batch in whole groups of LANES."""
-    return sum((b.n_instances + LANES - 1) // LANES for b in batches) * LANES
+    """Instance slots of one launch of `batches`: their instances packed in whole groups of LANES."""
+    return (sum(b.n_instances for b in batches) + LANES - 1) // LANES * LANES
 
 
 def run_batches(batches: Sequence[Batch], progress=None, runtime: backend.Runtime | None = None
