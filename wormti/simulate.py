@@ -104,9 +104,14 @@ def simulate_many(groups: Sequence[Sequence[Case]], engine: str = "taichi", arch
         for i, raw in zip(ix, raws):
             batch, index = built[i]
             res = Results.from_raw(batch, raw, index, elapsed_s=elapsed, arch=label)
-            warn_unsteady(res)
             warn_yield(res, batch)
             out[i] = res
+        # one UnsteadyWarning for the launch (its batches share the duration)
+        res = [out[i] for i in ix]
+        steady = np.concatenate([r.data["steady"][r.data["is_baseline"] == 0] != 0 for r in res])
+        msg = unsteady_message(steady, float(res[0].time_s[-1]))
+        if msg:
+            warnings.warn(msg, UnsteadyWarning, stacklevel=2)
     return out
 
 
