@@ -159,17 +159,25 @@ def test_stacked_march_of_different_node_counts_is_each_own_march(helical):
 
 
 def test_reach_runs_each_search_step_as_one_launch():
-    """Two draws of different reach: every search step is one launch, its candidates on their own grids (several
-    node counts), each spacing at most the case's."""
+    """Four draws of different reach: every search step is one launch, its candidates on their own grids (several
+    node counts, each spacing at most the case's), and the reaches those of the previous version (a step as
+    batches of one node count, spacings within 0.85-1.0 of the case's; measured with it at commit 3891a08: 2971.4,
+    2210.8, 1762.7, 1456.6 m) within one node spacing (20 m, the search's tolerance): the candidates' grids
+    changed, which moves a window-mean WOB by up to ~1 kN and a reach by up to about one spacing
+    (docs/reach.md, the fixed node count check). Measured: 2971.4, 2213.8, 1762.7, 1456.6 m."""
     from wormti.limits.reach import ReachRequest, reach, with_friction
 
     case = load_case(None, LATERAL)[0]
-    cases = [with_friction(case, mu) for mu in (0.2, 0.3)]
-    res = reach(cases, ReachRequest(wob_target_n=5000.0, start_m=800, stop_m=6000), engine="reference")
+    cases = [with_friction(case, mu) for mu in (0.15, 0.2, 0.25, 0.3)]
+    res = reach(cases, ReachRequest(wob_target_n=5000.0, start_m=800, stop_m=8000), engine="reference")
     assert res.batches == len(res.steps) >= 2
+    h = case.numerics.node_spacing_m
+    for step in res.steps:
+        (rec,) = step["batches"]
+        assert rec["node_counts"] > 1 and rec["nodes"][0] < rec["nodes"][1]
+        assert 0.97 * h < rec["spacing_m"][0] <= rec["spacing_m"][1] <= h + 1e-9  # D / ceil(D / h), D > 1 km
     first = res.steps[0]
-    assert len(first["batches"]) == 1 and first["instances"] + first["batches"][0]["skipped"] == 2 * 4
-    rec = first["batches"][0]
-    assert rec["node_counts"] > 1 and rec["nodes"][0] < rec["nodes"][1]
-    assert rec["spacing_m"][1] <= case.numerics.node_spacing_m + 1e-9
+    assert first["instances"] + first["batches"][0]["skipped"] == 4 * 4
+    np.testing.assert_allclose(res.reach_with_tools_m, [2971.4, 2210.8, 1762.7, 1456.6], rtol=0, atol=h)
+    np.testing.assert_allclose(res.reach_without_tools_m, [2826.6, 2103.4, 1677.7, 1400.3], rtol=0, atol=0.1)
     assert np.all(res.reach_with_tools_m >= res.reach_without_tools_m)
