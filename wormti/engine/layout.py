@@ -174,8 +174,10 @@ def batch_bytes(n_instances: int, n_nodes: int, n_samples: int, n_shakers: int =
     copies of the node slots (load and read-back), and the host's arrays of inputs and outputs."""
     cap_b, cap_n, cap_s = engine_capacity(n_instances, n_nodes, n_shakers)
     groups = -(-cap_b // LANES) * LANES
-    # node slots, the CPU kernel's node runs (2 int32 ~ 1 float64 per node), instance and shaker slots, series
-    per_instance = N_SLOTS * cap_n + cap_n + I_SLOTS + J_SLOTS + 7 * cap_s + len(SERIES) * SAMPLES_PER_CHUNK
+    # node slots, the CPU kernel's node runs (2 int32 ~ 1 float64 per node), instance and shaker slots, series,
+    # and for launches of several node counts each lane's top node and its node slots kept aside (`Engine.keep`)
+    per_instance = (N_SLOTS * cap_n + cap_n + I_SLOTS + J_SLOTS + 7 * cap_s + len(SERIES) * SAMPLES_PER_CHUNK
+                    + N_SLOTS + 1)
     engine = 8 * groups * per_instance
     staging = 2 * 8 * N_SLOTS * n_nodes
     host = 8 * (HOST_NODE_ARRAYS * n_nodes + HOST_SERIES_COPIES * len(SERIES) * n_samples)
