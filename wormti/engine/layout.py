@@ -150,12 +150,12 @@ def to_lanes(a, pad: np.ndarray, G: int) -> np.ndarray:
     return np.moveaxis(a.reshape(G, LANES, *a.shape[1:]), 1, -1)
 
 
-def tension_extreme(x: np.ndarray, tn0: np.ndarray, B: int, init: float) -> np.ndarray:
-    """A tension extreme (B, N) from its slot (G, N, L): the interior nodes hold the extreme of
-    ds = d_left + d_right, whose tension tn0 + 0.5 ds (the kernel's arithmetic, monotone in ds) is the
-    extreme tension bit for bit; the end nodes hold the tension itself; `init` marks no step recorded."""
-    G, N, L = x.shape
-    x = np.ascontiguousarray(np.moveaxis(x, -1, 1).reshape(G * L, N)[:B])
+def tension_extreme(x: np.ndarray, tn0: np.ndarray, init: float) -> np.ndarray:
+    """A tension extreme (B, N) from its slot's values per instance (B, N, its own nodes): the interior nodes hold
+    the extreme of ds = d_left + d_right, whose tension tn0 + 0.5 ds (the kernel's arithmetic, monotone in ds) is
+    the extreme tension bit for bit; the end nodes hold the tension itself; `init` marks no step recorded."""
+    x = np.array(x, dtype=float)
+    N = x.shape[1]
     inner = x[:, 1:N - 1]
     x[:, 1:N - 1] = np.where(inner == init, init, tn0[:, 1:N - 1] + 0.5 * inner)
     return x
@@ -183,8 +183,10 @@ def batch_bytes(n_instances: int, n_nodes: int, n_samples: int, n_shakers: int =
     copies of the node slots (load and read-back), and the host's arrays of inputs and outputs."""
     cap_b, cap_n, cap_s = engine_capacity(n_instances, n_nodes, n_shakers)
     groups = -(-cap_b // LANES) * LANES
-    # node slots, the CPU kernel's node runs (2 int32 ~ 1 float64 per node), instance and shaker slots, series
-    per_instance = N_SLOTS * cap_n + cap_n + I_SLOTS + J_SLOTS + 7 * cap_s + len(SERIES) * SAMPLES_PER_CHUNK
+    # node slots, the CPU kernel's node runs (2 int32 ~ 1 float64 per node), instance and shaker slots, series,
+    # and for launches of several node counts each lane's top node and its node slots kept aside (`Engine.keep`)
+    per_instance = (N_SLOTS * cap_n + cap_n + I_SLOTS + J_SLOTS + 7 * cap_s + len(SERIES) * SAMPLES_PER_CHUNK
+                    + N_SLOTS + 1)
     engine = 8 * groups * per_instance
     staging = 2 * 8 * N_SLOTS * n_nodes
     host = 8 * (HOST_NODE_ARRAYS * n_nodes + HOST_SERIES_COPIES * len(SERIES) * n_samples)
