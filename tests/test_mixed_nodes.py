@@ -158,6 +158,7 @@ def test_stacked_march_of_different_node_counts_is_each_own_march(helical):
         np.testing.assert_array_equal(te[te.shape[0] - te1.shape[0]:, i], te1[:, 0])
 
 
+@pytest.mark.slow  # ~25 s on 2 cores; tests/test_reach.py checks one launch per step in the default suite
 def test_reach_runs_each_search_step_as_one_launch():
     """Four draws of different reach: every search step is one launch, its candidates on their own grids (several
     node counts, each spacing at most the case's), and the reaches those of the previous version (a step as

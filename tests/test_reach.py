@@ -225,7 +225,7 @@ def test_quasi_static_reach_ends_at_helical_lockup():
 
 
 def test_monte_carlo_candidates_of_a_step_share_one_batch():
-    """Draws of similar reach: step 1 runs draws x K candidates as one batch of one node count."""
+    """Draws of similar reach: step 1 runs draws x K candidates as one engine launch."""
     from wormti.limits.reach import with_friction
 
     cases = [with_friction(lateral(), mu) for mu in (0.25, 0.26)]
