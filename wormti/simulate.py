@@ -58,15 +58,20 @@ def run_raw_many(batches: Sequence[Batch], engine: str = "taichi", arch: str = "
     return run_batches(batches, cb)
 
 
-def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
-             progress: ProgressFn | None = None, baselines: bool = True) -> Results:
-    """Simulate one or many cases in one batch (plus baselines) -> Results with an `instance` axis."""
-    cases = [cases] if isinstance(cases, Case) else list(cases)
+def _batch_of(cases: list[Case], baselines: bool) -> tuple[Batch, np.ndarray]:
+    """The batch of `cases` (followed by their tools-off baselines if `baselines`) and each instance's baseline."""
     if baselines:
         allc, flags, index = with_baselines(cases)
     else:
         allc, flags, index = cases, [False] * len(cases), np.arange(len(cases))
-    batch = build_batch(allc, flags)
+    return build_batch(allc, flags), index
+
+
+def simulate(cases: Case | Sequence[Case], engine: str = "taichi", arch: str = "cpu", threads: int | None = None,
+             progress: ProgressFn | None = None, baselines: bool = True) -> Results:
+    """Simulate one or many cases in one batch (plus baselines) -> Results with an `instance` axis."""
+    cases = [cases] if isinstance(cases, Case) else list(cases)
+    batch, index = _batch_of(cases, baselines)
     t0 = time.perf_counter()
     raw = run_raw(batch, engine, arch, threads, progress)
     elapsed = time.perf_counter() - t0
@@ -86,12 +91,7 @@ def simulate_many(groups: Sequence[Sequence[Case]], engine: str = "taichi", arch
 
     built = []
     for cases in groups:
-        cases = list(cases)
-        if baselines:
-            allc, flags, index = with_baselines(cases)
-        else:
-            allc, flags, index = cases, [False] * len(cases), np.arange(len(cases))
-        built.append((build_batch(allc, flags), index))
+        built.append(_batch_of(list(cases), baselines))
     launches: dict[tuple, list[int]] = {}
     for i, (b, _) in enumerate(built):
         launches.setdefault(launch_key(b), []).append(i)

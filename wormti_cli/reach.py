@@ -135,7 +135,8 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
                 fail(f"{path!r}: the file must end in {', '.join(kinds)}")
             check_writable(path)
     if dry_run:
-        lines = plan_text(cases, req)
+        lu, lf = display_unit("m", unit_system)
+        lines = plan_text(cases, req, lambda m: f"{m * lf:.6g} {lu}")
         if as_json:
             emit_json({"dry_run": True, "plan": lines})
         else:

@@ -237,7 +237,7 @@ class Engine(CpuKernel, GpuKernel):
         self._tau, self._every = float(batch.time_step_s), int(batch.output_every)
         kon, kev = flat(lambda b: b.k_on), flat(lambda b: b.k_eval)
         # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
-        self._fold = bool(np.all(kev >= kon))
+        self._fold = next(iter(keys))[-1]  # launch_key's fold: every batch of the launch has the same
         self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
 
     def advance(self, k0: int, nsteps: int) -> None:

@@ -717,13 +717,14 @@ def reach(cases: Case | Sequence[Case], request: ReachRequest, tools: bool = Tru
         instances=sum(s["instances"] for s in steps), elapsed_s=time.perf_counter() - t0, steps=tuple(steps))
 
 
-def plan_text(cases: Sequence[Case], request: ReachRequest) -> list[str]:
-    """The planned search, one line each (for --dry-run): range, tolerance, steps and instances per step."""
+def plan_text(cases: Sequence[Case], request: ReachRequest, length=lambda m: f"{m:g} m") -> list[str]:
+    """The planned search, one line each (for --dry-run): range, tolerance, steps and instances per step.
+    `length(m)`: a length as shown (the CLI's display units)."""
     c0 = cases[0]
     start, stop = search_range_m(c0, request)
     tol = request.tolerance_m or c0.numerics.node_spacing_m
     n = c0.numerics
-    lines = [f"search     {start:g} .. {stop:g} m, tolerance {tol:g} m, {len(cases)} friction draw(s)",
+    lines = [f"search     {length(start)} .. {length(stop)}, tolerance {length(tol)}, {len(cases)} friction draw(s)",
              f"no tools   a scan of {5 if len(cases) == 1 else 33} depths (one march of all draws each), then "
              "per draw the interpolated root checked at +-tol/2 (marches of one node count)"]
     if c0.tools.active:
