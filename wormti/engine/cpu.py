@@ -37,7 +37,10 @@ Speed measures (each keeps the result bit-identical):
 - the friction applied comes from the stick-slip decision's own masks (`friction_stick_slip_ff`), the window's
   helical step count is loaded and stored only when some lane reaches the limit, the acceleration accumulators
   hold the velocity change (scaled by 1/tau on the host), and a curved node's held test reads its
-  (mu_s (1 + tol))^2 margin from a slot (N_C2M).
+  (mu_s (1 + tol))^2 margin from a slot (N_C2M);
+- the node field is two nested dense levels (`Engine.__init__`), so a node's address is a pointer step, not a
+  32-bit index times the node stride (five instructions less per node); the two loops LLVM would then vectorise
+  across nodes, with gathers that are far slower here (the frictionless body, the stuck count), are kept scalar.
 
 Several node counts in one launch (`Engine.load_many`): every lane's instance sits at the bottom of the launch's N
 nodes (the bit at N - 1) below its top node `top_l` (inert zero nodes above it); a group starts at its lanes'
@@ -468,9 +471,13 @@ class CpuKernel:
                             d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
                                                         True, True, False, mode, law)
                     elif kind == RUN_FREE:
-                        for p in range(p0, p1):
+                        # its bound re-read from memory, so LLVM cannot count the loop: it would vectorise the
+                        # branch-free body across nodes, with gathers (4 lanes x 4 nodes), far slower
+                        p = p0
+                        while p < self.run_start[g, ri + 1]:
                             d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
                                                         False, False, False, mode, law, True)
+                            p += 1
                     else:  # RUN_ALL: helical contact (engineering.md §14)
                         for p in range(p0, p1):
                             d_left, w_c = self.interior(g, p, d_left, w_c, tau, on, ton, ev,
@@ -512,9 +519,9 @@ class CpuKernel:
                 wsuml = wsuml + ti.select(k >= kmid, wob, 0.0)  # kmid >= kev: inside the window in any mode
                 if (k + 1) % every == 0:
                     s = (k + 1) // every - s_base - 1
-                    stuck = ti.Vector([0] * LANES)
-                    for p in range(t0, N):
-                        stuck += ti.select((self.ld(g, p, N_V) == 0.0) & (p >= tl), 1, 0)
+                    stuck = ti.Vector([0.0] * LANES)  # a float sum (exact here) is an ordered reduction: LLVM keeps
+                    for p in range(t0, N):  # this loop scalar, not vectorised across nodes with gathers
+                        stuck += ti.select((self.ld(g, p, N_V) == 0.0) & (p >= tl), 1.0, 0.0)
                     for ln in ti.static(range(LANES)):
                         i = g * LANES + ln
                         self.wob_n[i, s] = wob[ln]

@@ -96,7 +96,13 @@ class Engine(CpuKernel, GpuKernel):
         L = LANES
         self.cap_g = cap_g = (cap_b + L - 1) // L
         f64, i32 = ti.f64, ti.i32
-        self.nd = ti.Matrix.field(N_SLOTS, L, f64, shape=(cap_g, cap_n))
+        # two nested dense levels (groups, then nodes), not one of shape (G, N): a 2-D dense linearises g N + p in
+        # 32 bits, which costs the CPU kernel a sign extension and a multiply per node address; at the node level
+        # the index is the loop's own, so LLVM steps a pointer. The memory layout is the same.
+        self.nd = ti.Matrix.field(N_SLOTS, L, f64)
+        fields = ti.FieldsBuilder()
+        fields.dense(ti.i, cap_g).dense(ti.j, cap_n).place(self.nd)
+        self._nd_tree = fields.finalize()
         self.ins = ti.Matrix.field(I_SLOTS, L, f64, shape=cap_g)
         self.insi = ti.Matrix.field(J_SLOTS, L, i32, shape=cap_g)
         self.sh = ti.Matrix.field(4, L, f64, shape=(cap_g, cap_s))
