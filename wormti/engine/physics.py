@@ -47,14 +47,8 @@ def friction_stick_slip(q, mudn, stickn, v_old, invd):
     stickn = mu_s N (1 + tol). Sliding on (sign kept): (q -/+ mu_d N) invd; otherwise stick, or break
     away against q. Equal, bit for bit, to (q - mu_d N sgn(v_old)) invd etc. (sgn = +-1 is exact).
     """
-    a = (q - mudn) * invd
-    b = (q + mudn) * invd
-    # a > 0 implies q > 0 and b >= a (mu_d N >= 0, rounding is monotone), b < 0 implies q < 0: in both
-    # cases the kept sliding velocity is select(q > 0, a, b); otherwise break away (same value) or stick
-    # keep: v_old > 0 and a > 0, or v_old < 0 and b < 0 (the state is finite: min/max need no NaN care)
-    keep = (vmin(v_old, a) > 0.0) | (vmax(v_old, b) < 0.0)
-    vb = ti.select(q > 0.0, a, b)
-    return ti.select(keep | (ti.abs(q) > stickn), vb, 0.0)
+    v_new, _ = friction_stick_slip_ff(q, mudn, stickn, v_old, invd)  # the friction applied is not formed
+    return v_new
 
 
 @ti.func
@@ -66,6 +60,9 @@ def friction_stick_slip_ff(q, mudn, stickn, v_old, invd):
     unless (q -+ mu_d N) invd underflows to zero (|q -+ mu_d N| < 1e-300 N)."""
     a = (q - mudn) * invd
     b = (q + mudn) * invd
+    # a > 0 implies q > 0 and b >= a (mu_d N >= 0, rounding is monotone), b < 0 implies q < 0: in both
+    # cases the kept sliding velocity is select(q > 0, a, b); otherwise break away (same value) or stick
+    # keep: v_old > 0 and a > 0, or v_old < 0 and b < 0 (the state is finite: min/max need no NaN care)
     keep = (vmin(v_old, a) > 0.0) | (vmax(v_old, b) < 0.0)
     qpos = q > 0.0
     moving = keep | (ti.abs(q) > stickn)
