@@ -39,9 +39,9 @@ ROOMS = {"taichi": ("wormti.engine",), "h5py": ("wormti.io",), "matplotlib": ("w
 @functools.cache
 def _modules() -> dict[str, Path]:
     out = {}
-    for pkg in ("wormti", "wormti_paper", "wormti_cli"):
-        for p in (ROOT / pkg).rglob("*.py"):
-            parts = list(p.relative_to(ROOT).with_suffix("").parts)
+    for pkg, folder in (("wormti", "wormti"), ("wormti_paper", "wormti_paper"), ("wormti_cli", "cli")):
+        for p in (ROOT / folder).rglob("*.py"):
+            parts = [pkg, *p.relative_to(ROOT / folder).with_suffix("").parts]
             if parts[-1] == "__init__":
                 parts = parts[:-1]
             out[".".join(parts)] = p
@@ -222,3 +222,13 @@ def test_no_import_cycles():
         if v not in index:
             visit(v)
     assert not cycles, cycles
+
+
+def test_pyproject_lists_every_package():
+    """pyproject.toml lists the packages (the CLI's folder cli/ is mapped to wormti_cli): none may be missing."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {m for m, p in _modules().items() if p.name == "__init__.py" or p.parent.name == "viz"}
+    found = {m if (_modules()[m].name == "__init__.py") else m.rpartition(".")[0] for m in found}
+    assert found == listed
