@@ -171,9 +171,10 @@ def test_every_case_file_loads(path):
     assert case.name == Path(path).stem
 
 
-def test_the_readmes_case_and_sweep_examples_load(tmp_path):
-    """Every TOML example in README.md is real input: the case file loads, the sweep file plans (with its
-    base beside it, as in sweeps/), and the spacing axis loads as a sweep of its own."""
+def test_the_docs_case_and_sweep_examples_load(tmp_path):
+    """Every TOML example of README.md and docs/ is real input: the case files of docs/cases.md load, the sweep
+    file of docs/sweeps.md plans (with its base beside it) and its spacing axis loads as a sweep of its own, and
+    the optimisation file of docs/placement.md loads."""
     import re
     import shutil
     from pathlib import Path
@@ -181,7 +182,8 @@ def test_the_readmes_case_and_sweep_examples_load(tmp_path):
     from wormti.studies.plan import plan
     from wormti.studies.sweepfile import load_sweep
 
-    blocks = re.findall(r"```toml\n(.*?)```", Path("README.md").read_text(), flags=re.S)
+    docs = [Path("README.md"), *sorted(Path("docs").rglob("*.md"))]
+    blocks = [b for d in docs for b in re.findall(r"```toml\n(.*?)```", d.read_text(), flags=re.S)]
     case = next(b for b in blocks if b.startswith('name = "my_well"'))
     sweep = next(b for b in blocks if b.startswith('name = "amplitude_24hz"'))
     spacing = next(b for b in blocks if b.startswith("[[grid]]\nkey = \"tools.shaker_spacing_m\""))
@@ -205,7 +207,7 @@ def test_the_readmes_case_and_sweep_examples_load(tmp_path):
     opt = next(b for b in blocks if b.startswith('name = "optimize_erd"'))
     prob = load_problem(write(tmp_path, opt, "opt.toml"))
     assert list(prob.start_m) == [1219.2, 2133.6, 3048.0] and prob.limits.min_spacing_m == 9.144
-    assert len(blocks) == 6  # every TOML block of the README is loaded: above, and the [[well.hole]] case in test_td
+    assert len(blocks) == 6  # every TOML block of the docs is loaded: above, and the [[well.hole]] case in test_td
 
 
 def test_numerics_warnings_come_once_with_the_run():

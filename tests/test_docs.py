@@ -257,6 +257,10 @@ def test_every_toml_block_of_the_docs_is_toml():
             pytest.fail(f"{name}: {e}\n{b}")
 
 
+def option_names(param: click.Parameter) -> list[str]:
+    return [*param.opts, *param.secondary_opts] if isinstance(param, click.Option) else []
+
+
 def test_every_wormti_command_of_the_docs_names_a_command_and_its_options():
     """Each `wormti CMD ...` line in a bash block of README.md or docs/ names a real command, and every long
     option it gives is one of that command's options (checked against click, without running it)."""
@@ -266,15 +270,17 @@ def test_every_wormti_command_of_the_docs_names_a_command_and_its_options():
     for name, text in doc_texts().items():
         for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S):
             for line in block.replace("\\\n", " ").splitlines():
-                m = re.search(r"(?:^|\s|/)wormti ((?:[a-z]+)(?: [a-z]+)?)(.*)", line)
+                m = re.search(r"(?:^|\s|/)wormti ([a-z]+(?: [a-z]+(?=\s|$))?)(.*)", line)
                 if not m or line.lstrip().startswith("#"):
                     continue
                 words = m.group(1).split()
                 cmd = cli.commands.get(words[0])
                 assert cmd is not None, f"{name}: {line}"
-                if isinstance(cmd, click.Group) and len(words) > 1 and words[1] in cmd.commands:
-                    cmd = cmd.commands[words[1]]
-                opts = {o for p in cmd.params for o in getattr(p, "opts", []) + getattr(p, "secondary_opts", [])}
+                cmds = [cmd]
+                if isinstance(cmd, click.Group):  # its subcommand, or (a group with a default action) any of them
+                    sub = cmd.commands.get(words[1]) if len(words) > 1 else None
+                    cmds = [sub] if sub else [cmd, *cmd.commands.values()]
+                opts = {o for c in cmds for p in c.params for o in option_names(p)}
                 for opt in re.findall(r"(?<!\S)(--[a-z][\w-]*)", m.group(2).split("#")[0]):
                     assert opt in opts | {"--help"}, f"{name}: {opt} is not an option of {' '.join(words)}: {line}"
                 checked += 1

@@ -472,12 +472,12 @@ def test_cli_td_bad_input(tmp_path, args, match):
     assert r.exit_code == 2 and match in r.output and not (tmp_path / "t.h5").exists()
 
 
-def test_the_readmes_torque_and_drag_example(tmp_path):
-    """The README's [[well.hole]] case is real input, and the README's CSV example reads."""
+def test_the_docs_torque_and_drag_example(tmp_path):
+    """The [[well.hole]] case of docs/td.md is real input, and its measured-CSV example reads."""
     import re
     from pathlib import Path
 
-    text = Path("README.md").read_text()
+    text = Path("docs/td.md").read_text()
     block = next(b for b in re.findall(r"```toml\n(.*?)```", text, flags=re.S) if b.startswith('name = "td_example"'))
     (tmp_path / "c.toml").write_text(block)
     c, _ = load_case(tmp_path / "c.toml")
