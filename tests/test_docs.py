@@ -257,31 +257,57 @@ def test_every_toml_block_of_the_docs_is_toml():
             pytest.fail(f"{name}: {e}\n{b}")
 
 
+COMMAND = re.compile(r"(?:^|&&|\|)\s*(?:[A-Z_]+=\S+\s+)*(?:\S*/)?wormti ([a-z]+(?: [a-z]+(?=\s|$))?)(.*)")
+"""A command line: `wormti CMD ...` at the start of a line or after `&&` / `|` (env settings and a path before
+`wormti` allowed), in a bash or plain code block."""
+
+
 def option_names(param: click.Parameter) -> list[str]:
     return [*param.opts, *param.secondary_opts] if isinstance(param, click.Option) else []
 
 
-def test_every_wormti_command_of_the_docs_names_a_command_and_its_options():
-    """Each `wormti CMD ...` line in a bash block of README.md or docs/ names a real command, and every long
-    option it gives is one of that command's options (checked against click, without running it)."""
+def command_problems(text: str) -> tuple[list[str], int]:
+    """The `wormti` command lines of `text`'s code blocks that name no command, or an option their command does
+    not have (checked against click, without running them); and how many command lines there were."""
     from wormti_cli.main import cli
 
-    checked = 0
+    problems, n = [], 0
+    for block in re.findall(r"```(?:bash)?\n(.*?)```", text, flags=re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            m = COMMAND.search(line)
+            if not m:
+                continue
+            n += 1
+            words = m.group(1).split()
+            cmd = cli.commands.get(words[0])
+            if cmd is None:
+                problems.append(f"no command {words[0]!r}: {line}")
+                continue
+            cmds = [cmd]
+            if isinstance(cmd, click.Group):  # its subcommand, or (a group with a default action) any of them
+                sub = cmd.commands.get(words[1]) if len(words) > 1 else None
+                cmds = [sub] if sub else [cmd, *cmd.commands.values()]
+            opts = {o for c in cmds for p in c.params for o in option_names(p)} | {"--help"}
+            problems += [f"{opt} is not an option of wormti {' '.join(words)}: {line}"
+                         for opt in re.findall(r"(?<![\w-])(--[a-z][\w-]*)", m.group(2).split("#")[0])
+                         if opt not in opts]
+    return problems, n
+
+
+def test_the_command_checker_finds_made_up_commands_and_options():
+    text = "```bash\nwormti run --json\nwormti run --nope\n.venv/bin/wormti frobnicate x\n```\n" \
+           "```\nwormti td calibrate C.toml M.csv --per-hole-kind --made-up\n```\nnothing in wormti imports it"
+    problems, n = command_problems(text)
+    assert n == 4 and len(problems) == 3
+    assert "--nope" in problems[0] and "frobnicate" in problems[1] and "--made-up" in problems[2]
+
+
+def test_every_wormti_command_of_the_docs_names_a_command_and_its_options():
+    """Each `wormti CMD ...` line in a code block of README.md or docs/ (commands and synopses) names a real
+    command and only that command's options."""
+    total = 0
     for name, text in doc_texts().items():
-        for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S):
-            for line in block.replace("\\\n", " ").splitlines():
-                m = re.search(r"(?:^|\s|/)wormti ([a-z]+(?: [a-z]+(?=\s|$))?)(.*)", line)
-                if not m or line.lstrip().startswith("#"):
-                    continue
-                words = m.group(1).split()
-                cmd = cli.commands.get(words[0])
-                assert cmd is not None, f"{name}: {line}"
-                cmds = [cmd]
-                if isinstance(cmd, click.Group):  # its subcommand, or (a group with a default action) any of them
-                    sub = cmd.commands.get(words[1]) if len(words) > 1 else None
-                    cmds = [sub] if sub else [cmd, *cmd.commands.values()]
-                opts = {o for c in cmds for p in c.params for o in option_names(p)}
-                for opt in re.findall(r"(?<!\S)(--[a-z][\w-]*)", m.group(2).split("#")[0]):
-                    assert opt in opts | {"--help"}, f"{name}: {opt} is not an option of {' '.join(words)}: {line}"
-                checked += 1
-    assert checked >= 12
+        problems, n = command_problems(text)
+        assert problems == [], name
+        total += n
+    assert total >= 12
