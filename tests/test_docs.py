@@ -21,6 +21,7 @@ references to test the checker).
 
 from __future__ import annotations
 
+import os
 import re
 from functools import cache
 from pathlib import Path
@@ -41,9 +42,14 @@ OUTPUT_DIRS = ("wormti-results/",)
 PLACEHOLDER = re.compile(r"[*<{]|NNNN|(?<![A-Za-z])NAME(?![a-z])")
 
 
-def repo_files() -> list[Path]:
+@cache
+def repo_files() -> tuple[Path, ...]:
     """Every file of the working tree (not .git, not virtual environments or caches)."""
-    return [p for p in ROOT.rglob("*") if p.is_file() and not (set(p.relative_to(ROOT).parts[:-1]) & SKIP_DIRS)]
+    out = []
+    for folder, dirs, files in os.walk(ROOT):
+        dirs[:] = [d for d in dirs if d not in SKIP_DIRS and not d.endswith(".egg-info")]
+        out += [Path(folder) / f for f in files]
+    return tuple(out)
 
 
 @cache
@@ -73,7 +79,8 @@ def resolves(token: str, folder: Path, root: Path, counts: dict[str, int]) -> bo
         return n == 1 if token.endswith(".md") else n >= 1
     if token.startswith("../"):  # an example relative to some folder: its tail exists under one
         tail = re.sub(r"^(\.\./)+", "", token)
-        return any(str(p).endswith("/" + tail) for p in repo_files())
+        files = repo_files() if root == ROOT else [p for p in root.rglob("*") if p.is_file()]
+        return any(str(p).endswith("/" + tail) for p in files)
     return False
 
 
@@ -174,6 +181,8 @@ def test_a_path_resolves_from_the_citing_folder_or_a_parent(tmp_path):
     assert missing("numerics/statics.py", tmp_path / "wormti" / "engine", tmp_path, counts) == []
     assert missing("../numerics/statics.py", tmp_path / "wormti" / "engine", tmp_path, counts) == []
     assert missing("engine/statics.py", tmp_path / "wormti" / "engine", tmp_path, counts) == ["engine/statics.py"]
+    assert missing('base = "../numerics/statics.py"', tmp_path / "docs", tmp_path, counts) == []
+    assert missing('base = "../cases/x.toml"', tmp_path / "docs", tmp_path, counts) == ["../cases/x.toml"]
 
 
 # ----------------------------------------------------------------------------- the repository
