@@ -320,3 +320,26 @@ def test_every_wormti_command_of_the_docs_names_a_command_and_its_options():
         assert problems == [], name
         total += n
     assert total >= 12
+
+
+def default_text(value) -> str:
+    """A default as the key table of docs/cases.md writes it."""
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return f"`{str(value).lower()}`"
+    if isinstance(value, str):
+        return f'`"{value}"`'
+    return f"`{value:g}`" if isinstance(value, float) else f"`{value}`"
+
+
+def test_the_key_table_of_cases_md_is_the_codes_defaults():
+    """docs/cases.md lists every case key once, with the default the case file reader uses."""
+    from wormti.model.casefile import HOLE_SCHEMA, SCHEMA, SECTION_SCHEMA
+
+    code = {f"{sec}.{k}": default_text(d) for sec, sch in SCHEMA.items() for k, (_, d) in sch.items()}
+    code |= {f"string.sections.{k}": default_text(d) for k, (_, d) in SECTION_SCHEMA.items()}
+    code |= {f"well.hole.{k}": default_text(d) for k, (_, d) in HOLE_SCHEMA.items()}
+    rows = re.findall(r"^\| `([a-z0-9_.]+)` \| (.+?) \|", (ROOT / "docs" / "cases.md").read_text(), flags=re.M)
+    assert len(rows) == len(dict(rows))  # each key once
+    assert dict(rows) == code
