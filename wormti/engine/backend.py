@@ -8,6 +8,7 @@ import io
 import os
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from ..errors import EngineError
@@ -22,6 +23,17 @@ GPU_ARCHS = ("cuda", "vulkan")
 GPU_MAX_REGISTERS = 128
 """CUDA registers per thread at most (ptxas): 512 threads x 128 fill one block's 65536. The environment
 variable WORMTI_GPU_MAX_REGISTERS overrides it, for trying larger blocks (1024 threads need <= 64)."""
+
+
+CACHE_ENV = "WORMTI_CACHE_DIR"
+"""Where compiled kernels are kept between runs (Taichi's offline cache); unset: Taichi's own default
+(~/.cache/taichi/ticache, or $TI_OFFLINE_CACHE_FILE_PATH)."""
+
+
+def cache_dir() -> Path:
+    """The folder of Taichi's offline cache that `init` uses (it need not exist yet)."""
+    env = os.environ.get(CACHE_ENV) or os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "taichi" / "ticache"
 
 
 class BackendError(EngineError):
@@ -128,6 +140,8 @@ def _ti_init(ti, cfg: BackendConfig) -> None:
     arch = cfg.arch
     kwargs = dict(default_fp=ti.f64, default_ip=ti.i32, fast_math=False, log_level=ti.WARN,
                   offline_cache=True)
+    if os.environ.get(CACHE_ENV):
+        kwargs.update(offline_cache_file_path=str(cache_dir()))
     if arch == "cpu":
         # one task per instance: Taichi otherwise hands a thread blocks of >= 512 loop iterations, so a
         # batch of fewer than 512 x threads instances would run on one thread
@@ -170,9 +184,13 @@ def _check_float64(ti) -> None:
 
 def device_name() -> str:
     """What the current arch runs on, in words (best effort: a GPU's model, a CPU's model name)."""
+    return _device_name(current_arch() or "cpu")
+
+
+@functools.cache
+def _device_name(arch: str) -> str:
     import subprocess
 
-    arch = current_arch() or "cpu"
     try:
         if arch == "cuda":
             r = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True,

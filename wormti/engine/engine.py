@@ -14,7 +14,7 @@ import numpy as np
 
 from ..numerics.batch import LAWS, Batch
 from ..numerics.outputs import BIG, RawOutputs
-from . import backend
+from . import backend, compiled
 from .backend import GPU_ARCHS, taichi
 from .cpu import CpuKernel
 from .gpu import GpuKernel
@@ -45,6 +45,7 @@ from .layout import (
     K_JL,
     K_JU,
     LANES,
+    M_MIXED,
     N_C2M,
     N_CM,
     N_EAH,
@@ -77,6 +78,7 @@ from .layout import (
     tension_extreme,
     to_lanes,
 )
+from .step import StepWork
 
 ti = taichi()
 
@@ -85,12 +87,14 @@ SLOT_UNROLL = 16
 
 
 @ti.data_oriented
-class Engine(CpuKernel, GpuKernel):
+class Engine(CpuKernel, GpuKernel, StepWork):
     """Fields for up to `cap_b` instances, `cap_n` nodes and `cap_s` shakers on `arch`; reused between batches."""
 
     def __init__(self, cap_b: int, cap_n: int, cap_s: int, arch: str = "cpu"):
         self.cap_b, self.cap_n, self.cap_s = cap_b, cap_n, cap_s
         self.arch = arch
+        self._launched: set[tuple] = set()
+        """Kernel variants compiled in this process (`_compiled`)."""
         self.block_threads: int | None = None
         """GPU kernel: threads per block (instance) at most; None = MAX_BLOCK_THREADS."""
         L = LANES
@@ -245,6 +249,7 @@ class Engine(CpuKernel, GpuKernel):
         # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
         self._fold = next(iter(keys))[-1]  # launch_key's fold: every batch of the launch has the same
         self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
+        self._mixed_tops = bool((tl[:G] != tg[:G, None]).any())  # some lane shorter than its group's top node
 
     def advance(self, k0: int, nsteps: int) -> None:
         """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every
@@ -259,17 +264,36 @@ class Engine(CpuKernel, GpuKernel):
             if S > T:  # threads 0..S-1 load the shakers and compute their forces
                 raise backend.BackendError(f"the GPU kernel takes at most {T} shakers per instance at {T} threads "
                                            "per block")
+            templates = (law, self._fold, T, npt, arch == "vulkan")
             try:
-                self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, law, self._fold, T, npt,
-                                    arch == "vulkan")
+                self._compiled("_advance_block", templates, 4, lambda: self._advance_block(
+                    k0, 0, k0 // every, B, N, S, tau, every, *templates))
+                self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, *templates)
             except RuntimeError as exc:  # compile or launch failure (e.g. too many registers for the block)
                 raise backend.BackendError(
                     f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block "
                     f"({str(exc).strip().splitlines()[0][:160]}); `wormti bench --block-threads` tries other "
                     "block sizes") from exc
             return
-        for a, n, mode in self._segments(k0, nsteps):
-            self._advance(a, n, k0 // every, self._groups, N, S, tau, every, law, mode, self._fold)
+        G = self._groups
+        for a, n, mode, move in self._segments(k0, nsteps):
+            if move is not None:
+                self._move_sets(G, N, move)
+            templates = (law, mode, self._fold, self._kinds, self._mixed_tops)
+            bodies = bin(self._kinds).count("1") * (2 if mode == M_MIXED else 1)
+            self._compiled("_advance", templates, bodies, lambda a=a, tp=templates: self._advance(
+                a, 0, k0 // every, G, N, S, tau, every, *tp))
+            self._advance(a, n, k0 // every, G, N, S, tau, every, *templates)
+
+    def _compiled(self, kernel: str, templates: tuple, bodies: int, launch_empty) -> None:
+        """Compile a kernel variant before its first launch in this process by an empty launch (no steps: its
+        stores write back what it loaded), announced when this machine has not compiled it before."""
+        if (kernel, templates) in self._launched:
+            return
+        where = "this CPU" if self.arch not in GPU_ARCHS else f"this GPU ({self.arch})"
+        with compiled.compiling(kernel, templates, bodies, where):
+            launch_empty()
+        self._launched.add((kernel, templates))
 
     def chunks(self, k0: int, n_steps: int):
         """(first step, steps) of the launches advancing the loaded batch from step k0 by n_steps: each holds

@@ -1,7 +1,9 @@
 """The GPU kernel (`GpuKernel._advance_block`, a part of `Engine`): one thread block per instance.
 
-Runs on cuda and, through Vulkan (float64 shaders), on any Vulkan device (Mesa's lavapipe in the tests).
-Same per-node physics (`physics.py`) as the CPU kernel, on scalars.
+Runs on cuda and, through Vulkan (float64 shaders), on any Vulkan device (Mesa's lavapipe in the tests). The
+per-node physics (`physics.py`) and the per-step work (`step.py`) are the CPU kernel's, on scalars; a GPU thread
+takes every node through the full contact force (no per-warp branches), of which the CPU kernel's node runs are
+bit-identical shortcuts. One variant per law and window fold: the phase masks are run-time values here.
 """
 
 from .backend import taichi
@@ -32,24 +34,43 @@ from .layout import (
     N_MUD,
     N_MUS,
 )
-from .physics import (
-    accumulate,
-    bit_contact,
-    friction_force,
-    helical_force,
-    lane,
-    node_velocity,
-    set_lane,
-    shaker_force,
-    vmax,
-    vmin,
-)
+from .physics import accumulate, friction_force, helical_force, lane, node_velocity, set_lane, shaker_force
+from .step import bit_update, phase_flags, shaker_share, tension_extremes, top_update, window_sums, wob_sums
 
 ti = taichi()
 
-
 class GpuKernel:
     """The GPU kernel; mixed into `Engine`, whose fields it uses."""
+
+    @ti.func
+    def gpu_load(self, g, ln, q):
+        """Engine node q of instance (g, ln): its BLOCK_LOADED slots, in that order."""
+        return tuple(lane(self.nd, ti.Vector([g, q]), c, ln) for c in ti.static(BLOCK_LOADED))
+
+    @ti.func
+    def gpu_node(self, p, n, f, tool, w0, w_up, w_down, v_old, invd, cm, r0, eah, eahl, tn0, ka, kp, lats, hthr, hc,
+                 mus, mud, bottom, tau, dirichlet, law: ti.template()):
+        """Node p of an instance of n nodes, its neighbours' displacements w_up (p - 1) and w_down (p + 1) ->
+        (v_new, tension record: T at the ends and ds inside, friction applied, contact force, WOB at the bit)."""
+        v_new, rec, ff, nf, wob = v_old, 0.0, 0.0, 0.0, 0.0
+        if p == 0:
+            v_new, _, rec, ff, nf = top_update(w0, w_down, eah, tn0, r0, f, v_old, cm, invd, ka, kp, lats, hc, hthr,
+                                               mus, mud, law)
+        elif p == n - 1:
+            v_new, wob, rec, ff, nf = bit_update(w0, eahl * (w0 - w_up), tn0, r0, f, v_old, cm, invd, ka, kp, lats,
+                                                 hc, hthr, mus, mud, bottom, tau, dirichlet, law)
+        else:
+            d_left = eahl * (w0 - w_up)
+            d_right = eah * (w_down - w0)
+            rec = d_left + d_right
+            r = r0 + d_right - d_left
+            if tool:
+                r = r + f
+            tn = tn0 + 0.5 * rec
+            q, nf, v_new = node_velocity(r, v_old, cm, invd, tn, ka, kp, lats, helical_force(tn, hc, rec <= hthr),
+                                         mus, mud, law)
+            ff = friction_force(q, v_new, mud * nf, nf, mus, mud, v_old, law)
+        return v_new, rec, ff, nf, wob
 
     @ti.kernel
     def _advance_block(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, B: ti.i32, N: ti.i32, S: ti.i32,
@@ -61,12 +82,7 @@ class GpuKernel:
         Neighbour displacements pass through block shared memory, double-buffered by step parity so one
         barrier per step suffices (a thread writes buffer k % 2 only after every thread has passed the
         barrier of step k - 1, i.e. finished reading buffer k % 2 at step k - 2). The shaker forces of a
-        step are computed once, by threads 0..S-1, into shared memory. Per-node physics: the same @ti.func
-        as the CPU kernel, on scalars, always with the full contact force (no per-warp branches); the CPU
-        kernel's stuck short path and straight-hole constants are bit-identical shortcuts of it. The helical
-        contact (engineering.md §14) is always added (an exact zero with the switch off: its coefficient is 0),
-        and the window's helical step count tests the tension record against the node's threshold as the CPU
-        kernel does.
+        step are computed once, by threads 0..S-1, into shared memory.
         """
         M = ti.static(T * NPT)
         SC = ti.static(self.cap_s)
@@ -90,6 +106,7 @@ class GpuKernel:
             wsum, wsum2 = lane(self.ins, g, I_WSUM, ln), lane(self.ins, g, I_WSUM2, ln)
             wmin, wmax = lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln)
             wsuml, kmid = lane(self.ins, g, I_WSUML, ln), lane(self.insi, g, J_KMID, ln)
+            # load: thread t < S takes shaker t into shared memory
             amp, delay = 0.0, 0.0
             if t < S:
                 gs = ti.Vector([g, t])
@@ -100,6 +117,7 @@ class GpuKernel:
             if t == 0:
                 cnt[0] = 0
             ti.simt.block.sync()
+            # load: every thread its nodes' slots into registers (threads past the bit mirror it, never store)
             zero = ti.Vector([0.0] * NPT)
             w, v, invd, cm, r0, eah, eahl, tn0 = zero, zero, zero, zero, zero, zero, zero, zero
             ka, kp, lats, hthr, hc = zero, zero, zero, zero, zero
@@ -108,12 +126,12 @@ class GpuKernel:
             vme, v2e, ame, a2e, ffs, nfs, hcnt = zero, zero, zero, zero, zero, zero, zero
             tool = ti.Vector([0] * NPT)
             for j in ti.static(range(NPT)):
-                p = ti.min(t + j * T, n - 1)  # threads past the bit mirror it and never store
-                # (a tuple bound to a name would copy the vectors: the zips name them in place)
-                for c, x in ti.static(zip(BLOCK_LOADED, (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx,
-                                                         v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt, vme,
-                                                         v2e, ame, a2e))):
-                    x[j] = lane(self.nd, ti.Vector([g, t0 + p]), c, ln)
+                p = ti.min(t + j * T, n - 1)
+                vals = self.gpu_load(g, ln, t0 + p)
+                # (a tuple bound to a name would copy the vectors: the zip names them in place)
+                for k, x in ti.static(enumerate((w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx,
+                                                 a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt, vme, v2e, ame, a2e))):
+                    x[j] = vals[k]
                 eahl[j] = lane(self.nd, ti.Vector([g, t0 + ti.max(p - 1, 0)]), N_EAH, ln)
                 mus[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUS, ln)
                 mud[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUD, ln)
@@ -122,13 +140,10 @@ class GpuKernel:
                         tool[j] = 1
             wob, v_top = 0.0, 0.0
             for kk in range(nsteps):
+                # step
                 k = k0 + kk
                 buf = kk % 2
-                on = k >= kon
-                ev = k >= kev
-                ton = on
-                if ti.static(fold):
-                    ton = on & (k < kev)
+                _, ev, ton = phase_flags(k, kon, kev, fold)
                 if t < S:
                     fsh[buf * SC + t] = shaker_force(amp, k * tau - delay, shape, freq, poly_sin)
                 for j in ti.static(range(NPT)):
@@ -138,80 +153,34 @@ class GpuKernel:
                     p = t + j * T
                     if p < n:
                         f = 0.0
-                        if tool[j]:
-                            # node p's share of the shaker forces, in the CPU kernel's (and reference's) order:
-                            # upper j, upper j + 1, lower j, lower j + 1, each over the shakers
-                            for s in range(S):
-                                if s_ju[s] == p:
-                                    f = f + -fsh[buf * SC + s] * (1.0 - s_fu[s])
-                            for s in range(S):
-                                if s_ju[s] + 1 == p:
-                                    f = f + -fsh[buf * SC + s] * s_fu[s]
-                            for s in range(S):
-                                if s_jl[s] == p:
-                                    f = f + fsh[buf * SC + s] * (1.0 - s_fl[s])
-                            for s in range(S):
-                                if s_jl[s] + 1 == p:
-                                    f = f + fsh[buf * SC + s] * s_fl[s]
-                        w0 = w[j]
-                        d_left = eahl[j] * (w0 - wsh[buf * M + ti.max(p - 1, 0)])
-                        d_right = eah[j] * (wsh[buf * M + ti.min(p + 1, n - 1)] - w0)
-                        v_old = v[j]
-                        v_new = v_old
-                        rec = 0.0  # the tension record: ds for interior nodes, the tension at the ends
-                        ff, nf = 0.0, 0.0  # the friction applied and the contact force
-                        # the helical test on the tension record (T at the ends, ds inside: layout.helical_threshold)
-                        hon = False
+                        if tool[j]:  # node p's share of the shaker forces, in the CPU kernel's order
+                            for col, upper, off in ti.static(((0, True, 0), (0, True, 1), (1, False, 0),
+                                                              (1, False, 1))):
+                                for s in range(S):
+                                    js = s_ju[s] if ti.static(col == 0) else s_jl[s]
+                                    if js + off == p:
+                                        f = f + shaker_share(fsh[buf * SC + s], s_fu[s] if ti.static(upper)
+                                                             else s_fl[s], upper, off == 1)
+                        w0, v_old = w[j], v[j]
+                        v_new, rec, ff, nf, wob_p = self.gpu_node(
+                            p, n, f, tool[j], w0, wsh[buf * M + ti.max(p - 1, 0)], wsh[buf * M + ti.min(p + 1, n - 1)],
+                            v_old, invd[j], cm[j], r0[j], eah[j], eahl[j], tn0[j], ka[j], kp[j], lats[j], hthr[j],
+                            hc[j], mus[j], mud[j], rop * ((k + 1) * tau), tau, dirichlet, law)
                         if p == 0:
-                            tn = tn0[j] + d_right
-                            hon = tn <= hthr[j]
-                            q, nf, v_new = node_velocity(r0[j] + d_right + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                         kp[j], lats[j], helical_force(tn, hc[j], hon), mus[j],
-                                                         mud[j], law)
-                            ff = friction_force(q, v_new, mud[j] * nf, nf, mus[j], mud[j], v_old, law)
-                            rec = tn
                             v_top = v_new
                         elif p == n - 1:
-                            tn = tn0[j] + d_left
-                            hon = tn <= hthr[j]
-                            q, nfb, vfree = node_velocity(r0[j] - d_left + f, v_old, cm[j], invd[j], tn, ka[j],
-                                                          kp[j], lats[j], helical_force(tn, hc[j], hon), mus[j],
-                                                          mud[j], law)
-                            v_new, wob, ff = bit_contact(q, nfb, mus[j], mud[j], vfree, v_old, invd[j], w0,
-                                                         rop * ((k + 1) * tau), tau, dirichlet, law)
-                            nf = nfb
-                            rec = tn
-                        else:
-                            ds = d_left + d_right
-                            r = r0[j] + d_right - d_left
-                            if tool[j]:
-                                r = r + f
-                            tn = tn0[j] + 0.5 * ds
-                            hon = ds <= hthr[j]
-                            q, nf, v_new = node_velocity(r, v_old, cm[j], invd[j], tn, ka[j], kp[j], lats[j],
-                                                         helical_force(tn, hc[j], hon), mus[j], mud[j], law)
-                            ff = friction_force(q, v_new, mud[j] * nf, nf, mus[j], mud[j], v_old, law)
-                            rec = ds
+                            wob = wob_p
                         # before the window into the first set, the window into the second (folded on the host)
                         vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
                                                                     ton, True)
                         vme[j], v2e[j], ame[j], a2e[j] = accumulate(vme[j], v2e[j], ame[j], a2e[j], v_new, v_old,
                                                                     ev, True)
-                        ffs[j] = ffs[j] + ti.select(ev, ff, 0.0)
-                        nfs[j] = nfs[j] + ti.select(ev, nf, 0.0)
-                        hcnt[j] = hcnt[j] + ti.select(ev & hon, 1.0, 0.0)
-                        tmx[j] = ti.select(ton, vmax(tmx[j], rec), tmx[j])
-                        tmn[j] = ti.select(ton, vmin(tmn[j], rec), tmn[j])
-                        temx[j] = ti.select(ev, vmax(temx[j], rec), temx[j])
-                        temn[j] = ti.select(ev, vmin(temn[j], rec), temn[j])
+                        ffs[j], nfs[j], hcnt[j] = window_sums(ffs[j], nfs[j], hcnt[j], ff, nf, rec <= hthr[j], ev)
+                        tmx[j], tmn[j], temx[j], temn[j] = tension_extremes(tmx[j], tmn[j], temx[j], temn[j], rec,
+                                                                            ton, ev)
                         v[j] = v_new
                         w[j] = w0 + tau * v_new
-                if ev:
-                    wsum = wsum + wob
-                    wsum2 = wsum2 + wob * wob
-                    wmin = ti.min(wmin, wob)
-                    wmax = ti.max(wmax, wob)
-                wsuml = wsuml + ti.select(k >= kmid, wob, 0.0)
+                wsum, wsum2, wmin, wmax, wsuml = wob_sums(wsum, wsum2, wmin, wmax, wsuml, wob, ev, k >= kmid, True)
                 if (k + 1) % every == 0:
                     s = (k + 1) // every - s_base - 1
                     stuck = 0
@@ -230,6 +199,7 @@ class GpuKernel:
                     ti.simt.block.sync()
                     if t == 0:
                         cnt[0] = 0
+            # write back: the state and the accumulators, the window's WOB sums by the bit's thread
             for j in ti.static(range(NPT)):
                 p = t + j * T
                 if p < n:
@@ -240,6 +210,3 @@ class GpuKernel:
                     for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML),
                                               (wsum, wsum2, wmin, wmax, wsuml))):
                         set_lane(self.ins, g, c, ln, x)
-
-
-

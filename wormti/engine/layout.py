@@ -71,6 +71,11 @@ SERIES = ("wob_n", "top_velocity_m_s", "top_displacement_m", "stuck_fraction")
 # (vertical hole: lat = 0), where friction cannot act
 RUN_CURVED, RUN_TOOL, RUN_HELICAL, RUN_FREE = 1, 2, 4, 8
 RUN_ALL = RUN_CURVED | RUN_TOOL | RUN_HELICAL
+RUN_BODIES = ((0, False, False, False, False), (RUN_CURVED, True, False, False, False),
+              (RUN_CURVED | RUN_TOOL, True, True, False, False), (RUN_FREE, False, False, False, True),
+              (RUN_ALL, True, True, True, False))
+"""The CPU kernel's node-loop bodies: (run kind, curved, tool, helical, free). A launch compiles the bodies of the
+kinds its node runs have (`kinds_mask`), each expanded from this one table."""
 HELD_MARGIN = 1.0 - 1e-12
 """Curved hole, node at rest: Q^2 <= (mu_s (1 + tol))^2 F^2 HELD_MARGIN (the slot N_C2M holds the factor before F^2)
 proves |Q| <= mu_s F (1 + tol) as computed (round-off is ~1e-15 relative) without the sqrt; inside the margin the
@@ -108,6 +113,15 @@ def runs(curved: np.ndarray, tool: np.ndarray, N: int, helical: np.ndarray | Non
     cut = np.flatnonzero(np.diff(kind)) + 1
     starts = np.concatenate([[0], cut, [kind.size]]) + 1
     return starts.astype(np.int32), kind[starts[:-1] - 1].astype(np.int32)
+
+
+def kinds_mask(kinds: np.ndarray) -> int:
+    """The bit set of RUN_BODIES rows whose kind occurs in `kinds` (a template value: one compiled variant per set)."""
+    present = set(np.unique(np.asarray(kinds)).tolist())
+    unknown = present - {row[0] for row in RUN_BODIES}
+    if unknown:
+        raise ValueError(f"node-run kinds {sorted(unknown)} have no body")
+    return sum(1 << i for i, row in enumerate(RUN_BODIES) if row[0] in present)
 
 
 def helical_threshold(tn0: np.ndarray, critical_n: np.ndarray) -> np.ndarray:

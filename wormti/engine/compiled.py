@@ -1,0 +1,101 @@
+"""Which engine variants this machine has compiled: the notice before a cold compile and its time estimate.
+
+Taichi's offline cache keeps compiled kernels on disk but cannot say beforehand whether a launch will hit it. A
+small JSON file beside it (`variants.json` in `backend.cache_dir()`) records each variant the engine compiled:
+its key (the engine's source, Taichi's version, the arch and CPU, the template values) and the seconds it took.
+A launch whose variant is not there announces the compile (`logging`, logger "wormti.engine"; the CLI prints it
+on stderr) with an estimate from the recorded ones. The file is advisory: lost, stale or unreadable, it only
+changes whether the notice is shown.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import logging
+import os
+import platform
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from . import backend
+
+LOG = logging.getLogger("wormti.engine")
+REGISTRY = "variants.json"
+SECONDS_PER_BODY = 6.0
+"""Cold compile of one node-run body with its step around it on the 2-core CI machine (measured, the default run's
+two-body variant ~12 s): the estimate before this machine has compiled anything."""
+
+
+@functools.cache
+def engine_digest() -> str:
+    """A digest of the engine's kernel sources: a change to any of them is a new variant for the registry."""
+    h = hashlib.sha256()
+    for p in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def variant_key(kernel: str, templates: tuple) -> str:
+    cfg = backend.RUNTIME.require()
+    ti = backend.taichi()
+    version = ".".join(map(str, ti.__version__)) if isinstance(ti.__version__, tuple) else str(ti.__version__)
+    return "|".join([engine_digest(), version, cfg.arch, platform.machine(), backend.device_name(), kernel,
+                     repr(templates)])
+
+
+def _path() -> Path:
+    return backend.cache_dir() / REGISTRY
+
+
+def _read() -> dict:
+    try:
+        return json.loads(_path().read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _write(entries: dict) -> None:
+    """Atomic replace, so a second process never reads half a file (a lost entry only repeats a notice)."""
+    path = _path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".variants.")
+        with os.fdopen(fd, "w") as fh:
+            json.dump(entries, fh)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
+def estimate_s(bodies: int, entries: dict | None = None) -> float:
+    """Seconds a cold compile of a variant with `bodies` node-run bodies should take here: the mean per body of
+    this machine's recorded compiles, else SECONDS_PER_BODY."""
+    entries = _read() if entries is None else entries
+    per = [e["seconds"] / max(e["bodies"], 1) for e in entries.values() if e.get("seconds")]
+    return max(bodies, 1) * (sum(per) / len(per) if per else SECONDS_PER_BODY)
+
+
+@contextmanager
+def compiling(kernel: str, templates: tuple, bodies: int, what: str):
+    """Around the first launch of a variant in this process: if this machine never compiled it, announce the
+    compile with its estimate, then record how long it took."""
+    key = variant_key(kernel, templates)
+    entries = _read()
+    new = key not in entries
+    if new:
+        LOG.info("compiling the engine for %s (first run only, about %.0f s)", what, estimate_s(bodies, entries))
+    t0 = time.perf_counter()
+    yield
+    if new:
+        entries = _read()
+        entries[key] = {"seconds": round(time.perf_counter() - t0, 2), "bodies": bodies}
+        _write(entries)
+
+
+def compiled_variants() -> list[str]:
+    """Keys of the variants this machine has compiled (as recorded)."""
+    return sorted(_read())
