@@ -137,7 +137,7 @@ LATERAL = ['well.profile="build"', "well.td_m=1500", "well.kickoff_m=300", "well
 def test_stacked_march_of_different_node_counts_is_each_own_march(helical):
     """`Stacked.mixed`: one sliding march of grids of different node counts, each case's top force and element
     tensions those of its own march bit for bit (helical contact included)."""
-    from wormti.limits.reach import Stacked, grids_at, with_friction
+    from wormti.limits import Stacked, grids_at, with_friction
 
     sets = [*LATERAL, 'friction.buckling_contact="helical"'] if helical else LATERAL
     case = load_case(None, sets)[0]
@@ -166,7 +166,7 @@ def test_reach_runs_each_search_step_as_one_launch():
     2210.8, 1762.7, 1456.6 m) within one node spacing (20 m, the search's tolerance): the candidates' grids
     changed, which moves a window-mean WOB by up to ~1 kN and a reach by up to about one spacing
     (docs/reach.md, the fixed node count check). Measured: 2971.4, 2213.8, 1762.7, 1456.6 m."""
-    from wormti.limits.reach import ReachRequest, reach, with_friction
+    from wormti.limits import ReachRequest, reach, with_friction
 
     case = load_case(None, LATERAL)[0]
     cases = [with_friction(case, mu) for mu in (0.15, 0.2, 0.25, 0.3)]

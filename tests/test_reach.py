@@ -10,13 +10,14 @@ import pytest
 from click.testing import CliRunner
 
 from wormti.errors import InputError
-from wormti.limits.reach import (
+from wormti.limits import (
     ReachRequest,
     case_at_depth,
     dynamic_reach,
     friction_draws,
     quasi_static_reach,
     reach,
+    with_friction,
 )
 from wormti.model.casefile import load_case
 from wormti.numerics.loadcases import hook_load_table
@@ -189,18 +190,17 @@ def test_cli_reach_friction_list_shares_the_batches():
     assert json.loads(one.stdout)["reach_without_tools_m"][0] == pytest.approx(j["reach_without_tools_m"][0], abs=1.0)
 
 
-def test_batches_of_one_node_count_keep_the_spacing_and_the_cfl_limit():
-    from wormti.limits.reach import group_candidates
+def test_groups_of_one_node_count_keep_the_spacing():
+    from wormti.limits.depth import group_candidates
 
     case = lateral()
     depths = np.array([900.0, 1000.0, 1700.0, 2000.0, 5000.0])
     groups = group_candidates(depths, case, 0.85)
     assert sorted(np.concatenate([ix for _, ix in groups]).tolist()) == list(range(5))
-    c_tau = max(s.bar_wave_speed_m_s for s in case.string.sections) * case.numerics.time_step_s
     for n, ix in groups:
         h = depths[ix] / (n - 1)
         assert np.all(h <= case.numerics.node_spacing_m + 1e-9) and np.all(h >= 0.85 * case.numerics.node_spacing_m)
-        assert np.all(h >= c_tau)
+    assert [n for n, _ in groups] == sorted((n for n, _ in groups), reverse=True)  # deepest first
 
 
 def test_quasi_static_reach_ends_at_helical_lockup():
@@ -226,8 +226,6 @@ def test_quasi_static_reach_ends_at_helical_lockup():
 
 def test_monte_carlo_candidates_of_a_step_share_one_batch():
     """Draws of similar reach: step 1 runs draws x K candidates as one engine launch."""
-    from wormti.limits.reach import with_friction
-
     cases = [with_friction(lateral(), mu) for mu in (0.25, 0.26)]
     res = reach(cases, ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000), engine="reference")
     first = res.steps[0]

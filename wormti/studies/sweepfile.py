@@ -216,7 +216,8 @@ def _axis(i: int, t: dict) -> Axis:
     return Axis(keys, values, None if bit is None else float(bit), count)
 
 
-def _monte_carlo(t: dict) -> MonteCarlo:
+def parse_monte_carlo(t: dict) -> MonteCarlo:
+    """A `[monte_carlo]` table (as read from TOML) -> its checked `MonteCarlo`; SweepError naming the bad key."""
     if not isinstance(t, dict):
         raise SweepError("monte_carlo must be a table ([monte_carlo] with n = ... and [[monte_carlo.params]])")
     allowed = {"n", "seed", "sampling", "params"}
@@ -289,7 +290,7 @@ def parse_sweep(raw: dict, text: str, base_dir: Path | None, sets=()) -> Sweep:
     if not isinstance(grid, list):
         raise SweepError("grid must be an array of tables ([[grid]])")
     axes = tuple(_axis(i, t) for i, t in enumerate(grid))
-    mc = _monte_carlo(raw["monte_carlo"]) if "monte_carlo" in raw else None
+    mc = parse_monte_carlo(raw["monte_carlo"]) if "monte_carlo" in raw else None
     seen = [k for a in axes for k in a.keys] + ([k for k, _ in mc.params] if mc else [])
     dup = {k for k in seen if seen.count(k) > 1}
     if dup:
