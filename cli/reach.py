@@ -94,7 +94,7 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
     deepest depth whose window-mean WOB reaches the target. Tools keep their distances above the bit.
     """
     from wormti.limits import ReachRequest, draws_of, plan_text
-    from wormti.limits import reach as search
+    from wormti.limits.reach import reach as search
     from wormti.model.casefile import load_case
 
     case, _ = load_case(case_file, list(sets))

@@ -166,7 +166,8 @@ def test_reach_runs_each_search_step_as_one_launch():
     2210.8, 1762.7, 1456.6 m) within one node spacing (20 m, the search's tolerance): the candidates' grids
     changed, which moves a window-mean WOB by up to ~1 kN and a reach by up to about one spacing
     (docs/reach.md, the fixed node count check). Measured: 2971.4, 2213.8, 1762.7, 1456.6 m."""
-    from wormti.limits import ReachRequest, reach, with_friction
+    from wormti.limits import ReachRequest, with_friction
+    from wormti.limits.reach import reach
 
     case = load_case(None, LATERAL)[0]
     cases = [with_friction(case, mu) for mu in (0.15, 0.2, 0.25, 0.3)]

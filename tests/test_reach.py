@@ -16,9 +16,9 @@ from wormti.limits import (
     dynamic_reach,
     friction_draws,
     quasi_static_reach,
-    reach,
     with_friction,
 )
+from wormti.limits.reach import reach
 from wormti.model.casefile import load_case
 from wormti.numerics.loadcases import hook_load_table
 from wormti_cli.main import cli
@@ -240,3 +240,120 @@ def test_cli_says_none_when_not_even_the_first_depth_is_reached():
     assert r.exit_code == 0, r.output
     assert "without tools none ft" in r.stdout and "nan" not in r.stdout.lower()
     assert "negative --min-hook-load" in r.stdout
+
+
+@pytest.mark.parametrize("n, tools, scan", [(1, False, 5), (1, True, 5), (2, False, 5), (2, True, 33),
+                                            (3, False, 33)])
+def test_dry_run_states_the_scan_the_search_runs(monkeypatch, n, tools, scan):
+    """--dry-run's scan count is the one the search runs: one row (a draw) or two (two draws, or one draw and its
+    ceiling with tools) scan 5 common depths, more rows 33; --dry-run --no-tools plans no search with tools."""
+    import importlib
+    import re
+
+    search_mod = importlib.import_module("wormti.limits.search")
+    reach_mod = importlib.import_module("wormti.limits.reach")
+    marched = []
+    real = search_mod.sliding_hook_load_n
+
+    def spy(cases, depths, wob, ratio=None):
+        marched.append([float(d) for d in depths])
+        return real(cases, depths, wob, ratio)
+
+    def no_engine(cases, *args, **kwargs):  # the scan without tools is what is counted: no dynamic runs
+        m = len(cases)
+        return np.full(m, np.nan), ("",) * m, np.zeros(m, dtype=bool), []
+
+    monkeypatch.setattr(search_mod, "sliding_hook_load_n", spy)
+    monkeypatch.setattr(reach_mod, "dynamic_reach", no_engine)
+    mus = [0.2 + 0.05 * i for i in range(n)]
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    args = ["reach", *sets, "--wob-target", "5000", "--depths", "800:6000", "--dry-run",
+            *[a for mu in mus for a in ("--friction", str(mu))], *([] if tools else ["--no-tools"])]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    planned = int(re.search(r"a scan of (\d+) depths", res.stdout).group(1))
+    assert ("not searched" in res.stdout) == (not tools)
+    case = lateral()
+    reach([with_friction(case, mu) for mu in mus], ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000),
+          tools=tools)
+    # the scan: every row at one common depth per march, from the start to the stop (which no refining march
+    # reaches: it probes inside brackets)
+    ran = next(k for k, depths in enumerate(marched) if depths[0] == 6000.0) + 1
+    assert all(len(d) == n * (2 if tools else 1) and len(set(d)) == 1 for d in marched[:ran])
+    assert marched[0][0] == 800.0 and planned == ran == scan
+
+
+MC_FILE = """[monte_carlo]
+n = 4
+seed = 2
+[monte_carlo.params."friction.dynamic"]
+distribution = "normal"
+mean = 0.25
+std = 0.05
+low = 0.01
+"""
+
+
+def test_cli_monte_carlo_file_draws_as_friction_mc(tmp_path):
+    """A [monte_carlo] table of mu_d ~ normal truncated at 0.01 draws what --friction-mc N:MEAN:STD does with the
+    same seed (the sweep's sampler): the same draws, the same reaches."""
+    (tmp_path / "mc.toml").write_text(MC_FILE)
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    base = ["reach", *sets, "--wob-target", "5 kN", "--depths", "800:6000", "--no-tools", "--json"]
+    a = CliRunner().invoke(cli, [*base, "--monte-carlo", str(tmp_path / "mc.toml")])
+    b = CliRunner().invoke(cli, [*base, "--friction-mc", "4:0.25:0.05", "--seed", "2"])
+    assert a.exit_code == 0 and b.exit_code == 0, a.output + b.output
+    ja, jb = json.loads(a.stdout), json.loads(b.stdout)
+    assert ja["draw"] == jb["draw"] and ja["percentiles"] == jb["percentiles"] and ja["draws"] == 4
+
+
+def test_cli_draws_bad_input_one_line(tmp_path):
+    sets = [a for s in LATERAL for a in ("--set", s)]
+    (tmp_path / "none.toml").write_text('name = "no draws here"\n')
+    for args, msg in ((["--friction", "0.2", "--friction-mc", "3:0.2:0.05"], "give one of"),
+                      (["--monte-carlo", str(tmp_path / "none.toml")], "no [monte_carlo] table")):
+        res = CliRunner().invoke(cli, ["reach", *sets, "--wob-target", "5000", "--depths", "800:6000", *args])
+        assert res.exit_code == 2 and msg in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def made_result(without, with_, limited, draws, planned_td_m=None, tools=True):
+    """A ReachResult of given reaches (no search run)."""
+    from wormti.limits import ReachResult
+
+    m = len(without)
+    return ReachResult(
+        friction_dynamic=np.linspace(0.2, 0.3, m), friction_static=np.linspace(0.3, 0.4, m),
+        reach_without_tools_m=np.array(without, dtype=float), reach_with_tools_m=np.array(with_, dtype=float),
+        limited_by_without=tuple(limited), limited_by_with=tuple(limited), capped=np.zeros(m, dtype=bool),
+        search_range_m=(800.0, 6000.0), tolerance_m=20.0, batches=1, instances=4, elapsed_s=1.0,
+        request=ReachRequest(wob_target_n=WOB, planned_td_m=planned_td_m), case_name="c", draws=draws,
+        tools_asked=tools, case_has_tools=True)
+
+
+def test_result_summary_of_monte_carlo_draws():
+    """The summary of draws: the P50 of each reach, the most common limit (the first in draw order among equals),
+    P(reach >= the planned TD); without the tools searched no entry of the tools; NaN as null in the JSON."""
+    res = made_result([1000, 1400, 1200, 1800], [1100, 1500, 1300, 2000], ["yield", "hook_load", "hook_load",
+                                                                         "yield"], "monte_carlo", 1250.0)
+    s = res.summary()
+    assert s["reach_without_tools_m"] == 1300.0 and s["reach_with_tools_m"] == 1400.0 and s["gain_m"] == 100.0
+    assert s["limited_by"] == "yield" and s["draws"] == 4 and s["statistic"].startswith("P50")
+    assert s["percentiles"]["p_reach_planned_td_without_tools"] == 0.5
+    assert s["percentiles"]["p_reach_planned_td_with_tools"] == 0.75
+    off = made_result([1000, 1400, 1200], [np.nan] * 3, ["hook_load"] * 3, "monte_carlo", 1250.0, tools=False)
+    s = off.summary()
+    assert set(s["percentiles"]) == {"without_tools", "planned_td_m", "p_reach_planned_td_without_tools"}
+    assert s["gain_m"] is None and "with tools    not searched (--no-tools)" in off.lines()
+    full = json.loads(off.to_json(figure="f.png"))
+    assert full["reach_with_tools_m"] is None and full["draw"]["gain_m"] == [None] * 3 and full["figure"] == "f.png"
+    assert "steps" in full
+
+
+def test_result_lines_of_a_friction_list_in_field_units():
+    res = made_result([1000.0, 800.0], [1200.0, np.nan], ["hook_load", "yield"], "list")
+    lines = res.lines("field")
+    assert lines[1].split()[:2] == ["mu_d", "without"] and "(ft)" in lines[1]
+    assert lines[2].split() == ["0.2", f"{1000 / 0.3048:.0f}", f"{1200 / 0.3048:.0f}", f"{200 / 0.3048:.0f}",
+                                "hook_load"]
+    assert lines[3].split() == ["0.3", f"{800 / 0.3048:.0f}", "none", "none", "yield"]
+    assert res.summary()["limited_by"] == ["hook_load", "yield"]
