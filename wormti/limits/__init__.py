@@ -3,15 +3,15 @@ under friction uncertainty. Beside `studies` and `placement`: built on numerics 
 and the simulation runner.
 
 Rooms: `depth` (the case at a bit depth), `march` (the sliding march of many cases at once), `search` (the
-searches without and with tools), `draws` (the friction draws), `reach` (the request, the result and its
+request and the searches without and with tools), `draws` (the friction draws), `reach` (the result and its
 summary, `reach` and `plan_text`). The search itself is `wormti.limits.reach.reach`: exported here it would
 hide its module (`wormti.limits.reach`) from attribute lookups such as `mock.patch`."""
 
 from .depth import case_at_depth, grids_at, with_friction
 from .draws import Draws, draws_of, friction_draws, monte_carlo_cases, read_monte_carlo
 from .march import Stacked, march_locked, sliding_hook_load_n
-from .reach import LIMITED_BY, ReachRequest, ReachResult, plan_text
-from .search import dynamic_reach, quasi_static_reach, scan_depths, scan_rows
+from .reach import LIMITED_BY, ReachResult, plan_text
+from .search import ReachRequest, dynamic_reach, quasi_static_reach, scan_depths, scan_rows
 
 __all__ = ["LIMITED_BY", "Draws", "ReachRequest", "ReachResult", "Stacked", "case_at_depth", "draws_of",
            "dynamic_reach", "friction_draws", "grids_at", "march_locked", "monte_carlo_cases", "plan_text",

@@ -1,5 +1,5 @@
-"""Lockup and reach of a sliding string (engineering.md §14), without and with the tools: the request, the
-search over the friction draws (`reach`) and its result, which states its own summary.
+"""Lockup and reach of a sliding string (engineering.md §14), without and with the tools: the search over the
+friction draws (`reach`, for a `search.ReachRequest`) and its result, which states its own summary.
 
 Reach = the largest bit depth at which sliding with the target WOB still needs a hook load >= a minimum
 (default 0 N: no push from surface), with no helical lockup and no pipe-body yield.
@@ -39,6 +39,7 @@ from .draws import Draws
 from .search import (
     ZERO_WOB_N,
     ProgressFn,
+    ReachRequest,
     dynamic_reach,
     quasi_static_reach,
     scan_depths,
@@ -50,35 +51,6 @@ from .search import (
 LIMITED_BY = ("hook_load", "helical_lockup", "yield", "search_range")
 """Why the reach ends there: the hook load reached the minimum (the WOB fell below the target, with tools), the
 required push diverged (helical lockup), the pipe body yielded, or the search range ended (a lower bound)."""
-
-
-@dataclass(frozen=True)
-class ReachRequest:
-    """What to search for. Depths in m, forces in N."""
-
-    wob_target_n: float
-    min_hook_load_n: float = 0.0
-    start_m: float | None = None        # search range (None: half the case's TD)
-    stop_m: float | None = None         # None: 3 TD (a profile well), the last station (a survey)
-    tolerance_m: float | None = None    # None: the case's node spacing
-    candidates: int = 4                 # K candidate depths per draw in the first search step
-    refine_candidates: int = 3          # per draw in the later steps (around the secant root, +-tol apart)
-    max_steps: int = 6                  # search steps (batches) with tools at most
-    span_m: float | None = None         # first step's candidates: [qs reach, + span] (None: 25 % of it)
-    planned_td_m: float | None = None   # the summary's planned TD: reached or not, P(reach >= it)
-
-    def __post_init__(self) -> None:
-        if not (self.wob_target_n > 0 and math.isfinite(self.wob_target_n)):
-            raise InputError(f"--wob-target must be a finite WOB > 0 N (got {self.wob_target_n:g})")
-        if not math.isfinite(self.min_hook_load_n):
-            raise InputError("--min-hook-load must be finite")
-        if self.candidates < 2 or self.refine_candidates < 2:
-            raise InputError(f"candidates per search step must be >= 2 (got {self.candidates}, "
-                             f"{self.refine_candidates})")
-        if self.max_steps < 1:
-            raise InputError(f"search steps must be >= 1 (got {self.max_steps})")
-        if self.tolerance_m is not None and not self.tolerance_m > 0:
-            raise InputError(f"the reach tolerance must be > 0 m (got {self.tolerance_m:g})")
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,9 +24,6 @@ from ..model.case import Case
 from ..numerics.discretise import yield_force_per_node_n
 from .depth import above_bit_m, case_at_depth, grids_at, max_depth_m, nodes_for
 from .march import Stacked, sliding_hook_load_n, tools_off_wob_n
-
-if TYPE_CHECKING:
-    from .reach import ReachRequest
 
 QS_SPACING_RATIO = 0.9
 """With several rows, the refining marches of the reach without tools group the rows' depths by node count with
@@ -47,6 +44,36 @@ ProgressFn = Callable[[int, int, str], None]
 
 Point = tuple[float, float, str]
 """A candidate run with tools: (depth m, window-mean WOB - target N (-inf: not reached), limit)."""
+
+
+@dataclass(frozen=True)
+class ReachRequest:
+    """What to search for. Depths in m, forces in N."""
+
+    wob_target_n: float
+    min_hook_load_n: float = 0.0
+    start_m: float | None = None        # search range (None: half the case's TD)
+    stop_m: float | None = None         # None: 3 TD (a profile well), the last station (a survey)
+    tolerance_m: float | None = None    # None: the case's node spacing
+    candidates: int = 4                 # K candidate depths per draw in the first search step
+    refine_candidates: int = 3          # per draw in the later steps (around the secant root, +-tol apart)
+    max_steps: int = 6                  # search steps (batches) with tools at most
+    span_m: float | None = None         # first step's candidates: [qs reach, + span] (None: 25 % of it)
+    planned_td_m: float | None = None   # the summary's planned TD: reached or not, P(reach >= it)
+
+    def __post_init__(self) -> None:
+        if not (self.wob_target_n > 0 and math.isfinite(self.wob_target_n)):
+            raise InputError(f"--wob-target must be a finite WOB > 0 N (got {self.wob_target_n:g})")
+        if not math.isfinite(self.min_hook_load_n):
+            raise InputError("--min-hook-load must be finite")
+        if self.candidates < 2 or self.refine_candidates < 2:
+            raise InputError(f"candidates per search step must be >= 2 (got {self.candidates}, "
+                             f"{self.refine_candidates})")
+        if self.max_steps < 1:
+            raise InputError(f"search steps must be >= 1 (got {self.max_steps})")
+        if self.tolerance_m is not None and not self.tolerance_m > 0:
+            raise InputError(f"the reach tolerance must be > 0 m (got {self.tolerance_m:g})")
+
 
 
 def scan_rows(draws: int, tools: bool) -> int:
