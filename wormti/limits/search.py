@@ -75,7 +75,6 @@ class ReachRequest:
             raise InputError(f"the reach tolerance must be > 0 m (got {self.tolerance_m:g})")
 
 
-
 def scan_rows(draws: int, tools: bool) -> int:
     """The rows `reach` searches without tools: each draw at the target WOB and, with `tools`, also at a vanishing
     WOB (the ceiling of the search with tools), in the same marches."""
