@@ -9,7 +9,6 @@ import click
 
 from .common import fail, handles_errors, units_option
 
-KINDS = ("wob", "profile", "sweep", "optimization", "well", "broomstick")
 KIND_OPTIONS = {"quantity": ("profile",), "whole_run": ("profile",), "x": ("sweep",), "y": ("sweep",),
                 "hue": ("sweep",), "heatmap": ("sweep",)}
 
@@ -59,26 +58,32 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
     Positions are measured depths of the shaker centres. With --units field the axes (and --csv) are in ft,
     klbf, psi, lbf/ft.
     """
-    from wormti import analysis as an
-    from wormti.io.files import check_writable
-    from wormti.io.results import OPT_FORMAT, file_format, open_optimization
-    from wormti.viz import figures as plots
+    from wormti.viz.labels import data_in_units
+    from wormti.viz.plots import KINDS, PlotOptions, check_source, draw
 
     if kind not in KINDS:
         fail(f"unknown plot kind {kind!r}; choose one of {', '.join(KINDS)}")
     for opt, kinds in KIND_OPTIONS.items():
         if kind not in kinds and _given({"x": "x_key", "y": "y_key", "hue": "hue_key"}.get(opt, opt)):
             fail(f"--{opt} belongs to `wormti plot {kinds[0]}`, not to {kind}")
-    from wormti.io.tdstore import is_td
+    check_source(kind, file, selects)
+    fig_path = _figure_path(kind, file, output, as_csv)
+    options = PlotOptions(quantity=quantity, window=not whole_run, x=x_key, y=y_key, hue=hue_key, heatmap=heatmap)
+    fig, data = draw(kind, file, selects, unit_system, options)
+    _write(fig, data_in_units(data, unit_system), fig_path, as_csv)
 
-    if is_td(file) and kind != "broomstick":
-        fail(f"{file!r} is a torque-and-drag store; try `wormti plot broomstick`")
-    fmt = None if kind == "broomstick" else file_format(file)
+
+def _figure_path(kind: str, file: str, output: str | None, as_csv: bool) -> Path | None:
+    """The figure's path (-o, or FILE-KIND.png next to FILE; None: only the CSV, to stdout), checked writable with
+    its CSV before anything is drawn."""
+    from wormti.io.files import check_writable
+    from wormti.viz.canvas import FIG_SUFFIXES
+
     fig_path = None
     if output is not None:
         fig_path = Path(output)
-        if fig_path.suffix.lower() not in plots.FIG_SUFFIXES:
-            fail(f"-o {output!r}: the figure must end in {', '.join(plots.FIG_SUFFIXES)}")
+        if fig_path.suffix.lower() not in FIG_SUFFIXES:
+            fail(f"-o {output!r}: the figure must end in {', '.join(FIG_SUFFIXES)}")
     elif not as_csv:
         p = Path(file)
         fig_path = p.with_name(f"{p.stem}-{kind}.png")
@@ -86,47 +91,21 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
         check_writable(fig_path)
         if as_csv:
             check_writable(fig_path.with_suffix(".csv"))
+    return fig_path
 
-    if kind == "broomstick":
-        from wormti.io.tdstore import open_td
-        from wormti.viz.broomstick import broomstick_plot
 
-        if selects:
-            fail("--select does not apply to broomstick plots")
-        fig, data = broomstick_plot(open_td(file), units=unit_system)
-    elif kind == "optimization":
-        if fmt != OPT_FORMAT:
-            fail(f"{file!r} is a results/sweep file, not an optimisation record; `wormti plot optimization` needs "
-                 "the output of `wormti optimize` (try wob, profile, sweep or well)")
-        if selects:
-            fail("--select does not apply to optimization plots")
-        tables, attrs, runs = open_optimization(file)
-        fig, data = plots.optimization_plot(tables, attrs, runs, units=unit_system)
-    else:
-        if fmt == OPT_FORMAT:
-            if kind == "sweep":
-                fail(f"{file!r} is an optimisation record, not a sweep store; try `wormti plot optimization`")
-            _, _, res = open_optimization(file)
-            if res is None:
-                fail(f"{file!r} holds no WOB runs; try `wormti plot optimization`")
-        else:
-            res = an.open_store(file)
-        inst = list(an.select_instances(res, list(selects))) if selects else None
-        if kind == "wob":
-            fig, data = plots.wob_plot(res, inst, units=unit_system)
-        elif kind == "profile":
-            fig, data = plots.profile_plot(res, inst, quantity, window=not whole_run, units=unit_system)
-        elif kind == "well":
-            fig, data = plots.well_plot(res, inst, units=unit_system)
-        else:
-            fig, data = plots.sweep_plot(res, y_key, x_key, hue_key, heatmap, inst, units=unit_system)
-    data = plots.data_in_units(data, unit_system)
+def _write(fig, data: dict, fig_path: Path | None, as_csv: bool) -> None:
+    """Save the figure (and its data as CSV beside it), naming what was written; no figure path: the CSV to
+    stdout and no figure."""
+    from wormti.io.csvfile import write_csv
+    from wormti.viz.canvas import close, save_figure
+
     if fig_path is None:
-        plots.close(fig)
-        plots.write_csv(data, sys.stdout)
+        close(fig)
+        write_csv(data, sys.stdout)
         return
-    plots.save_figure(fig, fig_path)
+    save_figure(fig, fig_path)
     click.echo(f"figure  {fig_path}")
     if as_csv:
-        plots.write_csv(data, fig_path.with_suffix(".csv"))
+        write_csv(data, fig_path.with_suffix(".csv"))
         click.echo(f"data    {fig_path.with_suffix('.csv')}")

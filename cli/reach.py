@@ -189,7 +189,7 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
         out["reaches_planned_td_without_tools"] = bool(r0 >= td_plan)
         out["reaches_planned_td_with_tools"] = bool(r1 >= td_plan) if tools_run else None
     if plot is not None:
-        from wormti.viz.figures import save_figure
+        from wormti.viz.canvas import save_figure
         from wormti.viz.reach import reach_figure
 
         wu, wf = display_unit("N", unit_system)

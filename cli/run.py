@@ -49,13 +49,46 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
     The case runs with its tools-off baseline in the same batch; `delta_wob` is the mean WOB gain
     against it over the evaluation window [start_s + settle_s, duration_s].
     """
-    from wormti.errors import WormtiError
-    from wormti.io.files import check_writable, exclusive
-    from wormti.io.results import check_replaceable, write_results
+    from wormti.io.files import exclusive
+    from wormti.io.results import write_results
     from wormti.simulate import provenance, simulate
-    from wormti.units import display_unit
 
     case, res = _load(case_file, sets)
+    out = _results_path(case, output, plot)
+    t0 = time.perf_counter()
+    with exclusive(out, "results file"):  # a second run writing the same file is refused, not interleaved
+        with progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json) as update:
+            results = simulate(case, arch=arch, threads=threads, progress=update)
+        elapsed = time.perf_counter() - t0
+        prov = provenance(res, arch)
+        write_results(out, results, prov)
+        fig_path = None
+        if plot:
+            from wormti.viz.canvas import save_figure
+            from wormti.viz.wob import wob_figure
+
+            results.attrs.update(prov)
+            fig_path = save_figure(wob_figure(results, units=unit_system), out.with_suffix(".png"))
+    s = results.summary(0)
+    if as_json:
+        emit_json({**s, "elapsed_s": elapsed, "engine_s": results.attrs["elapsed_s"], "arch": arch,
+                   "output": str(out), "figure": str(fig_path) if fig_path else None, "case_hash": prov["case_hash"]})
+        return
+    _print_run(case, res, s, unit_system)
+    click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "
+               "cached for later runs)")
+    click.echo(f"results     {out}")
+    if fig_path:
+        click.echo(f"figure      {fig_path}")
+
+
+def _results_path(case, output, plot: bool) -> Path:
+    """The results file (-o, or wormti-results/<case name>.h5), checked writable and replaceable, with its
+    figure's path when one is drawn, before anything runs."""
+    from wormti.errors import WormtiError
+    from wormti.io.files import check_writable
+    from wormti.io.results import check_replaceable
+
     if output is None:
         try:
             DEFAULT_OUT_DIR.mkdir(exist_ok=True)
@@ -69,32 +102,14 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
             check_writable(out.with_suffix(".png"))
         except WormtiError as exc:
             fail(f"the figure: {exc}; or run with --no-plot")
-    t0 = time.perf_counter()
-    with exclusive(out, "results file"):  # a second run writing the same file is refused, not interleaved
-        with progress_bar(case.numerics.n_steps, f"simulating {case.name}", enabled=not as_json) as update:
-            results = simulate(case, arch=arch, threads=threads, progress=update)
-        elapsed = time.perf_counter() - t0
-        prov = provenance(res, arch)
-        write_results(out, results, prov)
-        fig_path = None
-        if plot:
-            from wormti.viz.figures import save_figure, wob_figure
+    return out
 
-            results.attrs.update(prov)
-            fig_path = save_figure(wob_figure(results, units=unit_system), out.with_suffix(".png"))
-    s = results.summary(0)
-    summary = {
-        **s,
-        "elapsed_s": elapsed,
-        "engine_s": results.attrs["elapsed_s"],
-        "arch": arch,
-        "output": str(out),
-        "figure": str(fig_path) if fig_path else None,
-        "case_hash": prov["case_hash"],
-    }
-    if as_json:
-        emit_json(summary)
-        return
+
+def _print_run(case, res: dict, s: dict, unit_system: str) -> None:
+    """The run's summary (`Results.summary`): start, top force, WOB over the window, baseline, friction, gain and
+    buckling, forces in the unit system's."""
+    from wormti.units import display_unit
+
     f_unit, kn = display_unit("N", unit_system)
     click.echo(f"case        {case.name}  ({res['tools']['arrangement']}, "
                f"{len(case.tools.shaker_positions_m)} shaker(s))")
@@ -120,11 +135,6 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
                    + (f"; helical up to {hf:.0%} of the window" if hf is not None else ""))
     if protocol == "static_limit":
         click.echo(HANG_UP_NOTE)
-    click.echo(f"run time    {elapsed:10.2f} s    on {arch} (a first run also compiles the Taichi kernels, "
-               "cached for later runs)")
-    click.echo(f"results     {out}")
-    if fig_path:
-        click.echo(f"figure      {fig_path}")
 
 
 @click.command(epilog=ARRANGEMENTS_EPILOG)
@@ -136,38 +146,26 @@ def run(case_file, sets, output, arch, threads, plot, unit_system, as_json):
 def statics(case_file, sets, unit_system, as_json):
     """The initial state of CASE_FILE by its protocol (drilling.initial_state): steady sliding at the ROP
     (mu_d and drag uphole) or the paper's impending slack-off (mu_s uphole), and the hook load it implies."""
-    from wormti.numerics.buckling import buckling_limits, buckling_state, state_names, summarise
-    from wormti.numerics.discretise import discretise
-    from wormti.numerics.statics import solve_initial_state
+    from wormti.numerics.initial import initial_profile
     from wormti.units import RAD_TO_DEG, display_unit
 
-    case, res = _load(case_file, sets)
-    grid = discretise(case)
-    st = solve_initial_state(grid, case)
-    fn = st.normal_force_n / grid.cell_m
-    protocol = case.drilling.initial_state
-    lim = buckling_limits(case, grid)
-    states = buckling_state(st.node_tension_n, lim)
-    bk = summarise(st.node_tension_n, lim, states=states).row()
+    case, _ = _load(case_file, sets)
+    p = initial_profile(case)
     if as_json:
-        emit_json({
-            "initial_state": protocol, "hook_load_n": st.hook_load_n, "top_displacement_m": st.top_displacement_m,
-            "md_m": grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": fn,
-            "sinusoidal_critical_n": lim.sinusoidal_critical_n, "helical_critical_n": lim.helical_critical_n,
-            "buckling_state": state_names(states), "yield_force_n": lim.yield_force_n, "buckling": bk,
-        })
+        emit_json(p.to_json())
         return
+    grid, st, fn = p.grid, p.state, p.normal_force_n_per_m
     (lu, lf), (fu, ff), (cu, cf) = (display_unit(u, unit_system) for u in ("m", "N", "N/m"))
     click.echo(f"case              {case.name}: {grid.n_nodes} nodes every {grid.h_m * lf:g} {lu}")
-    click.echo(f"initial state     {protocol}  ({PROTOCOLS[protocol]})")
+    click.echo(f"initial state     {p.protocol}  ({PROTOCOLS[p.protocol]})")
     click.echo(f"hook load         {st.hook_load_n * ff:10.1f} {fu:{max(4, len(fu) + 1)}s}(negative = push at the top)")
     click.echo(f"top displacement  {st.top_displacement_m * lf:10.4f} {lu:{max(4, len(lu) + 1)}s}(positive downhole)")
     click.echo(f"{'md (' + lu + ')':>9s}   {'tension (' + fu + ')':>12s}   {'contact force (' + cu + ')':>19s}   "
                "inclination (deg)")
-    for p in sorted(set(list(range(0, grid.n_nodes, max(1, grid.n_nodes // 12))) + [grid.n_nodes - 1])):
-        click.echo(f"{grid.s_m[p] * lf:9.1f}   {st.node_tension_n[p] * ff:12.2f}   {fn[p] * cf:19.2f}   "
-                   f"{grid.inc_rad[p] * RAD_TO_DEG:17.2f}")
-    click.echo(buckling_line(bk, unit_system))
+    for i in p.table_nodes():
+        click.echo(f"{grid.s_m[i] * lf:9.1f}   {st.node_tension_n[i] * ff:12.2f}   {fn[i] * cf:19.2f}   "
+                   f"{grid.inc_rad[i] * RAD_TO_DEG:17.2f}")
+    click.echo(buckling_line(p.buckling.row(), unit_system))
 
 
 def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") -> str:

@@ -90,7 +90,8 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, p
     info["figure"] = None
     if plot:
         from wormti.analysis import open_store
-        from wormti.viz.figures import save_figure, sweep_plot
+        from wormti.viz.canvas import save_figure
+        from wormti.viz.sweep import sweep_plot
 
         try:
             info["figure"] = str(save_figure(sweep_plot(open_store(out), units=unit_system)[0], fig_path))

@@ -37,7 +37,7 @@ def td() -> None:
 
 def _figure(store, path: Path, units: str = "si") -> None:
     from wormti.viz.broomstick import broomstick_plot
-    from wormti.viz.figures import save_figure
+    from wormti.viz.canvas import save_figure
 
     fig, _ = broomstick_plot(store, units=units)
     save_figure(fig, path)
@@ -45,7 +45,7 @@ def _figure(store, path: Path, units: str = "si") -> None:
 
 def _check_outputs(output, plot) -> None:
     from wormti.io.files import check_writable
-    from wormti.viz.figures import FIG_SUFFIXES
+    from wormti.viz.canvas import FIG_SUFFIXES
 
     if output is not None:
         check_writable(output)

@@ -13,7 +13,8 @@ import numpy as np
 from wormti.model.casefile import load_case
 from wormti.numerics.discretise import discretise
 from wormti.numerics.loadcases import load_cases
-from wormti.viz.figures import _pyplot, save_figure
+from wormti.viz.canvas import pyplot as _pyplot
+from wormti.viz.canvas import save_figure
 
 case, _ = load_case("wormti_paper/data/cases/well_4200.toml")
 grid = discretise(case)

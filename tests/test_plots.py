@@ -4,17 +4,25 @@ gives one line and exit code 2."""
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from wormti import analysis as an
+from wormti.io.csvfile import write_csv
 from wormti.io.results import open_optimization
-from wormti.viz import figures as plots
+from wormti.viz.canvas import PlotError, close
+from wormti.viz.optimization import optimization_plot
+from wormti.viz.profile import profile_plot
+from wormti.viz.sweep import sweep_plot
+from wormti.viz.well import well_plot
+from wormti.viz.wob import wob_plot
 from wormti_cli.main import cli
 from wormti_paper import claims as pc
 
@@ -83,6 +91,22 @@ def files(tmp_path_factory):
     return out
 
 
+def read_csv(path_or_text) -> dict[str, np.ndarray]:
+    """A CSV written by `write_csv` (a path, or the text itself) back into columns: floats (empty cells NaN), or
+    text where a column is not numeric."""
+    p = Path(path_or_text) if not str(path_or_text).count("\n") else None
+    rows = list(csv.reader(io.StringIO(p.read_text() if p is not None else str(path_or_text))))
+    head, body = rows[0], rows[1:]
+    out = {}
+    for j, h in enumerate(head):
+        vals = [r[j] if j < len(r) else "" for r in body]
+        try:
+            out[h] = np.array([float(v) if v != "" else np.nan for v in vals])
+        except ValueError:
+            out[h] = np.array(vals, dtype=object)
+    return out
+
+
 def _lines(ax, marker=False):
     return [ln for ln in ax.get_lines() if (ln.get_marker() not in ("None", None, "")) == marker]
 
@@ -92,7 +116,7 @@ def _lines(ax, marker=False):
 
 def test_wob_plot_lines_and_window(files):
     res = an.open_store(files["sweep"])
-    fig, data = plots.wob_plot(res)
+    fig, data = wob_plot(res)
     ax = fig.axes[0]
     lines = ax.get_lines()
     assert len(lines) == res.n_instances == 10                       # 8 tools-on + 2 baselines
@@ -102,7 +126,7 @@ def test_wob_plot_lines_and_window(files):
     assert "tiny_arrangements" in ax.get_title()
     np.testing.assert_array_equal(data["wob_n[3]"], res.data["wob_n"][3])
     np.testing.assert_allclose(lines[3].get_ydata(), res.data["wob_n"][3] * 1e-3)
-    plots.close(fig)
+    close(fig)
 
 
 def test_profile_plot_marks_shakers(files):
@@ -110,68 +134,68 @@ def test_profile_plot_marks_shakers(files):
     inst = an.select_instances(res, ["fluid.drag_n_s_m2=50"])
     assert len(inst) == 4
     for q in ("velocity", "acceleration"):
-        fig, data = plots.profile_plot(res, inst, q)
+        fig, data = profile_plot(res, inst, q)
         top, bottom = fig.axes[:2]
         for ax in (top, bottom):
             assert len(_lines(ax)) == 4
             marks = _lines(ax, marker=True)
             assert [len(m.get_xdata()) for m in marks] == [1, 3, 3, 5]  # one marker per shaker
         assert "m/s" in top.get_ylabel() and bottom.get_xlabel() == "measured depth (m)"
-        plots.close(fig)
-    fig, data = plots.profile_plot(res, inst, "velocity")  # the evaluation window by default (engineering.md §15)
+        close(fig)
+    fig, data = profile_plot(res, inst, "velocity")  # the evaluation window by default (engineering.md §15)
     np.testing.assert_array_equal(data[f"rms_velocity_eval_m_s[{inst[1]}]"],
                                   res.data["rms_velocity_eval_m_s"][inst[1]])
-    plots.close(fig)
-    fig, data = plots.profile_plot(res, inst, "velocity", window=False)
+    close(fig)
+    fig, data = profile_plot(res, inst, "velocity", window=False)
     np.testing.assert_array_equal(data[f"rms_velocity_m_s[{inst[1]}]"], res.data["rms_velocity_m_s"][inst[1]])
-    plots.close(fig)
-    fig, data = plots.profile_plot(res, inst, "friction")  # one panel, mu_d dotted
+    close(fig)
+    fig, data = profile_plot(res, inst, "friction")  # one panel, mu_d dotted
     assert len(fig.axes) == 1 and len(_lines(fig.axes[0], marker=True)) == 4
     np.testing.assert_array_equal(data[f"effective_friction[{inst[0]}]"], res.data["effective_friction"][inst[0]])
-    plots.close(fig)
-    with pytest.raises(plots.PlotError, match="quantity"):
-        plots.profile_plot(res, inst, "jerk")
+    close(fig)
+    with pytest.raises(PlotError, match="quantity"):
+        profile_plot(res, inst, "jerk")
 
 
 def test_sweep_plot_lines_hue_and_heatmap(files):
     res = an.open_store(files["sweep"])
     # x = drag (the numeric key), hue = the zipped arrangement/layout group: one line per BHA
-    fig, data = plots.sweep_plot(res, "wob_mean_n")
+    fig, data = sweep_plot(res, "wob_mean_n")
     ax = fig.axes[0]
     assert len(ax.get_lines()) == 4 and all(len(ln.get_xdata()) == 2 for ln in ax.get_lines())
     assert "N s/m2" in ax.get_xlabel() and ax.get_ylabel() == "mean WOB (kN)"
     assert "mean over" not in ax.get_title()
     assert list(data) == ["fluid.drag_n_s_m2", "tools.arrangement+tools.shaker_positions_m", "wob_mean_n", "count"]
     assert set(data["count"]) == {1}
-    plots.close(fig)
-    fig, data = plots.sweep_plot(res, "delta_wob_n", x="tools.arrangement", hue="fluid.drag_n_s_m2")
+    close(fig)
+    fig, data = sweep_plot(res, "delta_wob_n", x="tools.arrangement", hue="fluid.drag_n_s_m2")
     assert len(fig.axes[0].get_lines()) == 2 and len(fig.axes[0].get_xticklabels()) == 4
-    plots.close(fig)
-    fig, data = plots.sweep_plot(res, "wob_std_n", x="fluid.drag_n_s_m2", hue="tools.arrangement", heatmap=True)
+    close(fig)
+    fig, data = sweep_plot(res, "wob_std_n", x="fluid.drag_n_s_m2", hue="tools.arrangement", heatmap=True)
     assert len(fig.axes[0].images) == 1 and fig.axes[0].images[0].get_array().shape == (4, 2)
-    plots.close(fig)
+    close(fig)
     # one drag only: x = the group, no hue
-    fig, _ = plots.sweep_plot(res, "wob_mean_n", instances=an.select_instances(res, ["fluid.drag_n_s_m2=1"]))
+    fig, _ = sweep_plot(res, "wob_mean_n", instances=an.select_instances(res, ["fluid.drag_n_s_m2=1"]))
     assert len(fig.axes[0].get_lines()) == 1
-    plots.close(fig)
-    with pytest.raises(plots.PlotError, match="varies together"):
-        plots.sweep_plot(res, x="tools.arrangement", hue="tools.shaker_positions_m")
+    close(fig)
+    with pytest.raises(PlotError, match="varies together"):
+        sweep_plot(res, x="tools.arrangement", hue="tools.shaker_positions_m")
 
 
 def test_monte_carlo_plot(files):
     res = an.open_store(files["mc"])
     assert an.monte_carlo_keys(res) == ["tools.pressure_amplitude_pa", "tools.frequency_hz"]
-    fig, data = plots.sweep_plot(res, "delta_wob_n")
+    fig, data = sweep_plot(res, "delta_wob_n")
     assert len(fig.axes) == 3                                         # histogram + one scatter per sampled key
     assert sum(p.get_height() for p in fig.axes[0].patches) == 4
     assert fig.axes[1].collections[0].get_offsets().shape == (4, 2)
     assert "MPa" in fig.axes[1].get_xlabel() and "Hz" in fig.axes[2].get_xlabel()
-    plots.close(fig)
+    close(fig)
 
 
 def test_optimization_plot(files):
     tables, attrs, runs = open_optimization(files["opt"])
-    fig, data = plots.optimization_plot(tables, attrs, runs, paper_positions_m=[200, 300, 450])
+    fig, data = optimization_plot(tables, attrs, runs, paper_positions_m=[200, 300, 450])
     a, b, c = fig.axes
     assert len(a.get_lines()) == 3 and sum(ln.get_linestyle() == "--" for ln in a.get_lines()) == 1
     n_it = int(np.sum(tables["iterate_search"] == 0))
@@ -180,12 +204,12 @@ def test_optimization_plot(files):
     assert len(pos_lines) == 3 and all(len(ln.get_xdata()) == n_it for ln in pos_lines)
     assert len(c.get_lines()) == 1 and "kN" in c.get_ylabel()
     np.testing.assert_array_equal(data["iterate_positions_m[1]"], tables["iterate_positions_m"][:, 1])
-    plots.close(fig)
+    close(fig)
 
 
 def test_well_plot(files):
     res = an.open_store(files["run"])
-    fig, data = plots.well_plot(res)
+    fig, data = well_plot(res)
     vs, plan, ten, fn = fig.axes[:4]
     for ax in (vs, plan, ten, fn):
         marks = _lines(ax, marker=True)
@@ -193,7 +217,7 @@ def test_well_plot(files):
     assert ten.get_ylabel() == "static tension (kN)" and fn.get_ylabel() == "static contact force (N/m)"
     np.testing.assert_allclose(data["tvd_m"], 0.0, atol=1e-9)         # the default well is horizontal
     np.testing.assert_array_equal(data["static_tension_n[0]"], res.data["static_tension_n"][0])
-    plots.close(fig)
+    close(fig)
 
 
 # ----------------------------------------------------------------------------- the command
@@ -226,7 +250,7 @@ def test_csv_equals_the_hdf5_data(files, tmp_path):
     fig = tmp_path / "w.png"
     r = invoke("plot", "wob", files["sweep"], "-o", fig, "--csv", "--select", "fluid.drag_n_s_m2=50")
     assert r.exit_code == 0, r.output
-    back = plots.read_csv(tmp_path / "w.csv")
+    back = read_csv(tmp_path / "w.csv")
     inst = an.select_instances(res, ["fluid.drag_n_s_m2=50"])
     assert list(back) == ["time_s", *[f"wob_n[{i}]" for i in inst]]
     np.testing.assert_array_equal(back["time_s"], res.time_s)
@@ -236,14 +260,14 @@ def test_csv_equals_the_hdf5_data(files, tmp_path):
     r = invoke("plot", "sweep", files["sweep"], "--csv", "--x", "tools.shaker_positions_m",
                "--hue", "fluid.drag_n_s_m2", "--select", "tools.arrangement=earthworm")
     assert r.exit_code == 0, r.output
-    back = plots.read_csv(r.stdout)
+    back = read_csv(r.stdout)
     ew = an.select_instances(res, ["tools.arrangement=earthworm"])
     assert len(back["wob_mean_n"]) == len(ew) == 4
     np.testing.assert_array_equal(np.sort(back["wob_mean_n"]), np.sort(res.data["wob_mean_n"][ew]))
     assert set(back["tools.arrangement+tools.shaker_positions_m"]) == {"earthworm [150, 260, 400]",
                                                                          "earthworm [100, 175, 250, 325, 400]"}
     r = invoke("plot", "profile", files["run"], "--csv")
-    back = plots.read_csv(r.stdout)
+    back = read_csv(r.stdout)
     np.testing.assert_array_equal(back["md_m"], an.open_store(files["run"]).md_m)
     np.testing.assert_array_equal(back["max_velocity_eval_m_s[0]"],
                                   an.open_store(files["run"]).data["max_velocity_eval_m_s"][0])
@@ -252,7 +276,7 @@ def test_csv_equals_the_hdf5_data(files, tmp_path):
 
 def test_write_csv_pads_short_columns():
     buf = io.StringIO()
-    plots.write_csv({"a": np.array([1.0, 2.0, 3.0]), "b": np.array([0.5]), "c": np.array(["x", "y"], dtype=object)},
+    write_csv({"a": np.array([1.0, 2.0, 3.0]), "b": np.array([0.5]), "c": np.array(["x", "y"], dtype=object)},
                     buf)
     assert buf.getvalue() == "a,b,c\n1.0,0.5,x\n2.0,,y\n3.0,,\n"
 

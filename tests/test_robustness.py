@@ -83,7 +83,7 @@ def test_every_library_error_is_a_wormti_error():
     from wormti.placement.problem import PlacementError
     from wormti.placement.solver import InfeasibleStart
     from wormti.studies.sweepfile import SweepError
-    from wormti.viz.figures import PlotError
+    from wormti.viz.canvas import PlotError
     from wormti_paper.studies import ReproduceError
 
     for cls in (CaseError, StabilityError, SweepError, PlacementError, InfeasibleStart, AnalysisError, PlotError,

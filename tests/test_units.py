@@ -383,7 +383,9 @@ def test_run_table_info_and_plot_in_field_units(tmp_path):
     head = p.stdout.splitlines()[0].split(",")
     assert head[0] == "time_s" and head[1] == "wob_klbf[0]"
     assert float(p.stdout.splitlines()[1].split(",")[1]) == pytest.approx(res["wob_n"][0][0] / (1000 * LBF_N))
-    from wormti.viz.figures import close, well_plot, wob_plot
+    from wormti.viz.canvas import close
+    from wormti.viz.well import well_plot
+    from wormti.viz.wob import wob_plot
 
     fig, _ = wob_plot(res, units="field")
     ax = fig.axes[0]
@@ -423,7 +425,7 @@ def test_table_in_field_units(tmp_path):
 
 
 def test_figure_data_in_field_units():
-    from wormti.viz.figures import data_in_units
+    from wormti.viz.labels import data_in_units
 
     data = {"md_m": np.array([0.0, 304.8]), "wob_n[2]": np.array([1000 * LBF_N]), "count": np.array([3]),
             "tools.shaker_positions_m": np.array(["[304.8, 609.6]", "single"], dtype=object),

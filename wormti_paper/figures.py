@@ -9,8 +9,12 @@ import numpy as np
 
 from wormti.analysis import arrangement_label, source_title
 from wormti.io.results import Results
-from wormti.viz.figures import optimization_plot, profile_plot, save_figure, sweep_plot, wob_plot
-from wormti.viz.figures import pyplot as _pyplot
+from wormti.viz.canvas import pyplot as _pyplot
+from wormti.viz.canvas import save_figure
+from wormti.viz.optimization import optimization_plot
+from wormti.viz.profile import profile_plot
+from wormti.viz.sweep import sweep_plot
+from wormti.viz.wob import wob_plot
 
 from .claims import BHA, DEFAULT_DRAG, DRAG_KEY, PAPER_OPTIMUM_M
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..io.results import Results
+from ..io.results import Results, stored_case_toml
 
 
 class AnalysisError(InputError):
@@ -232,7 +232,7 @@ def case_raw(res: Results | Mapping[str, Any]) -> dict:
     from ..model.casefile import CaseError, resolve
 
     attrs = res.attrs if isinstance(res, Results) else res
-    text = attrs.get("case_toml") or attrs.get("base_case_toml")
+    text = stored_case_toml(attrs)
     if not text:
         raise AnalysisError("this file stores no case (attribute case_toml / base_case_toml is missing)")
     try:

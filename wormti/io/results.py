@@ -17,14 +17,7 @@ import h5py
 import numpy as np
 
 from ..errors import FileError
-from ..numerics.buckling import (
-    FLAG_MEANINGS,
-    FLAG_VALUES,
-    BucklingLimits,
-    buckling_limits,
-    buckling_state,
-    summarise,
-)
+from ..numerics.buckling import FLAG_MEANINGS, FLAG_VALUES, SUMMARY_KEYS, buckling_data
 from .files import atomic_path, check_writable
 
 FORMAT = "wormti-results"
@@ -107,37 +100,12 @@ ADDED = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_v
                          "max_acceleration_eval_m_s2", "rms_acceleration_eval_m_s2", "max_tension_eval_n",
                          "min_tension_eval_n", "effective_friction", "max_tension_string_eval_n",
                          "max_acceleration_string_eval_m_s2", "effective_friction_string")}
-BUCKLING_KEYS = ("sinusoidal_length_m", "helical_length_m", "deepest_helical_md_m", "max_compression_ratio",
-                 "max_yield_ratio", "yielded")
-"""Per-instance buckling and yield scalars (engineering.md §14), from the evaluation window's tensions."""
 ADDED.update({k: 3 for k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n", "yield_force_n",
-                             "helical_fraction", *BUCKLING_KEYS)})
+                             "helical_fraction", *SUMMARY_KEYS)})
 """Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
 (the values were not recorded; written again, a NaN `buckling_state` becomes -1)."""
 INT8 = ("buckling_state", "yielded")
 """Stored as int8 (NaN -> -1)."""
-
-
-def buckling_data(batch, red: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The buckling datasets of a batch (engineering.md §14) from its reduced outputs: the state per node at the
-    evaluation window's minimum tension (`min_tension_eval_n`), the limits, the engine's `helical_fraction`, and
-    the per-instance scalars (yield from the window's max |T|)."""
-    limits: dict[int, BucklingLimits] = {}  # one per grid: the batch's instances share its cached grids
-    for c, g in zip(batch.cases, batch.grids):
-        if id(g) not in limits:
-            limits[id(g)] = buckling_limits(c, g)
-    lims = [limits[id(g)] for g in batch.grids]
-    t_min, t_max = red["min_tension_eval_n"], red["max_tension_eval_n"]
-    states = [buckling_state(t_min[i], lim) for i, lim in enumerate(lims)]
-    summ = [summarise(t_min[i], lim, max_tension_n=t_max[i], states=st)
-            for i, (lim, st) in enumerate(zip(lims, states))]
-    data = {"buckling_state": np.stack(states).astype(np.int8),
-            **{k: np.stack([getattr(lim, k) for lim in lims])
-               for k in ("sinusoidal_critical_n", "helical_critical_n", "yield_force_n")},
-            **{k: np.array([getattr(x, k) for x in summ]) for k in BUCKLING_KEYS},
-            "helical_fraction": np.asarray(red["helical_fraction"], dtype=float)}
-    data["yielded"] = data["yielded"].astype(np.int8)
-    return data
 
 
 class ResultsError(FileError):
@@ -222,7 +190,7 @@ class Results:
         out["effective_friction"] = out.pop("effective_friction_string")  # the string's (engineering.md §12)
         out["friction_dynamic"] = float(self.data["friction_dynamic"][instance])
         out["initial_state"] = self.strings.get("initial_state", ["static_limit"] * self.n_instances)[instance]
-        for k in BUCKLING_KEYS:
+        for k in SUMMARY_KEYS:  # buckling and yield (engineering.md §14), from the window's tensions
             v = float(self.data[k][instance]) if k in self.data else float("nan")
             out[k] = (None if np.isnan(v) or v < 0 else bool(v)) if k == "yielded" else (None if np.isnan(v) else v)
         if "helical_fraction" in self.data:
@@ -398,6 +366,35 @@ def read_group(f: h5py.Group) -> Results:
         if v is not None:
             res.column_values[k] = json.loads(v.decode() if isinstance(v, bytes) else v)
     return res
+
+
+CASE_ATTRS = ("case_toml", "base_case_toml")
+"""The attributes that store a file's resolved case (file units, TOML): a run's own, a sweep store's base case."""
+
+
+def stored_case_toml(attrs: dict[str, Any]) -> str | None:
+    """The resolved case stored in a file's attributes (`CASE_ATTRS`, the first present), None if none is."""
+    return next((attrs[k] for k in CASE_ATTRS if attrs.get(k)), None)
+
+
+def stored_case(res: Results):
+    """The Case stored with a results file (a sweep store: its base case), rebuilt from its resolved TOML.
+    ResultsError when the file stores none or it no longer loads."""
+    import tomllib
+
+    from ..model.casefile import CaseError, build_case, resolve
+
+    text = stored_case_toml(res.attrs)
+    if not text:
+        raise ResultsError("this file stores no case (attribute case_toml / base_case_toml is missing)")
+    try:
+        raw = resolve(tomllib.loads(text))
+    except (tomllib.TOMLDecodeError, CaseError) as exc:
+        raise ResultsError(f"the stored case does not load: {exc}") from None
+    try:
+        return build_case(raw)
+    except CaseError as exc:
+        raise ResultsError(f"the stored case cannot be rebuilt ({exc})") from None
 
 
 # ----------------------------------------------------------------------------- optimisation files

@@ -26,6 +26,7 @@ A turn (azimuth change) does not press the pipe with or against gravity and is t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -166,14 +167,16 @@ class BucklingSummary:
     yielded: np.ndarray               # max_yield_ratio > 1
 
     def row(self, i=()) -> dict:
-        """The scalars of one profile as plain Python numbers (JSON)."""
-        def f(a):
-            v = float(np.asarray(a)[i])
-            return None if math.isnan(v) else v
-        return {"sinusoidal_length_m": f(self.sinusoidal_length_m), "helical_length_m": f(self.helical_length_m),
-                "deepest_helical_md_m": f(self.deepest_helical_md_m),
-                "max_compression_ratio": f(self.max_compression_ratio),
-                "max_yield_ratio": f(self.max_yield_ratio), "yielded": bool(np.asarray(self.yielded)[i])}
+        """The scalars of one profile as plain Python numbers (JSON): floats (None for NaN), `yielded` a bool."""
+        def f(k):
+            v = np.asarray(getattr(self, k))[i]
+            return bool(v) if k == "yielded" else None if math.isnan(float(v)) else float(v)
+        return {k: f(k) for k in SUMMARY_KEYS}
+
+
+SUMMARY_KEYS = tuple(f.name for f in dataclasses.fields(BucklingSummary))
+"""The buckling and yield scalars of a profile (`BucklingSummary`'s fields, in order): one per T&D row
+(`loadcases.HookLoadTable.buckling`) and per run instance (the results datasets of the same names)."""
 
 
 def summarise(tension_n: np.ndarray, limits: BucklingLimits, max_tension_n: np.ndarray | None = None,
@@ -192,3 +195,26 @@ def summarise(tension_n: np.ndarray, limits: BucklingLimits, max_tension_n: np.n
     yr = np.max(np.where(np.isnan(load), 0.0, load / limits.yield_force_n), axis=-1)
     return BucklingSummary(sinusoidal_length_m=sinus, helical_length_m=hel, deepest_helical_md_m=deepest,
                            max_compression_ratio=ratio, max_yield_ratio=yr, yielded=yr > 1.0)
+
+
+def buckling_data(batch, red: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The buckling datasets of a batch (`numerics.batch`, its `cases` and `grids`) from its reduced outputs
+    (`numerics.outputs.reduce_outputs`): the state per node (B, N) at the evaluation window's minimum tension
+    (`min_tension_eval_n`), the limits (B, N), the engine's `helical_fraction` (B, N), and the SUMMARY_KEYS
+    scalars (B,) (yield from the window's max |T|)."""
+    limits: dict[int, BucklingLimits] = {}  # one per grid: the batch's instances share its cached grids
+    for c, g in zip(batch.cases, batch.grids):
+        if id(g) not in limits:
+            limits[id(g)] = buckling_limits(c, g)
+    lims = [limits[id(g)] for g in batch.grids]
+    t_min, t_max = red["min_tension_eval_n"], red["max_tension_eval_n"]
+    states = [buckling_state(t_min[i], lim) for i, lim in enumerate(lims)]
+    summ = [summarise(t_min[i], lim, max_tension_n=t_max[i], states=st)
+            for i, (lim, st) in enumerate(zip(lims, states))]
+    data = {"buckling_state": np.stack(states).astype(np.int8),
+            **{k: np.stack([getattr(lim, k) for lim in lims])
+               for k in ("sinusoidal_critical_n", "helical_critical_n", "yield_force_n")},
+            **{k: np.array([getattr(x, k) for x in summ]) for k in SUMMARY_KEYS},
+            "helical_fraction": np.asarray(red["helical_fraction"], dtype=float)}
+    data["yielded"] = data["yielded"].astype(np.int8)
+    return data

@@ -30,7 +30,7 @@ from ..model.case import Case
 from ..model.drillstring import DrillString
 from ..model.tools import Tools
 from ..model.well import Survey
-from .buckling import BucklingLimits, buckling_limits, buckling_state, summarise
+from .buckling import SUMMARY_KEYS, BucklingLimits, buckling_limits, buckling_state, summarise
 from .discretise import Grid, discretise, node_friction
 from .statics import contact_force, helical_contact, helical_term, locked_up, march, node_tension
 
@@ -172,14 +172,10 @@ def helical_onset(case: Case, grid: Grid, mu: np.ndarray, limits: BucklingLimits
     return wob, top + case.drilling.block_weight_n, r
 
 
-BUCKLING_ROW_KEYS = ("sinusoidal_length_m", "helical_length_m", "deepest_helical_md_m", "max_compression_ratio",
-                     "max_yield_ratio", "yielded")
-
-
 @dataclass(frozen=True)
 class HookLoadTable:
     """Hook loads against bit depth, one row per (bit depth, mode, friction factor); profiles padded with NaN
-    (states with -1) to the deepest grid's N nodes. `buckling`: BUCKLING_ROW_KEYS -> (R,) each row's summary
+    (states with -1) to the deepest grid's N nodes. `buckling`: SUMMARY_KEYS -> (R,) each row's summary
     (`numerics.buckling.summarise`). `onset`: the surface weight to helical buckling (`helical_onset`), keys
     friction, bit_depth_m, wob_n, hook_load_n, max_compression_ratio -> (K,) (empty unless asked for)."""
 
@@ -203,7 +199,7 @@ class HookLoadTable:
                 "hook_load_n": float(h)} for m, f, d, h in zip(self.mode, self.friction, self.bit_depth_m,
                                                                 self.hook_load_n)]
         for i, row in enumerate(out):
-            for k in BUCKLING_ROW_KEYS:
+            for k in SUMMARY_KEYS:
                 if k in self.buckling:
                     v = self.buckling[k][i]
                     row[k] = bool(v) if k == "yielded" else (None if np.isnan(v) else float(v))
@@ -234,7 +230,7 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
         check_bit_depth(case, depth)
     out: dict[str, list] = {k: [] for k in ("mode", "friction", "depth", "hook", "top", "md", "t", "fn", "fs",
                                              "fh", "fy", "state")}
-    bk: dict[str, list] = {k: [] for k in BUCKLING_ROW_KEYS}
+    bk: dict[str, list] = {k: [] for k in SUMMARY_KEYS}
     on: dict[str, list] = {k: [] for k in ("friction", "bit_depth_m", "wob_n", "hook_load_n",
                                            "max_compression_ratio")}
     for k, depth in enumerate(depths):
@@ -247,7 +243,7 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
         lc = load_cases(c, grid, [m for m, _ in combos], mu)
         states = buckling_state(lc.tension_n, lim)
         summ = summarise(lc.tension_n, lim, states=states)
-        for key in BUCKLING_ROW_KEYS:
+        for key in SUMMARY_KEYS:
             bk[key].extend(np.asarray(getattr(summ, key)).tolist())
         if onset:
             for f in frictions:

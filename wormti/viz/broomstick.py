@@ -6,7 +6,7 @@ import numpy as np
 
 from ..io.tdstore import TDStore
 from ..units import display_unit
-from .figures import PlotError, _pyplot
+from .canvas import PlotError, pyplot
 
 MODE_COLORS = {"pickup": "tab:red", "slackoff": "tab:blue", "rotating": "tab:green", "sliding": "tab:purple"}
 STYLES = ("-", "--", "-.", ":")
@@ -18,7 +18,7 @@ def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si")
     residuals after a calibration); the surface weight to helical buckling, when the store holds it
     (`wormti td --helical-onset`), a black line per friction factor in that factor's line style. Returns
     (figure, the data behind it, SI)."""
-    plt = _pyplot()
+    plt = pyplot()
     (fu, ff), (lu, lf) = display_unit("N", units), display_unit("m", units)
     d = store.data
     modes = store.strings["mode"]
