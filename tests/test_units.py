@@ -50,6 +50,43 @@ def test_the_hand_constants_agree_with_the_definitions():
     assert math.isclose(units.quantity("1 lbf", k["force"], "k"), units.LBF_TO_N, rel_tol=1e-14)
 
 
+def test_the_table_of_fixed_conversions_agrees_with_pint():
+    """`units.TO_SI` (case keys in deg, measured CSV headers) says what pint says of the same units."""
+    for unit, conv in units.TO_SI.items():
+        pint_unit = {"deg/30m": "deg/(30 m)"}.get(unit, unit)
+        assert math.isclose(conv.to_si(1.0), units.factor(pint_unit, conv.si_unit),
+                            rel_tol=1e-14), unit
+        assert math.isclose(conv.from_si(conv.to_si(7.25)), 7.25, rel_tol=1e-15), unit
+
+
+def test_angles_in_degrees_reach_the_well_in_radians():
+    """The [well] keys in deg and deg/30m are the Well's radians: through the one table, in the file and back for
+    the defaults."""
+    case, res = load_case(None, ["well.profile=\"build\"", "well.td_m=3000", "well.landing_inc_deg=60",
+                                 "well.azimuth_deg=45", "well.build_rate_deg_per_30m=2.5"])
+    assert case.well.landing_inc_rad == math.radians(60) and case.well.azimuth_rad == math.radians(45)
+    assert math.isclose(case.well.build_rate_rad_per_m, math.radians(2.5) / 30, rel_tol=1e-15)
+    default, raw = load_case(None)
+    assert raw["well"]["build_rate_deg_per_30m"] == 3.0 and raw["well"]["azimuth_deg"] == 0.0
+    assert default.well.build_rate_rad_per_m == units.deg_per_30m_to_rad_per_m(3.0)
+
+
+def test_a_field_unit_measured_csv_equals_its_si_twin(tmp_path):
+    """Measured hook loads with depths in ft and loads in klbf (or kN) read as the same points in m and N."""
+    from wormti.io.measured import read_measured_csv
+
+    (tmp_path / "field.csv").write_text("MD (ft);Hook load [klbf];Mode\n3280,84;120,5;PU\n6561,68;98;slack-off\n")
+    (tmp_path / "kn.csv").write_text("bit_depth_m,hkld_kn,operation\n1000.0,536.0,pickup\n2000.0,435.9,so\n")
+    (tmp_path / "si.csv").write_text(f"md_m,hook_load_n,mode\n{3280.84 * 0.3048!r},{120.5e3 * LBF_N!r},pickup\n"
+                                     f"{6561.68 * 0.3048!r},{98e3 * LBF_N!r},slackoff\n")
+    field, kn, si = (read_measured_csv(tmp_path / f"{n}.csv") for n in ("field", "kn", "si"))
+    assert field.mode == si.mode == kn.mode == ("pickup", "slackoff")
+    np.testing.assert_allclose(field.md_m, si.md_m, rtol=1e-15)
+    np.testing.assert_allclose(field.hook_load_n, si.hook_load_n, rtol=1e-15)
+    np.testing.assert_allclose(field.md_m, [1000.0, 2000.0], rtol=1e-6)  # 3280.84 ft is 1000 m
+    np.testing.assert_array_equal(kn.hook_load_n, [536.0e3, 435.9e3])
+
+
 def test_key_units_are_read_off_the_suffix():
     assert units.kind_of_key("well.build_rate_deg_per_30m").name == "build rate"
     assert units.kind_of_key("fluid.plastic_viscosity_pa_s").name == "viscosity"

@@ -28,9 +28,33 @@ G_M_S2 = 9.81
 """Gravity used throughout the model (spec §2)."""
 
 
+@dataclass(frozen=True)
+class Conversion:
+    """A unit read in files (case keys, CSV headers) -> the SI unit the model holds: value * factor / per."""
+
+    si_unit: str
+    factor: float
+    per: float = 1.0  # a rate per so many of a unit ("deg/30m"): divided after the multiplication, as written
+
+    def to_si(self, value):
+        return value * self.factor / self.per
+
+    def from_si(self, value):
+        return value * self.per / self.factor
+
+
+TO_SI: dict[str, Conversion] = {
+    "m": Conversion("m", 1.0), "ft": Conversion("m", FT_TO_M),
+    "N": Conversion("N", 1.0), "kN": Conversion("N", 1e3), "klbf": Conversion("N", 1e3 * LBF_TO_N),
+    "deg": Conversion("rad", DEG_TO_RAD), "deg/30m": Conversion("rad/m", DEG_TO_RAD, 30.0),
+}
+"""The one table of the fixed conversions at the edges: a file's unit -> its SI one (angles to radians, which the
+model holds: a key in `deg` fills a field in `rad`). Quantity strings go through pint (`quantity`)."""
+
+
 def deg_per_30m_to_rad_per_m(rate_deg_per_30m: float) -> float:
     """Build rate in deg/30 m (oilfield habit) -> rad/m."""
-    return rate_deg_per_30m * DEG_TO_RAD / 30.0
+    return TO_SI["deg/30m"].to_si(rate_deg_per_30m)
 
 
 # ----------------------------------------------------------------------------- the units of keys

@@ -15,19 +15,19 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..units import FT_TO_M, LBF_TO_N, split_rows
+from ..units import TO_SI, Conversion, split_rows
 
 MEASURED_MODES = ("pickup", "slackoff", "rotating", "sliding")
 EXPECTED = "md_m or md_ft, hook_load_n, hook_load_kn or hook_load_klbf, and mode"
 _MODE_SPELLINGS = {"pickup": "pickup", "puoh": "pickup", "po": "pickup", "pu": "pickup", "slackoff": "slackoff",
                    "so": "slackoff", "rih": "slackoff", "rotating": "rotating", "rot": "rotating",
                    "rotatingoffbottom": "rotating", "rob": "rotating", "sliding": "sliding"}
-_MD = {f"{name}{unit}": factor for name in ("md", "measureddepth", "bitdepth", "depth")
-       for unit, factor in (("m", 1.0), ("ft", FT_TO_M))}
-_HOOK = {f"{name}{unit}": factor for name in ("hookload", "hkld", "hkl", "hl")
-         for unit, factor in (("n", 1.0), ("kn", 1e3), ("klbf", 1e3 * LBF_TO_N), ("klb", 1e3 * LBF_TO_N),
-                              ("kips", 1e3 * LBF_TO_N))}
-"""Header (lower case, letters and digits only) -> factor to SI: `MD (ft)` -> mdft -> 0.3048."""
+_MD = {f"{name}{spelling}": TO_SI[unit] for name in ("md", "measureddepth", "bitdepth", "depth")
+       for spelling, unit in (("m", "m"), ("ft", "ft"))}
+_HOOK = {f"{name}{spelling}": TO_SI[unit] for name in ("hookload", "hkld", "hkl", "hl")
+         for spelling, unit in (("n", "N"), ("kn", "kN"), ("klbf", "klbf"), ("klb", "klbf"), ("kips", "klbf"))}
+"""Header (lower case, letters and digits only) -> its unit's conversion to SI (`units.TO_SI`): `MD (ft)` -> mdft
+-> ft."""
 
 
 @dataclass(frozen=True)
@@ -57,14 +57,14 @@ def read_measured_csv(path: str | Path) -> Measured:
     if len(rows) < 2:
         raise InputError(f"measured CSV {str(path)!r} has no data rows; it needs a header ({EXPECTED}) and rows")
     keys = [_key(h) for h in rows[0]]
-    cols: dict[str, tuple[int, float]] = {}
+    cols: dict[str, tuple[int, Conversion | None]] = {}
     for i, k in enumerate(keys):
         if k in _MD and "md" not in cols:
             cols["md"] = (i, _MD[k])
         elif k in _HOOK and "hook" not in cols:
             cols["hook"] = (i, _HOOK[k])
         elif k in ("mode", "loadcase", "operation", "activity") and "mode" not in cols:
-            cols["mode"] = (i, 1.0)
+            cols["mode"] = (i, None)
     missing = [name for name, c in (("a depth column", "md"), ("a hook-load column", "hook"), ("mode", "mode"))
                if c not in cols]
     if missing:
@@ -73,8 +73,8 @@ def read_measured_csv(path: str | Path) -> Measured:
     md, hook, mode = [], [], []
     for lineno, row in enumerate(rows[1:], start=2):
         try:
-            md.append(float(row[cols["md"][0]]) * cols["md"][1])
-            hook.append(float(row[cols["hook"][0]]) * cols["hook"][1])
+            md.append(cols["md"][1].to_si(float(row[cols["md"][0]])))
+            hook.append(cols["hook"][1].to_si(float(row[cols["hook"][0]])))
             raw_mode = row[cols["mode"][0]]
         except (IndexError, ValueError):
             raise InputError(f"measured CSV {str(path)!r} row {lineno}: expected numbers for depth and hook load and "

@@ -55,12 +55,12 @@ OPTIONAL_KEYS = {("drilling", "block_weight_n")}
 that does not use them resolves (and hashes) exactly as before. `[[well.hole]]` is treated the same way."""
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,
            "numerics": Numerics}
-FILE_UNITS: dict[str, tuple[str, float]] = {
-    "build_rate_deg_per_30m": ("build_rate_rad_per_m", units.deg_per_30m_to_rad_per_m(1.0)),
-    "landing_inc_deg": ("landing_inc_rad", units.DEG_TO_RAD),
-    "azimuth_deg": ("azimuth_rad", units.DEG_TO_RAD),
-}
-"""File key -> (dataclass field, SI value of one file unit)."""
+FILE_UNITS: dict[str, tuple[str, units.Conversion]] = {
+    key: (field, units.TO_SI[units.unit_of_key(key)]) for key, field in (
+        ("build_rate_deg_per_30m", "build_rate_rad_per_m"), ("landing_inc_deg", "landing_inc_rad"),
+        ("azimuth_deg", "azimuth_rad"))}
+"""[well] keys in a file unit other than their field's -> (dataclass field, the conversion of the key's unit,
+`units.TO_SI`): converted here, in `build_case` and back for the defaults."""
 REQUIRED = {"well": ("profile", "td_m")}
 FILE_ONLY_DEFAULTS = {("well", "survey_csv"): "", ("tools", "shaker_above_bit_m"): None,
                       ("section", "weight_kg_per_m"): None}
@@ -77,8 +77,8 @@ def _file_default(sec: str, key: str, defaults: dict[str, Any]) -> Any:
     if (sec, key) in FILE_ONLY_DEFAULTS:
         return FILE_ONLY_DEFAULTS[sec, key]
     if key in FILE_UNITS:
-        field_name, factor = FILE_UNITS[key]
-        return float(f"{defaults[field_name] / factor:.12g}")  # 3 deg/30m, not 2.9999999999999996
+        field_name, conversion = FILE_UNITS[key]
+        return float(f"{conversion.from_si(defaults[field_name]):.12g}")  # 3 deg/30m, not 2.9999999999999996
     value = defaults[key]
     return list(value) if isinstance(value, tuple) else value
 
@@ -254,9 +254,7 @@ def build_case(res: dict[str, Any]) -> Case:
             profile=w["profile"],
             td_m=w["td_m"],
             kickoff_m=w["kickoff_m"],
-            build_rate_rad_per_m=units.deg_per_30m_to_rad_per_m(w["build_rate_deg_per_30m"]),
-            landing_inc_rad=w["landing_inc_deg"] * units.DEG_TO_RAD,
-            azimuth_rad=w["azimuth_deg"] * units.DEG_TO_RAD,
+            **{field: conversion.to_si(w[key]) for key, (field, conversion) in FILE_UNITS.items()},
             survey=survey,
             hole=tuple(HoleSection(**h) for h in w.get("hole", ())),
         )
