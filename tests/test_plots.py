@@ -274,6 +274,31 @@ def test_csv_equals_the_hdf5_data(files, tmp_path):
     np.testing.assert_array_equal(back["shaker_positions_m[0]"][:3], [150, 260, 400])
 
 
+def test_a_figure_is_saved_whole_in_its_suffixs_format_or_not_at_all(tmp_path):
+    from wormti.errors import FileError
+    from wormti.viz.canvas import pyplot, save_figure
+
+    plt = pyplot()
+    for name, magic in (("f.png", b"\x89PNG"), ("f.pdf", b"%PDF"), ("f.svg", b"<?xml")):
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [0, 1])
+        assert save_figure(fig, tmp_path / name).read_bytes().startswith(magic)  # written via a .tmp name
+    old = (tmp_path / "f.svg").read_bytes()
+
+    def broken(path, **kw):  # the disk fills half-way through
+        Path(path).write_text("half")
+        raise OSError(28, "No space left on device")
+
+    fig, _ = plt.subplots()
+    fig.savefig = broken
+    with pytest.raises(FileError, match=r"cannot write the figure .* \(No space left on device\)"):
+        save_figure(fig, tmp_path / "f.svg")
+    assert (tmp_path / "f.svg").read_bytes() == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.pdf", "f.png", "f.svg"]
+    with pytest.raises(FileError, match="choose another path"):
+        save_figure(plt.subplots()[0], tmp_path / "missing" / "f.png")
+
+
 def test_write_csv_pads_short_columns():
     buf = io.StringIO()
     write_csv({"a": np.array([1.0, 2.0, 3.0]), "b": np.array([0.5]), "c": np.array(["x", "y"], dtype=object)},

@@ -44,31 +44,10 @@ def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si")
                 lw=2.2 if lab else 1.3, marker="o" if idx.size == 1 else None, label=text)
     data = {"mode": np.array(modes, dtype=object), "friction": fr, "label": np.array(labels, dtype=object),
             "bit_depth_m": d["bit_depth_m"], "hook_load_n": d["hook_load_n"]}
-    n_onset = 0
-    if "onset_bit_depth_m" in d and np.size(d["onset_bit_depth_m"]):
-        # surface weight to helical buckling: slacking off on bottom, the hook load at which F first reaches F_h
-        ofr = d["onset_friction"]
-        for f in dict.fromkeys("case" if np.isnan(x) else float(x) for x in ofr):
-            sel = np.isnan(ofr) if f == "case" else ofr == f
-            idx = np.flatnonzero(sel)
-            idx = idx[np.argsort(d["onset_bit_depth_m"][idx])]
-            what = "case friction" if f == "case" else f"mu = {f:g}"
-            style = ":" if f == "case" or f not in fr_values else STYLES[fr_values.index(f) % len(STYLES)]
-            ax.plot(d["onset_hook_load_n"][idx] * ff, d["onset_bit_depth_m"][idx] * lf, style, color="k", lw=1.6,
-                    marker="o" if idx.size == 1 else None, label=f"surface weight to helical buckling, {what}")
-            n_onset += 1
-        data.update({"onset_friction": ofr, "onset_bit_depth_m": d["onset_bit_depth_m"],
-                     "onset_hook_load_n": d["onset_hook_load_n"], "onset_wob_n": d["onset_wob_n"]})
+    n_onset = _onset_lines(ax, d, fr_values, ff, lf, data) if "onset_bit_depth_m" in d and \
+        np.size(d["onset_bit_depth_m"]) else 0
     if store.has_measured:
-        mm = np.array(store.strings["measured_mode"])
-        for m in dict.fromkeys(mm.tolist()):
-            sel = mm == m
-            ax.plot(d["measured_hook_load_n"][sel] * ff, d["measured_md_m"][sel] * lf, "x", ms=6,
-                    color=MODE_COLORS.get(m, "k"), label=f"{m}, measured")
-        data.update({"measured_mode": mm.astype(object), "measured_md_m": d["measured_md_m"],
-                     "measured_hook_load_n": d["measured_hook_load_n"]})
-        if "measured_residual_n" in d:
-            data["measured_residual_n"] = d["measured_residual_n"]
+        _measured_points(ax, store, ff, lf, data)
     ax.invert_yaxis()
     ax.set_xlabel(f"hook load ({fu})")
     ax.set_ylabel(f"bit depth, measured ({lu})")
@@ -78,3 +57,36 @@ def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si")
     ax.legend(fontsize=7 if n > 6 else 8, loc="best")
     fig.tight_layout()
     return fig, data
+
+
+def _onset_lines(ax, d: dict, fr_values: list[float], ff: float, lf: float, data: dict) -> int:
+    """The surface weight to helical buckling (slacking off on bottom, the hook load at which F first reaches F_h),
+    one black line per friction factor in that factor's line style; adds its data; returns the line count."""
+    ofr = d["onset_friction"]
+    n = 0
+    for f in dict.fromkeys("case" if np.isnan(x) else float(x) for x in ofr):
+        sel = np.isnan(ofr) if f == "case" else ofr == f
+        idx = np.flatnonzero(sel)
+        idx = idx[np.argsort(d["onset_bit_depth_m"][idx])]
+        what = "case friction" if f == "case" else f"mu = {f:g}"
+        style = ":" if f == "case" or f not in fr_values else STYLES[fr_values.index(f) % len(STYLES)]
+        ax.plot(d["onset_hook_load_n"][idx] * ff, d["onset_bit_depth_m"][idx] * lf, style, color="k", lw=1.6,
+                marker="o" if idx.size == 1 else None, label=f"surface weight to helical buckling, {what}")
+        n += 1
+    data.update({"onset_friction": ofr, "onset_bit_depth_m": d["onset_bit_depth_m"],
+                 "onset_hook_load_n": d["onset_hook_load_n"], "onset_wob_n": d["onset_wob_n"]})
+    return n
+
+
+def _measured_points(ax, store: TDStore, ff: float, lf: float, data: dict) -> None:
+    """The measured points as markers in their mode's colour; adds their data (with residuals after a calibration)."""
+    d = store.data
+    mm = np.array(store.strings["measured_mode"])
+    for m in dict.fromkeys(mm.tolist()):
+        sel = mm == m
+        ax.plot(d["measured_hook_load_n"][sel] * ff, d["measured_md_m"][sel] * lf, "x", ms=6,
+                color=MODE_COLORS.get(m, "k"), label=f"{m}, measured")
+    data.update({"measured_mode": mm.astype(object), "measured_md_m": d["measured_md_m"],
+                 "measured_hook_load_n": d["measured_hook_load_n"]})
+    if "measured_residual_n" in d:
+        data["measured_residual_n"] = d["measured_residual_n"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -46,7 +47,8 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
                units: str = "si"):
     """A per-instance scalar against a swept key (one line per value of `hue`), or a heatmap over two
     keys; Monte-Carlo stores (x not given): histogram of the scalar and a scatter against each sampled key.
-    Baselines are left out; other varying keys are averaged (the title says which)."""
+    Baselines are left out; other varying keys are averaged (the title says which). Returns (Figure, data):
+    data the cells drawn (the keys' values, the mean of y, the count), SI."""
     idx = _sweep_instances(res, y, x, hue, instances)
     mc = an.monte_carlo_keys(res)
     if x is None and mc and not heatmap:
@@ -54,48 +56,79 @@ def sweep_plot(res: Results, y: str = "wob_mean_n", x: str | None = None, hue: s
     gx, gh, averaged = _sweep_groups(res, x, hue, heatmap, idx, mc)
     rows, data = _sweep_rows(res, y, gx, gh, idx)
     ylab, yf = scalar_label(y, units)
-    plt = pyplot()
     xs = sorted({r[0] for r in rows}, key=_cat_key)
     hs = sorted({r[1] for r in rows}, key=lambda v: _cat_key(v) if v is not None else (2, ""))
-    numeric_x = all(isinstance(v, (int, float)) for v in xs) and _numeric(res, gx)
-    numeric_h = gh is not None and _numeric(res, gh)
-    xname, xunit, xf = _group_label(gx, units)
-    x_key, hue_key = gx[0], (gh[0] if gh else None)
-    if heatmap:
-        fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
-        grid = np.full((len(hs), len(xs)), np.nan)
-        for xval, hval, val, _ in rows:
-            grid[hs.index(hval), xs.index(xval)] = val * yf
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(xs)), [fmt(v, x_key, units) for v in xs], rotation=30, fontsize=8)
-        ax.set_yticks(range(len(hs)), [fmt(v, hue_key, units) for v in hs], fontsize=8)
-        for (r, c), val in np.ndenumerate(grid):
-            if np.isfinite(val):
-                ax.text(c, r, f"{val:.3g}", ha="center", va="center", fontsize=7, color="w")
-        fig.colorbar(im, ax=ax, label=ylab)
-        ax.set_xlabel(axis_text(xname, xunit if numeric_x else ""))
-        hname, hunit, _ = _group_label(gh, units)
-        ax.set_ylabel(axis_text(hname, hunit if numeric_h else ""))
-    else:
-        fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
-        for hval in hs:
-            pts = [(xs.index(r[0]) if not numeric_x else r[0], r[2]) for r in rows if r[1] == hval]
-            px = np.array([p[0] for p in pts], float) * (xf if numeric_x else 1.0)
-            py = np.array([p[1] for p in pts]) * yf
-            lab = None
-            if gh is not None:
-                lab = f"{_group_label(gh, units)[0]} = {fmt(hval, hue_key, units)}"
-            ax.plot(px, py, marker="o", ms=4, label=lab)
-        if not numeric_x:
-            ax.set_xticks(range(len(xs)), [fmt(v, x_key, units) for v in xs], rotation=20, fontsize=8)
-        ax.set_xlabel(axis_text(xname, xunit if numeric_x else ""))
-        ax.set_ylabel(ylab)
-        ax.grid(alpha=0.3)
-        if hue_key:
-            legend(ax, len(hs))
+    cells = _Cells(rows, xs, hs, gx, gh, all(isinstance(v, (int, float)) for v in xs) and _numeric(res, gx),
+                   gh is not None and _numeric(res, gh), units)
+    fig, ax = (_heatmap if heatmap else _lines)(pyplot(), cells, ylab, yf)
+    xname = _group_label(gx, units)[0]
     note = f"\n(mean over {', '.join(_group_label(g, units)[0] for g in averaged)})" if averaged else ""
     ax.set_title(title or f"{ylab.split(' (')[0]} against {xname} — {an.source_title(res.attrs)}{note}", fontsize=10)
     return fig, data
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """The (x, hue, mean, count) rows of a sweep plot, the sorted x and hue values, their key groups and whether
+    each axis is numeric (else categorical, one tick per value)."""
+
+    rows: list[tuple]
+    xs: list
+    hs: list
+    gx: tuple
+    gh: tuple | None
+    numeric_x: bool
+    numeric_h: bool
+    units: str
+
+    def x_ticks(self) -> list[str]:
+        return [fmt(v, self.gx[0], self.units) for v in self.xs]
+
+    def x_label(self) -> str:
+        name, unit, _ = _group_label(self.gx, self.units)
+        return axis_text(name, unit if self.numeric_x else "")
+
+
+def _heatmap(plt, c: _Cells, ylab: str, yf: float):
+    """(fig, ax): the mean of y over the x and hue values, each cell written on it."""
+    fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
+    grid = np.full((len(c.hs), len(c.xs)), np.nan)
+    for xval, hval, val, _ in c.rows:
+        grid[c.hs.index(hval), c.xs.index(xval)] = val * yf
+    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(len(c.xs)), c.x_ticks(), rotation=30, fontsize=8)
+    ax.set_yticks(range(len(c.hs)), [fmt(v, c.gh[0], c.units) for v in c.hs], fontsize=8)
+    for (r, col), val in np.ndenumerate(grid):
+        if np.isfinite(val):
+            ax.text(col, r, f"{val:.3g}", ha="center", va="center", fontsize=7, color="w")
+    fig.colorbar(im, ax=ax, label=ylab)
+    ax.set_xlabel(c.x_label())
+    hname, hunit, _ = _group_label(c.gh, c.units)
+    ax.set_ylabel(axis_text(hname, hunit if c.numeric_h else ""))
+    return fig, ax
+
+
+def _lines(plt, c: _Cells, ylab: str, yf: float):
+    """(fig, ax): the mean of y against x, one line per hue value."""
+    fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+    xf = _group_label(c.gx, c.units)[2]
+    hue_key = c.gh[0] if c.gh else None
+    for hval in c.hs:
+        pts = [(c.xs.index(r[0]) if not c.numeric_x else r[0], r[2]) for r in c.rows if r[1] == hval]
+        px = np.array([p[0] for p in pts], float) * (xf if c.numeric_x else 1.0)
+        py = np.array([p[1] for p in pts]) * yf
+        lab = None
+        if c.gh is not None:
+            lab = f"{_group_label(c.gh, c.units)[0]} = {fmt(hval, hue_key, c.units)}"
+        ax.plot(px, py, marker="o", ms=4, label=lab)
+    if not c.numeric_x:
+        ax.set_xticks(range(len(c.xs)), c.x_ticks(), rotation=20, fontsize=8)
+    ax.set_xlabel(c.x_label())
+    ax.set_ylabel(ylab)
+    ax.grid(alpha=0.3)
+    if hue_key:
+        legend(ax, len(c.hs))
+    return fig, ax
 
 
 def _sweep_instances(res: Results, y: str, x: str | None, hue: str | None, instances) -> np.ndarray:
