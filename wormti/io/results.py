@@ -11,7 +11,7 @@ import datetime as _dt
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
@@ -19,6 +19,9 @@ import numpy as np
 from ..errors import FileError
 from ..numerics.buckling import FLAG_MEANINGS, FLAG_VALUES, SUMMARY_KEYS, buckling_data
 from .files import atomic_path, check_writable
+
+if TYPE_CHECKING:
+    from ..model.case import Case
 
 FORMAT = "wormti-results"
 FORMAT_VERSION = 3
@@ -377,7 +380,7 @@ def stored_case_toml(attrs: dict[str, Any]) -> str | None:
     return next((attrs[k] for k in CASE_ATTRS if attrs.get(k)), None)
 
 
-def stored_case(res: Results):
+def stored_case(res: Results) -> Case:
     """The Case stored with a results file (a sweep store: its base case), rebuilt from its resolved TOML.
     ResultsError when the file stores none or it no longer loads."""
     import tomllib
