@@ -157,7 +157,7 @@ def _echo(lines: list[str], head: dict, key: str, as_json: bool) -> None:
 
 def _plot(res, path: str, unit_system: str) -> None:
     from wormti.units import display_unit
-    from wormti.viz.figures import save_figure
+    from wormti.viz.canvas import save_figure
     from wormti.viz.reach import reach_figure
 
     wu, wf = display_unit("N", unit_system)
