@@ -1,7 +1,6 @@
 """The Taichi engine against the NumPy reference, and batch invariance (instances are independent).
 
-Every batch here has <= 8 instances, <= 256 nodes and <= 4 shakers, so one compiled engine serves them all
-(the kernel compiles once per friction law).
+The batch (tests/engine_cases.py) fits one compiled engine: the kernel compiles once per friction law.
 """
 
 from __future__ import annotations
@@ -10,68 +9,18 @@ from dataclasses import fields
 
 import numpy as np
 import pytest
+from engine_cases import LAWS, VARIANTS, batch_for
+from helpers import assert_matches_reference
 
-from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
-from wormti.numerics.outputs import BIG, RawOutputs, reduce_outputs
+from wormti.numerics.outputs import RawOutputs, reduce_outputs
 from wormti.simulate import run_raw
-
-BASE = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0",  # the paper's start unless set
-        "well.td_m=1000", "numerics.duration_s=1.0", "numerics.settle_s=0.2", "tools.start_s=0.1",
-        "numerics.output_interval_s=0.0015")  # every 3 steps: 667 samples, 3 engine chunks, a partial last one
-# one instance per feature; all share N = 201 nodes, tau, duration and output interval
-VARIANTS = {
-    "earthworm": ("tools.shaker_positions_m=[250.0, 500.0, 750.0]",),
-    "multi_lowfric_60hz": ("tools.arrangement='multi'", "tools.shaker_positions_m=[300.0, 610.3, 880.0]",
-                           "friction.static=0.2", "friction.dynamic=0.15", "tools.frequency_hz=60"),
-    "single_dirichlet": ("tools.arrangement='single'", "tools.shaker_positions_m=[707.7]",
-                         "tools.pressure_amplitude_pa=1e6", "drilling.bit_bc='dirichlet'", "drilling.rop_m_s=0.01"),
-    "build_offset_wob0": ("well.profile='build'", "well.kickoff_m=200", "tools.pulse_shape='offset_25_75'",
-                          "tools.shaker_positions_m=[400.0, 702.5, 997.5]", "drilling.initial_wob_n=2e4"),
-    "build_seed_halfsine_push": ("well.profile='build'", "well.kickoff_m=100", "friction.normal_force_sign='seed'",
-                                 "tools.pulse_shape='positive_half'", "tools.shaker_positions_m=[600.0, 900.0]",
-                                 "drilling.top_force_n=-1e5", "fluid.drag_n_s_m2=20"),
-    "no_tools_push": ("tools.arrangement='none'", "tools.shaker_positions_m=[]", "drilling.top_force_n=-3e5"),
-    # a later generator and a longer settle: instances enter the on / evaluation windows at different steps;
-    # a shaker on the top node, two sharing a node (centres exactly one shaker length apart)
-    "late_start_earthworm": ("tools.shaker_positions_m=[2.5, 500.0, 505.0]", "tools.start_s=0.3",
-                             "numerics.settle_s=0.35", "tools.frequency_hz=11", "drilling.rop_m_s=0.002"),
-    # the sliding start (engineering.md §11): every node moving at the ROP from t = 0, curved and straight hole
-    "sliding_build_wob0": ("drilling.initial_state='sliding'", "drilling.initial_wob_n=2e4", "well.profile='build'",
-                           "well.kickoff_m=200", "tools.shaker_positions_m=[400.0, 702.5, 997.5]"),
-    "sliding_dirichlet_single": ("drilling.initial_state='sliding'", "drilling.bit_bc='dirichlet'",
-                                 "tools.arrangement='single'", "tools.shaker_positions_m=[807.7]"),
-    # helical contact (engineering.md §14) with the tools on: 220 kN on the bit of a build-and-hold string, the
-    # compression near the horizontal part's F_h (~223 kN), so nodes go in and out of helical buckling; its group
-    # runs every node through the general body, the other lanes of that group included (batch invariance below)
-    "helical_build_tools": ("drilling.initial_state='sliding'", "drilling.initial_wob_n=2.2e5", "well.profile='build'",
-                            "well.kickoff_m=200", "well.build_rate_deg_per_30m=6",
-                            "tools.shaker_positions_m=[400.0, 702.5, 997.5]", "friction.buckling_contact='helical'"),
-}
-LAWS = ("stick_slip", "seed_literal")
-
-
-# Each (law, accumulator phase) pair is a separately compiled kernel variant (~20-30 s cold on 2 cores).
-# stick_slip covers all four phases (off, on, eval, mixed windows); seed_literal runs with one shared window
-# (settle 0: off and eval only), the window code being law-independent.
-LAW_SETS = {"stick_slip": (), "seed_literal": ("tools.start_s=0.1", "numerics.settle_s=0")}
-
-
-def batch_for(law):
-    cases = [load_case(None, [*BASE, *v, f"friction.law='{law}'", *LAW_SETS[law]])[0] for v in VARIANTS.values()]
-    return build_batch(cases), cases
 
 
 @pytest.fixture(scope="module", params=LAWS)
 def law_runs(request):
     b, cases = batch_for(request.param)
     return request.param, b, cases, run_raw(b, "taichi"), run_raw(b, "reference")
-
-
-def _scale(a: np.ndarray) -> np.ndarray:
-    """Per-instance magnitude of an output: max |x| over all but the instance axis (sentinels ignored)."""
-    a = np.where(np.abs(a) >= BIG, 0.0, np.abs(a.astype(float)))
-    return a.reshape(a.shape[0], -1).max(axis=1) if a.ndim > 1 else a
 
 
 def test_taichi_matches_reference(law_runs):
@@ -82,16 +31,7 @@ def test_taichi_matches_reference(law_runs):
     if law == "stick_slip":
         assert len(set(b.k_on.tolist())) > 1 and len(set(b.k_eval.tolist())) > 1
     assert b.sh_ju[6, 0] == 0 and b.sh_jl[6, 1] == b.sh_ju[6, 2]
-    for f in fields(RawOutputs):
-        a, r = getattr(tai, f.name), getattr(ref, f.name)
-        assert a.shape == r.shape, f.name
-        # Same float64 arithmetic in the same order (observed bit-identical on CPU). rtol 1e-9 leaves room for
-        # libm sin and FMA contraction (ulps) grown over 2000 steps; atol = 1e-9 of each instance's own scale of
-        # that quantity, so a sample near zero (a WOB crossing, a stuck velocity) is judged against its series
-        atol = 1e-9 * np.maximum(_scale(r), 1e-300)
-        atol = atol.reshape((-1,) + (1,) * (r.ndim - 1))
-        bad = np.abs(a - r) > 1e-9 * np.abs(r) + atol
-        assert not bad.any(), f"{law}: {f.name} differs in instances {np.unique(np.nonzero(bad)[0])}"
+    assert_matches_reference(tai, ref, law)
     # the runs are not trivial: the tools moved the string and friction stuck part of it some of the time
     assert np.all(ref.max_velocity_m_s.max(axis=1) > 1e-3)
     assert ref.stuck_fraction[:, 1:].min() < 1.0

@@ -4,7 +4,7 @@ Each GPU arch runs in a subprocess (Taichi has one runtime per process; the test
 one) and is skipped, with the reason printed, where it is not present:
 - vulkan: any Vulkan device with float64 shaders, Mesa's lavapipe on a plain CPU included
   (`apt install mesa-vulkan-drivers`): it checks the kernel's threads, shared memory and barriers;
-- cuda: an NVIDIA GPU (the issue's CPU/GPU agreement check: the CPU engine equals the reference bit for
+- cuda: an NVIDIA GPU (the CPU/GPU agreement check: the CPU engine equals the reference bit for
   bit, tests/test_engine_crosscheck.py).
 The float64 sine the Vulkan path needs (GLSL's Sin is 32-bit only) is checked on the CPU here.
 """
@@ -44,7 +44,7 @@ SCRIPT = textwrap.dedent("""
     from wormti.engine import backend
     from wormti.engine import engine as kernels
     from wormti.simulate import run_raw
-    from test_engine_crosscheck import VARIANTS, batch_for
+    from engine_cases import VARIANTS, batch_for
     arch = {arch!r}
     backend.init(arch)
     tools_off = list(VARIANTS).index("no_tools_push")
@@ -79,8 +79,8 @@ SCRIPT = textwrap.dedent("""
             "alone_identical": all(np.array_equal(getattr(alone, n)[0], getattr(gpu, n)[2]) for n in arrays)}})
     # batches of different node counts in one launch (tests/test_mixed_nodes.py): each as its batch alone
     from wormti.simulate import run_raw_many
-    from test_mixed_nodes import batches
-    bs = batches("stick_slip")
+    from engine_cases import mixed_batches
+    bs = mixed_batches("stick_slip")
     many = run_raw_many(bs, "taichi", arch)
     report["checks"].append({{"mixed_identical": all(
         np.array_equal(getattr(m, f.name), getattr(run_raw(x, "taichi", arch), f.name))
@@ -92,7 +92,7 @@ SCRIPT = textwrap.dedent("""
     from wormti.io.results import open_results
     from wormti.simulate import simulate
     from wormti_cli.main import cli
-    from test_engine_crosscheck import BASE
+    from engine_cases import BASE
     sets = [*BASE, *VARIANTS["earthworm"]]
     with tempfile.TemporaryDirectory() as tmp:
         args = ["run", "--arch", arch, "--no-plot", "--json", "-o", tmp + "/run.h5"]

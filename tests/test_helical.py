@@ -9,6 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from engine_cases import BASE, VARIANTS
+from helpers import assert_matches_reference
 
 from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
@@ -162,8 +164,6 @@ def test_kernel_matches_reference_with_helical_contact_in_curved_hole():
     out of reach), so the helical contact also acts in curved hole, next to a "none" instance in the same SIMD group
     (which then runs the general body too): the CPU kernel against the reference at the cross-check's tolerance,
     the counts exactly."""
-    from test_engine_crosscheck import BASE, VARIANTS, _scale
-
     c = load_case(None, [*BASE, *VARIANTS["helical_build_tools"]])[0]
     c0 = replace(c, friction=replace(c.friction, buckling_contact="none"))
     b = build_batch([c, c0])
@@ -175,12 +175,7 @@ def test_kernel_matches_reference_with_helical_contact_in_curved_hole():
     b.helical_critical_n = np.where(curved, np.where(alt, 1.0, 0.5) * f0, b.helical_critical_n)
     assert np.all(-b.tn0_n[0][curved[0]] > 1e4)  # the build is in compression (a pushed string)
     tai, ref = run_raw(b, "taichi"), run_raw(b, "reference")
-    for name, r in ref.__dict__.items():
-        a = getattr(tai, name)
-        # as test_engine_crosscheck: the same float64 arithmetic in the same order (observed bit-identical);
-        # rtol 1e-9 leaves room for libm sin and FMA contraction grown over the run, atol 1e-9 of the instance's scale
-        atol = (1e-9 * np.maximum(_scale(r), 1e-300)).reshape((-1,) + (1,) * (np.ndim(r) - 1))
-        assert not np.any(np.abs(a - r) > 1e-9 * np.abs(r) + atol), name
+    assert_matches_reference(tai, ref, "helical contact in curved hole")  # the cross-check's tolerance
     np.testing.assert_array_equal(tai.helical_steps, ref.helical_steps)
     frac = reduce_outputs(tai, np.arange(2))["helical_fraction"]
     assert np.any(curved[0] & (frac[0] > 0) & (frac[0] < 1)) and np.any(curved[0] & (frac[0] == 1))

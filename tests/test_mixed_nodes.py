@@ -2,77 +2,25 @@
 
 Each batch's groups sit at the top of the launch's node range, left-padded by inert nodes (`Engine.load_many`):
 every batch's raw outputs must equal that batch run alone, bit for bit, and the NumPy reference to the engine
-cross-check's tolerance. The batches here fit the cross-check's engine (<= 32 instance slots, <= 1024 nodes,
-<= 8 shakers), so the kernels compiled there serve these tests too.
+cross-check's tolerance. The batches (tests/engine_cases.py) fit the cross-check's engine, so the kernels compiled
+there serve these tests too.
 """
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 import pytest
+from engine_cases import FEATURES, MIXED_BASE, cases_at, mixed_batches
+from helpers import assert_identical, assert_matches_reference
 
 from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
-from wormti.numerics.outputs import BIG, RawOutputs
 from wormti.simulate import run_raw, run_raw_many, simulate, simulate_many
-
-BASE = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0", "numerics.duration_s=0.6",
-        "numerics.settle_s=0.2", "tools.start_s=0.1", "numerics.output_interval_s=0.0015")
-# per depth: straight earthworm, a build (curved hole) with a pulse offset, helical contact in a build, tools off
-FEATURES = {
-    "earthworm": lambda td: (f"tools.shaker_positions_m=[{0.25 * td}, {0.75 * td}]",),
-    "build": lambda td: ("well.profile='build'", "well.kickoff_m=200", "tools.pulse_shape='offset_25_75'",
-                         f"tools.shaker_positions_m=[{0.4 * td}, {td - 2.5}]", "drilling.initial_wob_n=2e4"),
-    "helical": lambda td: ("drilling.initial_state='sliding'", "drilling.initial_wob_n=2.2e5", "well.profile='build'",
-                           "well.kickoff_m=200", "well.build_rate_deg_per_30m=6",
-                           f"tools.shaker_positions_m=[{0.5 * td}]", "friction.buckling_contact='helical'"),
-    "no_tools": lambda td: ("tools.arrangement='none'", "tools.shaker_positions_m=[]", "drilling.top_force_n=-2e5"),
-}
-
-
-def cases_at(td, names, law="stick_slip"):
-    return [load_case(None, [*BASE, f"well.td_m={td}", *FEATURES[n](td), f"friction.law='{law}'"])[0] for n in names]
-
-
-def batches(law):
-    """Three node counts: 201, 202 (one more) and 121 (many fewer); 3, 1 and 5 instances (dummy lanes in the
-    groups of 3 and 5, a batch of one)."""
-    specs = [(1000, ("earthworm", "build", "helical")), (1005, ("build",)),
-             (600, ("no_tools", "earthworm", "build", "helical", "earthworm"))]
-    if law == "seed_literal":
-        specs = [(1000, ("earthworm", "build")), (600, ("build", "no_tools", "earthworm"))]
-    return [build_batch(cases_at(td, names, law)) for td, names in specs]
-
-
-def assert_identical(a: RawOutputs, b: RawOutputs, what: str) -> None:
-    for f in fields(RawOutputs):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        assert x.shape == y.shape, (what, f.name)
-        np.testing.assert_array_equal(x, y, err_msg=f"{what}: {f.name}")
-
-
-def _scale(a: np.ndarray) -> np.ndarray:
-    a = np.where(np.abs(a) >= BIG, 0.0, np.abs(a.astype(float)))
-    return a.reshape(a.shape[0], -1).max(axis=1) if a.ndim > 1 else a
-
-
-def assert_close(a: RawOutputs, r: RawOutputs, what: str) -> None:
-    """tests/test_engine_crosscheck.py's tolerance: the same float64 arithmetic in the same order (observed bit for
-    bit on CPU); rtol 1e-9 and 1e-9 of each instance's own scale of a quantity leave room for libm sin and FMA
-    contraction grown over the run."""
-    for f in fields(RawOutputs):
-        x, y = getattr(a, f.name), getattr(r, f.name)
-        assert x.shape == y.shape, (what, f.name)
-        atol = (1e-9 * np.maximum(_scale(y), 1e-300)).reshape((-1,) + (1,) * (y.ndim - 1))
-        bad = np.abs(x - y) > 1e-9 * np.abs(y) + atol
-        assert not bad.any(), f"{what}: {f.name} differs in instances {np.unique(np.nonzero(bad)[0])}"
 
 
 @pytest.fixture(scope="module", params=["stick_slip", "seed_literal"])
 def mixed(request):
-    bs = batches(request.param)
+    bs = mixed_batches(request.param)
     return request.param, bs, run_raw_many(bs)
 
 
@@ -89,7 +37,7 @@ def test_mixed_launch_equals_each_batch_alone(mixed):
 def test_mixed_launch_matches_the_reference(mixed):
     law, bs, outs = mixed
     for i, (b, out) in enumerate(zip(bs, outs)):
-        assert_close(out, run_raw(b, "reference"), f"{law}: batch {i} (N = {b.n_nodes})")
+        assert_matches_reference(out, run_raw(b, "reference"), f"{law}: batch {i} (N = {b.n_nodes})")
 
 
 def test_mixed_launch_in_another_order(mixed):
@@ -117,7 +65,7 @@ def test_simulate_many_equals_simulate():
 
 def test_mixed_launch_refuses_different_time_steps():
     a = build_batch(cases_at(600, ("earthworm",)))
-    b = build_batch([load_case(None, [*BASE, "well.td_m=1000", *FEATURES["earthworm"](1000),
+    b = build_batch([load_case(None, [*MIXED_BASE, "well.td_m=1000", *FEATURES["earthworm"](1000),
                                       "numerics.time_step_s=0.00025"])[0]])
     with pytest.raises(ValueError, match="share time step"):
         run_raw_many([a, b])
@@ -161,11 +109,11 @@ def test_stacked_march_of_different_node_counts_is_each_own_march(helical):
 @pytest.mark.slow  # ~25 s on 2 cores; tests/test_reach.py checks one launch per step in the default suite
 def test_reach_runs_each_search_step_as_one_launch():
     """Four draws of different reach: every search step is one launch, its candidates on their own grids (several
-    node counts, each spacing at most the case's), and the reaches those of the previous version (a step as
-    batches of one node count, spacings within 0.85-1.0 of the case's; measured with it at commit 3891a08: 2971.4,
-    2210.8, 1762.7, 1456.6 m) within one node spacing (20 m, the search's tolerance): the candidates' grids
-    changed, which moves a window-mean WOB by up to ~1 kN and a reach by up to about one spacing
-    (docs/reach.md, the fixed node count check). Measured: 2971.4, 2213.8, 1762.7, 1456.6 m."""
+    node counts, each spacing at most the case's), and the reaches within one node spacing (20 m, the search's
+    tolerance) of those of a search whose steps run as batches of one node count (spacings within 0.85-1.0 of the
+    case's: 2971.4, 2210.8, 1762.7, 1456.6 m): the two put the candidates on different grids, which moves a
+    window-mean WOB by up to ~1 kN and a reach by up to about one spacing (docs/reach.md, the fixed node count
+    check). Measured: 2971.4, 2213.8, 1762.7, 1456.6 m."""
     from wormti.limits.reach import ReachRequest, reach, with_friction
 
     case = load_case(None, LATERAL)[0]

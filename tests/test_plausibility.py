@@ -5,7 +5,7 @@ from __future__ import annotations
 import warnings
 
 import pytest
-from conftest import short_case
+from helpers import short_case
 
 from wormti.model.casefile import CaseError, load_case
 from wormti.numerics.batch import build_batch

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import short_case
+from helpers import short_case
 
 from wormti import open_results, simulate, write_results
 from wormti.io.files import umask as _umask

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import PAPER_START
+from helpers import PAPER_START
 
 from wormti.model.case import max_stable_time_step_s
 from wormti.model.casefile import load_case

@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import short_case
+from helpers import short_case
 
 from wormti.numerics.batch import build_batch
 from wormti.numerics.outputs import RawOutputs, UnsteadyWarning, reduce_outputs, steady_mask

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import fields
 
 import numpy as np
-from conftest import short_case
+from helpers import short_case
 
 from wormti.numerics.batch import build_batch
 from wormti.numerics.outputs import RawOutputs, reduce_outputs

@@ -1,0 +1,51 @@
+"""Helpers the test modules share (a plain module: no test module imports another, nor conftest): short cases at
+the paper's start, and the engine-against-reference tolerance check."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+
+from wormti.numerics.outputs import BIG, RawOutputs
+
+PAPER_START = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0")
+"""The paper's start (engineering.md §11), which the tests of the paper's set-up were written for; the built-in
+default case drills ahead in steady sliding with 20 kN WOB."""
+
+
+def short_case(*sets: str, base: str | None = None):
+    """The built-in default (or a case file) at the paper's start, shortened for tests, with extra `--set`
+    overrides (which may switch the start back to sliding)."""
+    from wormti.model.casefile import load_case
+
+    case, _ = load_case(base, [*PAPER_START, "numerics.duration_s=2", "numerics.settle_s=0.5", *sets])
+    return case
+
+
+def output_scale(a: np.ndarray) -> np.ndarray:
+    """(B,) per-instance magnitude of an output: max |x| over all but the instance axis (sentinels ignored)."""
+    a = np.where(np.abs(a) >= BIG, 0.0, np.abs(a.astype(float)))
+    return a.reshape(a.shape[0], -1).max(axis=1) if a.ndim > 1 else a
+
+
+def assert_matches_reference(out: RawOutputs, ref: RawOutputs, what: str = "") -> None:
+    """Every raw output of a CPU kernel run against the NumPy reference's, instance by instance.
+
+    Same float64 arithmetic in the same order (observed bit-identical on CPU). rtol 1e-9 leaves room for libm sin
+    and FMA contraction (ulps) grown over a few thousand steps; atol = 1e-9 of each instance's own scale of that
+    quantity, so a sample near zero (a WOB crossing, a stuck velocity) is judged against its series."""
+    for f in fields(RawOutputs):
+        a, r = getattr(out, f.name), getattr(ref, f.name)
+        assert a.shape == r.shape, (what, f.name)
+        atol = (1e-9 * np.maximum(output_scale(r), 1e-300)).reshape((-1,) + (1,) * (r.ndim - 1))
+        bad = np.abs(a - r) > 1e-9 * np.abs(r) + atol
+        assert not bad.any(), f"{what}: {f.name} differs in instances {np.unique(np.nonzero(bad)[0])}"
+
+
+def assert_identical(a: RawOutputs, b: RawOutputs, what: str = "") -> None:
+    """Two runs' raw outputs equal bit for bit (batch invariance: instances never interact)."""
+    for f in fields(RawOutputs):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        assert x.shape == y.shape, (what, f.name)
+        np.testing.assert_array_equal(x, y, err_msg=f"{what}: {f.name}")
