@@ -7,12 +7,11 @@ import math
 
 import numpy as np
 import pytest
-from conftest import PAPER_START
+from helpers import PAPER_START
 
 from wormti.engine.reference import Reference
 from wormti.model.case import max_stable_time_step_s
 from wormti.model.casefile import load_case
-from wormti.model.tools import pulse_shape_value
 from wormti.numerics.batch import build_batch, tools_off
 from wormti.simulate import run_raw
 
@@ -236,6 +235,10 @@ def test_single_mass_stick_slip_period():
 
 # ----------------------------------------------------------------------------- 7. force pairs
 
+PULSE = {"sine": lambda s: s, "positive_half": lambda s: max(s, 0.0), "offset_25_75": lambda s: 0.5 + s}
+"""P/P0 of each pulse shape from s = sin(phase) (spec §7), written out here so the force pairs are checked against
+the spec's shapes, not the reference's own `pulse_of`."""
+
 
 def test_tool_forces_are_pairs():
     rng = np.random.default_rng(7)
@@ -263,7 +266,7 @@ def test_tool_forces_are_pairs():
         # the pair's moment: -F (x - d/2) + F (x + d/2) = F d, kept exactly by the linear split (continuous x)
         tl = t - b.sh_delay_s
         force = np.where(tl >= 0, b.sh_amp_n * np.array(
-            [[pulse_shape_value(c.tools.pulse_shape, 2 * math.pi * c.tools.frequency_hz * x) for x in row]
+            [[PULSE[c.tools.pulse_shape](math.sin(2 * math.pi * c.tools.frequency_hz * x)) for x in row]
              for c, row in zip(cases, tl)]), 0.0)
         # (round-off of positions up to 1000 m times forces: 1e-9 of amplitude x length)
         assert np.all(np.abs((f * s).sum(axis=1) - force.sum(axis=1) * d) <= 1e-9 * scale * 1000.0)

@@ -98,8 +98,3 @@ def pulse_of(shape, s):
     """P/P0 of pulse shape index `shape` (scalars or arrays) from s = sin(2 pi f t): sine s, positive half
     max(s, 0), offset 0.5 + s (spec §7). The reference uses this; the kernels' `pulse_of` mirrors it."""
     return np.where(shape == POSITIVE_HALF, np.maximum(s, 0.0), np.where(shape == OFFSET_25_75, 0.5 + s, s))
-
-
-def pulse_shape_value(shape: str, phase_rad: float) -> float:
-    """The dimensionless pulse P/P0 of the named shape at a phase (rad)."""
-    return float(pulse_of(PULSE_SHAPES.index(shape), math.sin(phase_rad)))
