@@ -1,5 +1,5 @@
 """The paper's studies under both starting protocols (engineering.md §11): the study files, the variant
-stores beside the paper's, the report's side-by-side tables and the two protocol figures."""
+stores beside the paper's, and the report's side-by-side tables."""
 
 from __future__ import annotations
 
@@ -11,11 +11,9 @@ import numpy as np
 from click.testing import CliRunner
 
 from wormti.analysis import open_store
-from wormti.io.results import Results
 from wormti.model.casefile import build_case, resolve
 from wormti.studies.sweepfile import load_sweep
 from wormti_cli.main import cli
-from wormti_paper import figures
 from wormti_paper.studies import STUDIES, data_dir, load_study, variant_store
 
 
@@ -65,29 +63,6 @@ def test_variant_store_names():
     assert variant_store(Path("d/arrangements.h5"), "_sliding") == Path("d/arrangements_sliding.h5")
     assert variant_store(Path("d/arrangements-quick.h5"), "_sliding") == Path("d/arrangements_sliding-quick.h5")
     assert variant_store(Path("d/spacing.h5"), "") == Path("d/spacing.h5")
-
-
-def _synthetic(protocol: str, jump: bool) -> Results:
-    """Tools on (0..4) and their baselines (5..9) over five top forces; static_limit's baseline jumps."""
-    off = np.array([-2e3, -1e3, 0.0, 1e3, 2e3])
-    base = np.where(off < 0, 70e3, 0.0) if jump else np.full(5, 20e3)
-    on = base + np.where(off < 0, 13e3, 85e3) if jump else base + 18e3
-    hl = np.full(10, -2.3e5)
-    data = {"is_baseline": np.r_[np.zeros(5), np.ones(5)].astype(np.int8),
-            "baseline_index": np.r_[np.arange(5, 10), np.arange(5, 10)],
-            "top_force_n": np.r_[off, off] + hl, "hook_load_n": hl, "wob_mean_n": np.r_[on, base],
-            "delta_wob_n": np.r_[on - base, np.zeros(5)], "frequency_hz": np.r_[np.linspace(24, 300, 5), np.zeros(5)],
-            "wob_n": np.zeros((10, 2))}
-    return Results(np.zeros(2), np.zeros(3), data, {"initial_state": [protocol] * 10})
-
-
-def test_protocol_figures_write_pngs(tmp_path):
-    stores = {"static_limit": _synthetic("static_limit", True), "sliding": _synthetic("sliding", False)}
-    (name, cap), = figures.top_force_sensitivity(stores, tmp_path)
-    assert (tmp_path / name).stat().st_size > 20_000 and "hook load" in cap
-    (name, _), = figures.frequency_convergence({"h = 5 m": stores["sliding"], "h = 2.5 m": stores["static_limit"]},
-                                               tmp_path)
-    assert (tmp_path / name).stat().st_size > 20_000
 
 
 def test_reproduce_runs_both_protocols_side_by_side(tmp_path):

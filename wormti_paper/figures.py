@@ -10,7 +10,6 @@ import numpy as np
 from wormti.analysis import arrangement_label, source_title
 from wormti.io.results import Results
 from wormti.viz.figures import optimization_plot, profile_plot, save_figure, sweep_plot, wob_plot
-from wormti.viz.figures import pyplot as _pyplot
 
 from .claims import BHA, DEFAULT_DRAG, DRAG_KEY, PAPER_OPTIMUM_M
 
@@ -132,78 +131,4 @@ def optimization(record, outdir: Path) -> Saved:
                                paper_positions_m=PAPER_OPTIMUM_M)
     _saver(outdir, out)(fig, "fig11_optimization.png", "Fig 11: WOB before/after optimisation, shaker positions and "
                         "the objective against iteration (dashed: the paper's optimum 2684 / 3300 / 3921 m)")
-    return out
-
-
-# ----------------------------------------------------------------------------- the two protocols
-
-PROTOCOL_STYLE = {"static_limit": dict(color="C3", marker="o"), "sliding": dict(color="C0", marker="s")}
-
-
-def _protocol_rows(res: Results, protocol: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(tools-on instances, their baselines) of a store, of one starting protocol if given."""
-    d = res.data
-    on = d["is_baseline"] == 0
-    if protocol is not None:
-        on &= np.array([s == protocol for s in res.strings["initial_state"]])
-    idx = np.flatnonzero(on)
-    return idx, d["baseline_index"][idx].astype(int)
-
-
-def top_force_sensitivity(stores: dict[str, Results], outdir: Path,
-                          name: str = "protocols_top_force.png") -> Saved:
-    """delta_wob and the tools-off baseline WOB against the top force's offset from each protocol's own
-    hook load (kN, negative = more push), one line per protocol; `stores`: protocol -> sweep store over
-    `drilling.top_force_n`."""
-    plt = _pyplot()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
-    for protocol, res in stores.items():
-        idx, base = _protocol_rows(res)
-        d = res.data
-        off = (d["top_force_n"][idx] - d["hook_load_n"][idx]) * 1e-3
-        o = np.argsort(off)
-        st = PROTOCOL_STYLE.get(protocol, {})
-        a1.plot(off[o], d["delta_wob_n"][idx][o] * 1e-3, label=protocol, ms=4, **st)
-        a2.plot(off[o], d["wob_mean_n"][base][o] * 1e-3, label=f"{protocol}, tools off", ms=4, ls="--", **st)
-        a2.plot(off[o], d["wob_mean_n"][idx][o] * 1e-3, label=f"{protocol}, tools on", ms=3, ls="-", **st)
-    for a, yl in ((a1, "delta_wob (kN)"), (a2, "mean WOB (kN)")):
-        a.axvline(0.0, ls=":", color="0.3")
-        a.set_xlabel("top force - the protocol's hook load (kN; negative = more slack-off)")
-        a.set_ylabel(yl)
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8)
-    a1.set_title("The tools' gain against the top force")
-    a2.set_title("Mean WOB, tools off (dashed) and on")
-    fig.tight_layout()
-    out: Saved = []
-    _saver(outdir, out)(fig, name, "delta_wob (left) and the mean WOB with the tools off and on (right) against "
-                        "the top force around each protocol's hook load (dotted: the hook load)")
-    return out
-
-
-def frequency_convergence(stores: dict[str, Results], outdir: Path,
-                          name: str = "protocols_frequency_converged.png", paper_optimum_hz: float = 96.0) -> Saved:
-    """delta_wob against frequency, one panel per protocol, one line per grid; `stores`: grid label (e.g.
-    "h = 2.5 m") -> a store sweeping `tools.frequency_hz` (and `drilling.initial_state`)."""
-    plt = _pyplot()
-    protocols = list(dict.fromkeys(s for r in stores.values() for s in r.strings["initial_state"]))
-    fig, axes = plt.subplots(1, len(protocols), figsize=(5.5 * len(protocols), 4.2), squeeze=False)
-    for ax, protocol in zip(axes[0], protocols):
-        for k, (grid, res) in enumerate(stores.items()):
-            idx, _ = _protocol_rows(res, protocol)
-            if not idx.size:
-                continue
-            f = res.data["frequency_hz"][idx]
-            o = np.argsort(f)
-            ax.plot(f[o], res.data["delta_wob_n"][idx][o] * 1e-3, marker="os^"[k % 3], ms=4, label=grid)
-        ax.axvline(paper_optimum_hz, ls=":", color="0.3", label=f"the paper's optimum ({paper_optimum_hz:g} Hz)")
-        ax.set_title(protocol)
-        ax.set_xlabel("pulse frequency (Hz)")
-        ax.set_ylabel("delta_wob (kN)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    out: Saved = []
-    _saver(outdir, out)(fig, name, "delta_wob against pulse frequency (2 MPa, BHA-3, c = 50 N s/m2) on three "
-                        "grids, per starting protocol (dotted: the paper's 96 Hz)")
     return out

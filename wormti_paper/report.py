@@ -35,7 +35,8 @@ PROTOCOL_FIGURES = (
      "protocols (BHA-3, 2 MPa, c = 50 N s/m2; wormti_paper/data/frequency_converged.toml)"),
 )
 """Figures of the two protocol studies that `wormti reproduce` does not run (their commands and wall times are in
-docs/paper-studies.md): shown in a last section when they are in the report's folder."""
+docs/paper-studies.md; scripts/protocol-figures.py draws them from those stores): shown in a last section when they
+are in the report's folder."""
 
 
 def _by_protocol(obj) -> dict[str, Any]:
