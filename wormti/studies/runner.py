@@ -28,6 +28,7 @@ from ..io.shards import (
     write_index,
     write_shard,
 )
+from ..numerics.ragged import pad_ragged
 from ..simulate import run_cases, warn_unsteady
 from .plan import Plan, param_columns
 from .sweepfile import Sweep, SweepError
@@ -181,16 +182,6 @@ def _run_sweep(sweep, pl, store, engine, arch, threads, force, progress, provena
             "batches_run": ran, "elapsed_s": time.perf_counter() - t0, "resumed": ran < len(pl.batches)}
 
 
-def _pad(arrs: list[np.ndarray], width: int, fill=np.nan) -> np.ndarray:
-    out = []
-    for a in arrs:
-        if a.shape[1] < width:
-            pad = np.full((a.shape[0], width - a.shape[1]), fill, dtype=np.result_type(a, np.float64))
-            a = np.concatenate([a.astype(pad.dtype), pad], axis=1)
-        out.append(a)
-    return np.concatenate(out, axis=0)
-
-
 def assemble(sdir: Path, sweep: Sweep, pl: Plan) -> Results:
     """Join the shards in global instance order; compute delta_wob against each instance's own baseline."""
     parts = []
@@ -210,9 +201,9 @@ def assemble(sdir: Path, sweep: Sweep, pl: Plan) -> Results:
         arrs = [r.data[name] for _, r in parts]
         if len(dims) == 2 and dims[1] in ("time_s", "md_m"):
             width = n_time if dims[1] == "time_s" else n_node
-            data[name] = _pad(arrs, width)[order]
+            data[name] = pad_ragged(arrs, width)[order]
         elif name == "shaker_positions_m":
-            data[name] = _pad(arrs, max(a.shape[1] for a in arrs))[order]
+            data[name] = pad_ragged(arrs)[order]
         else:
             data[name] = np.concatenate(arrs)[order]
     strings = {k: list(np.concatenate([np.array(r.strings[k], dtype=object) for _, r in parts])[order])
@@ -224,7 +215,7 @@ def assemble(sdir: Path, sweep: Sweep, pl: Plan) -> Results:
     if shared:
         md = parts[0][1].md_m
     else:
-        md = _pad([np.broadcast_to(r.md_m, (r.n_instances, r.md_m.shape[-1])) for _, r in parts], n_node)[order]
+        md = pad_ragged([np.broadcast_to(r.md_m, (r.n_instances, r.md_m.shape[-1])) for _, r in parts], n_node)[order]
     per_batch = ("batch_id", "instances", "elapsed_s", "arch", "host")
     attrs = {k: v for k, v in parts[0][1].attrs.items() if k not in per_batch}
     attrs["elapsed_s"] = float(sum(r.attrs.get("elapsed_s", 0.0) for _, r in parts))
