@@ -10,7 +10,7 @@ from helpers import short_case
 
 from wormti.numerics.batch import build_batch
 from wormti.numerics.outputs import RawOutputs, UnsteadyWarning, reduce_outputs, steady_mask
-from wormti.simulate import run_raw, simulate
+from wormti.simulate import run_raw, simulate, simulate_many
 
 
 def test_drift_of_a_ramp_and_the_band():
@@ -53,6 +53,13 @@ def test_unsteady_runs_warn_with_count_and_duration():
     msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
     assert res["steady"][0] == 0 and abs(res["wob_drift_n"][0]) > 500.0
     assert len(msgs) == 1 and msgs[0].startswith("1 of 1 instance(s) not steady") and "duration_s = 4" in msgs[0]
+    assert "max(2 %, 500 N)" in msgs[0]  # the band steady_mask applies (test_drift_of_a_ramp_and_the_band)
+    # several case lists in one launch: one warning counting the tools-on instances of all of them
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        simulate_many([[c], [c]])
+    msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
+    assert len(msgs) == 1 and msgs[0].startswith("2 of 2 instance(s) not steady"), msgs
     # sliding with the tools off: the WOB is WOB_0 throughout, no drift
     s = short_case('drilling.initial_state="sliding"', "drilling.initial_wob_n=2e4")
     res = simulate(s)

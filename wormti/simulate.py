@@ -106,12 +106,7 @@ def simulate_many(groups: Sequence[Sequence[Case]], engine: str = "taichi", arch
             res = Results.from_raw(batch, raw, index, elapsed_s=elapsed, arch=label)
             warn_yield(res, batch)
             out[i] = res
-        # one UnsteadyWarning for the launch (its batches share the duration)
-        res = [out[i] for i in ix]
-        steady = np.concatenate([r.data["steady"][r.data["is_baseline"] == 0] != 0 for r in res])
-        msg = unsteady_message(steady, float(res[0].time_s[-1]))
-        if msg:
-            warnings.warn(msg, UnsteadyWarning, stacklevel=2)
+        warn_unsteady(*[out[i] for i in ix])  # one warning for the launch: its batches share the duration
     return out
 
 
@@ -135,10 +130,11 @@ def warn_yield(res: Results, batch: Batch) -> None:
                       PlausibilityWarning, stacklevel=3)
 
 
-def warn_unsteady(res: Results) -> None:
-    """One UnsteadyWarning for the non-baseline instances whose WOB still drifts (engineering.md §11)."""
-    cases = res.data["is_baseline"] == 0
-    msg = unsteady_message(res.data["steady"][cases] != 0, float(res.time_s[-1]))
+def warn_unsteady(*res: Results) -> None:
+    """One UnsteadyWarning for the non-baseline instances of `res` (runs of one duration) whose WOB still drifts
+    (engineering.md §11)."""
+    steady = np.concatenate([r.data["steady"][r.data["is_baseline"] == 0] != 0 for r in res])
+    msg = unsteady_message(steady, float(res[0].time_s[-1]))
     if msg:
         warnings.warn(msg, UnsteadyWarning, stacklevel=3)
 

@@ -10,6 +10,8 @@ BIG = 1e300
 """Sentinel for running min/max (finite: the kernels compile with no-infs assumptions)."""
 STEADY_REL, STEADY_ABS_N = 0.02, 500.0
 """An instance is steady when |wob_drift_n| <= max(STEADY_REL |wob_mean_n|, STEADY_ABS_N) (engineering.md §11)."""
+STEADY_BAND = f"max({STEADY_REL * 100:g} %, {STEADY_ABS_N:g} N)"
+"""The band in words, for messages and the stored variable's description."""
 
 
 class UnsteadyWarning(UserWarning):
@@ -27,7 +29,7 @@ def unsteady_message(steady: np.ndarray, duration_s: float, what: str = "instanc
     if not bad:
         return None
     return (f"{bad} of {np.size(steady)} {what} not steady: the mean WOB of the evaluation window's second half "
-            f"differs from its first half's by more than max(2 %, 500 N) (wob_drift_n); the means still drift, "
+            f"differs from its first half's by more than {STEADY_BAND} (wob_drift_n); the means still drift, "
             f"try numerics.duration_s = {2 * duration_s:g} or more")
 
 
