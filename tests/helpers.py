@@ -14,6 +14,17 @@ PAPER_START = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=
 default case drills ahead in steady sliding with 20 kN WOB."""
 
 
+NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")
+"""The `--set` overrides that switch the tools off."""
+
+
+def paper_case(*sets: str):
+    """The built-in default at the paper's start, full length, with extra `--set` overrides."""
+    from wormti.model.casefile import load_case
+
+    return load_case(None, [*PAPER_START, *sets])[0]
+
+
 def short_case(*sets: str, base: str | None = None):
     """The built-in default (or a case file) at the paper's start, shortened for tests, with extra `--set`
     overrides (which may switch the start back to sliding)."""

@@ -7,22 +7,16 @@ import math
 
 import numpy as np
 import pytest
-from helpers import PAPER_START
+from helpers import NO_TOOLS
+from helpers import paper_case as case
 
 from wormti.engine.reference import Reference
 from wormti.model.case import max_stable_time_step_s
-from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch, tools_off
 from wormti.simulate import run_raw
 
 C_BAR = math.sqrt(210e9 / 7850)
-NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")
 FRICTIONLESS = ("friction.static=0", "friction.dynamic=0", "fluid.drag_n_s_m2=0")
-
-
-def case(*sets):
-    c, _ = load_case(None, [*PAPER_START, *sets])
-    return c
 
 
 def bar_case(h, cfl, *sets, length=1000.0, duration=1.0):

@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from engine_cases import BASE, VARIANTS
-from helpers import assert_matches_reference
+from helpers import NO_TOOLS, assert_matches_reference
 
 from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
@@ -29,7 +29,6 @@ from wormti.numerics.statics import (
 )
 from wormti.simulate import run_raw
 
-NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")
 HELICAL = "friction.buckling_contact='helical'"
 
 

@@ -47,8 +47,8 @@ def one_line_exit_2(res, fragment: str) -> None:
                                                  ('base = 3', "base must be a case file path"),
                                                  ('[overrides]\n"friction.statc" = 0.3', "did you mean")])
 def test_study_files_share_one_loader(tmp_path, kind, overrides, fragment):
-    """Sweep and optimisation files read base and [overrides] the same way: the same one-line errors (an
-    optimisation file with `overrides = [1]` used to end in an AttributeError traceback)."""
+    """Sweep and optimisation files read base and [overrides] the same way: the same one-line errors (with two
+    loaders, a malformed [overrides] could reach code that assumes a table and end in a traceback)."""
     extra = ('[optimize]\nstart_m = [1000.0]\n' if kind == "optimize"
              else '[[grid]]\nkey = "friction.static"\nvalues = [0.3]\n')
     p = tmp_path / "f.toml"

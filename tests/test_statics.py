@@ -9,26 +9,19 @@ import math
 
 import numpy as np
 import pytest
-from helpers import PAPER_START
+from helpers import NO_TOOLS
+from helpers import paper_case as case
 
 from wormti.model.case import max_stable_time_step_s
-from wormti.model.casefile import load_case
 from wormti.model.tools import attenuation_per_m
 from wormti.numerics.discretise import discretise, shaker_table
 from wormti.numerics.statics import solve_statics
 from wormti.units import G_M_S2
 
-NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")
-
 # pipe of the reference cases (spec §10)
 OD, ID, RHO, E, RHO_MUD = 0.127, 0.1086, 7850.0, 210e9, 1200.0
 AREA = math.pi / 4 * (OD**2 - ID**2)
 G_S = RHO * AREA * G_M_S2 * (1 - RHO_MUD / RHO)
-
-
-def case(*sets):
-    c, _ = load_case(None, [*PAPER_START, *sets])
-    return c
 
 
 # ----------------------------------------------------------------------------- 1. horizontal_3000
