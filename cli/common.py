@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import json
 import os
@@ -10,7 +11,7 @@ import signal
 import sys
 import threading
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 
 import click
 
@@ -198,3 +199,77 @@ def echo_above(message: str) -> None:
     from tqdm import tqdm
 
     tqdm.write(message, file=sys.stderr)
+
+
+# ----------------------------------------------------------------------------- printing a result
+#
+# Every command prints its result one way: `show(as_json, obj, lines)` gives --json the object (SI, the unit in
+# each key) and otherwise the lines. A line is `(label, text)`, printed as `label` padded to the command's label
+# width, a space and `text`; a plain string is printed as it is (a table's rows, a blank line). A table is a list of
+# `Column`s over rows of values: `table_lines` scales each column's values into the display unit system and names
+# that unit in the header ("bit depth (ft)").
+
+LABEL_WIDTH = 11
+"""The label column of a summary ("case        ...", "store       ...")."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Column:
+    """One column of a printed table.
+
+    `get(row)` gives the cell's value (default: `row[key]` for a dict row, `row[index]` otherwise); `unit` (an SI
+    unit such as "m", "N") scales a number into the display units and names the unit in the header; `fmt` formats
+    the value (format spec, e.g. ".1f"); the cell is aligned (`align`: ">" or "<") to `width`, after `gap` spaces.
+    """
+
+    head: str
+    key: str | int | None = None
+    fmt: str = ""
+    width: int = 0
+    align: str = ">"
+    unit: str | None = None
+    gap: int = 3
+    get: Callable | None = None
+
+    def header(self, unit_system: str) -> str:
+        head = self.head
+        if self.unit is not None:
+            from wormti.units import display_unit
+
+            head = f"{head} ({display_unit(self.unit, unit_system)[0]})"
+        return " " * self.gap + f"{head:{self.align}{self.width}}"
+
+    def cell(self, row, unit_system: str) -> str:
+        value = self.get(row) if self.get is not None else row[self.key]
+        if self.unit is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+            from wormti.units import display_unit
+
+            value = value * display_unit(self.unit, unit_system)[1]
+        return " " * self.gap + f"{format(value, self.fmt):{self.align}{self.width}}"
+
+
+def table_lines(columns: Sequence[Column], rows: Iterable, unit_system: str = "si", header: bool = True) -> list[str]:
+    """The printed lines of a table: its header (unless `header` is false), then one line per row."""
+    out = ["".join(c.header(unit_system) for c in columns)] if header else []
+    return out + ["".join(c.cell(row, unit_system) for c in columns) for row in rows]
+
+
+def echo_lines(lines: Iterable, width: int = LABEL_WIDTH) -> None:
+    """Print summary lines: `(label, text)` as the label padded to `width`, a space and the text; a string as is."""
+    for line in lines:
+        click.echo(line if isinstance(line, str) else f"{line[0]:<{width}} {line[1]}")
+
+
+def output_lines(**paths) -> list[tuple[str, str]]:
+    """The (label, path) lines of the files a command wrote, in the order given, e.g. `output_lines(store=out,
+    figure=fig)`; a None path is left out."""
+    return [(label, str(path)) for label, path in paths.items() if path is not None]
+
+
+def show(as_json: bool, obj, lines: Iterable | Callable[[], Iterable] = (), width: int = LABEL_WIDTH) -> None:
+    """A command's result: `obj` as one JSON object with --json, else its `lines` (or what `lines()` gives: the
+    text is only formed when it is printed) through `echo_lines`."""
+    if as_json:
+        emit_json(obj() if callable(obj) else obj)
+    else:
+        echo_lines(lines() if callable(lines) else lines, width)

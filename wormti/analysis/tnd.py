@@ -10,19 +10,25 @@ axial friction: its points get residuals only (they check the string's buoyed we
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._version import __version__
 from ..errors import InputError
+from ..io.files import atomic_path
 from ..io.measured import Measured
-from ..io.tdstore import TDStore
+from ..io.tdstore import TDStore, write_td
 from ..model.case import Case
+from ..model.casefile import build_case, case_hash, resolve, resolved_toml
 from ..numerics.discretise import discretise, node_friction
-from ..numerics.loadcases import HookLoadTable, check_bit_depth, load_cases, trip
+from ..numerics.loadcases import DEFAULT_MODES, HookLoadTable, check_bit_depth, hook_load_table, load_cases, trip
+from ..units import display_unit
 
 FRICTION_MODES = ("pickup", "slackoff", "sliding")
 """Modes whose hook load depends on friction (rotating off bottom does not)."""
@@ -191,3 +197,199 @@ def calibrated_raw(res: dict[str, Any], cal: Calibration) -> tuple[dict[str, Any
         if h.get("friction_static", fr["static"]) < mu:
             h["friction_static"] = mu
     return out, mode
+
+
+def td_attrs(case: Case, res: dict[str, Any]) -> dict[str, Any]:
+    """The attributes of a torque-and-drag store of `case` (resolved dict `res`): its provenance and the
+    constants a reader needs (block weight, the sign of the normal force)."""
+    return {"case_toml": resolved_toml(res), "case_hash": case_hash(res), "wormti_version": __version__,
+            "case_name": case.name, "block_weight_n": case.drilling.block_weight_n,
+            "normal_force_sign": case.friction.normal_force_sign}
+
+
+def _units(unit_system: str) -> tuple[tuple[str, float], tuple[str, float]]:
+    """(force unit, factor), (length unit, factor) of the display unit system."""
+    return display_unit("N", unit_system), display_unit("m", unit_system)
+
+
+# ----------------------------------------------------------------------------- `wormti td`: hook loads
+
+
+@dataclass(frozen=True)
+class HookLoads:
+    """The hook loads of a case by load case, friction factor and bit depth (`hook_loads`), with their store."""
+
+    case_name: str
+    block_weight_n: float
+    modes: tuple[str, ...]
+    frictions: tuple[float | None, ...]   # None: the case's own coefficients
+    table: HookLoadTable
+    store: TDStore
+    onset: bool                           # the surface weight to helical buckling was searched
+
+    def to_json(self, store: str | Path | None = None, figure: str | Path | None = None) -> dict[str, Any]:
+        """The JSON object of `wormti td --json` (SI)."""
+        return {"case": self.case_name, "block_weight_n": self.block_weight_n, "modes": list(self.modes),
+                "frictions": list(self.frictions), "bit_depths_m": sorted(set(self.table.bit_depth_m.tolist())),
+                "rows": self.table.rows(), "helical_onset": self.table.onset_rows() if self.onset else None,
+                "store": None if store is None else str(store), "figure": None if figure is None else str(figure)}
+
+    def headline(self, unit_system: str = "si") -> tuple[str, str]:
+        """The summary's first line, (label, text): the case and what the hook load is."""
+        (fu, ff), _ = _units(unit_system)
+        return ("case", f"{self.case_name}: hook load = top tension + block weight {self.block_weight_n * ff:g} {fu} "
+                        "(positive = tension)")
+
+
+def hook_loads(case: Case, res: dict[str, Any], modes: Sequence[str] = (), frictions: Sequence[float] = (),
+               bit_depths_m: Sequence[float] | None = None, measured: Measured | None = None, onset: bool = False,
+               output: str | Path | None = None, progress: Callable[[int, int], None] | None = None) -> HookLoads:
+    """The load cases `modes` (default `DEFAULT_MODES`) x friction factors `frictions` (default: the case's own)
+    at `bit_depths_m` (default: TD) of `case` (resolved dict `res`), with the measured points in the store;
+    the store written to `output` (HDF5) if given. `onset`: also the surface weight to helical buckling."""
+    modes = tuple(dict.fromkeys(modes)) or DEFAULT_MODES
+    fr = tuple(dict.fromkeys(frictions)) or (None,)
+    table = hook_load_table(case, modes, fr, bit_depths_m, progress=progress, onset=onset)
+    store = td_store(table, td_attrs(case, res), measured)
+    if output is not None:
+        write_td(output, store)
+    return HookLoads(case.name, case.drilling.block_weight_n, modes, fr, table, store, onset)
+
+
+# ----------------------------------------------------------------------------- `wormti td calibrate`
+
+
+@dataclass(frozen=True)
+class CaseCalibration:
+    """A calibration of a case against measured hook loads (`calibrate_case`): the fit, the calibrated case
+    written (if any) and the store of fitted lines (if asked for)."""
+
+    case_name: str
+    source: str                          # where the measured points came from
+    measured: Measured
+    fit: Calibration
+    calibrated_case: str | None = None   # the calibrated case file written
+    written_mode: str | None = None      # the mode whose friction it took
+    store: TDStore | None = None         # the fitted lines, measured points and residuals
+
+    def points(self) -> list[dict[str, Any]]:
+        """One dict per measured point (SI): mode, bit depth, measured and modelled hook load, residual."""
+        m, c = self.measured, self.fit
+        return [{"mode": mode, "bit_depth_m": float(d), "measured_n": float(h), "modelled_n": float(x),
+                 "residual_n": float(r)}
+                for mode, d, h, x, r in zip(m.mode, m.md_m, m.hook_load_n, c.modelled_n, c.residual_n)]
+
+    def to_json(self, store: str | Path | None = None, figure: str | Path | None = None) -> dict[str, Any]:
+        """The JSON object of `wormti td calibrate --json` (SI)."""
+        c = self.fit
+        return {"case": self.case_name, "per_hole_kind": c.per_hole_kind, "friction": c.friction,
+                "std_error": c.std_error, "rms_n": c.rms_n, "rms_total_n": c.rms_total_n, "points": self.points(),
+                "calibrated_case": self.calibrated_case, "written_mode": self.written_mode, "store": store,
+                "figure": figure}
+
+    def summary(self, unit_system: str = "si") -> list[tuple[str, str]]:
+        """(label, text) lines: the case, each mode's fitted friction (+- its standard error) and RMS error, and
+        the RMS error over all points, forces in the display units."""
+        (fu, ff), _ = _units(unit_system)
+        c = self.fit
+        out = [("case", f"{self.case_name}: {self.measured.md_m.size} measured points from {self.source}")]
+        for mode, fit in c.friction.items():
+            rms = f"RMS {c.rms_n[mode] * ff:.2f} {fu} over {c.points[mode]} points"
+            if fit is None:
+                out.append((mode, f"no axial friction off bottom; {rms}"))
+                continue
+            se = c.std_error[mode]
+            out.append((mode, "friction " + ", ".join(f"{k} {v:.4f} +- {se[k]:.4f}" for k, v in fit.items())
+                        + f"; {rms}"))
+        return out + [("RMS error", f"{c.rms_total_n * ff:.2f} {fu} (all points)")]
+
+    def written(self) -> list[tuple[str, str]]:
+        """The (label, text) line of the calibrated case written, if one was."""
+        if self.calibrated_case is None:
+            return []
+        return [("calibrated", f"{self.calibrated_case}  ({self.written_mode} friction as the dynamic coefficient)")]
+
+
+def calibrate_case(case: Case, res: dict[str, Any], measured: Measured, per_hole_kind: bool = False,
+                   case_output: str | Path | None = None, store_output: str | Path | None = None,
+                   lines: bool = False, source: str = "") -> CaseCalibration:
+    """Fit `case`'s friction factor per load case to `measured` (`calibrate`); write the calibrated case to
+    `case_output` (TOML) and the fitted lines to `store_output` (HDF5) if given. `lines`: form the store of
+    fitted lines even when none is written (to draw it). `source`: the measured file, named in the case."""
+    cal = calibrate(case, measured, per_hole_kind)
+    mode = None
+    if case_output is not None:
+        mode = write_calibrated(case_output, res, cal, source)
+    store = fitted_store(case, res, measured, cal) if lines or store_output is not None else None
+    if store_output is not None:
+        write_td(store_output, store)
+    return CaseCalibration(case.name, source, measured, cal, None if case_output is None else str(case_output),
+                           mode, store)
+
+
+def write_calibrated(path: str | Path, res: dict[str, Any], cal: Calibration, source: str = "") -> str:
+    """Write the calibrated case (`calibrated_raw`) to `path` (TOML, atomically; checked to build first) and
+    return the mode whose friction it took."""
+    raw, mode = calibrated_raw(res, cal)
+    build_case(resolve(raw))  # valid before it is written
+    with atomic_path(path) as tmp:
+        tmp.write_text(f"# calibrated by `wormti td calibrate` from {source}: the {mode} friction factor as the "
+                       "dynamic coefficient\n" + resolved_toml(raw))
+    return mode
+
+
+def fitted_store(case: Case, res: dict[str, Any], measured: Measured, cal: Calibration) -> TDStore:
+    """The fitted hook-load line of every mode (the model's where the mode has no friction) at the measured
+    depths and TD, with the measured points and residuals, as one torque-and-drag store."""
+    depths = np.unique(np.r_[measured.md_m, case.length_m])
+    depths = depths[depths >= case.numerics.node_spacing_m]
+    tables, labels = [], []
+    for mode, fit in cal.friction.items():
+        if fit is None:
+            t, lab = hook_load_table(case, (mode,), (None,), depths), "model"
+        elif not cal.per_hole_kind:
+            t, lab = hook_load_table(case, (mode,), (fit["all"],), depths), f"fitted mu = {fit['all']:.3f}"
+        else:
+            only = dataclasses.replace(cal, friction={mode: fit})  # so the case takes this mode's friction
+            t = hook_load_table(build_case(resolve(calibrated_raw(res, only)[0])), (mode,), (None,), depths)
+            lab = f"fitted cased {fit['cased']:.3f}, open {fit['open']:.3f}"
+        tables.append(t)
+        labels += [lab] * len(t.mode)
+    return td_store(concat_tables(tables), td_attrs(case, res), measured, labels, cal.residual_n)
+
+
+def _stacked(parts: Sequence[np.ndarray], width: int, fill: float = np.nan) -> np.ndarray:
+    """Row blocks (R_i, N_i) stacked into one (sum R_i, width) array, each padded with `fill` past its N_i."""
+    out = np.full((sum(p.shape[0] for p in parts), width), fill, dtype=parts[0].dtype)
+    k = 0
+    for p in parts:
+        out[k:k + p.shape[0], :p.shape[1]] = p
+        k += p.shape[0]
+    return out
+
+
+def concat_tables(tables: Sequence[HookLoadTable]) -> HookLoadTable:
+    """The rows of several hook-load tables as one, profiles padded to the widest (NaN; states -1); the
+    buckling limits only where every table has them, the summaries by the keys they share."""
+    width = max(t.md_m.shape[1] for t in tables)
+
+    def cat(get, fill=np.nan):
+        parts = [get(t) for t in tables]
+        return None if any(p is None for p in parts) else _stacked(parts, width, fill)
+
+    def joined(get):
+        return np.concatenate([get(t) for t in tables])
+
+    keys = set.intersection(*(set(t.buckling) for t in tables))
+    okeys = set.intersection(*(set(t.onset) for t in tables))
+    return HookLoadTable(mode=[m for t in tables for m in t.mode], friction=joined(lambda t: t.friction),
+                         bit_depth_m=joined(lambda t: t.bit_depth_m), hook_load_n=joined(lambda t: t.hook_load_n),
+                         top_tension_n=joined(lambda t: t.top_tension_n), md_m=cat(lambda t: t.md_m),
+                         tension_n=cat(lambda t: t.tension_n),
+                         normal_force_n_per_m=cat(lambda t: t.normal_force_n_per_m),
+                         sinusoidal_critical_n=cat(lambda t: t.sinusoidal_critical_n),
+                         helical_critical_n=cat(lambda t: t.helical_critical_n),
+                         yield_force_n=cat(lambda t: t.yield_force_n),
+                         buckling_state=cat(lambda t: t.buckling_state, -1),
+                         buckling={k: np.concatenate([t.buckling[k] for t in tables]) for k in sorted(keys)},
+                         onset={k: np.concatenate([t.onset[k] for t in tables]) for k in sorted(okeys)})
