@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import click
 
-from .common import case_options, emit_json, engine_options, handles_errors, json_option, progress_bar
+from .common import Column, case_options, engine_options, handles_errors, json_option, progress_bar, show, table_lines
+
+GCI_COLUMNS = (Column("scalar", get=lambda s: s[0], width=34, align="<", gap=0),
+               *(Column(name, get=lambda s, k=k: s[1]["values"][k], fmt=".5g", width=12, gap=1)
+                 for k, name in enumerate(("finest", "middle", "coarsest"))),
+               Column("order", get=lambda s: s[1]["observed_order"], fmt=".3g", width=7, gap=1),
+               Column("GCI", get=lambda s: s[1]["gci_fine"], fmt=".2%", width=8, gap=1),
+               Column("ratio", get=lambda s: s[1]["asymptotic_ratio"], fmt=".3g", width=6, gap=1),
+               Column("converged", get=lambda s: "yes" if s[1]["converged"] else "NO: " + s[1]["reason"], align="<",
+                      gap=2))
+"""The convergence table of `wormti verify`: one row per (scalar, its grid-convergence record)."""
 
 
 @click.command()
@@ -22,37 +32,14 @@ def verify(case_file, sets, ratio, dry_run, arch, threads, as_json):
     order, GCI (fine grid) and asymptotic ratio. `converged` is false, with the reason, where they are not
     trustworthy (oscillatory convergence, an order outside 0.5..4, a ratio far from 1)."""
     from wormti.model.casefile import load_case
-    from wormti.studies.verify import cost, levels
+    from wormti.studies.verify import grid_plan, grids_line
     from wormti.studies.verify import verify as run_verify
 
     case, _ = load_case(case_file, list(sets))
-    cases = levels(case, ratio)
-    work = cost(cases)
+    plan = grid_plan(case, ratio)
     if dry_run:
-        plan = {"ratio": ratio, "levels": [{"node_spacing_m": c.numerics.node_spacing_m,
-                                            "time_step_s": c.numerics.time_step_s, "node_updates": w}
-                                           for c, w in zip(cases, work)],
-                "node_updates": sum(work), "finest_over_coarsest": work[0] / work[-1]}
-        if as_json:
-            emit_json(plan)
-            return
-        for lv in plan["levels"]:
-            click.echo(f"h = {lv['node_spacing_m']:8.4g} m   tau = {lv['time_step_s']:.4g} s   "
-                       f"{lv['node_updates']:.3e} node-updates")
-        click.echo(f"total {plan['node_updates']:.3e} node-updates; the finest grid costs "
-                   f"{plan['finest_over_coarsest']:.3g}x the coarsest (nodes x steps)")
+        show(as_json, plan.to_json, plan.lines)
         return
-    with progress_bar(sum(work), f"verifying {case.name}", enabled=not as_json, unit="node") as update:
+    with progress_bar(sum(plan.node_updates), f"verifying {case.name}", enabled=not as_json, unit="node") as update:
         out = run_verify(case, ratio, arch=arch, threads=threads, progress=lambda d, t: update(d, t))
-    if as_json:
-        emit_json(out)
-        return
-    hs = " / ".join(f"{lv['node_spacing_m']:g}" for lv in out["levels"])
-    click.echo(f"grids       h = {hs} m (finest first), r = {ratio:g}")
-    click.echo(f"{'scalar':34s} {'finest':>12s} {'middle':>12s} {'coarsest':>12s} {'order':>7s} {'GCI':>8s} "
-               f"{'ratio':>6s}  converged")
-    for name, g in out["scalars"].items():
-        v = g["values"]
-        click.echo(f"{name:34s} {v[0]:12.5g} {v[1]:12.5g} {v[2]:12.5g} {g['observed_order']:7.3g} "
-                   f"{g['gci_fine']:8.2%} {g['asymptotic_ratio']:6.3g}  "
-                   f"{'yes' if g['converged'] else 'NO: ' + g['reason']}")
+    show(as_json, out, lambda: [grids_line(out), *table_lines(GCI_COLUMNS, out["scalars"].items())])

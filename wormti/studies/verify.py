@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -89,6 +89,43 @@ def levels(case: Case, ratio: float = 2.0) -> list[Case]:
 def cost(cases: Sequence[Case]) -> list[int]:
     """Node-updates of each level (the case and its tools-off baseline): nodes x steps x 2."""
     return [2 * (n_elements(c) + 1) * c.numerics.n_steps for c in cases]
+
+
+@dataclass(frozen=True)
+class GridPlan:
+    """The three grids of a verification (`grid_plan`) and what each costs, nothing run."""
+
+    ratio: float
+    cases: tuple[Case, ...]     # finest first
+    node_updates: tuple[int, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object of `wormti verify --dry-run --json`."""
+        w = self.node_updates
+        return {"ratio": self.ratio, "levels": [{"node_spacing_m": c.numerics.node_spacing_m,
+                                                 "time_step_s": c.numerics.time_step_s, "node_updates": n}
+                                                for c, n in zip(self.cases, w)],
+                "node_updates": sum(w), "finest_over_coarsest": w[0] / w[-1]}
+
+    def lines(self) -> list[str]:
+        """One line per grid (h, tau, node-updates), then the total and the finest's cost over the coarsest's."""
+        p = self.to_json()
+        return [f"h = {lv['node_spacing_m']:8.4g} m   tau = {lv['time_step_s']:.4g} s   "
+                f"{lv['node_updates']:.3e} node-updates" for lv in p["levels"]] + [
+            f"total {p['node_updates']:.3e} node-updates; the finest grid costs {p['finest_over_coarsest']:.3g}x "
+            "the coarsest (nodes x steps)"]
+
+
+def grid_plan(case: Case, ratio: float = 2.0) -> GridPlan:
+    """The grids `levels(case, ratio)` and their cost."""
+    cases = levels(case, ratio)
+    return GridPlan(ratio, tuple(cases), tuple(cost(cases)))
+
+
+def grids_line(out: dict[str, Any]) -> tuple[str, str]:
+    """The (label, text) line naming the grids of a verification's result (`verify`), finest first."""
+    hs = " / ".join(f"{lv['node_spacing_m']:g}" for lv in out["levels"])
+    return ("grids", f"h = {hs} m (finest first), r = {out['ratio']:g}")
 
 
 def verify(case: Case, ratio: float = 2.0, scalars: Sequence[str] = SCALARS, arch: str = "cpu",
