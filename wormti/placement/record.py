@@ -216,3 +216,68 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
         write_optimization(path, outcome_tables(outcome), attrs, runs)
         journal.remove()
     return outcome, summary
+
+
+def plural(k: int, noun: str) -> str:
+    """"1 move", "2 moves"."""
+    return f"{k} {noun}{'' if k == 1 else 's'}"
+
+
+def layout_text(xs, unit_system: str = "si") -> str:
+    """Shaker positions (m) as printed: "[150, 260, 400] m", in the display length unit."""
+    from ..units import display_unit
+
+    lu, lf = display_unit("m", unit_system)
+    return f"[{', '.join(f'{v * lf:.0f}' for v in xs)}] {lu}"
+
+
+def search_line(kind: str, r: Result, unit_system: str = "si") -> str:
+    """One line on a finished search (`kind`: local or global): its moves, delta WOB, layout and why it stopped."""
+    from ..units import display_unit
+
+    fu, kn = display_unit("N", unit_system)
+    return (f"{kind:6s} search: {plural(r.iterations, 'move')} ({plural(r.rejected, 'rejected step')}), "
+            f"delta WOB {-r.f * kn:.1f} {fu} at {layout_text(r.x, unit_system)} ({r.reason})")
+
+
+@dataclass(frozen=True)
+class Placement:
+    """An optimisation run and its record (`place`): the outcome, its summary (`outcome_summary`), the record."""
+
+    outcome: Outcome
+    summary: dict
+    output: str
+
+    def to_json(self) -> dict:
+        """The JSON object of `wormti optimize --json`: the summary and the record's path."""
+        return {**self.summary, "output": self.output}
+
+    def lines(self, unit_system: str = "si") -> list[tuple[str, str]]:
+        """(label, text) lines: the start, the local search's end, the global start's best, the engine's work."""
+        from ..units import display_unit
+
+        fu, kn = display_unit("N", unit_system)
+        s = self.summary
+
+        def at(key: str) -> str:
+            return f"{layout_text(s[key + '_m'], unit_system)}   delta WOB {s[key + '_delta_wob_n'] * kn:.1f} {fu}"
+
+        out = [("start", at("start")), ("local", f"{at('final')}   ({plural(s['iterations'], 'move')}, "
+                                                 f"{plural(s['rejected_steps'], 'rejected step')}, {s['reason']})")]
+        if s["global_searches"]:
+            better = "better than" if s["global_start_improved"] else "not better than"
+            out.append(("global", f"{at('best')}   ({better} the local search)"))
+        replayed = f" ({s['replayed_calls']} replayed from an interrupted run)" if s["replayed_calls"] else ""
+        return out + [("engine", f"{s['engine_calls']} batched calls{replayed}, "
+                                 f"{len(self.outcome.evaluator.records)} evaluations, {s['elapsed_s']:.1f} s"),
+                      ("output", self.output)]
+
+
+def place(prob: Problem, path, arch: str = "cpu", threads: int | None = None, starts: np.ndarray | None = None,
+          progress=None, on_call=None) -> Placement:
+    """`optimise_and_record` with the problem's provenance: the optimisation of `prob` recorded at `path`."""
+    from ..simulate import provenance
+
+    outcome, summary = optimise_and_record(prob, path, provenance(prob.resolved, arch), arch, threads, starts=starts,
+                                           progress=progress, on_call=on_call)
+    return Placement(outcome, summary, str(path))
