@@ -10,7 +10,21 @@ import click
 
 from wormti_paper.studies import QUICK_MAX_ITER, QUICK_SETS, STUDIES, store_name
 
-from .common import case_options, emit_json, engine_options, fail, handles_errors, json_option, progress_bar
+from .common import (
+    Column,
+    case_options,
+    engine_options,
+    fail,
+    handles_errors,
+    json_option,
+    progress_bar,
+    show,
+    table_lines,
+)
+
+CLAIM_COLUMNS = (Column("figure", "figure", width=7, align="<", gap=0),
+                 Column("verdict", "verdict", width=10, align="<", gap=1), Column("finding", "finding", gap=1))
+"""The report's verdicts as printed: the paper's figure, the verdict, the finding."""
 
 
 @click.command()
@@ -80,10 +94,5 @@ def reproduce(outdir, quick, only, studies_dir, sets, batch_size, force, arch, t
     }
     summary = reproduce_report(stores, out, notes)
     summary["elapsed_s"] = time.perf_counter() - t_all
-    if as_json:
-        emit_json(summary)
-        return
-    for c in summary["claims"]:
-        click.echo(f"{c['figure']:7s} {c['verdict']:10s} {c['finding']}")
-    click.echo(f"report  {summary['report_md']}")
-    click.echo(f"        {summary['report_html']}")
+    show(as_json, summary, lambda: [*table_lines(CLAIM_COLUMNS, summary["claims"], header=False),
+                                    ("report", summary["report_md"]), ("", summary["report_html"])], width=7)

@@ -58,8 +58,8 @@ def sweep(sweep_file, output, sets, batch_size, arch, threads, dry_run, force, p
                       unit="instance") as update:
         r = run_planned(planned, out, arch, threads, force, update, scheduler)
     figure = _draw(out, fig_path, unit_system) if plot else None
-    others = f"  (others: wormti plot sweep {out} --x KEY --hue KEY)"
-    show(as_json, lambda: r.to_json(figure), lambda: [*r.lines(), *output_lines(figure=None if figure is None else figure + others)])
+    shown = None if figure is None else f"{figure}  (others: wormti plot sweep {out} --x KEY --hue KEY)"
+    show(as_json, lambda: r.to_json(figure), lambda: [*r.lines(), *output_lines(figure=shown)])
 
 
 def _figure_path(out):
