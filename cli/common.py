@@ -207,7 +207,12 @@ def echo_above(message: str) -> None:
 # each key) and otherwise the lines. A line is `(label, text)`, printed as `label` padded to the command's label
 # width, a space and `text`; a plain string is printed as it is (a table's rows, a blank line). A table is a list of
 # `Column`s over rows of values: `table_lines` scales each column's values into the display unit system and names
-# that unit in the header ("bit depth (ft)").
+# that unit in the header ("bit depth (ft)"). The result objects of the library give the JSON object and the
+# (label, text) lines (`to_json()`, `lines(unit_system)` or `summary(unit_system)`); the command only joins them:
+#
+#     r = library_call(...)
+#     show(as_json, r.to_json, lambda: [*r.lines(unit_system), *table_lines(COLUMNS, r.rows(), unit_system),
+#                                       *output_lines(store=output, figure=plot)])
 
 LABEL_WIDTH = 11
 """The label column of a summary ("case        ...", "store       ...")."""
@@ -217,7 +222,7 @@ LABEL_WIDTH = 11
 class Column:
     """One column of a printed table.
 
-    `get(row)` gives the cell's value (default: `row[key]` for a dict row, `row[index]` otherwise); `unit` (an SI
+    `get(row)` gives the cell's value (default: `row[key]`, a dict's key or a sequence's index); `unit` (an SI
     unit such as "m", "N") scales a number into the display units and names the unit in the header; `fmt` formats
     the value (format spec, e.g. ".1f"); the cell is aligned (`align`: ">" or "<") to `width`, after `gap` spaces.
     """
@@ -267,8 +272,8 @@ def output_lines(**paths) -> list[tuple[str, str]]:
 
 
 def show(as_json: bool, obj, lines: Iterable | Callable[[], Iterable] = (), width: int = LABEL_WIDTH) -> None:
-    """A command's result: `obj` as one JSON object with --json, else its `lines` (or what `lines()` gives: the
-    text is only formed when it is printed) through `echo_lines`."""
+    """A command's result: `obj` (or what `obj()` gives) as one JSON object with --json, else its `lines` (or what
+    `lines()` gives) through `echo_lines`; as callables, only the one printed is formed."""
     if as_json:
         emit_json(obj() if callable(obj) else obj)
     else:

@@ -216,3 +216,21 @@ def test_cuda_refused_without_gpu(runner, tmp_path):
         assert not (tmp_path / "c.h5").exists()
     finally:
         backend.init("cpu", 2)
+
+
+def test_bench_lines_name_each_batch_size_and_the_reference():
+    from wormti.studies.bench import bench_lines
+
+    r = {"nodes": 41, "steps": 50, "arch": "cpu", "threads": 2, "instances": 9, "node_updates_per_s": 3.0e8,
+         "speedup": 12.34, "reference_node_updates_per_s": 2.5e7, "reference_steps": 50, "reference_instances": 9,
+         "device": "x86_64", "runs": [{"instances": 3, "node_updates_per_s": 1.0e8, "speedup": 4.0},
+                                      {"instances": 9, "node_updates_per_s": 3.0e8, "speedup": 12.34}]}
+    assert bench_lines(r) == [
+        ("batch", "B x 41 nodes, curved well, stick-slip, 3 shakers, 50 steps, cpu (2 threads)"),
+        ("engine", "B =      3: 1.000e+08 node-updates/s  (4.0x the reference)"),
+        ("engine", "B =      9: 3.000e+08 node-updates/s  (12.3x the reference)"),
+        ("reference", "2.500e+07 node-updates/s  (50 steps on 9 instances, NumPy)"), ("device", "x86_64")]
+    gpu = {**r, "threads": None, "block_threads": 512, "nodes_per_thread": 2, "arch": "cuda"}
+    del gpu["runs"]
+    assert bench_lines(gpu)[0][1].endswith("cuda (512 threads x 2 nodes per instance block)")
+    assert [label for label, _ in bench_lines(gpu)] == ["batch", "engine", "reference", "device"]

@@ -321,3 +321,26 @@ def test_journal_is_cut_where_the_run_differs(tmp_path):
     assert j.replay(2, X + 0.5) is None and len(j.calls) == 2  # differs: cut there, and go on live
     assert len(Journal(tmp_path / "j", "k1").calls) == 2
     assert Journal(tmp_path / "j", "another case").calls == []  # another key is not replayed
+
+
+def test_placement_summary_lines():
+    """The printed summary: the global line only after a global start, replayed calls named, lengths in the
+    display unit."""
+    from types import SimpleNamespace
+
+    from wormti.placement.record import Placement
+
+    s = {"start_m": [150.0, 260.0, 400.0], "start_delta_wob_n": 16e3, "final_m": [152.4, 229.0, 399.0],
+         "final_delta_wob_n": 19.4e3, "iterations": 1, "rejected_steps": 2, "reason": "iteration limit",
+         "best_m": [152.4, 229.0, 399.0], "best_delta_wob_n": 19.4e3, "global_start_improved": False,
+         "global_searches": 0, "engine_calls": 5, "replayed_calls": 0, "elapsed_s": 1.3}
+    p = Placement(SimpleNamespace(evaluator=SimpleNamespace(records=[0] * 22)), s, "o.h5")
+    assert p.lines() == [("start", "[150, 260, 400] m   delta WOB 16.0 kN"),
+                         ("local", "[152, 229, 399] m   delta WOB 19.4 kN   (1 move, 2 rejected steps, "
+                                   "iteration limit)"),
+                         ("engine", "5 batched calls, 22 evaluations, 1.3 s"), ("output", "o.h5")]
+    p = Placement(p.outcome, {**s, "global_searches": 2, "replayed_calls": 3}, "o.h5")
+    labels = dict(p.lines("field"))
+    assert labels["global"] == "[500, 751, 1309] ft   delta WOB 4.4 klbf   (not better than the local search)"
+    assert labels["engine"].startswith("5 batched calls (3 replayed from an interrupted run), 22 evaluations")
+    assert p.to_json()["output"] == "o.h5" and p.to_json()["engine_calls"] == 5

@@ -508,3 +508,40 @@ def test_td_in_field_units():
     assert "bit depth (ft)" in field.stdout and "hook load (klbf)" in field.stdout
     assert depth_ft == pytest.approx(row["bit_depth_m"] / 0.3048, abs=0.05)  # printed to 0.1 ft
     assert hook_klbf == pytest.approx(row["hook_load_n"] / 4448.2216152605, abs=0.05)  # printed to 0.1 klbf
+
+
+def test_concatenated_tables_keep_each_rows_profile_padded_to_the_widest():
+    """Tables at different bit depths joined: every row's values and profile as in its own table, the shorter
+    profiles padded with NaN (buckling states with -1) past their bit."""
+    from wormti.analysis.tnd import concat_tables
+
+    c, _ = from_toml(SMALL)
+    a = hook_load_table(c, ("pickup",), (0.2,), [1000.0])
+    b = hook_load_table(c, ("slackoff", "rotating"), (0.3,), [1500.0])
+    t = concat_tables([a, b])
+    na, nb = a.md_m.shape[1], b.md_m.shape[1]
+    assert na < nb and t.md_m.shape == (3, nb) and t.mode == ["pickup", "slackoff", "rotating"]
+    np.testing.assert_array_equal(t.hook_load_n, np.r_[a.hook_load_n, b.hook_load_n])
+    np.testing.assert_array_equal(t.tension_n[:1, :na], a.tension_n)
+    np.testing.assert_array_equal(t.tension_n[1:], b.tension_n)
+    assert np.all(np.isnan(t.tension_n[0, na:])) and np.all(t.buckling_state[0, na:] == -1)
+    assert t.rows() == a.rows() + b.rows()
+
+
+def test_calibration_result_reports_what_it_fitted(tmp_path):
+    """`calibrate_case`: the summary names each mode's fit and the written case takes the slack-off friction."""
+    from wormti.analysis.tnd import calibrate_case
+
+    c, res = from_toml(SMALL)
+    synthetic_csv(tmp_path / "m.csv")
+    meas = read_measured_csv(tmp_path / "m.csv")
+    r = calibrate_case(c, res, meas, case_output=tmp_path / "cal.toml", source="m.csv")
+    assert r.store is None and r.written_mode == "slackoff"
+    assert load_case(tmp_path / "cal.toml")[0].friction.dynamic == pytest.approx(
+        r.fit.friction["slackoff"]["all"], abs=1e-6)
+    lines = dict(r.summary())
+    assert lines["case"] == "td: 27 measured points from m.csv" and lines["rotating"].startswith("no axial friction")
+    mu = r.fit.friction["pickup"]["all"]
+    assert lines["pickup"].startswith(f"friction all {mu:.4f} +- ")
+    assert [p["residual_n"] for p in r.points()] == pytest.approx(list(r.fit.residual_n), rel=0, abs=0)
+    assert r.written() == [("calibrated", f"{tmp_path / 'cal.toml'}  (slackoff friction as the dynamic coefficient)")]

@@ -162,3 +162,17 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
     if len(runs) > 1:
         out["runs"] = runs
     return out
+
+
+def bench_lines(r: dict) -> list[tuple[str, str]]:
+    """The (label, text) lines of `wormti bench` for `run_bench`'s result `r` (label width 10): the batch, each
+    batch size's engine rate and speed-up, the reference's rate, the device."""
+    where = f"{r['threads']} threads" if r["threads"] else \
+        f"{r['block_threads']} threads x {r['nodes_per_thread']} nodes per instance block"
+    return [("batch", f"B x {r['nodes']} nodes, curved well, stick-slip, 3 shakers, {r['steps']} steps, "
+                      f"{r['arch']} ({where})"),
+            *(("engine", f"B = {run['instances']:6d}: {run['node_updates_per_s']:.3e} node-updates/s  "
+                         f"({run['speedup']:.1f}x the reference)") for run in r.get("runs", [r])),
+            ("reference", f"{r['reference_node_updates_per_s']:.3e} node-updates/s  ({r['reference_steps']} steps on "
+                          f"{r['reference_instances']} instances, NumPy)"),
+            ("device", r["device"])]
