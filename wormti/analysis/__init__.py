@@ -1,4 +1,5 @@
-"""Analysis of results: measures of one instance (`measures`) and questions over a store (`queries`)."""
+"""Analysis of results: measures of one instance (`measures`), questions over a store (`queries`), what a file
+holds (`inventory`), and torque and drag against measured hook loads (`tnd`)."""
 
 from .measures import (
     AnalysisError,
