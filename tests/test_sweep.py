@@ -442,3 +442,26 @@ def test_a_sweep_draws_its_default_figure(mc_store, tmp_path):
     p = sweep_file(tmp_path, GRID)
     r = CliRunner().invoke(cli, ["sweep", str(p), "-o", str(tmp_path / "g.h5"), "--no-plot", "--json"])
     assert r.exit_code == 0 and json.loads(r.stdout)["figure"] is None and not (tmp_path / "g-sweep.png").exists()
+
+
+def test_dry_run_text_states_what_the_json_does(tmp_path):
+    p = sweep_file(tmp_path, GRID)
+    args = ["sweep", str(p), "-o", str(tmp_path / "dry.h5"), "--dry-run", "--batch-size", "4", "--threads", "2"]
+    d = json.loads(CliRunner().invoke(cli, [*args, "--json"]).stdout)
+    text = CliRunner().invoke(cli, args).stdout.splitlines()
+    assert text[0] == f"sweep       t: {d['instances']} instances + {d['baselines']} baselines"
+    assert text[1] == "swept keys  tools.pressure_amplitude_pa, tools.frequency_hz"
+    assert text[2] == "batches     2 (sizes [4, 3])"
+    assert text[3].startswith(f"estimate    {d['estimated_seconds']:.3g} s on 2 CPU thread(s)")
+
+
+def test_info_text_shows_the_sources_and_field_units(mc_store):
+    from wormti.analysis.inventory import store_info
+
+    _, out, _ = mc_store
+    info = store_info(out)
+    assert [title for title, _ in info.sources] == ["sweep file"]  # a sweep store keeps its base case apart
+    field = dict(line for line in info.lines("field") if not isinstance(line, str))
+    assert field["duration (s)"] == "0.9" and field["instances"] == 9
+    r = CliRunner().invoke(cli, ["info", str(out)])
+    assert r.exit_code == 0 and "\n# sweep file\n" in r.stdout and r.stdout.startswith(f"path            {out}\n")
