@@ -91,10 +91,7 @@ DIFF_STEP = 1e-6
 relative to loads of 1e5 N gives 1e-10 N against a change of ~1e-1 N), far below any friction of interest."""
 
 
-def calibrate(case: Case, measured: Measured, per_hole_kind: bool = False) -> Calibration:
-    """Least-squares friction factor per mode of `measured` (scipy.optimize.least_squares, bounds 0..2)."""
-    from scipy.optimize import least_squares
-
+def _check_points(case: Case, measured: Measured, per_hole_kind: bool) -> None:
     if measured.md_m.size == 0:
         raise InputError("calibration: no measured points")
     if per_hole_kind:
@@ -104,63 +101,68 @@ def calibrate(case: Case, measured: Measured, per_hole_kind: bool = False) -> Ca
                              "cased sections); without them fit one friction factor per mode")
     for d in measured.md_m:
         check_bit_depth(case, float(d))
-    depths: dict[float, _Depth] = {}
-    for d in np.unique(measured.md_m):
-        depths[float(d)] = _Depth(case, float(d))
+
+
+def _fit(model: Callable[[np.ndarray], np.ndarray], meas: np.ndarray, k: int):
+    """The k friction factors minimising `model`'s residuals against `meas` (N) -> (factors (k,), the model's hook
+    loads there (P,), their standard errors (k,), from the Jacobian at the optimum; NaN where it is singular)."""
+    from scipy.optimize import least_squares
+
+    cache: dict = {}
+
+    def value_and_jac(x):
+        """Residuals (kN) at x and their forward-difference Jacobian, from one batched march."""
+        key = tuple(x)
+        if key not in cache:
+            cache.clear()
+            h = model(np.vstack([x, x + DIFF_STEP * np.eye(k)])) / 1e3
+            cache[key] = (h[0] - meas / 1e3, ((h[1:] - h[0]) / DIFF_STEP).T)
+        return cache[key]
+
+    fit = least_squares(lambda x: value_and_jac(x)[0], x0=np.full(k, 0.25), jac=lambda x: value_and_jac(x)[1],
+                        bounds=(0.0, 2.0), x_scale=0.1, xtol=1e-7, ftol=1e-10)
+    hooks = model(fit.x)[0]
+    resid = hooks - meas
+    jac = value_and_jac(fit.x)[1] * 1e3
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * float(resid @ resid) / max(meas.size - k, 1)
+        se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    except np.linalg.LinAlgError:
+        se = np.full(k, np.nan)
+    return fit.x, hooks, se
+
+
+def calibrate(case: Case, measured: Measured, per_hole_kind: bool = False) -> Calibration:
+    """Least-squares friction factor per mode of `measured` (scipy.optimize.least_squares, bounds 0..2)."""
+    _check_points(case, measured, per_hole_kind)
+    depths = {float(d): _Depth(case, float(d)) for d in np.unique(measured.md_m)}
     modes = np.array(measured.mode)
     modelled = np.full(measured.md_m.size, np.nan)
     friction: dict[str, dict[str, float] | None] = {}
     std: dict[str, dict[str, float] | None] = {}
     rms: dict[str, float] = {}
     points: dict[str, int] = {}
+    names = ("cased", "open") if per_hole_kind else ("all",)
     for mode in dict.fromkeys(measured.mode):
         sel = np.flatnonzero(modes == mode)
-        md = measured.md_m[sel]
-        meas = measured.hook_load_n[sel]
+        md, meas = measured.md_m[sel], measured.hook_load_n[sel]
         points[mode] = int(sel.size)
-        uniq = sorted(set(md.tolist()))
 
-        def model(xs, mode=mode, uniq=uniq, md=md):
+        def model(xs, mode=mode, md=md):
             """Hook loads (K, points) for K parameter vectors: every depth marched once for all K."""
             xs = np.atleast_2d(np.asarray(xs, dtype=float))
             mc, mo = (xs[:, 0], xs[:, 1]) if per_hole_kind else (xs[:, 0], xs[:, 0])
-            at = {d: depths[d].hooks(mode, mc, mo) for d in uniq}
+            at = {d: depths[d].hooks(mode, mc, mo) for d in sorted(set(md.tolist()))}
             return np.stack([at[d] for d in md.tolist()], axis=1)
 
         if mode not in FRICTION_MODES:
             modelled[sel] = model([0.0, 0.0])[0]
             friction[mode] = std[mode] = None
         else:
-            k = 2 if per_hole_kind else 1
-            cache: dict = {}
-
-            def value_and_jac(x, model=model, meas=meas, k=k, cache=cache):
-                """Residuals (kN) at x and their forward-difference Jacobian, from one batched march."""
-                key = tuple(x)
-                if key not in cache:
-                    cache.clear()
-                    xs = np.vstack([x, x + DIFF_STEP * np.eye(k)])
-                    h = model(xs) / 1e3
-                    cache[key] = (h[0] - meas / 1e3, ((h[1:] - h[0]) / DIFF_STEP).T)
-                return cache[key]
-
-            fit = least_squares(lambda x, f=value_and_jac: f(x)[0], x0=np.full(k, 0.25),
-                                jac=lambda x, f=value_and_jac: f(x)[1], bounds=(0.0, 2.0), x_scale=0.1,
-                                xtol=1e-7, ftol=1e-10)
-            modelled[sel] = model(fit.x)[0]
-            resid = modelled[sel] - meas
-            dof = max(sel.size - k, 1)
-            jac = value_and_jac(fit.x)[1] * 1e3
-            try:
-                cov = np.linalg.inv(jac.T @ jac) * float(resid @ resid) / dof
-                se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-            except np.linalg.LinAlgError:
-                se = np.full(k, np.nan)
-            names = ("cased", "open") if per_hole_kind else ("all",)
-            friction[mode] = {n: float(v) for n, v in zip(names, fit.x)}
+            x, modelled[sel], se = _fit(model, meas, len(names))
+            friction[mode] = {n: float(v) for n, v in zip(names, x)}
             std[mode] = {n: float(v) for n, v in zip(names, se)}
-        r = modelled[sel] - meas
-        rms[mode] = float(math.sqrt(np.mean(r**2)))
+        rms[mode] = float(math.sqrt(np.mean((modelled[sel] - meas)**2)))
     residual = modelled - measured.hook_load_n
     return Calibration(friction=friction, std_error=std, modelled_n=modelled, residual_n=residual, rms_n=rms,
                        rms_total_n=float(math.sqrt(np.mean(residual**2))), per_hole_kind=per_hole_kind,
