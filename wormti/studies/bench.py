@@ -99,6 +99,20 @@ def time_reference(batch: Batch, steps: int) -> tuple[float, int]:
     return time.perf_counter() - t0, batch.n_instances
 
 
+def _engine_runs(base, sizes, nodes: int, steps: int, block_threads: int | None,
+                 done: Callable[[int], None]) -> list[dict]:
+    """Time the engine on the first B instances of `base` (repeated past its own) for each batch size B; one
+    {"instances", "node_updates_per_s", "engine_seconds"} per size, smallest first; done(k) after the k-th."""
+    runs = []
+    for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all
+        batch = base if B == base.n_instances else base.select(np.arange(B) % base.n_instances)
+        t_engine = time_engine(batch, block_threads)
+        runs.append({"instances": B, "node_updates_per_s": B * nodes * steps / t_engine,
+                     "engine_seconds": t_engine})
+        done(len(runs))
+    return sorted(runs, key=lambda r: r["instances"])
+
+
 def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None = None, steps: int = 2000,
               arch: str = "cpu", threads: int | None = None, reference_steps: int | None = None,
               block_threads: int | None = None, progress: Callable[[int, int], None] | None = None) -> dict:
@@ -130,13 +144,7 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
 
     base = bench_batch(min(max(sizes), DISTINCT), nodes, steps)
     done(1)
-    runs = []
-    for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all
-        batch = base if B == base.n_instances else base.select(np.arange(B) % base.n_instances)
-        t_engine = time_engine(batch, block_threads)
-        runs.append({"instances": B, "node_updates_per_s": B * nodes * steps / t_engine, "engine_seconds": t_engine})
-        done(1 + len(runs))
-    runs.sort(key=lambda r: r["instances"])
+    runs = _engine_runs(base, sizes, nodes, steps, block_threads, lambda k: done(1 + k))
     k_ref = reference_steps or max(5, min(steps, 200))
     t_ref, b_ref = time_reference(base, k_ref)
     done(total)
