@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from wormti.analysis import open_store
-from wormti.viz.figures import pyplot, save_figure
+from wormti.viz.canvas import pyplot, save_figure
 
 STYLE = {"static_limit": dict(color="C3", marker="o"), "sliding": dict(color="C0", marker="s")}
 

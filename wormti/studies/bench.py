@@ -99,6 +99,20 @@ def time_reference(batch: Batch, steps: int) -> tuple[float, int]:
     return time.perf_counter() - t0, batch.n_instances
 
 
+def _engine_runs(base, sizes, nodes: int, steps: int, block_threads: int | None,
+                 done: Callable[[int], None]) -> list[dict]:
+    """Time the engine on the first B instances of `base` (repeated past its own) for each batch size B; one
+    {"instances", "node_updates_per_s", "engine_seconds"} per size, smallest first; done(k) after the k-th."""
+    runs = []
+    for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all
+        batch = base if B == base.n_instances else base.select(np.arange(B) % base.n_instances)
+        t_engine = time_engine(batch, block_threads)
+        runs.append({"instances": B, "node_updates_per_s": B * nodes * steps / t_engine,
+                     "engine_seconds": t_engine})
+        done(len(runs))
+    return sorted(runs, key=lambda r: r["instances"])
+
+
 def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None = None, steps: int = 2000,
               arch: str = "cpu", threads: int | None = None, reference_steps: int | None = None,
               block_threads: int | None = None, progress: Callable[[int, int], None] | None = None) -> dict:
@@ -130,13 +144,7 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
 
     base = bench_batch(min(max(sizes), DISTINCT), nodes, steps)
     done(1)
-    runs = []
-    for B in sorted(set(sizes), reverse=True):  # largest first: one engine's fields (and kernels) serve all
-        batch = base if B == base.n_instances else base.select(np.arange(B) % base.n_instances)
-        t_engine = time_engine(batch, block_threads)
-        runs.append({"instances": B, "node_updates_per_s": B * nodes * steps / t_engine, "engine_seconds": t_engine})
-        done(1 + len(runs))
-    runs.sort(key=lambda r: r["instances"])
+    runs = _engine_runs(base, sizes, nodes, steps, block_threads, lambda k: done(1 + k))
     k_ref = reference_steps or max(5, min(steps, 200))
     t_ref, b_ref = time_reference(base, k_ref)
     done(total)
@@ -162,3 +170,17 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
     if len(runs) > 1:
         out["runs"] = runs
     return out
+
+
+def bench_lines(r: dict) -> list[tuple[str, str]]:
+    """The (label, text) lines of `wormti bench` for `run_bench`'s result `r` (label width 10): the batch, each
+    batch size's engine rate and speed-up, the reference's rate, the device."""
+    where = f"{r['threads']} threads" if r["threads"] else \
+        f"{r['block_threads']} threads x {r['nodes_per_thread']} nodes per instance block"
+    return [("batch", f"B x {r['nodes']} nodes, curved well, stick-slip, 3 shakers, {r['steps']} steps, "
+                      f"{r['arch']} ({where})"),
+            *(("engine", f"B = {run['instances']:6d}: {run['node_updates_per_s']:.3e} node-updates/s  "
+                         f"({run['speedup']:.1f}x the reference)") for run in r.get("runs", [r])),
+            ("reference", f"{r['reference_node_updates_per_s']:.3e} node-updates/s  ({r['reference_steps']} steps on "
+                          f"{r['reference_instances']} instances, NumPy)"),
+            ("device", r["device"])]
