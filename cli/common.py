@@ -6,6 +6,7 @@ import contextlib
 import dataclasses
 import functools
 import json
+import logging
 import os
 import signal
 import sys
@@ -54,6 +55,20 @@ ARRANGEMENTS_EPILOG = f"tools.arrangement: {ARRANGEMENT_HELP}. Tool positions ar
     "shaker centres (tools.shaker_positions_m) or distances above the bit (tools.shaker_above_bit_m)."
 
 
+class _AboveTheBar(logging.Handler):
+    """The library's notices (logger "wormti", e.g. a cold compile's) as lines on stderr above any progress bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        echo_above(self.format(record))
+
+
+def _notices_on_stderr() -> None:
+    log = logging.getLogger("wormti")
+    if not any(isinstance(h, _AboveTheBar) for h in log.handlers):
+        log.addHandler(_AboveTheBar())
+        log.setLevel(logging.INFO)
+
+
 def handles_errors(fn):
     """Turn the library's errors (`wormti.WormtiError`) into one-line messages with exit code 2 (no traceback);
     anything else is a bug and stays a traceback."""
@@ -63,6 +78,7 @@ def handles_errors(fn):
         from wormti.errors import WormtiError
 
         shown: set[str] = set()
+        _notices_on_stderr()
 
         def show_warnings(caught) -> None:
             for w in caught:

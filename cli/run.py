@@ -16,6 +16,7 @@ from .common import (
     handles_errors,
     json_option,
     progress_bar,
+    show,
     units_option,
 )
 
@@ -197,21 +198,9 @@ def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") ->
 @handles_errors
 def bench(instances, nodes, steps, reference_steps, block_threads, arch, threads, as_json):
     """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch."""
-    from wormti.studies.bench import run_bench
+    from wormti.studies.bench import bench_lines, run_bench
 
     # stages: building the batch, each batch size, the reference
     with progress_bar(0, "bench", enabled=not as_json, unit="stage") as update:
         r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads, update)
-    if as_json:
-        emit_json(r)
-        return
-    where = f"{r['threads']} threads" if r["threads"] else f"{r['block_threads']} threads x {r['nodes_per_thread']} " \
-        "nodes per instance block"
-    click.echo(f"batch      B x {r['nodes']} nodes, curved well, stick-slip, 3 shakers, {r['steps']} steps, "
-               f"{r['arch']} ({where})")
-    for run in r.get("runs", [r]):
-        click.echo(f"engine     B = {run['instances']:6d}: {run['node_updates_per_s']:.3e} node-updates/s  "
-                   f"({run['speedup']:.1f}x the reference)")
-    click.echo(f"reference  {r['reference_node_updates_per_s']:.3e} node-updates/s  "
-               f"({r['reference_steps']} steps on {r['reference_instances']} instances, NumPy)")
-    click.echo(f"device     {r['device']}")
+    show(as_json, r, bench_lines(r), width=10)

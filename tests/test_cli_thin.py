@@ -13,7 +13,7 @@ from wormti_cli.common import Column, echo_lines, output_lines, show, table_line
 CLI = Path(__file__).resolve().parent.parent / "cli"
 MAX_LINES = 60
 """The longest a function in cli/ may be, from its `def` line to the end of its body (decorators not counted)."""
-PENDING = {"run.py", "plot.py", "reach.py"}
+PENDING: set[str] = set()
 """Commands still being thinned by their owners: skipped by the two checks below until they comply (then removed
 from this set)."""
 LIBRARY = ("wormti", "wormti_paper")

@@ -1,6 +1,7 @@
 """The engine's update in plain NumPy, vectorised over (instance, node): the cross-check and the baseline.
 
-Same arithmetic, in the same order, as `kernels.py` (spec §4-§8), one Python step per time step.
+Same arithmetic, in the same order, as the kernels `cpu.py` and `gpu.py` (docs/spec/model.md §4-§8), one Python
+step per time step.
 """
 
 from __future__ import annotations

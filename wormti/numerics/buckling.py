@@ -6,7 +6,7 @@ its body OD), the critical compressions for sinusoidal and helical buckling, and
 Compression is F = -T (T the node tension, positive in tension). a is the inclination, R the radius of the
 hole's curvature in the vertical plane (R = 1/|k_alpha|, the build or drop rate).
 
-Forms (sources and what each was checked against: docs/model.md, "Buckling and yield"):
+Forms (sources and what each was checked against: docs/spec/engineering.md §14.2):
 - straight inclined hole, sinusoidal (Dawson & Paslay 1984): F_s = 2 sqrt(E I w sin a / r);
 - straight inclined hole, helical (Chen, Lin & Cheatham 1990): F_h = 2 sqrt(2) sqrt(E I w sin a / r);
 - build (inclination increasing), sinusoidal (Wu & Juvkam-Wold 1995):

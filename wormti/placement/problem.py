@@ -169,7 +169,7 @@ def _opt_value(key: str, v: Any, where: str) -> Any:
 def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) -> Problem:
     """Read an optimisation file (TOML: base, [overrides], [optimize]); `sets` override the base case."""
     if path is None:
-        raise PlacementError("give an optimisation file (e.g. the README's optimize.toml)")
+        raise PlacementError("give an optimisation file (the example in docs/placement.md)")
     path = Path(path)
     try:
         text, raw = read_toml_text(path, "optimisation file")

@@ -108,7 +108,8 @@ def check_memory(pl: Plan, batch_size: int) -> None:
 
 
 ASSUMED_CPU_RATE = 2.0e8
-"""Node-updates/s per CPU thread assumed by `dry_run_estimate` (measured 2.2e8 per core: README, Performance)."""
+"""Node-updates/s per CPU thread assumed by `dry_run_estimate` (about 2.2e8 per core measured on the 2-core CI
+machine: docs/performance.md)."""
 
 
 def dry_run_estimate(pl: Plan, arch: str = "cpu", threads: int | None = None) -> dict:
