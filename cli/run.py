@@ -193,14 +193,37 @@ def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") ->
               help="Steps timed on the NumPy reference (default: min(steps, 200)), on at most 1024 instances.")
 @click.option("--block-threads", type=click.IntRange(32, 1024), default=None,
               help="GPU kernel: threads per block (one block per instance) at most; default 512.")
+@click.option("--cold", is_flag=True,
+              help="Instead: the wall time of `wormti run` on the default case with an empty kernel cache (a fresh "
+                   "WORMTI_CACHE_DIR, as on a new machine) and right after it warm.")
+@click.option("--repeats", type=click.IntRange(min=1), default=1, show_default=True,
+              help="--cold: cold/warm pairs (medians printed).")
 @engine_options
 @json_option
 @handles_errors
-def bench(instances, nodes, steps, reference_steps, block_threads, arch, threads, as_json):
-    """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch."""
+def bench(instances, nodes, steps, reference_steps, block_threads, cold, repeats, arch, threads, as_json):
+    """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch; with --cold, the
+    first run's compile against the warm run."""
     from wormti.studies.bench import bench_lines, run_bench
+
+    if cold:
+        _cold(repeats, arch, threads, as_json)
+        return
 
     # stages: building the batch, each batch size, the reference
     with progress_bar(0, "bench", enabled=not as_json, unit="stage") as update:
         r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads, update)
     show(as_json, r, bench_lines(r), width=10)
+
+
+def _cold(repeats: int, arch: str, threads: int | None, as_json: bool) -> None:
+    import sys
+
+    from wormti.studies.coldstart import cold_lines, cold_start
+
+    command = [sys.executable, "-m", "wormti_cli.main", "run", "--json", "--no-plot", "--arch", arch]
+    if threads:
+        command += ["--threads", str(threads)]
+    with progress_bar(repeats, "bench --cold", enabled=not as_json, unit="pair") as update:
+        r = cold_start(command, repeats, update)
+    show(as_json, r, cold_lines(r), width=10)

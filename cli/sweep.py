@@ -91,15 +91,28 @@ def _draw(out, fig_path, unit_system: str) -> str | None:
 
 
 @click.command()
-@click.argument("store", type=click.Path(dir_okay=False))
+@click.argument("store", type=click.Path(dir_okay=False), required=False)
+@click.option("--engine", "engine", is_flag=True,
+              help="Instead of a store: the compiled engine's cache folder (set it with WORMTI_CACHE_DIR), "
+                   "Taichi's version and the variants this machine has compiled.")
 @units_option
 @json_option
 @handles_errors
-def info(store, unit_system, as_json):
+def info(store, engine, unit_system, as_json):
     """What is inside a results file, sweep store or optimisation record (the resolved case is shown as
-    stored, in SI)."""
+    stored, in SI); with --engine, where the compiled engine is cached."""
     from wormti.analysis.inventory import store_info
 
+    if engine or store is None:
+        from wormti.engine.compiled import engine_info
+
+        if store is not None:
+            fail("give either a STORE or --engine, not both")
+        if not engine:
+            fail("give a STORE to describe (a results file, sweep store or optimisation record), or --engine")
+        e = engine_info()
+        show(as_json, e.to_json, e.lines)
+        return
     r = store_info(store)
     show(as_json, r.fields, lambda: r.lines(unit_system), r.label_width)
 

@@ -145,8 +145,10 @@ def _ti_init(ti, cfg: BackendConfig) -> None:
     if arch == "cpu":
         # one task per instance: Taichi otherwise hands a thread blocks of >= 512 loop iterations, so a
         # batch of fewer than 512 x threads instances would run on one thread
+        # Taichi's control-flow-graph pass costs half the cold compile of the instance-parallel kernel and
+        # gains nothing at run time there (docs/performance.md, the cold start), so it is off on the CPU
         kwargs.update(cpu_max_num_threads=cfg.threads, make_cpu_multithreading_loop=False,
-                      cpu_block_dim_adaptive=False)
+                      cpu_block_dim_adaptive=False, cfg_optimization=False)
         target = ti.cpu
     else:
         target = ti.cuda if arch == "cuda" else ti.vulkan

@@ -19,6 +19,7 @@ import platform
 import tempfile
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import backend
@@ -32,18 +33,18 @@ two-body variant ~12 s): the estimate before this machine has compiled anything.
 
 @functools.cache
 def engine_digest() -> str:
-    """A digest of the engine's kernel sources: a change to any of them is a new variant for the registry."""
+    """A digest of the engine's kernel sources: a change to any of them is a new variant for the registry (this
+    file, the registry's own code, is left out)."""
     h = hashlib.sha256()
     for p in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(p.read_bytes())
+        if p.name != Path(__file__).name:
+            h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
 
 def variant_key(kernel: str, templates: tuple) -> str:
     cfg = backend.RUNTIME.require()
-    ti = backend.taichi()
-    version = ".".join(map(str, ti.__version__)) if isinstance(ti.__version__, tuple) else str(ti.__version__)
-    return "|".join([engine_digest(), version, cfg.arch, platform.machine(), backend.device_name(), kernel,
+    return "|".join([engine_digest(), _taichi_version(), cfg.arch, platform.machine(), backend.device_name(), kernel,
                      repr(templates)])
 
 
@@ -99,3 +100,49 @@ def compiling(kernel: str, templates: tuple, bodies: int, what: str):
 def compiled_variants() -> list[str]:
     """Keys of the variants this machine has compiled (as recorded)."""
     return sorted(_read())
+
+
+def _taichi_version() -> str:
+    v = backend.taichi().__version__
+    return ".".join(map(str, v)) if isinstance(v, tuple) else str(v)
+
+
+@dataclass(frozen=True)
+class EngineInfo:
+    """Where the compiled engine lives and what this machine has compiled (`wormti info --engine`)."""
+
+    cache_dir: str
+    cache_env: str
+    cache_bytes: int
+    taichi_version: str
+    variants: tuple[dict, ...]
+    """Per recorded variant: kernel, arch, device, templates, seconds, current (compiled from today's sources)."""
+
+    def to_json(self) -> dict:
+        return {"cache_dir": self.cache_dir, "cache_env": self.cache_env, "cache_bytes": self.cache_bytes,
+                "taichi_version": self.taichi_version, "variants": list(self.variants)}
+
+    def lines(self) -> list[tuple[str, str]]:
+        """(label, text) lines: the cache, how to move it, Taichi's version, one line per compiled variant."""
+        now = [v for v in self.variants if v["current"]]
+        out = [("cache", f"{self.cache_dir}  ({self.cache_bytes / 2**20:.1f} MiB)"),
+               ("set by", f"{self.cache_env}=DIR (a cold start compiles into an empty one)"),
+               ("taichi", self.taichi_version),
+               ("compiled", f"{len(now)} variant(s) of today's engine, {len(self.variants) - len(now)} older")]
+        return out + [("variant", f"{v['kernel']} {v['templates']} on {v['arch']} ({v['device']}): "
+                                  f"{v['seconds']:.1f} s") for v in now]
+
+
+def engine_info() -> EngineInfo:
+    """The offline cache's folder and size, Taichi's version and the variants recorded in the cache's registry."""
+    folder = backend.cache_dir()
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
+    variants = []
+    for key, entry in sorted(_read().items()):
+        parts = key.split("|")
+        if len(parts) != 7:
+            continue  # a registry entry from another layout of the key: not this engine's
+        digest, _version, arch, _machine, device, kernel, templates = parts
+        variants.append({"kernel": kernel, "arch": arch, "device": device, "templates": templates,
+                         "seconds": float(entry.get("seconds", 0.0)), "current": digest == engine_digest()})
+    return EngineInfo(str(folder), backend.CACHE_ENV, size, _taichi_version(), tuple(variants))
