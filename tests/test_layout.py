@@ -232,3 +232,23 @@ def test_pyproject_lists_every_package():
     found = {m for m, p in _modules().items() if p.name == "__init__.py" or p.parent.name == "viz"}
     found = {m if (_modules()[m].name == "__init__.py") else m.rpartition(".")[0] for m in found}
     assert found == listed
+
+
+def _imported_modules(source: str) -> set[str]:
+    out = set()
+    for n in ast.walk(ast.parse(source)):
+        if isinstance(n, ast.Import):
+            out |= {a.name.split(".")[0] for a in n.names}
+        elif isinstance(n, ast.ImportFrom) and n.level == 0 and n.module:
+            out.add(n.module.split(".")[0])
+    return out
+
+
+def test_no_test_imports_another_test_module():
+    """Shared test code lives in tests/conftest.py (fixtures) and the plain modules tests/helpers.py and
+    tests/engine_cases.py; a test file importing another would run that file's tests' imports and fixtures twice."""
+    tests = sorted((ROOT / "tests").glob("test_*.py"))
+    names = {p.stem for p in tests}
+    bad = {p.name: sorted(_imported_modules(p.read_text()) & names) for p in tests}
+    assert {k: v for k, v in bad.items() if v} == {}
+    assert _imported_modules("from test_cli import x\nimport os\n") & {"test_cli"}  # the check sees an import
