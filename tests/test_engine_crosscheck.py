@@ -87,7 +87,10 @@ def test_instance_alone_equals_instance_in_batch(engine, law_runs):
 
 def test_permuted_batch_permutes_results(law_runs):
     law, b, cases, tai, ref = law_runs
-    perm = np.array([4, 1, 6, 5, 0, 3, 2])
+    # every instance, regrouped (no group keeps its lanes): the groups' node runs change but the batch keeps the
+    # same set of run kinds and phases, so this runs the variant the cross-check compiled (no compile of its own)
+    perm = np.array([4, 1, 6, 9, 5, 0, 8, 3, 7, 2])
+    assert sorted(perm) == list(range(b.n_instances))
     out = run_raw(b.select(perm), "taichi")
     for f in fields(RawOutputs):
         np.testing.assert_array_equal(getattr(out, f.name), getattr(tai, f.name)[perm], err_msg=f"{law}: {f.name}")

@@ -18,7 +18,9 @@ from wormti.numerics.batch import build_batch
 from wormti.simulate import run_raw, run_raw_many, simulate, simulate_many
 
 
-@pytest.fixture(scope="module", params=["stick_slip", "seed_literal"])
+# seed_literal is slow: the mixed-node-count code is law-independent, and that law's update is cross-checked
+# against the reference in tests/test_engine_crosscheck.py; here it would compile two variants of its own
+@pytest.fixture(scope="module", params=["stick_slip", pytest.param("seed_literal", marks=pytest.mark.slow)])
 def mixed(request):
     bs = mixed_batches(request.param)
     return request.param, bs, run_raw_many(bs)

@@ -43,11 +43,6 @@ class GpuKernel:
     """The GPU kernel; mixed into `Engine`, whose fields it uses."""
 
     @ti.func
-    def gpu_load(self, g, ln, q):
-        """Engine node q of instance (g, ln): its BLOCK_LOADED slots, in that order."""
-        return tuple(lane(self.nd, ti.Vector([g, q]), c, ln) for c in ti.static(BLOCK_LOADED))
-
-    @ti.func
     def gpu_node(self, p, n, f, tool, w0, w_up, w_down, v_old, invd, cm, r0, eah, eahl, tn0, ka, kp, lats, hthr, hc,
                  mus, mud, bottom, tau, dirichlet, law: ti.template()):
         """Node p of an instance of n nodes, its neighbours' displacements w_up (p - 1) and w_down (p + 1) ->
@@ -127,11 +122,12 @@ class GpuKernel:
             tool = ti.Vector([0] * NPT)
             for j in ti.static(range(NPT)):
                 p = ti.min(t + j * T, n - 1)
-                vals = self.gpu_load(g, ln, t0 + p)
-                # (a tuple bound to a name would copy the vectors: the zip names them in place)
-                for k, x in ti.static(enumerate((w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx,
-                                                 a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt, vme, v2e, ame, a2e))):
-                    x[j] = vals[k]
+                q = ti.Vector([g, t0 + p])
+                # the registers named in BLOCK_LOADED's order (a static zip: Taichi functions take no generators,
+                # and a tuple of the vectors bound to a name would copy them)
+                for x, c in ti.static(zip((w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s,
+                                           tmx, tmn, temx, temn, ffs, nfs, hcnt, vme, v2e, ame, a2e), BLOCK_LOADED)):
+                    x[j] = lane(self.nd, q, c, ln)
                 eahl[j] = lane(self.nd, ti.Vector([g, t0 + ti.max(p - 1, 0)]), N_EAH, ln)
                 mus[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUS, ln)
                 mud[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUD, ln)
