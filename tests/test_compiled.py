@@ -52,18 +52,19 @@ def probed():
 
 
 def _templates(kernels: dict, name: str = "_advance") -> list[list[str]]:
-    """Per compiled instance of kernel `name`, its template values (the last five arguments of `_advance`: law,
-    accumulator phase, fold, body set, mixed tops), as repr strings."""
-    return [key[-5:] for key in kernels[name]]
+    """Per compiled instance of kernel `name`, its template values (the last four arguments of `_advance`: law,
+    accumulator phase, body set, mixed tops), as repr strings."""
+    return [key[-4:] for key in kernels[name]]
 
 
-DEFAULT_VARIANT = [repr(v) for v in (LAWS["stick_slip"], M_EVAL, True, kinds_mask([0, RUN_CURVED | RUN_TOOL]), False)]
-"""The default case: stick-slip; every instance shares its phase steps (one phase, the host moves the sets); the
-window folds; two bodies (straight hole, curved hole with tools; of the five in RUN_BODIES); one node count."""
+DEFAULT_VARIANT = [repr(v) for v in (LAWS["stick_slip"], M_EVAL, kinds_mask([0, RUN_CURVED | RUN_TOOL]), False)]
+"""The default case: stick-slip; every instance shares its phase steps (one phase, the host moves the sets); two
+bodies (straight hole, curved hole with tools; of the five in RUN_BODIES); one node count. (The window fold is a
+run-time value.)"""
 
 
 def test_the_default_run_compiles_one_variant_with_its_two_bodies(probed):
-    assert len(RUN_BODIES) == 5 and DEFAULT_VARIANT[3] == repr(0b101)
+    assert len(RUN_BODIES) == 5 and DEFAULT_VARIANT[2] == repr(0b101)
     assert _templates(probed["default"]) == [DEFAULT_VARIANT]
     # the other engine kernels have no templates but the set move's (clear at t_on, move at t_eval: both run)
     assert {n: len(v) for n, v in probed["default"].items() if v} == {"_advance": 1, "_get_nodes": 1,

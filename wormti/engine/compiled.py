@@ -26,9 +26,9 @@ from . import backend
 
 LOG = logging.getLogger("wormti.engine")
 REGISTRY = "variants.json"
-SECONDS_PER_BODY = 6.0
-"""Cold compile of one node-run body with its step around it on the 2-core CI machine (measured, the default run's
-two-body variant ~12 s): the estimate before this machine has compiled anything."""
+SECONDS_PER_BODY = 3.0
+"""Cold compile per node-run body, its step around it included, on the 2-core CI machine: the default run's
+two-body variant took 3.4-6.5 s there (quiet to loaded). The estimate before this machine has compiled anything."""
 
 
 @functools.cache

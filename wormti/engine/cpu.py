@@ -460,11 +460,11 @@ class CpuKernel:
 
     @ti.kernel
     def _advance(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, G: ti.i32, N: ti.i32, S: ti.i32, tau: ti.f64,
-                 every: ti.i32, law: ti.template(), mode: ti.template(), fold: ti.template(), kinds: ti.template(),
+                 every: ti.i32, fold: ti.i32, law: ti.template(), mode: ti.template(), kinds: ti.template(),
                  mixed_tops: ti.template()):
-        """Steps k0 .. k0 + nsteps - 1 of every group. Templates: the friction law, the accumulator phase, the
-        window fold, the bit set of node-run bodies present (`layout.kinds_mask`), and whether lanes differ in
-        node count."""
+        """Steps k0 .. k0 + nsteps - 1 of every group; `fold` != 0: the window statistics fold (a run-time flag).
+        Templates: the friction law, the accumulator phase, the bit set of node-run bodies present
+        (`layout.kinds_mask`), and whether lanes differ in node count."""
         ti.loop_config(block_dim=1)
         for g in range(G):
             kon, kev, kmid = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV), self.ld_insi(g, J_KMID)

@@ -264,26 +264,27 @@ class Engine(CpuKernel, GpuKernel, StepWork):
             if S > T:  # threads 0..S-1 load the shakers and compute their forces
                 raise backend.BackendError(f"the GPU kernel takes at most {T} shakers per instance at {T} threads "
                                            "per block")
-            templates = (law, self._fold, T, npt, arch == "vulkan")
+            templates = (law, T, npt, arch == "vulkan")
+            fold = int(self._fold)
             try:
                 self._compiled("_advance_block", templates, 4, lambda: self._advance_block(
-                    k0, 0, k0 // every, B, N, S, tau, every, *templates))
-                self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, *templates)
+                    k0, 0, k0 // every, B, N, S, tau, every, fold, *templates))
+                self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, fold, *templates)
             except RuntimeError as exc:  # compile or launch failure (e.g. too many registers for the block)
                 raise backend.BackendError(
                     f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block "
                     f"({str(exc).strip().splitlines()[0][:160]}); `wormti bench --block-threads` tries other "
                     "block sizes") from exc
             return
-        G = self._groups
+        G, fold = self._groups, int(self._fold)
         for a, n, mode, move in self._segments(k0, nsteps):
             if move is not None:
                 self._move_sets(G, N, move)
-            templates = (law, mode, self._fold, self._kinds, self._mixed_tops)
+            templates = (law, mode, self._kinds, self._mixed_tops)
             bodies = bin(self._kinds).count("1") * (2 if mode == M_MIXED else 1)
             self._compiled("_advance", templates, bodies, lambda a=a, tp=templates: self._advance(
-                a, 0, k0 // every, G, N, S, tau, every, *tp))
-            self._advance(a, n, k0 // every, G, N, S, tau, every, *templates)
+                a, 0, k0 // every, G, N, S, tau, every, fold, *tp))
+            self._advance(a, n, k0 // every, G, N, S, tau, every, fold, *templates)
 
     def _compiled(self, kernel: str, templates: tuple, bodies: int, launch_empty) -> None:
         """Compile a kernel variant before its first launch in this process by an empty launch (no steps: its

@@ -3,7 +3,7 @@
 Runs on cuda and, through Vulkan (float64 shaders), on any Vulkan device (Mesa's lavapipe in the tests). The
 per-node physics (`physics.py`) and the per-step work (`step.py`) are the CPU kernel's, on scalars; a GPU thread
 takes every node through the full contact force (no per-warp branches), of which the CPU kernel's node runs are
-bit-identical shortcuts. One variant per law and window fold: the phase masks are run-time values here.
+bit-identical shortcuts. One variant per law: the phase masks and the window fold are run-time values here.
 """
 
 from .backend import taichi
@@ -69,7 +69,7 @@ class GpuKernel:
 
     @ti.kernel
     def _advance_block(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, B: ti.i32, N: ti.i32, S: ti.i32,
-                       tau: ti.f64, every: ti.i32, law: ti.template(), fold: ti.template(), T: ti.template(),
+                       tau: ti.f64, every: ti.i32, fold: ti.i32, law: ti.template(), T: ti.template(),
                        NPT: ti.template(), poly_sin: ti.template()):
         """GPU shape of `_advance`: instance i is thread block i, its T threads own nodes t, t + T, ...
         (NPT each), holding their constants, state and accumulators in registers through the time loop.

@@ -12,13 +12,14 @@ ti = taichi()
 
 
 @ti.func
-def phase_flags(k, kon, kev, fold: ti.template()):
+def phase_flags(k, kon, kev, fold):
     """(on, ev, ton) of step k: tools on, inside the evaluation window, recorded into the pre-window set (with
-    `fold` a window step goes to the window's set only; the host folds both at the end)."""
+    `fold` != 0 a window step goes to the window's set only; the host folds both at the end). `fold` is a
+    run-time value, the same for a whole launch: a branch per step, not a kernel variant."""
     on = k >= kon
     ev = k >= kev
     ton = on
-    if ti.static(fold):
+    if fold != 0:
         ton = on & (k < kev)
     return on, ev, ton
 
