@@ -4,6 +4,8 @@ Runs on cuda and, through Vulkan (float64 shaders), on any Vulkan device (Mesa's
 per-node physics (`physics.py`) and the per-step work (`step.py`) are the CPU kernel's, on scalars; a GPU thread
 takes every node through the full contact force (no per-warp branches), of which the CPU kernel's node runs are
 bit-identical shortcuts. One variant per law: the phase masks and the window fold are run-time values here.
+A launch is three parts: `block_load` (a thread's nodes into registers), the time loop (`gpu_node` per node, the
+shaker forces and neighbours through shared memory), `block_save` (the registers back).
 """
 
 from .backend import taichi
@@ -41,6 +43,43 @@ ti = taichi()
 
 class GpuKernel:
     """The GPU kernel; mixed into `Engine`, whose fields it uses."""
+
+    @ti.func
+    def block_load(self, g, ln, t0, n, t, T: ti.template(), NPT: ti.template()):
+        """Thread t's nodes t, t + T, ... of instance (g, ln) (n nodes below its top node t0; past the bit, the bit's)
+        -> one NPT-vector per slot of BLOCK_LOADED, in its order, then the upper neighbours' EA/h and the nodes' own
+        static and dynamic friction (hole sections, engineering.md §13)."""
+        zero = ti.Vector([0.0] * NPT)
+        w, v, invd, cm, r0, eah, eahl, tn0 = zero, zero, zero, zero, zero, zero, zero, zero
+        ka, kp, lats, hthr, hc, mus, mud = zero, zero, zero, zero, zero, zero, zero
+        vmx, v2s, amx, a2s, tmx, tmn, temx, temn = zero, zero, zero, zero, zero, zero, zero, zero
+        vme, v2e, ame, a2e, ffs, nfs, hcnt = zero, zero, zero, zero, zero, zero, zero
+        for j in ti.static(range(NPT)):
+            p = ti.min(t + j * T, n - 1)
+            q = ti.Vector([g, t0 + p])
+            # the registers named in BLOCK_LOADED's order (a static zip: Taichi functions take no generators)
+            for x, c in ti.static(zip((w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s,
+                                       tmx, tmn, temx, temn, ffs, nfs, hcnt, vme, v2e, ame, a2e), BLOCK_LOADED)):
+                x[j] = lane(self.nd, q, c, ln)
+            eahl[j] = lane(self.nd, ti.Vector([g, t0 + ti.max(p - 1, 0)]), N_EAH, ln)
+            mus[j] = lane(self.nd, q, N_MUS, ln)
+            mud[j] = lane(self.nd, q, N_MUD, ln)
+        return (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs,
+                nfs, hcnt, vme, v2e, ame, a2e, eahl, mus, mud)
+
+    @ti.func
+    def block_save(self, g, ln, t0, n, t, T: ti.template(), NPT: ti.template(), saved: ti.template(),
+                   wob_sums: ti.template()):
+        """Write back thread t's nodes: `saved`, one NPT-vector per slot of BLOCK_SAVED in its order; the bit's
+        thread also the window's WOB sums (I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML)."""
+        for j in ti.static(range(NPT)):
+            p = t + j * T
+            if p < n:
+                for c, x in ti.static(zip(BLOCK_SAVED, saved)):
+                    set_lane(self.nd, ti.Vector([g, t0 + p]), c, ln, x[j])
+            if p == n - 1:
+                for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML), wob_sums)):
+                    set_lane(self.ins, g, c, ln, x)
 
     @ti.func
     def gpu_node(self, p, n, f, tool, w0, w_up, w_down, v_old, invd, cm, r0, eah, eahl, tn0, ka, kp, lats, hthr, hc,
@@ -113,24 +152,11 @@ class GpuKernel:
                 cnt[0] = 0
             ti.simt.block.sync()
             # load: every thread its nodes' slots into registers (threads past the bit mirror it, never store)
-            zero = ti.Vector([0.0] * NPT)
-            w, v, invd, cm, r0, eah, eahl, tn0 = zero, zero, zero, zero, zero, zero, zero, zero
-            ka, kp, lats, hthr, hc = zero, zero, zero, zero, zero
-            mus, mud = zero, zero  # per node (hole sections, engineering.md §13)
-            vmx, v2s, amx, a2s, tmx, tmn, temx, temn = zero, zero, zero, zero, zero, zero, zero, zero
-            vme, v2e, ame, a2e, ffs, nfs, hcnt = zero, zero, zero, zero, zero, zero, zero
+            (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
+             hcnt, vme, v2e, ame, a2e, eahl, mus, mud) = self.block_load(g, ln, t0, n, t, T, NPT)
             tool = ti.Vector([0] * NPT)
             for j in ti.static(range(NPT)):
                 p = ti.min(t + j * T, n - 1)
-                q = ti.Vector([g, t0 + p])
-                # the registers named in BLOCK_LOADED's order (a static zip: Taichi functions take no generators,
-                # and a tuple of the vectors bound to a name would copy them)
-                for x, c in ti.static(zip((w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s,
-                                           tmx, tmn, temx, temn, ffs, nfs, hcnt, vme, v2e, ame, a2e), BLOCK_LOADED)):
-                    x[j] = lane(self.nd, q, c, ln)
-                eahl[j] = lane(self.nd, ti.Vector([g, t0 + ti.max(p - 1, 0)]), N_EAH, ln)
-                mus[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUS, ln)
-                mud[j] = lane(self.nd, ti.Vector([g, t0 + p]), N_MUD, ln)
                 for s in range(S):
                     if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
                         tool[j] = 1
@@ -196,13 +222,5 @@ class GpuKernel:
                     if t == 0:
                         cnt[0] = 0
             # write back: the state and the accumulators, the window's WOB sums by the bit's thread
-            for j in ti.static(range(NPT)):
-                p = t + j * T
-                if p < n:
-                    for c, x in ti.static(zip(BLOCK_SAVED, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
-                                                            hcnt, vme, v2e, ame, a2e))):
-                        set_lane(self.nd, ti.Vector([g, t0 + p]), c, ln, x[j])
-                if p == n - 1:
-                    for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML),
-                                              (wsum, wsum2, wmin, wmax, wsuml))):
-                        set_lane(self.ins, g, c, ln, x)
+            self.block_save(g, ln, t0, n, t, T, NPT, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt,
+                                                      vme, v2e, ame, a2e), (wsum, wsum2, wmin, wmax, wsuml))
