@@ -91,3 +91,45 @@ def test_a_cold_compile_is_announced_once_and_recorded(tmp_path, monkeypatch, ca
     assert len(notices) == 1 and notices[0].startswith("compiling the engine for this CPU (first run only, about")
     assert compiled.compiled_variants() == ["k|_advance|(1, 2)"]
     assert f"{2 * compiled.SECONDS_PER_BODY:.0f} s" in notices[0]  # no compile recorded before: the default
+
+
+def test_info_engine_reports_the_cache_and_its_variants(tmp_path, monkeypatch):
+    """`wormti info --engine`: the folder WORMTI_CACHE_DIR names, and this engine's recorded variants apart from
+    an older engine's (a registry key from other sources)."""
+    from click.testing import CliRunner
+
+    from wormti_cli.main import cli
+
+    monkeypatch.setenv(compiled.backend.CACHE_ENV, str(tmp_path))
+    key = "|".join([compiled.engine_digest(), "1.7.4", "cpu", "x86_64", "CPU", "_advance", "(0, 0, 5, False)"])
+    (tmp_path / compiled.REGISTRY).write_text(json.dumps({key: {"seconds": 3.4, "bodies": 2},
+                                                          key.replace(compiled.engine_digest(), "0" * 16):
+                                                          {"seconds": 9.0, "bodies": 2}}))
+    r = CliRunner().invoke(cli, ["info", "--engine", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert d["cache_dir"] == str(tmp_path) and d["cache_env"] == "WORMTI_CACHE_DIR"
+    assert [(v["templates"], v["current"]) for v in d["variants"]] == [("(0, 0, 5, False)", False),
+                                                                        ("(0, 0, 5, False)", True)]
+    text = CliRunner().invoke(cli, ["info", "--engine"]).stdout
+    assert "1 variant(s) of today's engine, 1 older" in text and "_advance (0, 0, 5, False)" in text
+    both = CliRunner().invoke(cli, ["info", "x.h5", "--engine"])
+    assert both.exit_code == 2 and "not both" in both.stderr
+
+
+def test_cold_start_times_each_pair_in_a_fresh_cache(tmp_path):
+    """`bench --cold`'s timing: each cold run sees an empty WORMTI_CACHE_DIR of its own, the warm run right after
+    it the same folder; a failing command is an error naming its last line."""
+    from wormti.studies.coldstart import cold_lines, cold_start
+
+    probe = ("import os, pathlib; c = pathlib.Path(os.environ['WORMTI_CACHE_DIR']); "
+             "print(c.exists() and any(c.iterdir())); c.mkdir(parents=True, exist_ok=True); (c / 'x').touch()")
+    log = tmp_path / "seen"
+    cmd = [sys.executable, "-c", f"{probe}; open({str(log)!r}, 'a').write(str(c) + '\\n')"]
+    r = cold_start(cmd, repeats=2)
+    assert len(r["cold_s"]) == len(r["warm_s"]) == 2 and r["ratio"] > 0 and r["variants_compiled"] == 0
+    seen = log.read_text().split()
+    assert len(seen) == 4 and seen[0] == seen[1] and seen[2] == seen[3] and seen[0] != seen[2]
+    assert [label for label, _ in cold_lines(r)] == ["command", "cold", "warm", "ratio"]
+    with pytest.raises(RuntimeError, match="boom"):
+        cold_start([sys.executable, "-c", "import sys; sys.exit('boom')"])
