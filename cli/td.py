@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from wormti.numerics.loadcases import MODES
+
 from .common import (
     Column,
     case_options,
@@ -26,9 +28,11 @@ def _friction(row: dict) -> str:
     return "case" if row["friction"] is None else f"{row['friction']:g}"
 
 
-LOAD_COLUMNS = (Column("mode", "mode", width=10, align="<"), Column("friction", get=_friction, width=8, gap=1),
+LOAD_COLUMNS = (Column("mode", "mode", width=11, align="<"), Column("friction", get=_friction, width=8, gap=1),
                 Column("bit depth", "bit_depth_m", ".1f", 13, unit="m"),
                 Column("hook load", "hook_load_n", ".1f", 14, unit="N"),
+                Column("torque", get=lambda r: "-" if r["surface_torque_n_m"] is None else r["surface_torque_n_m"],
+                       fmt=".2f", width=14, unit="N m"),
                 Column("sinusoidal", "sinusoidal_length_m", ".1f", 15, unit="m"),
                 Column("helical", "helical_length_m", ".1f", 12, unit="m"),
                 Column("F/F_h max", "max_compression_ratio", ".3f", 9),
@@ -58,8 +62,8 @@ class TdGroup(click.Group):
 
 @click.group(cls=TdGroup, context_settings={"help_option_names": ["-h", "--help"]})
 def td() -> None:
-    """Torque and drag (engineering.md §13): pick-up, slack-off, rotating and sliding hook loads on the same grid
-    and contact force as the dynamics.
+    """Torque and drag (engineering.md §13, §17): pick-up, slack-off, sliding, rotating, drilling, reaming and
+    backreaming hook loads and surface torques on the same grid and contact force as the dynamics.
 
     \b
     wormti td [CASE.toml] [--mode ...] [--friction MU ...] [--depths START:STOP:STEP] [-o TD.h5] [--plot FIG.png]
@@ -90,9 +94,14 @@ def _check_outputs(output, plot) -> None:
 @td.command(DEFAULT_ACTION)
 @click.argument("case_file", required=False, type=click.Path(dir_okay=False))
 @case_options
-@click.option("--mode", "modes", multiple=True, type=click.Choice(["pickup", "slackoff", "rotating", "sliding"]),
+@click.option("--mode", "modes", multiple=True, type=click.Choice(MODES),
               help="Load case (repeatable; default pickup, slackoff, rotating). sliding: slack-off on bottom with "
-                   "drilling.initial_wob_n.")
+                   "drilling.initial_wob_n; drilling: the same turning, with drilling.torque_on_bit_n_m; reaming / "
+                   "backreaming: running in / pulling out while turning.")
+@click.option("--rpm", default=None, metavar="RPM", help="String rotation in rev/min (overrides drilling.rpm).")
+@click.option("--trip-speed", default=None, metavar="M/S",
+              help="Tripping and reaming speed in m/s or with its unit, e.g. \"1 ft/s\" (overrides "
+                   "drilling.trip_speed_m_s).")
 @click.option("--friction", "frictions", multiple=True, type=click.FloatRange(min=0), metavar="MU",
               help="Friction factor for every hole section (repeatable; default: the case's, each section's "
                    "dynamic coefficient).")
@@ -102,7 +111,7 @@ def _check_outputs(output, plot) -> None:
               help="Measured hook loads (CSV: md_m|md_ft, hook_load_n|hook_load_kn|hook_load_klbf, mode) to "
                    "store and overlay.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
-              help="Store (HDF5) with the tension and contact-force profile of every row.")
+              help="Store (HDF5) with the tension, torque and contact-force profile of every row.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
               help="Draw the broomstick (hook load against bit depth) to this figure (.png, .svg, .pdf).")
 @click.option("--helical-onset/--no-helical-onset", "onset", default=None,
@@ -112,18 +121,22 @@ def _check_outputs(output, plot) -> None:
 @units_option
 @json_option
 @handles_errors
-def loads(case_file, sets, modes, frictions, depths, measured, output, plot, onset, unit_system, as_json):
-    """Hook loads of CASE_FILE (default: the built-in case) by load case, friction factor and bit depth.
+def loads(case_file, sets, modes, rpm, trip_speed, frictions, depths, measured, output, plot, onset, unit_system,
+          as_json):
+    """Hook loads and surface torques of CASE_FILE (default: the built-in case) by load case, friction factor
+    and bit depth.
 
-    The hook load is the top tension plus drilling.block_weight_n (positive = tension). `wormti td calibrate`
-    fits the friction factor to measured hook loads.
+    The hook load is the top tension plus drilling.block_weight_n (positive = tension); the torque is the top
+    drive's (0 in the modes without rotation). `wormti td calibrate` fits the friction factor to measured hook
+    loads.
     """
     from wormti.analysis.tnd import hook_loads
     from wormti.io.measured import read_measured_csv
     from wormti.model.casefile import load_case
     from wormti.numerics.loadcases import parse_depths
 
-    case, res = load_case(case_file, list(sets))
+    sets = [*sets, *(f"drilling.{k}={v}" for k, v in (("rpm", rpm), ("trip_speed_m_s", trip_speed)) if v is not None)]
+    case, res = load_case(case_file, sets)
     bit_depths = parse_depths(depths) if depths is not None else None
     meas = read_measured_csv(measured) if measured is not None else None
     _check_outputs(output, plot)

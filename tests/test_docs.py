@@ -200,17 +200,17 @@ def test_every_reference_in_the_help_resolves():
 
 def test_the_spec_has_the_sections_the_code_cites():
     """Every `engineering.md §N` / `model.md §N` / `spec §N` in the code and docs is a section heading of the spec
-    (§1-10 in model.md, §11-16 in engineering.md)."""
+    (§1-10 in model.md, §11-17 in engineering.md)."""
     spec = ROOT / "docs" / "spec"
     heads = {int(m.group(1)) for f in ("model.md", "engineering.md")
              for m in re.finditer(r"^## (\d+)\. ", (spec / f).read_text(), flags=re.M)}
-    assert heads == set(range(1, 17))
+    assert heads == set(range(1, 18))
     cite = re.compile(r"(engineering\.md|model\.md|spec) ?§ ?(\d+)")
     wrong = set()
     for path in cited_files():
         for m in cite.finditer(cited_text(path)):
             n = int(m.group(2))
-            where = {"model.md": range(1, 11), "engineering.md": range(11, 17), "spec": range(1, 17)}[m.group(1)]
+            where = {"model.md": range(1, 11), "engineering.md": range(11, 18), "spec": range(1, 18)}[m.group(1)]
             if n not in where:
                 wrong.add(f"{path.relative_to(ROOT)}: {m.group(0)}")
     assert wrong == set()

@@ -426,11 +426,13 @@ def test_cli_td_json_store_and_broomstick(tmp_path):
     obj = json.loads(r.stdout)
     assert len(obj["rows"]) == 3 * 2 * 3 and set(obj["rows"][0]) == {
         "mode", "friction", "bit_depth_m", "hook_load_n", "sinusoidal_length_m", "helical_length_m",
-        "deepest_helical_md_m", "max_compression_ratio", "max_yield_ratio", "yielded"}
+        "deepest_helical_md_m", "max_compression_ratio", "max_yield_ratio", "yielded", "surface_torque_n_m",
+        "over_torque_limit"}
     st = open_td(out)
     assert np.array_equal(st.data["hook_load_n"], [row["hook_load_n"] for row in obj["rows"]])
     ds = xr.open_dataset(out, engine="h5netcdf")
     assert ds["tension_n"].dims == ("row", "node") and ds["tension_n"].attrs["units"] == "N"
+    assert ds["torque_n_m"].dims == ("row", "node") and ds["torque_n_m"].attrs["units"] == "N m"
     assert ds["measured_hook_load_n"].dims == ("point",) and fig.exists()
     # profiles padded with NaN past each row's bit: the 1000 m rows are shorter than the 1500 m ones
     assert np.isnan(ds["md_m"].values[0, -1]) and not np.isnan(ds["md_m"].values[-1, -1])

@@ -86,11 +86,12 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("area", "m2", "m**2", "10 in**2"),
     Kind("weight per length", "kg/m", "kg/m", "19.5 lb/ft"),
     Kind("force per length", "N/m", "N/m", "100 lbf/ft"),
+    Kind("torque", "N m", "N*m", "15 kft*lbf"),
 )}
 
 KEY_SUFFIXES: tuple[tuple[str, str], ...] = (
-    # longer suffixes first (_pa_s before _s, _n_s_m2 before _m2, _m_s2 before _s2 and _m)
-    ("_deg_per_30m", "build rate"), ("_n_s_m2", "drag coefficient"), ("_pa_s", "viscosity"),
+    # longer suffixes first (_pa_s before _s, _n_s_m2 before _m2, _m_s2 before _s2 and _m, _n_m (a torque) before _m)
+    ("_deg_per_30m", "build rate"), ("_n_s_m2", "drag coefficient"), ("_pa_s", "viscosity"), ("_n_m", "torque"),
     ("_kg_per_m", "weight per length"), ("_n_per_m", "force per length"), ("_kg_m3", "density"),
     ("_m_s2", "acceleration"), ("_m_s", "speed"), ("_pa", "pressure"), ("_hz", "frequency"), ("_deg", "angle"),
     ("_m2", "area"), ("_m", "length"), ("_s", "time"), ("_n", "force"),
@@ -133,7 +134,7 @@ _DIVISOR = re.compile(r"/\s*(\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)\s*([A-Za-z_]+)")
 
 
 def _preprocess(text: str) -> str:
-    text = text.replace("°", " deg ").replace("²", "**2").replace("³", "**3")
+    text = text.replace("°", " deg ").replace("²", "**2").replace("³", "**3").replace("·", "*")
     return _DIVISOR.sub(r"/(\1 \2)", text)
 
 
@@ -227,13 +228,17 @@ def _is_number(text: str) -> bool:
 SYSTEMS = ("si", "field")
 DISPLAY: dict[str, dict[str, str]] = {
     "si": {"length": "m", "force": "kN", "pressure": "MPa", "density": "kg/m3", "build rate": "deg/30m",
-           "force per length": "N/m", "weight per length": "kg/m"},
+           "force per length": "N/m", "weight per length": "kg/m", "torque": "kN m"},
     "field": {"length": "ft", "force": "klbf", "pressure": "psi", "density": "ppg", "build rate": "deg/100ft",
               "force per length": "lbf/ft", "weight per length": "lb/ft", "speed": "ft/s",
-              "acceleration": "ft/s2", "area": "in2", "rop": "ft/h"},
+              "acceleration": "ft/s2", "area": "in2", "rop": "ft/h", "torque": "kft lbf"},
 }
 """Unit system -> quantity kind -> display unit (kinds not named show in their SI unit). `rop`: a rate of
 penetration (a speed drilled, shown per hour)."""
+
+SI_DISPLAY = {"kN": 1e-3, "MPa": 1e-6, "kN m": 1e-3}
+"""The SI display units that are a power of ten of their key unit (no pint needed)."""
+
 
 def _pint_unit(unit: str) -> str:
     """A display unit in pint's spelling: "N s/m2" -> "N*s/m**2" (a divisor with a number is bracketed later)."""
@@ -253,8 +258,8 @@ def display_unit(si_unit: str, system: str = "si", key: str = "") -> tuple[str, 
     unit = DISPLAY[system].get(name, kind.unit)
     if unit == kind.unit:
         return unit, 1.0
-    if unit in ("kN", "MPa"):  # the SI display units, without loading pint
-        return unit, 1e-3 if unit == "kN" else 1e-6
+    if unit in SI_DISPLAY:  # the SI display units, without loading pint
+        return unit, SI_DISPLAY[unit]
     return unit, factor(kind.pint, _pint_unit(unit))
 
 

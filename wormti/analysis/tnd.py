@@ -40,6 +40,8 @@ def td_store(table: HookLoadTable, attrs: dict[str, Any], measured: Measured | N
     data = {"friction": table.friction, "bit_depth_m": table.bit_depth_m, "hook_load_n": table.hook_load_n,
             "top_tension_n": table.top_tension_n, "md_m": table.md_m, "tension_n": table.tension_n,
             "normal_force_n_per_m": table.normal_force_n_per_m}
+    if table.torque_n_m is not None:
+        data.update({"surface_torque_n_m": table.surface_torque_n_m, "torque_n_m": table.torque_n_m})
     if table.buckling_state is not None:
         data.update({"sinusoidal_critical_n": table.sinusoidal_critical_n,
                      "helical_critical_n": table.helical_critical_n, "yield_force_n": table.yield_force_n,
@@ -240,7 +242,7 @@ class HookLoads:
         """The summary's first line, (label, text): the case and what the hook load is."""
         (fu, ff), _ = _units(unit_system)
         return ("case", f"{self.case_name}: hook load = top tension + block weight {self.block_weight_n * ff:g} {fu} "
-                        "(positive = tension)")
+                        "(positive = tension); torque at surface, 0 without rotation")
 
 
 def hook_loads(case: Case, res: dict[str, Any], modes: Sequence[str] = (), frictions: Sequence[float] = (),
@@ -394,4 +396,7 @@ def concat_tables(tables: Sequence[HookLoadTable]) -> HookLoadTable:
                          yield_force_n=cat(lambda t: t.yield_force_n),
                          buckling_state=cat(lambda t: t.buckling_state, -1),
                          buckling={k: np.concatenate([t.buckling[k] for t in tables]) for k in sorted(keys)},
-                         onset={k: np.concatenate([t.onset[k] for t in tables]) for k in sorted(okeys)})
+                         onset={k: np.concatenate([t.onset[k] for t in tables]) for k in sorted(okeys)},
+                         surface_torque_n_m=None if any(t.surface_torque_n_m is None for t in tables)
+                         else joined(lambda t: t.surface_torque_n_m), torque_n_m=cat(lambda t: t.torque_n_m),
+                         torque_limit_n_m=tables[0].torque_limit_n_m)

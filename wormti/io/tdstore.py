@@ -20,9 +20,9 @@ import numpy as np
 from .results import _read_checked, _write_atomic, _write_coord, _write_var
 
 TD_FORMAT = "wormti-td"
-TD_FORMAT_VERSION = 2
-"""2: adds the buckling datasets (profiles, row summaries, the `onset` dimension); version 1 files open without
-them."""
+TD_FORMAT_VERSION = 3
+"""2: adds the buckling datasets (profiles, row summaries, the `onset` dimension); 3: the torque (`torque_n_m`,
+`surface_torque_n_m`, engineering.md §17). Older files open without them."""
 
 # dataset -> (dims, units, long name)
 TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -33,6 +33,8 @@ TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "md_m": (("row", "node"), "m", "measured depth of the node (NaN past the bit)"),
     "tension_n": (("row", "node"), "N", "node tension (positive = tension)"),
     "normal_force_n_per_m": (("row", "node"), "N/m", "contact force per length"),
+    "surface_torque_n_m": (("row",), "N m", "torque at the top of the string (positive in the sense of rotation)"),
+    "torque_n_m": (("row", "node"), "N m", "node torque (positive in the sense of rotation; 0 without rotation)"),
     "sinusoidal_critical_n": (("row", "node"), "N", "critical compression for sinusoidal buckling"),
     "helical_critical_n": (("row", "node"), "N", "critical compression for helical buckling"),
     "yield_force_n": (("row", "node"), "N", "pipe-body yield force"),
@@ -53,7 +55,7 @@ TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "measured_residual_n": (("point",), "N", "measured point: model minus measured hook load (calibration)"),
 }
 INT_DATASETS = ("buckling_state", "yielded")
-STRINGS = {"mode": ("row", "load case (pickup, slackoff, rotating, sliding)"),
+STRINGS = {"mode": ("row", "load case (pickup, slackoff, rotating, sliding, drilling, reaming, backreaming)"),
            "label": ("row", "line label (e.g. fitted)"),
            "measured_mode": ("point", "measured point: load case")}
 

@@ -81,6 +81,14 @@ class Drilling:
     block_weight_n: float = 0.0
     """The travelling block's weight, added to the top tension to give the hook load a weight indicator shows
     (engineering.md §13); it does not act on the string."""
+    torque_on_bit_n_m: float = 0.0
+    """The bit's torque in the `drilling` load case (engineering.md §17)."""
+    rpm: float = 60.0
+    """String rotation (rev/min) in the rotating load cases (engineering.md §17): a usual rotary speed."""
+    trip_speed_m_s: float = 0.3
+    """Axial speed of tripping, reaming and backreaming (engineering.md §17): about a 27 m stand a minute and a half."""
+    top_drive_torque_limit_n_m: float | None = None
+    """The top drive's torque rating; None: not given. A load case above it is flagged (engineering.md §17)."""
 
     def __post_init__(self) -> None:
         if not (self.block_weight_n >= 0 and math.isfinite(self.block_weight_n)):
@@ -91,6 +99,13 @@ class Drilling:
                              "at constant surface load; \"static_limit\": the paper's impending slack-off)")
         if not (self.rop_m_s >= 0):
             raise InputError("drilling.rop_m_s must be >= 0 m/s (e.g. 0.001)")
+        for name, what in (("torque_on_bit_n_m", "a torque >= 0 N m"), ("rpm", "a rotary speed >= 0 rev/min"),
+                           ("trip_speed_m_s", "a speed >= 0 m/s"),
+                           ("top_drive_torque_limit_n_m", "a torque > 0 N m")):
+            v = getattr(self, name)
+            ok = v is None or (math.isfinite(v) and (v > 0 if name == "top_drive_torque_limit_n_m" else v >= 0))
+            if not ok:
+                raise InputError(f"drilling.{name} must be {what} (got {v:g})")
         if self.bit_bc not in BIT_BCS:
             raise InputError(f"drilling.bit_bc: {self.bit_bc!r} is not one of {', '.join(BIT_BCS)}")
         if not (self.initial_wob_n >= 0):

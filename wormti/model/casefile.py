@@ -36,7 +36,8 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,),
                  "buckling_contact": (str,)},
     "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR,
-                 "initial_state": (str,), "block_weight_n": _NUM},
+                 "initial_state": (str,), "block_weight_n": _NUM, "torque_on_bit_n_m": _NUM, "rpm": _NUM,
+                 "trip_speed_m_s": _NUM, "top_drive_torque_limit_n_m": _NUM},
     "tools": {"arrangement": (str,), "shaker_positions_m": (list,), "shaker_above_bit_m": (list,),
               "shaker_length_m": _NUM,
               "carrying_area_m2": _NUMSTR, "pressure_amplitude_pa": _NUM, "frequency_hz": _NUM, "start_s": _NUM,
@@ -46,11 +47,13 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
 }
 SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "weight_kg_per_m": _NUM,
                                               "density_kg_m3": _NUM, "youngs_modulus_pa": _NUM, "grade": (str,),
-                                              "yield_strength_pa": _NUM, "tool_joint_od_m": _NUM}
+                                              "yield_strength_pa": _NUM, "tool_joint_od_m": _NUM,
+                                              "make_up_torque_n_m": _NUM}
 HOLE_TYPES: dict[str, tuple[type, ...]] = {"bottom_md_m": _NUM, "diameter_m": _NUM, "cased": (bool,),
                                            "friction_static": _NUM, "friction_dynamic": _NUM}
 """Keys of each `[[well.hole]]` table (engineering.md §13); those whose default is None are optional."""
-OPTIONAL_KEYS = {("drilling", "block_weight_n")}
+OPTIONAL_KEYS = {("drilling", "block_weight_n"), ("drilling", "torque_on_bit_n_m"), ("drilling", "rpm"),
+                 ("drilling", "trip_speed_m_s")}
 """Keys added after case hashes were first recorded: written into the resolved form only when given, so a case
 that does not use them resolves (and hashes) exactly as before. `[[well.hole]]` is treated the same way."""
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,

@@ -26,7 +26,9 @@ class Section:
     """Pipe-body yield strength; 0: the grade's."""
     tool_joint_od_m: float = 0.0
     """Tool-joint OD (engineering.md §14); 0: none (the body OD). It sets the radial clearance for buckling
-    only: stiffness, weight and yield stay the body's."""
+    only: stiffness, weight and yield stay the body's. It is also the torque's contact radius (engineering.md §17)."""
+    make_up_torque_n_m: float | None = None
+    """The joints' make-up torque (N m); None: not given. Recorded for the torsional limits (not used yet)."""
 
     def __post_init__(self) -> None:
         if self.grade not in GRADE_YIELD_PSI:
@@ -48,6 +50,9 @@ class Section:
         if not (self.tool_joint_od_m == 0 or self.tool_joint_od_m >= self.od_m):
             raise InputError(f"string.sections.tool_joint_od_m must be at least od_m ({self.od_m:g} m) or 0 (no tool "
                              f"joint; got {self.tool_joint_od_m:g} m)")
+        if self.make_up_torque_n_m is not None and not (0 <= self.make_up_torque_n_m < math.inf):
+            raise InputError(f"string.sections.make_up_torque_n_m must be a finite torque >= 0 N m (got "
+                             f"{self.make_up_torque_n_m:g}); e.g. \"30 kft*lbf\"")
         if not (self.density_kg_m3 > 0):
             raise InputError("string.sections.density_kg_m3 must be > 0")
         if not (self.youngs_modulus_pa > 0):
@@ -82,6 +87,11 @@ class Section:
     def clearance_od_m(self) -> float:
         """The OD that touches the hole: the tool joint's when given, else the body's (m)."""
         return self.tool_joint_od_m or self.od_m
+
+    @property
+    def contact_radius_m(self) -> float:
+        """The radius at which the string touches the wall, the torque's lever arm (m, engineering.md §17)."""
+        return self.clearance_od_m / 2
 
     @property
     def bore_area_m2(self) -> float:

@@ -99,6 +99,21 @@ def yield_force_per_node_n(case: Case, grid: Grid) -> np.ndarray:
     return out
 
 
+def contact_radius_per_node_m(case: Case, grid: Grid) -> np.ndarray:
+    """(N,) the torque's lever arm of each node's control volume (engineering.md §17): its string sections'
+    `contact_radius_m` (the tool joint's where given), weighted by length (a cell across a boundary the mean)."""
+    length = case.length_m
+    lo = np.clip(grid.s_m - grid.h_m / 2, 0.0, length)
+    hi = np.clip(grid.s_m + grid.h_m / 2, 0.0, length)
+    r = np.zeros(grid.n_nodes)
+    for sec, _lo, _hi, ln in _overlaps(case.string.boundaries_m(length), lo, hi):
+        r += sec.contact_radius_m * ln
+    r = r / (hi - lo)
+    for sec, _lo, _hi, ln in _overlaps(case.string.boundaries_m(length), lo, hi):
+        r[ln == hi - lo] = sec.contact_radius_m  # a cell inside one section takes its radius exactly
+    return r
+
+
 def warn_resolution(case: Case) -> None:
     """Warn when the tools' frequency has fewer than 10 nodes per wavelength (none without tools)."""
     if case.tools.active:

@@ -1,25 +1,31 @@
-"""Torque-and-drag load cases on the discrete grid (engineering.md §13): hook loads against bit depth.
+"""Torque-and-drag load cases on the discrete grid (engineering.md §13, §17): hook loads and torques against bit depth.
 
 Each load case is the statics march of `statics.march` (model.md §5: the same `g^p`, contact force and node
-tension rule as the dynamics) with the node's T&D friction factor `mu` acting against the string's motion:
+tension rule as the dynamics) with the node's T&D friction factor `mu` acting against the string's sliding
+velocity `w = (v, r_c omega)` (engineering.md §17: axial speed `v`, positive downhole, and the wall speed of
+rotation at the contact radius `r_c`): its axial part `mu N v/|w|` enters the tension march, its tangential part
+`mu N r_c omega/|w|` times `r_c` the torque march, both from the bit up.
 
-- `slackoff`: moving down, friction uphole, WOB 0;
-- `pickup`: moving up, friction downhole, WOB 0;
-- `rotating`: off bottom, rotation takes the axial friction away: no friction, WOB 0;
-- `sliding`: slack-off on bottom with `drilling.initial_wob_n` at the bit.
+- `pickup` / `slackoff`: moving up / down at `drilling.trip_speed_m_s`, not turning, off bottom;
+- `rotating`: turning off bottom (v = 0): all friction in torque, the free-hanging hook load;
+- `sliding`: drilling ahead at the ROP, not turning, `drilling.initial_wob_n` at the bit;
+- `drilling`: as sliding, turning at `drilling.rpm`, `drilling.torque_on_bit_n_m` at the bit;
+- `reaming` / `backreaming`: running in / pulling out at the trip speed while turning, off bottom.
 
 The friction factor of a node is its hole section's dynamic coefficient (`node_friction(...).mu_d`) unless a
-value is given. The hook load is the top tension plus `drilling.block_weight_n` (positive = tension).
-NumPy only; the modes and friction factors of one bit depth share one batched march.
+value is given. The hook load is the top tension plus `drilling.block_weight_n` (positive = tension); torque is
+positive in the sense of rotation. NumPy only; the modes and friction factors of one bit depth share one
+batched march.
 
 With `friction.buckling_contact = "helical"` the march adds Mitchell's helical contact where a node's compression
 reaches its helical limit (engineering.md §14); a load case that locks up has a top tension and hook load of -inf
-(`LoadCases.locked_up`, `statics.locked_up`) and non-finite tensions from the lockup point up.
+(`LoadCases.locked_up`, `statics.locked_up`), non-finite tensions from the lockup point up and a NaN torque.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -31,13 +37,20 @@ from ..model.drillstring import DrillString
 from ..model.tools import Tools
 from ..model.well import Survey
 from .buckling import SUMMARY_KEYS, BucklingLimits, buckling_limits, buckling_state, summarise
-from .discretise import Grid, discretise, node_friction
+from .discretise import Grid, contact_radius_per_node_m, discretise, node_friction
 from .statics import contact_force, helical_contact, helical_term, locked_up, march, node_tension
 
-MODES = ("pickup", "slackoff", "rotating", "sliding")
+MODES = ("pickup", "slackoff", "rotating", "sliding", "drilling", "reaming", "backreaming")
 DEFAULT_MODES = ("pickup", "slackoff", "rotating")
-DIRECTION = {"pickup": -1.0, "slackoff": 1.0, "rotating": 0.0, "sliding": 1.0}
-"""Sign of the friction in the march: +1 uphole (moving down), -1 downhole (moving up), 0 none."""
+DIRECTION = {"pickup": -1.0, "slackoff": 1.0, "rotating": 0.0, "sliding": 1.0, "drilling": 1.0, "reaming": 1.0,
+             "backreaming": -1.0}
+"""Sign of the string's axial motion, and so of the axial friction in the march: +1 moving down (friction
+uphole), -1 moving up (friction downhole), 0 none."""
+ROTATING = ("rotating", "drilling", "reaming", "backreaming")
+"""The modes turning at `drilling.rpm`; the others have no torque."""
+ON_BOTTOM = ("sliding", "drilling")
+"""The modes on bottom: WOB `drilling.initial_wob_n` at the bit, moving at the ROP."""
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
 
 def check_modes(modes: Sequence[str]) -> tuple[str, ...]:
@@ -48,8 +61,36 @@ def check_modes(modes: Sequence[str]) -> tuple[str, ...]:
 
 
 def bit_wob_n(case: Case, mode: str) -> float:
-    """The force on the bit in `mode`: `drilling.initial_wob_n` when sliding on bottom, else 0 (off bottom)."""
-    return case.drilling.initial_wob_n if mode == "sliding" else 0.0
+    """The force on the bit in `mode`: `drilling.initial_wob_n` on bottom (sliding, drilling), else 0."""
+    return case.drilling.initial_wob_n if mode in ON_BOTTOM else 0.0
+
+
+def bit_torque_n_m(case: Case, mode: str) -> float:
+    """The torque on the bit in `mode`: `drilling.torque_on_bit_n_m` when drilling, else 0 (off bottom)."""
+    return case.drilling.torque_on_bit_n_m if mode == "drilling" else 0.0
+
+
+def motion(case: Case, mode: str) -> tuple[float, float]:
+    """(v, omega) of `mode`: the axial speed (m/s, positive downhole) and the rotation (rad/s)."""
+    dr = case.drilling
+    speed = dr.rop_m_s if mode in ON_BOTTOM else dr.trip_speed_m_s
+    omega = dr.rpm * RPM_TO_RAD_S if mode in ROTATING else 0.0
+    return DIRECTION[mode] * speed, omega
+
+
+def friction_split(mode: str, v: float, omega: float, r_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The shares of the friction `mu N` along the sliding velocity `w = (v, r_c omega)`, each (N,): axial
+    `v/|w|` (signed, > 0 moving down) and tangential `r_c |omega|/|w|` (>= 0). Without rotation the axial share
+    is the mode's direction exactly (impending motion where v = 0: the march of §13); a rotating mode at rest
+    (v = omega = 0) is impending rotation (all friction in torque)."""
+    r_c = np.asarray(r_c, dtype=float)
+    if omega == 0.0 and not (mode in ROTATING and v == 0.0):
+        return np.full(r_c.shape, DIRECTION[mode]), np.zeros(r_c.shape)
+    if v == 0.0:
+        return np.zeros(r_c.shape), np.ones(r_c.shape)
+    turn = r_c * abs(omega)
+    w = np.hypot(v, turn)
+    return v / w, turn / w
 
 
 @dataclass(frozen=True)
@@ -63,6 +104,8 @@ class LoadCases:
     normal_force_n: np.ndarray   # (B, N) contact force N_p of each control volume
     top_tension_n: np.ndarray    # (B,) the top force of the march
     hook_load_n: np.ndarray      # (B,) top tension + block weight (-inf: locked up)
+    torque_n_m: np.ndarray | None = None        # (B, N) node torque, positive in the sense of rotation
+    surface_torque_n_m: np.ndarray | None = None  # (B,) the torque at the top (NaN: locked up)
 
     @property
     def locked_up(self) -> np.ndarray:
@@ -70,14 +113,29 @@ class LoadCases:
         return locked_up(self.top_tension_n)
 
 
-def load_cases(case: Case, grid: Grid, modes: Sequence[str], mu: np.ndarray | None = None) -> LoadCases:
-    """March `modes` (B,) on `grid`; `mu` (B, N) or (N,) the friction factor per node (None: each hole
-    section's dynamic coefficient)."""
+def torque_march(inc_n_m: np.ndarray, bit_n_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Element torques (B, N-1) and top torque (B,) of the march `Q_{p-1/2} = Q_{p+1/2} + dQ_p` from the bit
+    torque `bit_n_m` (B,), with the node increments `inc_n_m` (B, N) (the bit's and the top's half cells
+    included, as the tension march's)."""
+    below = np.cumsum(inc_n_m[:, ::-1], axis=1)[:, ::-1]  # below[:, p] = sum of the increments of nodes >= p
+    return bit_n_m[:, None] + below[:, 1:], bit_n_m + below[:, 0]
+
+
+def load_cases(case: Case, grid: Grid, modes: Sequence[str], mu: np.ndarray | None = None,
+               motions: Sequence[tuple[float, float]] | None = None) -> LoadCases:
+    """March `modes` (B,) on `grid`, tension and torque; `mu` (B, N) or (N,) the friction factor per node (None:
+    each hole section's dynamic coefficient); `motions` (B,) (v m/s, omega rad/s) per row in place of the
+    case's (`motion`)."""
     modes = check_modes(modes)
     n = grid.n_nodes
     mu_n = node_friction(case, grid).mu_d if mu is None else np.asarray(mu, dtype=float)
     mu_b = np.array(np.broadcast_to(mu_n, (len(modes), n)), dtype=float)
-    signed = mu_b * np.array([DIRECTION[m] for m in modes])[:, None]
+    r_c = contact_radius_per_node_m(case, grid)
+    moves = [motion(case, m) for m in modes] if motions is None else list(motions)
+    split = [friction_split(m, v, om, r_c) for m, (v, om) in zip(modes, moves)]
+    axial = np.stack([a for a, _ in split])
+    tangential = np.stack([t for _, t in split])
+    signed = mu_b * axial
     wob = np.array([bit_wob_n(case, m) for m in modes])
     sign = case.friction.sign
     hel = helical_contact(case, grid)  # None unless friction.buckling_contact = "helical"
@@ -87,8 +145,11 @@ def load_cases(case: Case, grid: Grid, modes: Sequence[str], mu: np.ndarray | No
         normal = contact_force(tn, grid.ka_cell, grid.kp_cell, grid.lateral_weight_n, sign)
         if hel is not None:
             normal = normal + helical_term(tn, hel.critical_n, hel.per_n2)
+        qe, q_top = torque_march(mu_b * tangential * normal * r_c, np.array([bit_torque_n_m(case, m) for m in modes]))
+    q_top = np.where(locked_up(top), np.nan, q_top)
     return LoadCases(modes=modes, md_m=grid.s_m, mu=mu_b, tension_n=tn, normal_force_n=normal, top_tension_n=top,
-                     hook_load_n=top + case.drilling.block_weight_n)
+                     hook_load_n=top + case.drilling.block_weight_n, torque_n_m=node_tension(qe),
+                     surface_torque_n_m=q_top)
 
 
 def check_bit_depth(case: Case, bit_depth_m: float) -> None:
@@ -193,11 +254,19 @@ class HookLoadTable:
     buckling_state: np.ndarray | None = None         # (R, N) int8, STATES index (-1: no node)
     buckling: dict[str, np.ndarray] = field(default_factory=dict)
     onset: dict[str, np.ndarray] = field(default_factory=dict)
+    surface_torque_n_m: np.ndarray | None = None   # (R,) torque at the top (engineering.md §17; NaN: locked up)
+    torque_n_m: np.ndarray | None = None           # (R, N) node torque
+    torque_limit_n_m: float | None = None          # drilling.top_drive_torque_limit_n_m (None: not given)
 
     def rows(self) -> list[dict]:
+        """One dict per row (SI); `surface_torque_n_m` None where locked up, `over_torque_limit` None without a
+        top-drive limit."""
+        q = np.full(len(self.mode), np.nan) if self.surface_torque_n_m is None else self.surface_torque_n_m
+        lim = self.torque_limit_n_m
         out = [{"mode": m, "friction": None if np.isnan(f) else float(f), "bit_depth_m": float(d),
-                "hook_load_n": float(h)} for m, f, d, h in zip(self.mode, self.friction, self.bit_depth_m,
-                                                                self.hook_load_n)]
+                "hook_load_n": float(h), "surface_torque_n_m": None if np.isnan(t) else float(t),
+                "over_torque_limit": None if lim is None or np.isnan(t) else bool(t > lim)}
+               for m, f, d, h, t in zip(self.mode, self.friction, self.bit_depth_m, self.hook_load_n, q)]
         for i, row in enumerate(out):
             for k in SUMMARY_KEYS:
                 if k in self.buckling:
@@ -219,8 +288,8 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
                     onset: bool = False) -> HookLoadTable:
     """The load cases `modes` x `frictions` (None: the case's per-section coefficients; a number: that friction
     factor everywhere) at each of `bit_depths_m` (None: TD), the string tripped to each depth (`trip`), with
-    each row's buckling state and summary; with `onset`, also the surface weight to helical buckling of each
-    depth and friction (`helical_onset`). `progress(done, total)` is called after each depth."""
+    each row's torque profile, buckling state and summary; with `onset`, also the surface weight to helical
+    buckling of each depth and friction (`helical_onset`). `progress(done, total)` is called after each depth."""
     modes = check_modes(modes)
     depths = [case.length_m] if bit_depths_m is None else [float(d) for d in bit_depths_m]
     for f in frictions:
@@ -229,7 +298,7 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
     for depth in depths:  # all refused before any is computed
         check_bit_depth(case, depth)
     out: dict[str, list] = {k: [] for k in ("mode", "friction", "depth", "hook", "top", "md", "t", "fn", "fs",
-                                             "fh", "fy", "state")}
+                                             "fh", "fy", "state", "q", "q_top")}
     bk: dict[str, list] = {k: [] for k in SUMMARY_KEYS}
     on: dict[str, list] = {k: [] for k in ("friction", "bit_depth_m", "wob_n", "hook_load_n",
                                            "max_compression_ratio")}
@@ -262,6 +331,8 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
             out["top"].append(lc.top_tension_n[i])
             out["md"].append(grid.s_m)
             out["t"].append(lc.tension_n[i])
+            out["q"].append(lc.torque_n_m[i])
+            out["q_top"].append(lc.surface_torque_n_m[i])
             out["fn"].append(lc.normal_force_n[i] / grid.cell_m)
         if progress is not None:
             progress(k + 1, len(depths))
@@ -279,7 +350,9 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
                          sinusoidal_critical_n=pad(out["fs"]), helical_critical_n=pad(out["fh"]),
                          yield_force_n=pad(out["fy"]), buckling_state=pad(out["state"], -1, np.int8),
                          buckling={k: np.array(v, dtype=bool if k == "yielded" else float) for k, v in bk.items()},
-                         onset={k: np.array(v, dtype=float) for k, v in on.items()} if onset else {})
+                         onset={k: np.array(v, dtype=float) for k, v in on.items()} if onset else {},
+                         surface_torque_n_m=np.array(out["q_top"]), torque_n_m=pad(out["q"]),
+                         torque_limit_n_m=case.drilling.top_drive_torque_limit_n_m)
 
 
 def parse_depths(text: str) -> list[float]:
