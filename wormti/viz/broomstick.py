@@ -8,7 +8,8 @@ from ..io.tdstore import TDStore
 from ..units import display_unit
 from .canvas import PlotError, pyplot
 
-MODE_COLORS = {"pickup": "tab:red", "slackoff": "tab:blue", "rotating": "tab:green", "sliding": "tab:purple"}
+MODE_COLORS = {"pickup": "tab:red", "slackoff": "tab:blue", "rotating": "tab:green", "sliding": "tab:purple",
+               "drilling": "tab:brown", "reaming": "tab:orange", "backreaming": "tab:olive"}
 STYLES = ("-", "--", "-.", ":")
 
 
