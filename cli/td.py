@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
@@ -31,7 +32,7 @@ def _friction(row: dict) -> str:
 LOAD_COLUMNS = (Column("mode", "mode", width=11, align="<"), Column("friction", get=_friction, width=8, gap=1),
                 Column("bit depth", "bit_depth_m", ".1f", 13, unit="m"),
                 Column("hook load", "hook_load_n", ".1f", 14, unit="N"),
-                Column("torque", get=lambda r: "-" if r["surface_torque_n_m"] is None else r["surface_torque_n_m"],
+                Column("torque", get=lambda r: math.nan if r["surface_torque_n_m"] is None else r["surface_torque_n_m"],
                        fmt=".2f", width=14, unit="N m"),
                 Column("sinusoidal", "sinusoidal_length_m", ".1f", 15, unit="m"),
                 Column("helical", "helical_length_m", ".1f", 12, unit="m"),

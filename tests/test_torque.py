@@ -15,6 +15,7 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import NO_TOOLS
 
 from wormti import units
 from wormti.model.casefile import CaseError, build_case, default_raw, load_case, resolve
@@ -104,6 +105,7 @@ def test_the_split_is_a_unit_vector_along_the_sliding_velocity():
     assert np.allclose(t / a, r * 2.0 / 0.3, rtol=1e-15)
     assert [friction_split(m, 0.0, 0.0, r)[0][0] for m in ("pickup", "slackoff", "sliding")] == [-1.0, 1.0, 1.0]
     assert friction_split("rotating", 0.0, 0.0, r)[1].tolist() == [1.0, 1.0]  # impending rotation
+    assert friction_split("reaming", -0.3, 0.0, r)[0].tolist() == [-1.0, -1.0]  # the sign of v, not the mode's
     v, om = motion(from_toml(), "backreaming")
     assert v == -0.25 and om == pytest.approx(80 * 2 * math.pi / 60, rel=1e-15)
     assert motion(from_toml(), "drilling") == (0.01, 80 * RPM_TO_RAD_S) and motion(from_toml(), "pickup")[1] == 0.0
@@ -202,6 +204,26 @@ def test_torque_is_symmetric_in_the_sense_of_rotation():
     a = march(c, ROTATING, motions=moves)
     b = march(c, ROTATING, motions=[(v, -om) for v, om in moves])
     assert np.array_equal(a.tension_n, b.tension_n) and np.array_equal(a.torque_n_m, b.torque_n_m)
+
+
+def test_a_locked_up_row_has_no_torque():
+    """Helical lockup on bottom with 400 kN (as tests/test_helical.py), drilling at 0 rev/min (sliding): the
+    hook load is -inf, the torque NaN (None in --json, nan in the table), the other rows unchanged. Turning at
+    60 rev/min the same WOB does not lock up: the rotation takes nearly all the friction out of the axial
+    direction (the axial share ROP/|w| = 0.001/0.4)."""
+    sets = ["well.profile='horizontal'", "well.td_m=3000", *NO_TOOLS, "numerics.node_spacing_m=10",
+            "friction.buckling_contact='helical'", "drilling.initial_wob_n=4e5", "drilling.rpm=0"]
+    case, _ = load_case(None, sets)
+    lc = march(case, ("drilling", "rotating", "sliding"))
+    assert lc.locked_up.tolist() == [True, False, True] and np.isnan(lc.surface_torque_n_m[0])
+    assert np.isfinite(lc.surface_torque_n_m[1])
+    turning = march(dataclasses.replace(case, drilling=dataclasses.replace(case.drilling, rpm=60.0)), ("drilling",))
+    assert not turning.locked_up[0] and np.isfinite(turning.surface_torque_n_m[0])
+    r = CliRunner().invoke(cli, ["td", "--mode", "drilling", "--mode", "rotating", *[f"--set={x}" for x in sets]])
+    assert r.exit_code == 0, r.output
+    assert "-inf" in r.output and "nan" in r.output
+    rows = hook_load_table(case, ("drilling",)).rows()
+    assert rows[0]["surface_torque_n_m"] is None and rows[0]["over_torque_limit"] is None
 
 
 def test_the_contact_radius_is_the_tool_joints_else_the_body():

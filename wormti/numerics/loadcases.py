@@ -81,11 +81,15 @@ def motion(case: Case, mode: str) -> tuple[float, float]:
 def friction_split(mode: str, v: float, omega: float, r_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The shares of the friction `mu N` along the sliding velocity `w = (v, r_c omega)`, each (N,): axial
     `v/|w|` (signed, > 0 moving down) and tangential `r_c |omega|/|w|` (>= 0). Without rotation the axial share
-    is the mode's direction exactly (impending motion where v = 0: the march of §13); a rotating mode at rest
-    (v = omega = 0) is impending rotation (all friction in torque)."""
+    is the sign of `v` exactly (the march of §13); at rest (v = omega = 0) a mode is on the verge of its motion:
+    a rotating one of turning (all friction in torque), another of its axial direction (`DIRECTION`)."""
     r_c = np.asarray(r_c, dtype=float)
-    if omega == 0.0 and not (mode in ROTATING and v == 0.0):
+    if v == 0.0 and omega == 0.0:
+        if mode in ROTATING:
+            return np.zeros(r_c.shape), np.ones(r_c.shape)
         return np.full(r_c.shape, DIRECTION[mode]), np.zeros(r_c.shape)
+    if omega == 0.0:
+        return np.full(r_c.shape, math.copysign(1.0, v)), np.zeros(r_c.shape)
     if v == 0.0:
         return np.zeros(r_c.shape), np.ones(r_c.shape)
     turn = r_c * abs(omega)
