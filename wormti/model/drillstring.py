@@ -25,8 +25,8 @@ class Section:
     yield_strength_pa: float = 0.0
     """Pipe-body yield strength; 0: the grade's."""
     tool_joint_od_m: float = 0.0
-    """Tool-joint OD (engineering.md §14); 0: none (the body OD). It sets the radial clearance for buckling
-    only: stiffness, weight and yield stay the body's. It is also the torque's contact radius (engineering.md §17)."""
+    """Tool-joint OD (engineering.md §14); 0: none (the body OD). It sets the radial clearance for buckling and
+    the torque's contact radius (engineering.md §17); stiffness, weight and yield stay the body's."""
     make_up_torque_n_m: float | None = None
     """The joints' make-up torque (N m); None: not given. Recorded for the torsional limits (not used yet)."""
 
