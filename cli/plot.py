@@ -9,7 +9,7 @@ import click
 
 from .common import fail, handles_errors, units_option
 
-KIND_OPTIONS = {"quantity": ("profile",), "whole_run": ("profile",), "x": ("sweep",), "y": ("sweep",),
+KIND_OPTIONS = {"quantity": ("profile", "broomstick"), "whole_run": ("profile",), "x": ("sweep",), "y": ("sweep",),
                 "hue": ("sweep",), "heatmap": ("sweep",)}
 
 
@@ -29,8 +29,9 @@ def _given(name: str) -> bool:
               help="Keep the instances with KEY=VALUE (repeatable; different keys: all must match, the same key "
                    "twice: either). KEY: a swept key (e.g. fluid.drag_n_s_m2), instance, arrangement, is_baseline.")
 @click.option("--csv", "as_csv", is_flag=True, help="Also write the data behind the figure: FIG.csv, or stdout.")
-@click.option("--quantity", type=click.Choice(["velocity", "acceleration", "friction"]), default="velocity",
-              show_default=True, help="profile: velocity, acceleration or effective friction along the string.")
+@click.option("--quantity", type=click.Choice(["velocity", "acceleration", "friction", "hook-load", "torque"]),
+              default=None, help="profile: velocity (default), acceleration or effective friction along the string; "
+                                 "broomstick: hook-load (default) or torque (surface torque of the turning modes).")
 @click.option("--whole-run", "whole_run", is_flag=True,
               help="profile: statistics over [t_on, t_end] instead of the evaluation window (they include the first "
                    "slip transient, which does not converge with the grid).")
@@ -52,11 +53,12 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
     sweep         a scalar against a swept key (--x, --hue, --heatmap); Monte-Carlo: histogram + scatter
     optimization  WOB before/after, positions and objective against iteration (paper Fig 11)
     well          trajectory (vertical section, plan) with static tension and contact force
-    broomstick    hook load against bit depth per load case and friction factor, measured points overlaid
-                  (from a `wormti td -o TD.h5` or `wormti td calibrate --store` store)
+    broomstick    hook load (--quantity torque: surface torque) against bit depth per load case and friction
+                  factor, measured points overlaid (from a `wormti td -o TD.h5` or `wormti td calibrate --store`
+                  store)
 
     Positions are measured depths of the shaker centres. With --units field the axes (and --csv) are in ft,
-    klbf, psi, lbf/ft.
+    klbf, kft lbf, psi, lbf/ft.
     """
     from wormti.viz.labels import data_in_units
     from wormti.viz.plots import KINDS, PlotOptions, check_source, draw

@@ -29,6 +29,16 @@ def _friction(row: dict) -> str:
     return "case" if row["friction"] is None else f"{row['friction']:g}"
 
 
+def _flags(row: dict) -> str:
+    """The limits a row passes (engineering.md §14, §17.5): YIELD (axial or von Mises), MAKE-UP (a joint's make-up
+    torque), TOP-DRIVE (the top drive's torque limit); ok when none."""
+    vm = row["max_von_mises_ratio"]
+    flags = [name for name, on in (("YIELD", row["yielded"] or (vm is not None and vm > 1.0)),
+                                   ("MAKE-UP", row["make_up_torque_exceeded"]),
+                                   ("TOP-DRIVE", row["over_torque_limit"])) if on]
+    return ",".join(flags) or "ok"
+
+
 LOAD_COLUMNS = (Column("mode", "mode", width=11, align="<"), Column("friction", get=_friction, width=8, gap=1),
                 Column("bit depth", "bit_depth_m", ".1f", 13, unit="m"),
                 Column("hook load", "hook_load_n", ".1f", 14, unit="N"),
@@ -37,7 +47,9 @@ LOAD_COLUMNS = (Column("mode", "mode", width=11, align="<"), Column("friction", 
                 Column("sinusoidal", "sinusoidal_length_m", ".1f", 15, unit="m"),
                 Column("helical", "helical_length_m", ".1f", 12, unit="m"),
                 Column("F/F_h max", "max_compression_ratio", ".3f", 9),
-                Column("yield", get=lambda r: "YIELD" if r["yielded"] else "ok", align="<"))
+                Column("vm util", get=lambda r: math.nan if r["max_von_mises_ratio"] is None
+                       else r["max_von_mises_ratio"], fmt=".3f", width=7),
+                Column("limits", get=lambda r: _flags(r), align="<"))
 """The table of `wormti td`: one row per (mode, friction factor, bit depth)."""
 ONSET_COLUMNS = (Column("friction", get=_friction, width=8), Column("bit depth", "bit_depth_m", ".1f", 13, unit="m"),
                  Column("hook load", "hook_load_n", ".1f", 14, unit="N"), Column("WOB", "wob_n", ".1f", 10, unit="N"))
@@ -72,11 +84,11 @@ def td() -> None:
     """
 
 
-def _figure(store, path: Path, units: str = "si") -> None:
+def _figure(store, path: Path, units: str = "si", quantity: str = "hook-load") -> None:
     from wormti.viz.broomstick import broomstick_plot
     from wormti.viz.canvas import save_figure
 
-    fig, _ = broomstick_plot(store, units=units)
+    fig, _ = broomstick_plot(store, units=units, quantity=quantity)
     save_figure(fig, path)
 
 
@@ -114,7 +126,8 @@ def _check_outputs(output, plot) -> None:
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
               help="Store (HDF5) with the tension, torque and contact-force profile of every row.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
-              help="Draw the broomstick (hook load against bit depth) to this figure (.png, .svg, .pdf).")
+              help="Draw the broomstick (hook load against bit depth; beside it the surface torque when a mode "
+                   "turns) to this figure (.png, .svg, .pdf).")
 @click.option("--helical-onset/--no-helical-onset", "onset", default=None,
               help="Also find, per bit depth and friction factor, the hook load at which slacking off on bottom "
                    "first buckles the string helically (the broomstick's 'surface weight to helical buckling' "
@@ -147,7 +160,7 @@ def loads(case_file, sets, modes, rpm, trip_speed, frictions, depths, measured, 
                       unit="depth") as update:
         r = hook_loads(case, res, modes, frictions, bit_depths, meas, onset, output, lambda k, n: update(k, n))
     if plot is not None:
-        _figure(r.store, Path(plot), unit_system)
+        _figure(r.store, Path(plot), unit_system, "both")
     show(as_json, lambda: r.to_json(output, plot), lambda: [
         r.headline(unit_system), *table_lines(LOAD_COLUMNS, r.table.rows(), unit_system),
         *(_onset_lines(r, unit_system) if onset else []), *output_lines(store=output, figure=plot)])

@@ -427,7 +427,8 @@ def test_cli_td_json_store_and_broomstick(tmp_path):
     assert len(obj["rows"]) == 3 * 2 * 3 and set(obj["rows"][0]) == {
         "mode", "friction", "bit_depth_m", "hook_load_n", "sinusoidal_length_m", "helical_length_m",
         "deepest_helical_md_m", "max_compression_ratio", "max_yield_ratio", "yielded", "surface_torque_n_m",
-        "over_torque_limit"}
+        "over_torque_limit", "max_torsion_ratio", "max_torsion_md_m", "max_von_mises_ratio", "max_von_mises_md_m",
+        "make_up_torque_exceeded", "deepest_make_up_exceeded_md_m"}
     st = open_td(out)
     assert np.array_equal(st.data["hook_load_n"], [row["hook_load_n"] for row in obj["rows"]])
     ds = xr.open_dataset(out, engine="h5netcdf")

@@ -22,7 +22,8 @@ from .results import _read_checked, _write_atomic, _write_coord, _write_var
 TD_FORMAT = "wormti-td"
 TD_FORMAT_VERSION = 3
 """2: adds the buckling datasets (profiles, row summaries, the `onset` dimension); 3: the torque (`torque_n_m`,
-`surface_torque_n_m`, engineering.md §17). Older files open without them."""
+`surface_torque_n_m`, engineering.md §17), and the torsional row summaries (`max_torsion_ratio`, ...,
+engineering.md §17.5; optional datasets that a reader without them skips). Older files open without them."""
 
 # dataset -> (dims, units, long name)
 TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -45,6 +46,12 @@ TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_compression_ratio": (("row",), "1", "max over the string of compression / helical critical compression"),
     "max_yield_ratio": (("row",), "1", "max over the string of |tension| / pipe-body yield force"),
     "yielded": (("row",), "1", "1 where the pipe body yields somewhere"),
+    "max_torsion_ratio": (("row",), "1", "max over the string of |torque| / pipe-body torsional yield"),
+    "max_torsion_md_m": (("row",), "m", "measured depth of the max torque / torsional yield"),
+    "max_von_mises_ratio": (("row",), "1", "max over the string of von Mises stress (tension and torque) / yield"),
+    "max_von_mises_md_m": (("row",), "m", "measured depth of the max von Mises stress / yield"),
+    "make_up_torque_exceeded": (("row",), "1", "1 where the torque exceeds the joints' make-up torque somewhere"),
+    "deepest_make_up_exceeded_md_m": (("row",), "m", "deepest node above its make-up torque (NaN: none)"),
     "onset_friction": (("onset",), "1", "surface weight to helical buckling: friction factor (NaN: the case's)"),
     "onset_bit_depth_m": (("onset",), "m", "surface weight to helical buckling: bit depth"),
     "onset_wob_n": (("onset",), "N", "surface weight to helical buckling: WOB sliding on bottom"),
@@ -54,7 +61,7 @@ TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "measured_hook_load_n": (("point",), "N", "measured point: hook load"),
     "measured_residual_n": (("point",), "N", "measured point: model minus measured hook load (calibration)"),
 }
-INT_DATASETS = ("buckling_state", "yielded")
+INT_DATASETS = ("buckling_state", "yielded", "make_up_torque_exceeded")
 STRINGS = {"mode": ("row", "load case (pickup, slackoff, rotating, sliding, drilling, reaming, backreaming)"),
            "label": ("row", "line label (e.g. fitted)"),
            "measured_mode": ("point", "measured point: load case")}

@@ -28,7 +28,8 @@ class Section:
     """Tool-joint OD (engineering.md §14); 0: none (the body OD). It sets the radial clearance for buckling and
     the torque's contact radius (engineering.md §17); stiffness, weight and yield stay the body's."""
     make_up_torque_n_m: float | None = None
-    """The joints' make-up torque (N m); None: not given. Recorded for the torsional limits (not used yet)."""
+    """The joints' make-up torque (N m); None: not given. A node whose torque exceeds it is flagged (engineering.md
+    §17.5)."""
 
     def __post_init__(self) -> None:
         if self.grade not in GRADE_YIELD_PSI:
@@ -78,10 +79,25 @@ class Section:
         return math.pi / 4 * (self.od_m**2 - self.id_m**2)
 
     @property
+    def yield_stress_pa(self) -> float:
+        """Pipe-body yield strength sigma_y (Pa): the one given, else the grade's."""
+        return self.yield_strength_pa or GRADE_YIELD_PSI[self.grade] * units.PSI_TO_PA
+
+    @property
     def yield_force_n(self) -> float:
-        """Pipe-body yield force sigma_y A (N): the yield strength given, else the grade's."""
-        sigma = self.yield_strength_pa or GRADE_YIELD_PSI[self.grade] * units.PSI_TO_PA
-        return sigma * self.area_m2
+        """Pipe-body yield force sigma_y A (N)."""
+        return self.yield_stress_pa * self.area_m2
+
+    @property
+    def polar_moment_m4(self) -> float:
+        """Polar second moment of the pipe body J = pi (OD^4 - ID^4) / 32 (m^4)."""
+        return math.pi * (self.od_m**4 - self.id_m**4) / 32
+
+    @property
+    def torsional_yield_n_m(self) -> float:
+        """Pipe-body torsional yield Q_y = (sigma_y / sqrt 3) J / (OD / 2) (N m): the torque at which the outer
+        fibre's shear reaches von Mises' shear yield (engineering.md §17.5)."""
+        return self.yield_stress_pa / math.sqrt(3.0) * self.polar_moment_m4 / (self.od_m / 2)
 
     @property
     def clearance_od_m(self) -> float:

@@ -39,6 +39,7 @@ from ..model.well import Survey
 from .buckling import SUMMARY_KEYS, BucklingLimits, buckling_limits, buckling_state, summarise
 from .discretise import Grid, contact_radius_per_node_m, discretise, node_friction
 from .statics import contact_force, helical_contact, helical_term, locked_up, march, node_tension
+from .torsion import BOOL_KEYS, TORSION_KEYS, summarise_torsion, torsion_limits
 
 MODES = ("pickup", "slackoff", "rotating", "sliding", "drilling", "reaming", "backreaming")
 DEFAULT_MODES = ("pickup", "slackoff", "rotating")
@@ -51,6 +52,10 @@ ROTATING = ("rotating", "drilling", "reaming", "backreaming")
 ON_BOTTOM = ("sliding", "drilling")
 """The modes on bottom: WOB `drilling.initial_wob_n` at the bit, moving at the ROP."""
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+LIMIT_KEYS = (*SUMMARY_KEYS, *TORSION_KEYS)
+"""The per-row limit scalars of a hook-load table (`HookLoadTable.buckling`): buckling and yield (§14), torsion
+and combined load (§17.5)."""
+LIMIT_BOOL_KEYS = ("yielded", *BOOL_KEYS)
 
 
 def check_modes(modes: Sequence[str]) -> tuple[str, ...]:
@@ -240,8 +245,9 @@ def helical_onset(case: Case, grid: Grid, mu: np.ndarray, limits: BucklingLimits
 @dataclass(frozen=True)
 class HookLoadTable:
     """Hook loads against bit depth, one row per (bit depth, mode, friction factor); profiles padded with NaN
-    (states with -1) to the deepest grid's N nodes. `buckling`: SUMMARY_KEYS -> (R,) each row's summary
-    (`numerics.buckling.summarise`). `onset`: the surface weight to helical buckling (`helical_onset`), keys
+    (states with -1) to the deepest grid's N nodes. `buckling`: SUMMARY_KEYS and TORSION_KEYS -> (R,) each row's
+    limit summary (`numerics.buckling.summarise`, `numerics.torsion.summarise_torsion`). `onset`: the surface
+    weight to helical buckling (`helical_onset`), keys
     friction, bit_depth_m, wob_n, hook_load_n, max_compression_ratio -> (K,) (empty unless asked for)."""
 
     mode: list[str]              # (R,)
@@ -272,10 +278,10 @@ class HookLoadTable:
                 "over_torque_limit": None if lim is None or np.isnan(t) else bool(t > lim)}
                for m, f, d, h, t in zip(self.mode, self.friction, self.bit_depth_m, self.hook_load_n, q)]
         for i, row in enumerate(out):
-            for k in SUMMARY_KEYS:
+            for k in LIMIT_KEYS:
                 if k in self.buckling:
                     v = self.buckling[k][i]
-                    row[k] = bool(v) if k == "yielded" else (None if np.isnan(v) else float(v))
+                    row[k] = bool(v) if k in LIMIT_BOOL_KEYS else (None if np.isnan(v) else float(v))
         return out
 
     def onset_rows(self) -> list[dict]:
@@ -303,7 +309,7 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
         check_bit_depth(case, depth)
     out: dict[str, list] = {k: [] for k in ("mode", "friction", "depth", "hook", "top", "md", "t", "fn", "fs",
                                              "fh", "fy", "state", "q", "q_top")}
-    bk: dict[str, list] = {k: [] for k in SUMMARY_KEYS}
+    bk: dict[str, list] = {k: [] for k in LIMIT_KEYS}
     on: dict[str, list] = {k: [] for k in ("friction", "bit_depth_m", "wob_n", "hook_load_n",
                                            "max_compression_ratio")}
     for k, depth in enumerate(depths):
@@ -316,8 +322,11 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
         lc = load_cases(c, grid, [m for m, _ in combos], mu)
         states = buckling_state(lc.tension_n, lim)
         summ = summarise(lc.tension_n, lim, states=states)
+        tors = summarise_torsion(lc.tension_n, lc.torque_n_m, torsion_limits(c, grid))
         for key in SUMMARY_KEYS:
             bk[key].extend(np.asarray(getattr(summ, key)).tolist())
+        for key in TORSION_KEYS:
+            bk[key].extend(np.asarray(getattr(tors, key)).tolist())
         if onset:
             for f in frictions:
                 wob, hook, r = helical_onset(c, grid, own if f is None else np.full(grid.n_nodes, float(f)), lim)
@@ -353,7 +362,8 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
                          tension_n=pad(out["t"]), normal_force_n_per_m=pad(out["fn"]),
                          sinusoidal_critical_n=pad(out["fs"]), helical_critical_n=pad(out["fh"]),
                          yield_force_n=pad(out["fy"]), buckling_state=pad(out["state"], -1, np.int8),
-                         buckling={k: np.array(v, dtype=bool if k == "yielded" else float) for k, v in bk.items()},
+                         buckling={k: np.array(v, dtype=bool if k in LIMIT_BOOL_KEYS else float)
+                                   for k, v in bk.items()},
                          onset={k: np.array(v, dtype=float) for k, v in on.items()} if onset else {},
                          surface_torque_n_m=np.array(out["q_top"]), torque_n_m=pad(out["q"]),
                          torque_limit_n_m=case.drilling.top_drive_torque_limit_n_m)

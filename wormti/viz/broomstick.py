@@ -1,10 +1,12 @@
-"""The broomstick chart (engineering.md §13): hook load against bit depth, depth downward as engineers draw it."""
+"""The broomstick chart (engineering.md §13, §17): hook load and surface torque against bit depth, depth downward
+as engineers draw it."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..io.tdstore import TDStore
+from ..numerics.loadcases import ROTATING
 from ..units import display_unit
 from .canvas import PlotError, pyplot
 
@@ -13,51 +15,78 @@ MODE_COLORS = {"pickup": "tab:red", "slackoff": "tab:blue", "rotating": "tab:gre
 STYLES = ("-", "--", "-.", ":")
 
 
-def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si"):
-    """One line per (mode, friction factor[, label]) of hook load against bit depth (increasing downward), in
-    `units` (si: kN and m; field: klbf and ft); measured points as markers in their mode's colour (with
-    residuals after a calibration); the surface weight to helical buckling, when the store holds it
-    (`wormti td --helical-onset`), a black line per friction factor in that factor's line style. Returns
-    (figure, the data behind it, SI)."""
+QUANTITIES = ("hook-load", "torque")
+"""What a broomstick draws against bit depth: the hook load (engineering.md §13.3) or the surface torque (§17)."""
+
+
+def broomstick_plot(store: TDStore, title: str | None = None, units: str = "si", quantity: str = "hook-load"):
+    """One line per (mode, friction factor[, label]) of hook load or surface torque (`quantity`, QUANTITIES; "both":
+    two panels side by side when a mode turns, else the hook load alone) against bit depth (increasing downward),
+    in `units` (si: kN, kN m and m; field: klbf, kft lbf and ft); measured points as markers in their mode's colour
+    (with residuals after a calibration); on the hook-load panel the surface weight to helical buckling, when the
+    store holds it (`wormti td --helical-onset`), a black line per friction factor in that factor's line style.
+    The torque panel draws the turning modes only (the others have none). Returns (figure, the data behind it,
+    SI)."""
     plt = pyplot()
-    (fu, ff), (lu, lf) = display_unit("N", units), display_unit("m", units)
+    d = store.data
+    if np.unique(d["bit_depth_m"]).size < 2 and not store.has_measured:
+        raise PlotError("a broomstick needs hook loads at several bit depths; rerun `wormti td` with --depths "
+                        "START:STOP:STEP")
+    if quantity not in (*QUANTITIES, "both"):
+        raise PlotError(f"broomstick quantity {quantity!r}: choose one of {', '.join(QUANTITIES)}")
+    turning = "surface_torque_n_m" in d and any(m in ROTATING for m in store.strings["mode"])
+    if quantity == "torque" and not turning:
+        raise PlotError("the store holds no torque of a turning mode; rerun `wormti td` with --mode rotating (or "
+                        "drilling, reaming, backreaming)")
+    panels = ("hook-load", "torque") if quantity == "both" and turning else \
+        ("hook-load",) if quantity == "both" else (quantity,)
+    fig, axes = plt.subplots(1, len(panels), figsize=(7 * len(panels), 7), squeeze=False)
+    data: dict = {"mode": np.array(store.strings["mode"], dtype=object), "friction": d["friction"],
+                  "label": np.array(store.strings.get("label", [""] * len(d["friction"])), dtype=object),
+                  "bit_depth_m": d["bit_depth_m"]}
+    for ax, q in zip(axes[0], panels):
+        _panel(ax, store, q, units, data)
+    name = store.attrs.get("case_name", "case")
+    axes[0][0].set_title(title or f"broomstick — {name}", fontsize=10)
+    fig.tight_layout()
+    return fig, data
+
+
+def _panel(ax, store: TDStore, quantity: str, units: str, data: dict) -> None:
+    """One panel: `quantity` (QUANTITIES) of every (mode, friction, label) line against bit depth; adds its data."""
+    key, si_unit, what_axis = {"hook-load": ("hook_load_n", "N", "hook load"),
+                               "torque": ("surface_torque_n_m", "N m", "surface torque")}[quantity]
+    (vu, vf), (lu, lf) = display_unit(si_unit, units), display_unit("m", units)
     d = store.data
     modes = store.strings["mode"]
     labels = store.strings.get("label", [""] * len(modes))
     fr = d["friction"]
-    if np.unique(d["bit_depth_m"]).size < 2 and not store.has_measured:
-        raise PlotError("a broomstick needs hook loads at several bit depths; rerun `wormti td` with --depths "
-                        "START:STOP:STEP")
-    fig, ax = plt.subplots(figsize=(7, 7))
     fr_values = sorted({float(f) for f in fr if not np.isnan(f)})
-    lines = {}
+    lines: dict = {}
     for i, (m, lab) in enumerate(zip(modes, labels)):
-        # rotating off bottom takes no axial friction: one line whatever the friction factor
-        f = "none" if m == "rotating" else "case" if np.isnan(fr[i]) else float(fr[i])
+        if quantity == "torque" and m not in ROTATING:
+            continue  # no rotation, no torque
+        # rotating off bottom takes no axial friction: one hook-load line whatever the friction factor
+        f = "none" if m == "rotating" and quantity == "hook-load" else "case" if np.isnan(fr[i]) else float(fr[i])
         lines.setdefault((m, f, lab), {}).setdefault(float(d["bit_depth_m"][i]), i)
     for (m, f, lab), idx in lines.items():
         idx = np.array(list(idx.values()))
         idx = idx[np.argsort(d["bit_depth_m"][idx])]
         style = "-" if isinstance(f, str) or lab else STYLES[fr_values.index(f) % len(STYLES)]
         what = {"case": "case friction", "none": "no axial friction"}[f] if isinstance(f, str) else f"mu = {f:g}"
-        text = f"{m}, " + (lab if lab else what)
-        ax.plot(d["hook_load_n"][idx] * ff, d["bit_depth_m"][idx] * lf, style, color=MODE_COLORS.get(m, "k"),
-                lw=2.2 if lab else 1.3, marker="o" if idx.size == 1 else None, label=text)
-    data = {"mode": np.array(modes, dtype=object), "friction": fr, "label": np.array(labels, dtype=object),
-            "bit_depth_m": d["bit_depth_m"], "hook_load_n": d["hook_load_n"]}
-    n_onset = _onset_lines(ax, d, fr_values, ff, lf, data) if "onset_bit_depth_m" in d and \
-        np.size(d["onset_bit_depth_m"]) else 0
-    if store.has_measured:
-        _measured_points(ax, store, ff, lf, data)
+        ax.plot(d[key][idx] * vf, d["bit_depth_m"][idx] * lf, style, color=MODE_COLORS.get(m, "k"),
+                lw=2.2 if lab else 1.3, marker="o" if idx.size == 1 else None, label=f"{m}, " + (lab or what))
+    data[key] = d[key]
+    n_onset = 0
+    if quantity == "hook-load" and "onset_bit_depth_m" in d and np.size(d["onset_bit_depth_m"]):
+        n_onset = _onset_lines(ax, d, fr_values, vf, lf, data)
+    n_meas = _measured_points(ax, store, key, vf, lf, data) if store.has_measured else 0
     ax.invert_yaxis()
-    ax.set_xlabel(f"hook load ({fu})")
+    ax.set_xlabel(f"{what_axis} ({vu})")
     ax.set_ylabel(f"bit depth, measured ({lu})")
     ax.grid(alpha=0.3)
-    ax.set_title(title or f"broomstick — {store.attrs.get('case_name', 'case')}", fontsize=10)
-    n = len(lines) + n_onset + (len(set(store.strings.get("measured_mode", []))) if store.has_measured else 0)
+    n = len(lines) + n_onset + n_meas
     ax.legend(fontsize=7 if n > 6 else 8, loc="best")
-    fig.tight_layout()
-    return fig, data
 
 
 def _onset_lines(ax, d: dict, fr_values: list[float], ff: float, lf: float, data: dict) -> int:
@@ -79,15 +108,23 @@ def _onset_lines(ax, d: dict, fr_values: list[float], ff: float, lf: float, data
     return n
 
 
-def _measured_points(ax, store: TDStore, ff: float, lf: float, data: dict) -> None:
-    """The measured points as markers in their mode's colour; adds their data (with residuals after a calibration)."""
+def _measured_points(ax, store: TDStore, key: str, ff: float, lf: float, data: dict) -> int:
+    """The measured points of `key` (hook_load_n, surface_torque_n_m: the store's `measured_<key>`, skipped when
+    absent) as markers in their mode's colour; adds their data (with residuals after a calibration); returns the
+    number of modes drawn."""
     d = store.data
+    if f"measured_{key}" not in d:
+        return 0
     mm = np.array(store.strings["measured_mode"])
+    vals = np.asarray(d[f"measured_{key}"], dtype=float)
+    drawn = 0
     for m in dict.fromkeys(mm.tolist()):
-        sel = mm == m
-        ax.plot(d["measured_hook_load_n"][sel] * ff, d["measured_md_m"][sel] * lf, "x", ms=6,
-                color=MODE_COLORS.get(m, "k"), label=f"{m}, measured")
-    data.update({"measured_mode": mm.astype(object), "measured_md_m": d["measured_md_m"],
-                 "measured_hook_load_n": d["measured_hook_load_n"]})
-    if "measured_residual_n" in d:
+        sel = (mm == m) & np.isfinite(vals)
+        if sel.any():
+            ax.plot(vals[sel] * ff, d["measured_md_m"][sel] * lf, "x", ms=6, color=MODE_COLORS.get(m, "k"),
+                    label=f"{m}, measured")
+            drawn += 1
+    data.update({"measured_mode": mm.astype(object), "measured_md_m": d["measured_md_m"], f"measured_{key}": vals})
+    if key == "hook_load_n" and "measured_residual_n" in d:
         data["measured_residual_n"] = d["measured_residual_n"]
+    return drawn

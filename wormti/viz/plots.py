@@ -10,15 +10,18 @@ from pathlib import Path
 from .. import analysis as an
 from ..io.results import OPT_FORMAT, file_format, open_optimization
 from ..io.tdstore import is_td, open_td
+from .broomstick import QUANTITIES as BROOMSTICK_QUANTITIES
 from .broomstick import broomstick_plot
 from .canvas import PlotError
 from .optimization import optimization_plot
-from .profile import profile_plot
+from .profile import PROFILE, profile_plot
 from .sweep import sweep_plot
 from .well import well_plot
 from .wob import wob_plot
 
 KINDS = ("wob", "profile", "sweep", "optimization", "well", "broomstick")
+QUANTITIES = {"profile": tuple(PROFILE), "broomstick": BROOMSTICK_QUANTITIES}
+"""The quantities a kind draws (`--quantity`), its default first."""
 RESULTS_KINDS = ("wob", "profile", "sweep", "well")
 """The kinds drawn from a results file or sweep store (wob, profile and well also from an optimisation
 record's runs)."""
@@ -26,9 +29,10 @@ record's runs)."""
 
 @dataclass(frozen=True)
 class PlotOptions:
-    """The options of the kinds that take some (profile: quantity, window; sweep: x, y, hue, heatmap)."""
+    """The options of the kinds that take some (profile, broomstick: quantity (None: the kind's first in
+    QUANTITIES); profile: window; sweep: x, y, hue, heatmap)."""
 
-    quantity: str = "velocity"
+    quantity: str | None = None
     window: bool = True
     x: str | None = None
     y: str = "wob_mean_n"
@@ -63,8 +67,14 @@ def draw(kind: str, path: str | Path, selects: Sequence[str] = (), units: str = 
     """(Figure, data) of plot `kind` from the file at `path` (checked by `check_source` first), the instances
     matching `selects` (KEY=VALUE, `analysis.select_instances`), axes in the unit system `units`."""
     check_source(kind, path, selects)
+    quantity = options.quantity
+    if kind in QUANTITIES:
+        quantity = quantity or QUANTITIES[kind][0]
+        if quantity not in QUANTITIES[kind]:
+            raise PlotError(f"--quantity {quantity!r} does not apply to {kind} plots: choose one of "
+                            f"{', '.join(QUANTITIES[kind])}")
     if kind == "broomstick":
-        return broomstick_plot(open_td(path), units=units)
+        return broomstick_plot(open_td(path), units=units, quantity=quantity)
     if kind == "optimization":
         tables, attrs, runs = open_optimization(path)
         return optimization_plot(tables, attrs, runs, units=units)
@@ -78,7 +88,7 @@ def draw(kind: str, path: str | Path, selects: Sequence[str] = (), units: str = 
     if kind == "wob":
         return wob_plot(res, inst, units=units)
     if kind == "profile":
-        return profile_plot(res, inst, options.quantity, window=options.window, units=units)
+        return profile_plot(res, inst, quantity, window=options.window, units=units)
     if kind == "well":
         return well_plot(res, inst, units=units)
     return sweep_plot(res, options.y, options.x, options.hue, options.heatmap, inst, units=units)
