@@ -74,6 +74,9 @@ def _friction_mc(text: str) -> tuple[int, float, float]:
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of --friction-mc.")
 @click.option("--planned-td", default=None, metavar="LENGTH", help="Planned TD: the probability of reaching it.")
 @click.option("--no-tools", is_flag=True, help="Only the reach without tools (quasi-static, no engine run).")
+@click.option("--rotating", is_flag=True,
+              help="Also the rotating reach: rotating on bottom (the drilling load case) within the top-drive "
+                   "torque limit, make-up torques and combined yield (quasi-static, no engine run).")
 @click.option("--plot", default=None, type=click.Path(dir_okay=False),
               help="Figure of the reach distributions with and without tools (.png, .svg, .pdf).")
 @click.option("-o", "--output", default=None, type=click.Path(dir_okay=False),
@@ -85,13 +88,15 @@ def _friction_mc(text: str) -> tuple[int, float, float]:
 @json_option
 @handles_errors
 def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candidates, max_steps, friction_mc, mc_file,
-          frictions, seed, planned_td, no_tools, plot, output, dry_run, engine, arch, threads, unit_system, as_json):
+          frictions, seed, planned_td, no_tools, rotating, plot, output, dry_run, engine, arch, threads, unit_system,
+          as_json):
     """The reach of CASE_FILE (default: the built-in case): the deepest bit depth at which sliding with the
     target WOB still needs a hook load >= the minimum, with no helical lockup or yield (engineering.md §14).
 
     Without tools: the sliding march (quasi-static). With the case's tools: dynamic runs in the sliding
     protocol at the minimum hook load, the candidate depths of each search step in one batch; reach = the
     deepest depth whose window-mean WOB reaches the target. Tools keep their distances above the bit.
+    --rotating: also the deepest depth the string can be rotated on bottom (engineering.md §14.6).
     """
     from wormti.limits import ReachRequest, draws_of, plan_text
     from wormti.limits.reach import reach as search
@@ -107,12 +112,12 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
     draws = draws_of(case, frictions, _friction_mc(friction_mc) if friction_mc else None, mc_file, seed)
     _check_outputs(plot, output)
     if dry_run:
-        _echo(plan_text(draws, req, _length_shown(unit_system), tools=not no_tools), {"dry_run": True}, "plan",
-              as_json)
+        _echo(plan_text(draws, req, _length_shown(unit_system), tools=not no_tools, rotating=rotating),
+              {"dry_run": True}, "plan", as_json)
         return
     with progress_bar(max_steps, "reach", enabled=not as_json, unit="search step") as update:
         res = search(draws, req, tools=not no_tools, engine=engine, arch=arch, threads=threads,
-                     progress=lambda k, n, note: update(k, n, note))
+                     progress=lambda k, n, note: update(k, n, note), rotating=rotating)
     out = res.summary()
     files = {}
     if plot is not None:

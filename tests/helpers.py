@@ -18,6 +18,17 @@ NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")
 """The `--set` overrides that switch the tools off."""
 
 
+REACH_LATERAL = [  # a short lateral: vertical to 300 m, 10 deg/30 m to horizontal, two earthworm shakers above the bit
+    'well.profile="build"', "well.td_m=1500", "well.kickoff_m=300", "well.build_rate_deg_per_30m=10",
+    "well.landing_inc_deg=90", 'drilling.initial_state="sliding"', "drilling.initial_wob_n=5000",
+    'tools.arrangement="earthworm"', "tools.shaker_above_bit_m=[150, 400]", "tools.frequency_hz=30",
+    "tools.pressure_amplitude_pa=2e6", "tools.start_s=0.2", "numerics.node_spacing_m=20", "numerics.time_step_s=2e-3",
+    "numerics.duration_s=3", "numerics.settle_s=1", "numerics.output_interval_s=0.02",
+]
+REACH_WOB = 5000.0
+"""The WOB target of the reach tests: the lateral's own `drilling.initial_wob_n`."""
+
+
 def paper_case(*sets: str):
     """The built-in default at the paper's start, full length, with extra `--set` overrides."""
     from wormti.model.casefile import load_case

@@ -36,6 +36,7 @@ from ..errors import InputError
 from ..model.case import Case
 from ..units import display_unit
 from .draws import Draws
+from .rotating import check_rotating, rotating_reach
 from .search import (
     ZERO_WOB_N,
     ProgressFn,
@@ -76,6 +77,9 @@ class ReachResult:
     draws: str = "one"                      # how the draws were made (`draws.DRAW_KINDS`)
     tools_asked: bool = True                # False: the reach with tools was not asked for
     case_has_tools: bool = False
+    rotating_reach_m: np.ndarray | None = None  # the rotating reach (engineering.md §14.6; None: not asked for)
+    limited_by_rotating: tuple[str, ...] = ()   # `rotating.ROTATING_LIMITED_BY`
+    rotating_surface_torque_n_m: np.ndarray | None = None  # the drilling march's surface torque at that reach
 
     @property
     def gain_m(self) -> np.ndarray:
@@ -85,17 +89,31 @@ class ReachResult:
     def tools_searched(self) -> bool:
         return self.tools_asked and self.case_has_tools
 
+    @property
+    def rotating_asked(self) -> bool:
+        return self.rotating_reach_m is not None
+
+    def _pick(self, x: np.ndarray) -> float:
+        """One number of per-draw values: the P50 of Monte-Carlo draws, else the first draw's."""
+        return float(np.median(x)) if self.draws == "monte_carlo" else float(x[0])
+
     def percentiles(self, planned_td_m: float | None = None) -> dict:
-        """P10 / P50 / P90 of both reaches and of the gain (m); with `planned_td_m`, P(reach >= it)."""
+        """P10 / P50 / P90 of both reaches, of the gain and (asked for) of the rotating reach (m); with
+        `planned_td_m`, P(reach >= it)."""
         out: dict = {}
-        for name, x in (("without_tools", self.reach_without_tools_m), ("with_tools", self.reach_with_tools_m),
-                        ("gain", self.gain_m)):
+        series = [("without_tools", self.reach_without_tools_m), ("with_tools", self.reach_with_tools_m),
+                  ("gain", self.gain_m)]
+        if self.rotating_asked:
+            series.append(("rotating", self.rotating_reach_m))
+        for name, x in series:
             p10, p50, p90 = np.percentile(x, [10, 50, 90])
             out[name] = {"p10_m": float(p10), "p50_m": float(p50), "p90_m": float(p90)}
         if planned_td_m is not None:
             out["planned_td_m"] = float(planned_td_m)
             out["p_reach_planned_td_without_tools"] = float(np.mean(self.reach_without_tools_m >= planned_td_m))
             out["p_reach_planned_td_with_tools"] = float(np.mean(self.reach_with_tools_m >= planned_td_m))
+            if self.rotating_asked:
+                out["p_reach_planned_td_rotating"] = float(np.mean(self.rotating_reach_m >= planned_td_m))
         return out
 
     def limited_by(self) -> tuple[str, ...]:
@@ -105,8 +123,8 @@ class ReachResult:
     def headline_m(self) -> tuple[float, float]:
         """(reach without, with tools) in m of one number each: the P50 of Monte-Carlo draws, else the first
         draw's; NaN with tools where they were not searched."""
-        pick = (lambda x: float(np.median(x))) if self.draws == "monte_carlo" else (lambda x: float(x[0]))
-        return pick(self.reach_without_tools_m), pick(self.reach_with_tools_m) if self.tools_searched else math.nan
+        return (self._pick(self.reach_without_tools_m),
+                self._pick(self.reach_with_tools_m) if self.tools_searched else math.nan)
 
     def summary(self) -> dict:
         """The result as one JSON-ready object (SI, the unit in each key; arrays for a list of frictions)."""
@@ -123,12 +141,18 @@ class ReachResult:
             "draws": len(self.reach_without_tools_m), "batches": self.batches, "instances": self.instances,
             "elapsed_s": self.elapsed_s,
         }
+        if self.rotating_asked:
+            out.update(rotating_reach_m=self._pick(self.rotating_reach_m),
+                       rotating_limited_by=_most_common(self.limited_by_rotating),
+                       rotating_surface_torque_n_m=self._pick(self.rotating_surface_torque_n_m))
         if self.draws != "one":
             out["draw"] = self.rows()
         if self.draws == "list":
             out.update({k: out["draw"][k] for k in ("reach_without_tools_m", "reach_with_tools_m", "gain_m")},
                        friction_dynamic=[float(mu) for mu in self.friction_dynamic], limited_by=list(self.limited_by()),
                        limited_by_without_tools=list(self.limited_by_without), capped=self.capped)
+            if self.rotating_asked:
+                out.update(rotating_reach_m=self.rotating_reach_m, rotating_limited_by=list(self.limited_by_rotating))
         elif self.draws == "monte_carlo":
             out["statistic"] = "P50 over the friction draws"
             out["percentiles"] = self._percentiles_searched()
@@ -136,14 +160,20 @@ class ReachResult:
             out["planned_td_m"] = req.planned_td_m
             out["reaches_planned_td_without_tools"] = bool(r0 >= req.planned_td_m)
             out["reaches_planned_td_with_tools"] = bool(r1 >= req.planned_td_m) if tools else None
+            if self.rotating_asked:
+                out["reaches_planned_td_rotating"] = bool(out["rotating_reach_m"] >= req.planned_td_m)
         return out
 
     def rows(self) -> dict:
-        """Every draw (M,): frictions, both reaches, limits, capped, gain."""
-        return {"friction_dynamic": self.friction_dynamic, "friction_static": self.friction_static,
-                "reach_without_tools_m": self.reach_without_tools_m, "reach_with_tools_m": self.reach_with_tools_m,
-                "limited_by_without_tools": list(self.limited_by_without),
-                "limited_by_with_tools": list(self.limited_by_with), "capped": self.capped, "gain_m": self.gain_m}
+        """Every draw (M,): frictions, both reaches, limits, capped, gain; the rotating reach where asked for."""
+        out = {"friction_dynamic": self.friction_dynamic, "friction_static": self.friction_static,
+               "reach_without_tools_m": self.reach_without_tools_m, "reach_with_tools_m": self.reach_with_tools_m,
+               "limited_by_without_tools": list(self.limited_by_without),
+               "limited_by_with_tools": list(self.limited_by_with), "capped": self.capped, "gain_m": self.gain_m}
+        if self.rotating_asked:
+            out.update(rotating_reach_m=self.rotating_reach_m, rotating_limited_by=list(self.limited_by_rotating),
+                       rotating_surface_torque_n_m=self.rotating_surface_torque_n_m)
+        return out
 
     def _percentiles_searched(self) -> dict:
         """`percentiles` at the planned TD, without the tools' entries where they were not searched."""
@@ -169,12 +199,17 @@ class ReachResult:
     def _table_lines(self, units: str) -> list[str]:
         """One row per friction of a list."""
         lu, lf = display_unit("m", units)
+        rot = self.rotating_asked
         out = [f"   mu_d   {'without tools (' + lu + ')':>20}   {'with tools (' + lu + ')':>18}   "
-               f"{'gain (' + lu + ')':>10}   limited by"]
-        for mu, a, b, lim, cap in zip(self.friction_dynamic, self.reach_without_tools_m, self.reach_with_tools_m,
-                                      self.limited_by(), self.capped):
+               f"{'gain (' + lu + ')':>10}   limited by"
+               + (f"   {'rotating (' + lu + ')':>16}   rotating limited by" if rot else "")]
+        m = len(self.friction_dynamic)
+        rr = self.rotating_reach_m if rot else np.full(m, np.nan)
+        rl = self.limited_by_rotating if rot else ("",) * m
+        for mu, a, b, lim, cap, c, clim in zip(self.friction_dynamic, self.reach_without_tools_m,
+                                               self.reach_with_tools_m, self.limited_by(), self.capped, rr, rl):
             out.append(f"   {float(mu):<6g} {_depth(a, lf, 20)}   {_depth(b, lf, 18)}   {_depth(b - a, lf, 10)}   "
-                       f"{lim}{' (capped)' if cap else ''}")
+                       f"{lim}{' (capped)' if cap else ''}" + (f"   {_depth(c, lf, 16)}   {clim}" if rot else ""))
         out.append(f"search        {self.batches} batches, {self.instances} instances, {self.elapsed_s:.0f} s")
         return out
 
@@ -196,22 +231,31 @@ class ReachResult:
             out.append(f"note          'none': not even the search's first depth ({self.search_range_m[0] * lf:.0f} "
                        f"{lu}) is reached ({s['limited_by_without_tools']}); give a shallower --depths START, a lower "
                        "--wob-target or a negative --min-hook-load (push from surface)")
+        if self.rotating_asked:
+            tu, tf = display_unit("N m", units)
+            q = s["rotating_surface_torque_n_m"]
+            at = f"; surface torque {q * tf:.1f} {tu} there" if math.isfinite(q) else ""
+            out.append(f"rotating      {what}{_depth(s['rotating_reach_m'], lf)} {lu}  (on bottom, limited by "
+                       f"{s['rotating_limited_by']}{at})")
         if not mc and td is not None:
             yes = {True: "reached", False: "not reached", None: "not searched"}
+            rot = f", {yes[s['reaches_planned_td_rotating']]} rotating" if self.rotating_asked else ""
             out.append(f"planned TD    {td * lf:.0f} {lu}: {yes[s['reaches_planned_td_without_tools']]} without "
-                       f"tools, {yes[s['reaches_planned_td_with_tools']]} with")
+                       f"tools, {yes[s['reaches_planned_td_with_tools']]} with{rot}")
         if mc:
             out += self._percentile_lines(s["percentiles"], lu, lf)
         return out
 
     def _percentile_lines(self, p: dict, lu: str, lf: float) -> list[str]:
-        names = (("without_tools", "without tools"), ("with_tools", "with tools"), ("gain", "gain"))
+        names = [("without_tools", "without tools"), ("with_tools", "with tools"), ("gain", "gain")]
+        names = names[:3 if self.tools_searched else 1] + ([("rotating", "rotating")] if self.rotating_asked else [])
         out = [f"{label:<13} P10 / P50 / P90 {p[key]['p10_m'] * lf:.0f} / {p[key]['p50_m'] * lf:.0f} / "
-               f"{p[key]['p90_m'] * lf:.0f} {lu}" for key, label in names[:3 if self.tools_searched else 1]]
+               f"{p[key]['p90_m'] * lf:.0f} {lu}" for key, label in names]
         if self.request.planned_td_m is not None:
             with_ = f", {p['p_reach_planned_td_with_tools']:.2f} with" if self.tools_searched else ""
+            rot = f", {p['p_reach_planned_td_rotating']:.2f} rotating" if self.rotating_asked else ""
             out.append(f"planned TD    {self.request.planned_td_m * lf:.0f} {lu}: P(reach) "
-                       f"{p['p_reach_planned_td_without_tools']:.2f} without tools{with_}")
+                       f"{p['p_reach_planned_td_without_tools']:.2f} without tools{with_}{rot}")
         return out
 
 
@@ -248,14 +292,16 @@ def _cases_of(cases: Case | Sequence[Case] | Draws) -> Draws:
 
 
 def reach(cases: Case | Sequence[Case] | Draws, request: ReachRequest, tools: bool = True, engine: str = "taichi",
-          arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None) -> ReachResult:
+          arch: str = "cpu", threads: int | None = None, progress: ProgressFn | None = None,
+          rotating: bool = False) -> ReachResult:
     """The reach of `cases` (one, one per friction draw, or `draws.Draws`) without the tools and, with `tools` and
-    a case that has them, with them."""
+    a case that has them, with them; with `rotating`, also the rotating reach (engineering.md §14.6)."""
     draws = _cases_of(cases)
     cases = list(draws.cases)
     if not cases:
         raise InputError("no case to search")
     t0 = time.perf_counter()
+    rot = rotating_reach(cases, request) if rotating else (None, (), None)  # cheap, and refuses rpm 0 first
     c0 = cases[0]
     searched = tools and c0.tools.active
     rng = search_range_m(c0, request, searched)
@@ -276,15 +322,20 @@ def reach(cases: Case | Sequence[Case] | Draws, request: ReachRequest, tools: bo
         capped=capped, search_range_m=rng, tolerance_m=tolerance_m(c0, request),
         batches=sum(len(s["batches"]) for s in steps), instances=sum(s["instances"] for s in steps),
         elapsed_s=time.perf_counter() - t0, steps=tuple(steps), request=request, case_name=c0.name,
-        draws=draws.kind, tools_asked=tools, case_has_tools=c0.tools.active)
+        draws=draws.kind, tools_asked=tools, case_has_tools=c0.tools.active, rotating_reach_m=rot[0],
+        limited_by_rotating=rot[1], rotating_surface_torque_n_m=rot[2])
 
 
 def plan_text(cases: Sequence[Case] | Draws, request: ReachRequest,
-              length: Callable[[float], str] = lambda m: f"{m:g} m", tools: bool = True) -> list[str]:
+              length: Callable[[float], str] = lambda m: f"{m:g} m", tools: bool = True,
+              rotating: bool = False) -> list[str]:
     """The planned search, one line each (for --dry-run): range, tolerance, steps and instances per step.
-    `length(m)`: a length as shown (the CLI's display units); `tools` False: the reach with tools not asked for."""
+    `length(m)`: a length as shown (the CLI's display units); `tools` False: the reach with tools not asked for;
+    `rotating`: the rotating reach's search too."""
     cases = list(_cases_of(cases).cases)
     c0 = cases[0]
+    if rotating:
+        check_rotating(c0)
     searched = tools and c0.tools.active
     start, stop = search_range_m(c0, request, searched)
     tol = tolerance_m(c0, request)
@@ -301,4 +352,18 @@ def plan_text(cases: Sequence[Case] | Draws, request: ReachRequest,
         lines.append("tools      --no-tools: the reach with tools is not searched")
     else:
         lines.append("tools      none in the case: the reach with tools is not searched")
+    if rotating:
+        lines.append(_rotating_plan(c0, len(cases)))
     return lines
+
+
+def _rotating_plan(case: Case, draws: int) -> str:
+    """The rotating reach's plan in one line: the march, the scan and the limits that apply."""
+    dr = case.drilling
+    limits = [f"top drive {dr.top_drive_torque_limit_n_m:g} N m"] if dr.top_drive_torque_limit_n_m else []
+    if any(s.make_up_torque_n_m is not None for s in case.string.sections):
+        limits.append("make-up torque")
+    limits += ["combined yield", "helical lockup", "hook load"]
+    return (f"rotating   the drilling march (the WOB target on bottom, {dr.torque_on_bit_n_m:g} N m on the bit, "
+            f"{dr.rpm:g} rpm): a scan of {scan_depths(draws)} depths (one march of all draws each), then per draw "
+            f"the interpolated root of the binding limit checked at +-tol/2 (no engine); limits: {', '.join(limits)}")
