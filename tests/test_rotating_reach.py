@@ -154,3 +154,18 @@ def test_cli_rotating_without_rpm_is_one_line(dry):
                                    f"800:{TD:g}", "--no-tools", "--rotating", *dry])
     assert res.exit_code == 2
     assert "drilling.rpm" in res.output and len(res.output.strip().splitlines()) == 1
+
+
+def test_rotating_beside_the_reach_with_tools():
+    """--rotating leaves the sliding searches as they are (without and with the tools) and adds the rotating
+    reach, which here lies deeper than both (rotation takes the axial friction off)."""
+    case, _ = load_case(None, LATERAL)
+    req = ReachRequest(wob_target_n=WOB, start_m=800, stop_m=TD)
+    plain = reach(case, req, engine="reference")
+    both = reach(case, req, engine="reference", rotating=True)
+    s, p = both.summary(), plain.summary()
+    assert {k: s[k] for k in ("reach_without_tools_m", "reach_with_tools_m")} == \
+        {k: p[k] for k in ("reach_without_tools_m", "reach_with_tools_m")}
+    assert "rotating_reach_m" not in p
+    assert s["rotating_reach_m"] > s["reach_with_tools_m"] > s["reach_without_tools_m"]
+    assert any(x.startswith("rotating ") for x in both.lines())
