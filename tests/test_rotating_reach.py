@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from helpers import REACH_LATERAL as LATERAL
 from helpers import REACH_WOB as WOB
 
-from wormti.limits import ReachRequest, friction_draws, rotating_reach, von_mises_outer_fibre_pa
+from wormti.limits import ReachRequest, draws_of, friction_draws, rotating_reach, von_mises_outer_fibre_pa
 from wormti.limits.reach import reach
 from wormti.model.casefile import load_case
 from wormti.numerics.loadcases import hook_load_table
@@ -169,3 +169,14 @@ def test_rotating_beside_the_reach_with_tools():
     assert "rotating_reach_m" not in p
     assert s["rotating_reach_m"] > s["reach_with_tools_m"] > s["reach_without_tools_m"]
     assert any(x.startswith("rotating ") for x in both.lines())
+
+
+def test_friction_list_gives_a_rotating_column():
+    """--friction MU...: one row per friction, the rotating reach and its limit in their own columns and lists."""
+    case = lateral("drilling.top_drive_torque_limit_n_m=12000", yield_strength_pa=1e12)
+    res = reach(draws_of(case, (0.2, 0.3)), REQ, tools=False, rotating=True)
+    s = res.summary()
+    assert len(s["rotating_reach_m"]) == 2 and s["rotating_limited_by"] == ["top_drive_torque"] * 2
+    assert s["rotating_reach_m"][0] > s["rotating_reach_m"][1]  # more friction, more torque per metre
+    lines = res.lines("field")
+    assert "rotating (ft)" in lines[1] and all("top_drive_torque" in x for x in lines[2:4])
