@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from helpers import REACH_LATERAL as LATERAL
 from helpers import REACH_WOB as WOB
 
-from wormti.limits import ReachRequest, draws_of, friction_draws, rotating_reach, von_mises_outer_fibre_pa
+from wormti.limits import ReachRequest, draws_of, friction_draws, rotating_reach
 from wormti.limits.reach import reach
 from wormti.model.casefile import load_case
 from wormti.numerics.loadcases import hook_load_table
@@ -43,6 +43,15 @@ def drilling(case, depth):
     t = hook_load_table(case, ("drilling",), (None,), [depth])
     keep = np.isfinite(t.md_m[0])
     return float(t.surface_torque_n_m[0]), t.tension_n[0][keep], t.torque_n_m[0][keep]
+
+
+def von_mises_outer_fibre_pa(tension_n, torque_n_m, od_m, id_m):
+    """The spec's combined stress written out independently of the library (`numerics.torsion.von_mises_ratio`,
+    which the reach uses, is the same quantity divided by the yield strength): the check's own yardstick."""
+    area = math.pi / 4 * (od_m**2 - id_m**2)
+    polar = math.pi / 32 * (od_m**4 - id_m**4)
+    shear = np.asarray(torque_n_m, dtype=float) * od_m / (2 * polar)
+    return np.sqrt((np.asarray(tension_n, dtype=float) / area) ** 2 + 3 * shear**2)
 
 
 def test_von_mises_hand_numbers():

@@ -12,10 +12,10 @@ from .depth import case_at_depth, grids_at, with_friction
 from .draws import Draws, draws_of, friction_draws, monte_carlo_cases, read_monte_carlo
 from .march import Stacked, march_locked, sliding_hook_load_n
 from .reach import LIMITED_BY, ReachResult, plan_text
-from .rotating import ROTATING_LIMITED_BY, rotating_margins, rotating_reach, von_mises_outer_fibre_pa
+from .rotating import ROTATING_LIMITED_BY, rotating_margins, rotating_reach
 from .search import ReachRequest, dynamic_reach, quasi_static_reach, scan_depths, scan_rows
 
 __all__ = ["LIMITED_BY", "ROTATING_LIMITED_BY", "Draws", "ReachRequest", "ReachResult", "Stacked", "case_at_depth",
            "draws_of", "dynamic_reach", "friction_draws", "grids_at", "march_locked", "monte_carlo_cases",
            "plan_text", "quasi_static_reach", "read_monte_carlo", "rotating_margins", "rotating_reach",
-           "scan_depths", "scan_rows", "sliding_hook_load_n", "von_mises_outer_fibre_pa", "with_friction"]
+           "scan_depths", "scan_rows", "sliding_hook_load_n", "with_friction"]

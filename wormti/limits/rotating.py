@@ -21,6 +21,7 @@ from ..errors import InputError
 from ..model.case import Case
 from ..numerics.discretise import discretise, node_friction
 from ..numerics.loadcases import load_cases
+from ..numerics.torsion import torsion_limits, von_mises_ratio
 from .depth import case_at_depth
 from .search import ReachRequest, _qs_bracket, scan_depths, search_range_m, tolerance_m
 
@@ -29,39 +30,6 @@ ROTATING_LIMITED_BY = ("top_drive_torque", "make_up_torque", "combined_yield", "
 """Why the rotating reach ends there: the surface torque reached `drilling.top_drive_torque_limit_n_m`, a node's
 torque its section's `make_up_torque_n_m`, the von Mises stress of a node the yield strength, the march locked up
 (helical contact), the hook load fell below the minimum, or the search range ended (a lower bound)."""
-
-
-def von_mises_outer_fibre_pa(tension_n: np.ndarray, torque_n_m: np.ndarray, od_m: np.ndarray,
-                             id_m: np.ndarray) -> np.ndarray:
-    """Combined stress on the pipe body's outer fibre (Pa), same shape as the inputs:
-    `sqrt((T / A)^2 + 3 (Q OD / (2 J))^2)`, `A = pi (OD^2 - ID^2) / 4`, `J = pi (OD^4 - ID^4) / 32`.
-
-    Written here for the rotating reach; the torsional limits of `wormti td` are getting the same per-node
-    formula in a numerics module, and the two should become one once both have landed."""
-    od, idm = np.asarray(od_m, dtype=float), np.asarray(id_m, dtype=float)
-    area = math.pi / 4 * (od**2 - idm**2)
-    polar = math.pi / 32 * (od**4 - idm**4)
-    shear = np.asarray(torque_n_m, dtype=float) * od / (2 * polar)
-    return np.sqrt((np.asarray(tension_n, dtype=float) / area) ** 2 + 3 * shear**2)
-
-
-def _section_ratios(case: Case, s_m: np.ndarray, tension_n: np.ndarray, torque_n_m: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """(B,) max over nodes of sigma_vm / Y and of |Q| / make-up torque (0 where no section gives one); a node on a
-    section boundary is checked against both sections. `s_m` (N,), `tension_n`, `torque_n_m` (B, N)."""
-    b = tension_n.shape[0]
-    yld, mut = np.zeros(b), np.zeros(b)
-    for top, bottom, sec in case.string.boundaries_m(case.length_m):
-        inside = (s_m >= top - 1e-9) & (s_m <= bottom + 1e-9)
-        if not inside.any():
-            continue
-        t, q = tension_n[:, inside], torque_n_m[:, inside]
-        sigma = von_mises_outer_fibre_pa(t, q, sec.od_m, sec.id_m)
-        yld = np.maximum(yld, np.max(sigma, axis=1) / (sec.yield_force_n / sec.area_m2))
-        if sec.make_up_torque_n_m is not None:
-            with np.errstate(divide="ignore"):  # a make-up torque of 0: any torque is over it
-                mut = np.maximum(mut, np.max(np.abs(q), axis=1) / sec.make_up_torque_n_m)
-    return yld, mut
 
 
 def rotating_margins(cases: Sequence[Case], depth_m: float, wob_n: float, min_hook_load_n: float
@@ -75,7 +43,9 @@ def rotating_margins(cases: Sequence[Case], depth_m: float, wob_n: float, min_ho
     mu = np.stack([node_friction(dataclasses.replace(c0, friction=c.friction), grid).mu_d for c in cases])
     with np.errstate(invalid="ignore", over="ignore"):
         lc = load_cases(c0, grid, ["drilling"] * len(cases), mu)
-        yld, mut = _section_ratios(c0, grid.s_m, lc.tension_n, lc.torque_n_m)
+        lim = torsion_limits(c0, grid)  # per node, the weaker section's at a boundary
+        yld = np.max(von_mises_ratio(lc.tension_n, lc.torque_n_m, lim), axis=1)
+        mut = np.max(np.abs(lc.torque_n_m) / lim.make_up_torque_n_m, axis=1)
     limit = c0.drilling.top_drive_torque_limit_n_m
     out = []
     for i in range(len(cases)):
