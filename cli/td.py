@@ -48,6 +48,12 @@ POINT_COLUMNS = (Column("mode", "mode", width=10, align="<"),
                  Column("model", "modelled_n", ".1f", 10, unit="N"),
                  Column("residual", "residual_n", ".2f", 13, unit="N"))
 """The measured points of `wormti td calibrate` with the model's hook load and the residual."""
+TORQUE_POINT_COLUMNS = (Column("mode", "mode", width=10, align="<"),
+                        Column("bit depth", "bit_depth_m", ".1f", 13, unit="m", gap=1),
+                        Column("torque", "measured_torque_n_m", ".1f", 14, unit="N m"),
+                        Column("model", "modelled_torque_n_m", ".1f", 10, unit="N m"),
+                        Column("residual", "torque_residual_n_m", ".2f", 13, unit="N m"))
+"""The measured torques of `wormti td calibrate` with the model's surface torque and the residual."""
 
 
 class TdGroup(click.Group):
@@ -165,7 +171,7 @@ def _onset_lines(r, unit_system: str) -> list:
 @click.option("--per-hole-kind", is_flag=True, help="Fit cased and open hole apart (needs [[well.hole]] with both).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
               help="Write the calibrated case here (TOML): the slack-off (else sliding, pick-up) friction factor as "
-                   "the dynamic coefficient.")
+                   "the dynamic coefficient, the one fitted to torques as friction.rotating.")
 @click.option("--store", type=click.Path(dir_okay=False), default=None,
               help="Also write the fitted lines, measured points and residuals as a torque-and-drag store (HDF5).")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
@@ -175,7 +181,9 @@ def _onset_lines(r, unit_system: str) -> list:
 @handles_errors
 def calibrate(case_file, measured_csv, sets, per_hole_kind, output, store, plot, unit_system, as_json):
     """Fit the friction factor per load case of CASE_FILE to the hook loads of MEASURED_CSV (least squares),
-    with the residual of every point and the RMS error."""
+    with the residual of every point and the RMS error; and, where MEASURED_CSV has a surface-torque column
+    (surface_torque_n_m|_knm|_kft_lbf, optional rpm), the rotating friction factor to its torques
+    (written as friction.rotating)."""
     from wormti.analysis.tnd import calibrate_case
     from wormti.io.files import check_writable
     from wormti.io.measured import read_measured_csv
@@ -192,5 +200,7 @@ def calibrate(case_file, measured_csv, sets, per_hole_kind, output, store, plot,
     if plot is not None:
         _figure(r.store, Path(plot), unit_system)
     show(as_json, lambda: r.to_json(store, plot), lambda: [
-        *r.summary(unit_system), *table_lines(POINT_COLUMNS, r.points(), unit_system), *r.written(),
+        *r.summary(unit_system), *table_lines(POINT_COLUMNS, r.points(), unit_system),
+        *(table_lines(TORQUE_POINT_COLUMNS, r.torque_points(), unit_system) if r.torque_points() else []),
+        *r.written(),
         *output_lines(store=store, figure=plot)])

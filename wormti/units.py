@@ -47,6 +47,8 @@ TO_SI: dict[str, Conversion] = {
     "m": Conversion("m", 1.0), "ft": Conversion("m", FT_TO_M),
     "N": Conversion("N", 1.0), "kN": Conversion("N", 1e3), "klbf": Conversion("N", 1e3 * LBF_TO_N),
     "deg": Conversion("rad", DEG_TO_RAD), "deg/30m": Conversion("rad/m", DEG_TO_RAD, 30.0),
+    "N m": Conversion("N m", 1.0), "kN m": Conversion("N m", 1e3),
+    "kft lbf": Conversion("N m", 1e3 * FT_TO_M * LBF_TO_N),
 }
 """The one table of the fixed conversions at the edges: a file's unit -> its SI one (angles to radians, which the
 model holds: a key in `deg` fills a field in `rad`). Quantity strings go through pint (`quantity`)."""

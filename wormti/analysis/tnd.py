@@ -5,6 +5,10 @@ Calibration: for each mode with friction (pickup, slackoff, sliding) find `mu` (
 `per_hole_kind`) minimising `sum (hook_model(md_i; mu) - hook_measured_i)^2` over that mode's points, each
 model value the load-case march with the string tripped to the point's bit depth. Rotating off bottom has no
 axial friction: its points get residuals only (they check the string's buoyed weight and the block weight).
+
+From torque (engineering.md §17.6): the measured surface torques of the rotating modes fit one rotating
+friction factor (or one per hole kind) the same way, each model torque the march of the point's mode at its
+bit depth and rotary speed; the other rotating modes' hook loads are then modelled at that factor.
 """
 
 from __future__ import annotations
@@ -27,7 +31,17 @@ from ..io.tdstore import TDStore, write_td
 from ..model.case import Case
 from ..model.casefile import build_case, case_hash, resolve, resolved_toml
 from ..numerics.discretise import discretise, node_friction
-from ..numerics.loadcases import DEFAULT_MODES, HookLoadTable, check_bit_depth, hook_load_table, load_cases, trip
+from ..numerics.loadcases import (
+    DEFAULT_MODES,
+    ROTATING,
+    RPM_TO_RAD_S,
+    HookLoadTable,
+    check_bit_depth,
+    hook_load_table,
+    load_cases,
+    motion,
+    trip,
+)
 from ..units import display_unit
 
 FRICTION_MODES = ("pickup", "slackoff", "sliding")
@@ -35,8 +49,10 @@ FRICTION_MODES = ("pickup", "slackoff", "sliding")
 
 
 def td_store(table: HookLoadTable, attrs: dict[str, Any], measured: Measured | None = None,
-             labels: Sequence[str] | None = None, residual_n: np.ndarray | None = None) -> TDStore:
-    """A `TDStore` of `table` (and the measured points, with their residuals after a calibration)."""
+             labels: Sequence[str] | None = None, residual_n: np.ndarray | None = None,
+             torque_residual_n_m: np.ndarray | None = None) -> TDStore:
+    """A `TDStore` of `table` (and the measured points, torques included, with their residuals after a
+    calibration)."""
     data = {"friction": table.friction, "bit_depth_m": table.bit_depth_m, "hook_load_n": table.hook_load_n,
             "top_tension_n": table.top_tension_n, "md_m": table.md_m, "tension_n": table.tension_n,
             "normal_force_n_per_m": table.normal_force_n_per_m}
@@ -54,6 +70,10 @@ def td_store(table: HookLoadTable, attrs: dict[str, Any], measured: Measured | N
         data["measured_hook_load_n"] = measured.hook_load_n
         if residual_n is not None:
             data["measured_residual_n"] = residual_n
+        if measured.surface_torque_n_m is not None:
+            data["measured_surface_torque_n_m"] = measured.surface_torque_n_m
+            if torque_residual_n_m is not None:
+                data["measured_torque_residual_n_m"] = torque_residual_n_m
         strings["measured_mode"] = list(measured.mode)
     return TDStore(data, strings, dict(attrs))
 
@@ -62,7 +82,9 @@ def td_store(table: HookLoadTable, attrs: dict[str, Any], measured: Measured | N
 class Calibration:
     """Fitted friction factors and the fit's quality. `friction[mode]`: {"all": mu} or {"cased": .., "open": ..}
     (None for rotating); `std_error[mode]` alike (from the Jacobian at the optimum); residuals (P,) in N,
-    model minus measured, in the order of the measured points."""
+    model minus measured, in the order of the measured points. From torque (None without measured torques):
+    `torque_friction` {"all": mu} or {"cased", "open"}, the rotating friction factor, its `torque_std_error`,
+    the model's torques and residuals (P,) in N m (NaN at the points without a torque), their RMS."""
 
     friction: dict[str, dict[str, float] | None]
     std_error: dict[str, dict[str, float] | None]
@@ -72,6 +94,12 @@ class Calibration:
     rms_total_n: float
     per_hole_kind: bool
     points: dict[str, int] = field(default_factory=dict)
+    torque_friction: dict[str, float] | None = None
+    torque_std_error: dict[str, float] | None = None
+    modelled_torque_n_m: np.ndarray | None = None
+    torque_residual_n_m: np.ndarray | None = None
+    torque_rms_n_m: float | None = None
+    torque_points: int = 0
 
 
 class _Depth:
@@ -86,6 +114,23 @@ class _Depth:
         """Hook loads (K,) of `mode` for K pairs of friction factors, in one batched march."""
         mu = self.cased[None, :] * mu_cased[:, None] + (1.0 - self.cased[None, :]) * mu_open[:, None]
         return load_cases(self.case, self.grid, (mode,) * mu.shape[0], mu).hook_load_n
+
+    def turning_hook(self, mode: str, omega: float, mu: tuple[float, float] | None) -> float:
+        """The hook load of rotating `mode` turning at `omega` (rad/s), friction factors (cased, open) `mu`
+        (None: the case's own)."""
+        nodes = None if mu is None else self.cased * mu[0] + (1.0 - self.cased) * mu[1]
+        move = [(motion(self.case, mode)[0], omega)]
+        return float(load_cases(self.case, self.grid, (mode,), nodes, move).hook_load_n[0])
+
+    def torques(self, modes: Sequence[str], omegas: Sequence[float], mu_cased: np.ndarray,
+                mu_open: np.ndarray) -> np.ndarray:
+        """Surface torques (K, P) of P points (their modes, rotations in rad/s) for K pairs of friction factors,
+        in one batched march."""
+        mu = self.cased[None, :] * mu_cased[:, None] + (1.0 - self.cased[None, :]) * mu_open[:, None]
+        k, p = mu.shape[0], len(modes)
+        moves = [(motion(self.case, m)[0], om) for m, om in zip(modes, omegas)] * k
+        rows = np.repeat(mu, p, axis=0)  # row k * P + i: parameter vector k, point i
+        return load_cases(self.case, self.grid, list(modes) * k, rows, moves).surface_torque_n_m.reshape(k, p)
 
 
 DIFF_STEP = 1e-6
@@ -134,17 +179,57 @@ def _fit(model: Callable[[np.ndarray], np.ndarray], meas: np.ndarray, k: int):
     return fit.x, hooks, se
 
 
+def _omegas(case: Case, measured: Measured, sel: np.ndarray, check: bool = True) -> np.ndarray:
+    """The rotation (rad/s) of the points `sel`: the row's rpm, else the case's `drilling.rpm`; `check`:
+    InputError when that is none (a torque point)."""
+    rpm = np.full(sel.size, np.nan) if measured.rpm is None else measured.rpm[sel]
+    rpm = np.where(np.isnan(rpm), case.drilling.rpm, rpm)
+    if check and np.any(rpm <= 0):
+        i = int(sel[np.flatnonzero(rpm <= 0)[0]])
+        raise InputError(f"measured point {i + 1} ({measured.mode[i]} at {measured.md_m[i]:g} m) has a torque but "
+                         f"no rotation (drilling.rpm = {case.drilling.rpm:g}); give its rpm in an rpm column or set "
+                         "drilling.rpm > 0")
+    return rpm * RPM_TO_RAD_S
+
+
+def _torque_fit(case: Case, measured: Measured, depths: dict[float, _Depth], names: tuple[str, ...]):
+    """The rotating friction factors fitted to the measured torques -> (factors, standard errors, modelled
+    torques (P,), NaN off the torque points), or None without torques."""
+    sel = measured.torque_points
+    if sel.size == 0:
+        return None
+    omegas = _omegas(case, measured, sel)
+    md, modes, meas = measured.md_m[sel], [measured.mode[i] for i in sel], measured.surface_torque_n_m[sel]
+    at_depth = {d: np.flatnonzero(md == d) for d in np.unique(md).tolist()}
+
+    def model(xs):
+        """Surface torques (K, torque points) for K parameter vectors: every depth marched once for all K."""
+        xs = np.atleast_2d(np.asarray(xs, dtype=float))
+        mc, mo = (xs[:, 0], xs[:, 1]) if len(names) == 2 else (xs[:, 0], xs[:, 0])
+        out = np.empty((xs.shape[0], sel.size))
+        for d, idx in at_depth.items():
+            out[:, idx] = depths[d].torques([modes[i] for i in idx], omegas[idx], mc, mo)
+        return out
+
+    x, fitted, se = _fit(model, meas, len(names))
+    modelled = np.full(measured.md_m.size, np.nan)
+    modelled[sel] = fitted
+    return {n: float(v) for n, v in zip(names, x)}, {n: float(v) for n, v in zip(names, se)}, modelled
+
+
 def calibrate(case: Case, measured: Measured, per_hole_kind: bool = False) -> Calibration:
-    """Least-squares friction factor per mode of `measured` (scipy.optimize.least_squares, bounds 0..2)."""
+    """Least-squares friction factor per mode of `measured` (scipy.optimize.least_squares, bounds 0..2), and the
+    rotating friction factor from its torques where it has them."""
     _check_points(case, measured, per_hole_kind)
     depths = {float(d): _Depth(case, float(d)) for d in np.unique(measured.md_m)}
+    names = ("cased", "open") if per_hole_kind else ("all",)
+    tq = _torque_fit(case, measured, depths, names)
     modes = np.array(measured.mode)
     modelled = np.full(measured.md_m.size, np.nan)
     friction: dict[str, dict[str, float] | None] = {}
     std: dict[str, dict[str, float] | None] = {}
     rms: dict[str, float] = {}
     points: dict[str, int] = {}
-    names = ("cased", "open") if per_hole_kind else ("all",)
     for mode in dict.fromkeys(measured.mode):
         sel = np.flatnonzero(modes == mode)
         md, meas = measured.md_m[sel], measured.hook_load_n[sel]
@@ -157,8 +242,10 @@ def calibrate(case: Case, measured: Measured, per_hole_kind: bool = False) -> Ca
             at = {d: depths[d].hooks(mode, mc, mo) for d in sorted(set(md.tolist()))}
             return np.stack([at[d] for d in md.tolist()], axis=1)
 
-        if mode not in FRICTION_MODES:
-            modelled[sel] = model([0.0, 0.0])[0]
+        if mode not in FRICTION_MODES:  # turning: at the rotating factor fitted to the torques, else the case's
+            mu = None if tq is None else (tq[0][names[0]], tq[0][names[-1]])
+            modelled[sel] = [depths[float(d)].turning_hook(mode, om, mu)
+                             for d, om in zip(md, _omegas(case, measured, sel, check=False))]
             friction[mode] = std[mode] = None
         else:
             x, modelled[sel], se = _fit(model, meas, len(names))
@@ -166,9 +253,15 @@ def calibrate(case: Case, measured: Measured, per_hole_kind: bool = False) -> Ca
             std[mode] = {n: float(v) for n, v in zip(names, se)}
         rms[mode] = float(math.sqrt(np.mean((modelled[sel] - meas)**2)))
     residual = modelled - measured.hook_load_n
+    torque: dict[str, Any] = {}
+    if tq is not None:
+        t_res = tq[2] - measured.surface_torque_n_m
+        torque = {"torque_friction": tq[0], "torque_std_error": tq[1], "modelled_torque_n_m": tq[2],
+                  "torque_residual_n_m": t_res, "torque_rms_n_m": float(math.sqrt(np.nanmean(t_res**2))),
+                  "torque_points": int(measured.torque_points.size)}
     return Calibration(friction=friction, std_error=std, modelled_n=modelled, residual_n=residual, rms_n=rms,
                        rms_total_n=float(math.sqrt(np.mean(residual**2))), per_hole_kind=per_hole_kind,
-                       points=points)
+                       points=points, **torque)
 
 
 WRITE_BACK_ORDER = ("sliding", "slackoff", "pickup")
@@ -176,16 +269,36 @@ WRITE_BACK_ORDER = ("sliding", "slackoff", "pickup")
 string down, so slack-off (or sliding) first."""
 
 
-def calibrated_raw(res: dict[str, Any], cal: Calibration) -> tuple[dict[str, Any], str]:
+def _with_rotating(raw: dict[str, Any], cal: Calibration) -> dict[str, Any]:
+    """`raw` with the rotating friction fitted to the torques written in (`friction.rotating`, or each hole
+    section's `friction_rotating` by kind), if there is one."""
+    fit = cal.torque_friction
+    if fit is None:
+        return raw
+    if not cal.per_hole_kind:
+        raw["friction"]["rotating"] = round(fit["all"], 6)
+        for h in raw["well"].get("hole", []):  # the fitted value holds everywhere
+            h.pop("friction_rotating", None)
+    else:
+        for h in raw["well"]["hole"]:
+            h["friction_rotating"] = round(fit["cased" if h["cased"] else "open"], 6)
+    return raw
+
+
+def calibrated_raw(res: dict[str, Any], cal: Calibration) -> tuple[dict[str, Any], str | None]:
     """The resolved case dict with the fitted friction written in (`[friction].dynamic`, or each hole section's
-    `friction_dynamic` by kind), and the mode it came from. A static coefficient below the new dynamic one is
-    raised to it (dynamic <= static)."""
+    `friction_dynamic` by kind; the torque fit's as `friction.rotating`, or `friction_rotating` by kind), and
+    the mode the dynamic coefficient came from (None: only a torque fit). A static coefficient below the new
+    dynamic one is raised to it (dynamic <= static)."""
     mode = next((m for m in WRITE_BACK_ORDER if cal.friction.get(m)), None)
+    if mode is None and cal.torque_friction is None:
+        raise InputError("calibration: no pickup, slackoff or sliding points and no torques, so no friction factor "
+                         "to write back")
+    out = _with_rotating(copy.deepcopy(res), cal)
     if mode is None:
-        raise InputError("calibration: no pickup, slackoff or sliding points, so no friction factor to write back")
+        return out, None
     fit = cal.friction[mode]
     assert fit is not None
-    out = copy.deepcopy(res)
     fr = out["friction"]
     if not cal.per_hole_kind:
         fr["dynamic"] = round(fit["all"], 6)
@@ -266,52 +379,76 @@ def hook_loads(case: Case, res: dict[str, Any], modes: Sequence[str] = (), frict
 @dataclass(frozen=True)
 class CaseCalibration:
     """A calibration of a case against measured hook loads (`calibrate_case`): the fit, the calibrated case
-    written (if any) and the store of fitted lines (if asked for)."""
+    written (if any) and the store of fitted lines (if asked for); the torque fit's, where measured, in `fit`."""
 
     case_name: str
     source: str                          # where the measured points came from
     measured: Measured
     fit: Calibration
     calibrated_case: str | None = None   # the calibrated case file written
-    written_mode: str | None = None      # the mode whose friction it took
+    written_mode: str | None = None      # the mode whose friction it took as the dynamic coefficient
     store: TDStore | None = None         # the fitted lines, measured points and residuals
 
     def points(self) -> list[dict[str, Any]]:
-        """One dict per measured point (SI): mode, bit depth, measured and modelled hook load, residual."""
+        """One dict per measured point (SI): mode, bit depth, measured and modelled hook load, residual, and
+        the measured and modelled surface torque and its residual (None without a measured torque)."""
         m, c = self.measured, self.fit
+        nan = np.full(m.md_m.size, np.nan)
+        tq = [nan if a is None else a for a in (m.surface_torque_n_m, c.modelled_torque_n_m, c.torque_residual_n_m)]
         return [{"mode": mode, "bit_depth_m": float(d), "measured_n": float(h), "modelled_n": float(x),
-                 "residual_n": float(r)}
-                for mode, d, h, x, r in zip(m.mode, m.md_m, m.hook_load_n, c.modelled_n, c.residual_n)]
+                 "residual_n": float(r), **{k: None if np.isnan(v) else float(v) for k, v in zip(
+                     ("measured_torque_n_m", "modelled_torque_n_m", "torque_residual_n_m"), (q, qx, qr))}}
+                for mode, d, h, x, r, q, qx, qr in zip(m.mode, m.md_m, m.hook_load_n, c.modelled_n, c.residual_n,
+                                                       *tq)]
+
+    def torque_points(self) -> list[dict[str, Any]]:
+        """The points of `points` with a measured torque."""
+        return [p for p in self.points() if p["measured_torque_n_m"] is not None]
 
     def to_json(self, store: str | Path | None = None, figure: str | Path | None = None) -> dict[str, Any]:
         """The JSON object of `wormti td calibrate --json` (SI)."""
         c = self.fit
         return {"case": self.case_name, "per_hole_kind": c.per_hole_kind, "friction": c.friction,
-                "std_error": c.std_error, "rms_n": c.rms_n, "rms_total_n": c.rms_total_n, "points": self.points(),
+                "std_error": c.std_error, "rms_n": c.rms_n, "rms_total_n": c.rms_total_n,
+                "torque": None if c.torque_friction is None else {
+                    "friction": c.torque_friction, "std_error": c.torque_std_error, "rms_n_m": c.torque_rms_n_m,
+                    "points": c.torque_points, "key": "friction.rotating"}, "points": self.points(),
                 "calibrated_case": self.calibrated_case, "written_mode": self.written_mode, "store": store,
                 "figure": figure}
 
     def summary(self, unit_system: str = "si") -> list[tuple[str, str]]:
-        """(label, text) lines: the case, each mode's fitted friction (+- its standard error) and RMS error, and
-        the RMS error over all points, forces in the display units."""
+        """(label, text) lines: the case, each mode's fitted friction (+- its standard error) and RMS error, the
+        RMS error over all points, and the rotating friction from torque, in the display units."""
         (fu, ff), _ = _units(unit_system)
         c = self.fit
         out = [("case", f"{self.case_name}: {self.measured.md_m.size} measured points from {self.source}")]
         for mode, fit in c.friction.items():
             rms = f"RMS {c.rms_n[mode] * ff:.2f} {fu} over {c.points[mode]} points"
             if fit is None:
-                out.append((mode, f"no axial friction off bottom; {rms}"))
+                why = "no axial friction off bottom" if mode == "rotating" else (
+                    "hook load at the rotating friction" + (" fitted to the torques" if c.torque_friction else ""))
+                out.append((mode, f"{why}; {rms}"))
                 continue
             se = c.std_error[mode]
             out.append((mode, "friction " + ", ".join(f"{k} {v:.4f} +- {se[k]:.4f}" for k, v in fit.items())
                         + f"; {rms}"))
-        return out + [("RMS error", f"{c.rms_total_n * ff:.2f} {fu} (all points)")]
+        out.append(("RMS error", f"{c.rms_total_n * ff:.2f} {fu} (all points)"))
+        if c.torque_friction is not None:
+            qu, qf = display_unit("N m", unit_system)
+            se = c.torque_std_error
+            out.append(("torque", "rotating friction " + ", ".join(f"{k} {v:.4f} +- {se[k]:.4f}"
+                                                                   for k, v in c.torque_friction.items())
+                        + f"; RMS {c.torque_rms_n_m * qf:.2f} {qu} over {c.torque_points} torques"))
+        return out
 
     def written(self) -> list[tuple[str, str]]:
         """The (label, text) line of the calibrated case written, if one was."""
         if self.calibrated_case is None:
             return []
-        return [("calibrated", f"{self.calibrated_case}  ({self.written_mode} friction as the dynamic coefficient)")]
+        took = [f"{self.written_mode} friction as the dynamic coefficient"] if self.written_mode else []
+        if self.fit.torque_friction is not None:
+            took.append("the torque fit as friction.rotating")
+        return [("calibrated", f"{self.calibrated_case}  ({'; '.join(took)})")]
 
 
 def calibrate_case(case: Case, res: dict[str, Any], measured: Measured, per_hole_kind: bool = False,
@@ -331,35 +468,48 @@ def calibrate_case(case: Case, res: dict[str, Any], measured: Measured, per_hole
                            mode, store)
 
 
-def write_calibrated(path: str | Path, res: dict[str, Any], cal: Calibration, source: str = "") -> str:
+def write_calibrated(path: str | Path, res: dict[str, Any], cal: Calibration, source: str = "") -> str | None:
     """Write the calibrated case (`calibrated_raw`) to `path` (TOML, atomically; checked to build first) and
-    return the mode whose friction it took."""
+    return the mode whose friction it took as the dynamic coefficient (None: only the torque fit)."""
     raw, mode = calibrated_raw(res, cal)
     build_case(resolve(raw))  # valid before it is written
+    took = [f"the {mode} friction factor as the dynamic coefficient"] if mode else []
+    if cal.torque_friction is not None:
+        took.append("the friction factor fitted to the torques as friction.rotating")
     with atomic_path(path) as tmp:
-        tmp.write_text(f"# calibrated by `wormti td calibrate` from {source}: the {mode} friction factor as the "
-                       "dynamic coefficient\n" + resolved_toml(raw))
+        tmp.write_text(f"# calibrated by `wormti td calibrate` from {source}: {'; '.join(took)}\n"
+                       + resolved_toml(raw))
     return mode
 
 
 def fitted_store(case: Case, res: dict[str, Any], measured: Measured, cal: Calibration) -> TDStore:
-    """The fitted hook-load line of every mode (the model's where the mode has no friction) at the measured
-    depths and TD, with the measured points and residuals, as one torque-and-drag store."""
+    """The fitted hook-load line of every mode (the model's where the mode has no friction; a rotating mode's at
+    the rotating friction fitted to the torques, with its fitted torques) at the measured depths and TD, with
+    the measured points, torques and residuals, as one torque-and-drag store."""
     depths = np.unique(np.r_[measured.md_m, case.length_m])
     depths = depths[depths >= case.numerics.node_spacing_m]
     tables, labels = [], []
+    tq = cal.torque_friction
     for mode, fit in cal.friction.items():
-        if fit is None:
+        if fit is None and tq is not None and mode in ROTATING:
+            if not cal.per_hole_kind:
+                t, lab = hook_load_table(case, (mode,), (tq["all"],), depths), f"fitted torque mu = {tq['all']:.3f}"
+            else:
+                only = dataclasses.replace(cal, friction={})  # so the case takes the torque fit only
+                t = hook_load_table(build_case(resolve(calibrated_raw(res, only)[0])), (mode,), (None,), depths)
+                lab = f"fitted torque cased {tq['cased']:.3f}, open {tq['open']:.3f}"
+        elif fit is None:
             t, lab = hook_load_table(case, (mode,), (None,), depths), "model"
         elif not cal.per_hole_kind:
             t, lab = hook_load_table(case, (mode,), (fit["all"],), depths), f"fitted mu = {fit['all']:.3f}"
         else:
-            only = dataclasses.replace(cal, friction={mode: fit})  # so the case takes this mode's friction
+            only = dataclasses.replace(cal, friction={mode: fit}, torque_friction=None)  # this mode's friction only
             t = hook_load_table(build_case(resolve(calibrated_raw(res, only)[0])), (mode,), (None,), depths)
             lab = f"fitted cased {fit['cased']:.3f}, open {fit['open']:.3f}"
         tables.append(t)
         labels += [lab] * len(t.mode)
-    return td_store(concat_tables(tables), td_attrs(case, res), measured, labels, cal.residual_n)
+    return td_store(concat_tables(tables), td_attrs(case, res), measured, labels, cal.residual_n,
+                    cal.torque_residual_n_m)
 
 
 def _stacked(parts: Sequence[np.ndarray], width: int, fill: float = np.nan) -> np.ndarray:

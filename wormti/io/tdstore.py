@@ -53,6 +53,9 @@ TD_SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "measured_md_m": (("point",), "m", "measured point: bit depth"),
     "measured_hook_load_n": (("point",), "N", "measured point: hook load"),
     "measured_residual_n": (("point",), "N", "measured point: model minus measured hook load (calibration)"),
+    "measured_surface_torque_n_m": (("point",), "N m", "measured point: surface torque (NaN: none measured)"),
+    "measured_torque_residual_n_m": (("point",), "N m",
+                                     "measured point: model minus measured surface torque (calibration; NaN: none)"),
 }
 INT_DATASETS = ("buckling_state", "yielded")
 STRINGS = {"mode": ("row", "load case (pickup, slackoff, rotating, sliding, drilling, reaming, backreaming)"),

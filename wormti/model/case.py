@@ -15,6 +15,8 @@ NORMAL_FORCE_SIGNS = ("physical", "seed")
 BUCKLING_CONTACTS = ("none", "helical")
 """`friction.buckling_contact`: "helical" adds Mitchell's helical contact force where the compression exceeds the
 helical limit (engineering.md §14)."""
+ROTATING_FRICTION_MAX = 2.0
+"""Upper bound of `friction.rotating` (and of the calibration's fit): no drilling friction factor comes near it."""
 BIT_BCS = ("unilateral", "dirichlet")
 INITIAL_STATES = ("static_limit", "sliding")
 """Starting protocols (engineering.md §11): the paper's impending slack-off, or steady sliding at the ROP."""
@@ -45,8 +47,14 @@ class Friction:
     law: str = "stick_slip"
     normal_force_sign: str = "physical"
     buckling_contact: str = "none"
+    rotating: float | None = None
+    """The friction factor of the rotating load cases (rotating, drilling, reaming, backreaming; engineering.md
+    §17.6), in place of the hole sections' dynamic coefficient; None: theirs."""
 
     def __post_init__(self) -> None:
+        if self.rotating is not None and not (0.0 <= self.rotating <= ROTATING_FRICTION_MAX):
+            raise InputError(f"friction.rotating must be from 0 to {ROTATING_FRICTION_MAX:g} (got {self.rotating:g}); "
+                             "or omit it to use the dynamic coefficient")
         if not (self.static >= 0 and self.dynamic >= 0):
             raise InputError("friction.static and friction.dynamic must be >= 0")
         if self.dynamic > self.static:
@@ -200,6 +208,13 @@ class Case:
         f = self.friction
         return (f.static if sec.friction_static is None else sec.friction_static,
                 f.dynamic if sec.friction_dynamic is None else sec.friction_dynamic)
+
+    def hole_rotating_friction(self, sec) -> float:
+        """The friction factor of the rotating load cases in hole section `sec` (engineering.md §17.6): its
+        `friction_rotating`, else `friction.rotating`, else its dynamic coefficient."""
+        if sec.friction_rotating is not None:
+            return sec.friction_rotating
+        return self.hole_friction(sec)[1] if self.friction.rotating is None else self.friction.rotating
 
     @property
     def length_m(self) -> float:

@@ -34,7 +34,7 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
              "landing_inc_deg": _NUM, "azimuth_deg": _NUM, "survey_csv": (str,)},
     "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM},
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,),
-                 "buckling_contact": (str,)},
+                 "buckling_contact": (str,), "rotating": _NUM},
     "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR,
                  "initial_state": (str,), "block_weight_n": _NUM, "torque_on_bit_n_m": _NUM, "rpm": _NUM,
                  "trip_speed_m_s": _NUM, "top_drive_torque_limit_n_m": _NUM},
@@ -50,7 +50,8 @@ SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "i
                                               "yield_strength_pa": _NUM, "tool_joint_od_m": _NUM,
                                               "make_up_torque_n_m": _NUM}
 HOLE_TYPES: dict[str, tuple[type, ...]] = {"bottom_md_m": _NUM, "diameter_m": _NUM, "cased": (bool,),
-                                           "friction_static": _NUM, "friction_dynamic": _NUM}
+                                           "friction_static": _NUM, "friction_dynamic": _NUM,
+                                           "friction_rotating": _NUM}
 """Keys of each `[[well.hole]]` table (engineering.md §13); those whose default is None are optional."""
 OPTIONAL_KEYS = {("drilling", "block_weight_n"), ("drilling", "torque_on_bit_n_m"), ("drilling", "rpm"),
                  ("drilling", "trip_speed_m_s")}

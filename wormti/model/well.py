@@ -112,14 +112,15 @@ def _pint(unit: str) -> str:
 @dataclass(frozen=True)
 class HoleSection:
     """One stretch of hole (engineering.md §13), from the previous section's bottom (or the surface) down to
-    `bottom_md_m` (None on the last: to TD). `friction_static` / `friction_dynamic` (None: `[friction]`'s)
-    override the coefficients in this stretch."""
+    `bottom_md_m` (None on the last: to TD). `friction_static` / `friction_dynamic` / `friction_rotating` (None:
+    `[friction]`'s) override the coefficients in this stretch."""
 
     diameter_m: float = 0.2159
     cased: bool = False
     bottom_md_m: float | None = None
     friction_static: float | None = None
     friction_dynamic: float | None = None
+    friction_rotating: float | None = None  # replaces friction.rotating here (engineering.md §17.6)
 
     def __post_init__(self) -> None:
         if not (self.diameter_m > 0):
@@ -131,6 +132,10 @@ class HoleSection:
             v = getattr(self, name)
             if v is not None and not (v >= 0):
                 raise InputError(f"well.hole.{name} must be >= 0 (got {v:g}); or omit it to use [friction]'s")
+        r = self.friction_rotating
+        if r is not None and not (0.0 <= r <= 2.0):
+            raise InputError(f"well.hole.friction_rotating must be from 0 to 2 (got {r:g}); or omit it to use "
+                             "[friction]'s")
 
 
 @dataclass(frozen=True)

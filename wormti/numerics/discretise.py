@@ -239,6 +239,27 @@ def node_friction(case: Case, grid: Grid) -> NodeFriction:
     return NodeFriction(mu_s, mu_d, cased)
 
 
+def node_rotating_friction(case: Case, grid: Grid) -> np.ndarray:
+    """(N,) the friction factor of each node in the rotating load cases (engineering.md §17.6): the hole
+    sections' `Case.hole_rotating_friction`, length-weighted over a control volume as `node_friction`; the
+    very same floats as `node_friction(...).mu_d` where no rotating factor is given."""
+    f = case.friction
+    if f.rotating is None and all(h.friction_rotating is None for h in case.well.hole):
+        return node_friction(case, grid).mu_d
+    if not case.well.hole:
+        return np.full(grid.n_nodes, f.rotating)
+    length = case.length_m
+    lo = np.clip(grid.s_m - grid.h_m / 2, 0.0, length)
+    hi = np.clip(grid.s_m + grid.h_m / 2, 0.0, length)
+    mu = np.zeros(grid.n_nodes)
+    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
+        mu += case.hole_rotating_friction(sec) * ln
+    mu /= hi - lo
+    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
+        mu[ln == hi - lo] = case.hole_rotating_friction(sec)  # a cell inside one section: its value exactly
+    return mu
+
+
 @dataclass(frozen=True)
 class ShakerTable:
     """Per-shaker arrays, shape (S,): where each end's force goes and the pulse that reaches it."""

@@ -12,8 +12,9 @@ rotation at the contact radius `r_c`): its axial part `mu N v/|w|` enters the te
 - `drilling`: as sliding, turning at `drilling.rpm`, `drilling.torque_on_bit_n_m` at the bit;
 - `reaming` / `backreaming`: running in / pulling out at the trip speed while turning, off bottom.
 
-The friction factor of a node is its hole section's dynamic coefficient (`node_friction(...).mu_d`) unless a
-value is given. The hook load is the top tension plus `drilling.block_weight_n` (positive = tension); torque is
+The friction factor of a node is its hole section's dynamic coefficient (`node_friction(...).mu_d`), in the
+rotating modes `friction.rotating` where set (`case_friction`, engineering.md §17.6), unless a value is given.
+The hook load is the top tension plus `drilling.block_weight_n` (positive = tension); torque is
 positive in the sense of rotation. NumPy only; the modes and friction factors of one bit depth share one
 batched march.
 
@@ -37,7 +38,7 @@ from ..model.drillstring import DrillString
 from ..model.tools import Tools
 from ..model.well import Survey
 from .buckling import SUMMARY_KEYS, BucklingLimits, buckling_limits, buckling_state, summarise
-from .discretise import Grid, contact_radius_per_node_m, discretise, node_friction
+from .discretise import Grid, contact_radius_per_node_m, discretise, node_friction, node_rotating_friction
 from .statics import contact_force, helical_contact, helical_term, locked_up, march, node_tension
 
 MODES = ("pickup", "slackoff", "rotating", "sliding", "drilling", "reaming", "backreaming")
@@ -76,6 +77,14 @@ def motion(case: Case, mode: str) -> tuple[float, float]:
     speed = dr.rop_m_s if mode in ON_BOTTOM else dr.trip_speed_m_s
     omega = dr.rpm * RPM_TO_RAD_S if mode in ROTATING else 0.0
     return DIRECTION[mode] * speed, omega
+
+
+def case_friction(case: Case, grid: Grid, modes: Sequence[str]) -> np.ndarray:
+    """(B, N) the case's own friction factor per node of each of `modes` (B,): the rotating modes'
+    (`node_rotating_friction`, `friction.rotating` where set) or the others' dynamic coefficient."""
+    dyn = node_friction(case, grid).mu_d
+    rot = node_rotating_friction(case, grid) if any(m in ROTATING for m in modes) else dyn
+    return np.stack([rot if m in ROTATING else dyn for m in modes]) if modes else np.zeros((0, grid.n_nodes))
 
 
 def friction_split(mode: str, v: float, omega: float, r_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,11 +137,11 @@ def torque_march(inc_n_m: np.ndarray, bit_n_m: np.ndarray) -> tuple[np.ndarray, 
 def load_cases(case: Case, grid: Grid, modes: Sequence[str], mu: np.ndarray | None = None,
                motions: Sequence[tuple[float, float]] | None = None) -> LoadCases:
     """March `modes` (B,) on `grid`, tension and torque; `mu` (B, N) or (N,) the friction factor per node (None:
-    each hole section's dynamic coefficient); `motions` (B,) (v m/s, omega rad/s) per row in place of the
+    the case's, `case_friction`); `motions` (B,) (v m/s, omega rad/s) per row in place of the
     case's (`motion`)."""
     modes = check_modes(modes)
     n = grid.n_nodes
-    mu_n = node_friction(case, grid).mu_d if mu is None else np.asarray(mu, dtype=float)
+    mu_n = case_friction(case, grid, modes) if mu is None else np.asarray(mu, dtype=float)
     mu_b = np.array(np.broadcast_to(mu_n, (len(modes), n)), dtype=float)
     r_c = contact_radius_per_node_m(case, grid)
     moves = [motion(case, m) for m in modes] if motions is None else list(motions)
@@ -312,7 +321,8 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
         lim = buckling_limits(c, grid)
         own = node_friction(c, grid).mu_d
         combos = [(m, f) for f in frictions for m in modes]
-        mu = np.stack([own if f is None else np.full(grid.n_nodes, float(f)) for _, f in combos])
+        case_mu = dict(zip(modes, case_friction(c, grid, modes)))
+        mu = np.stack([case_mu[m] if f is None else np.full(grid.n_nodes, float(f)) for m, f in combos])
         lc = load_cases(c, grid, [m for m, _ in combos], mu)
         states = buckling_state(lc.tension_n, lim)
         summ = summarise(lc.tension_n, lim, states=states)
