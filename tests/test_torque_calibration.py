@@ -210,3 +210,16 @@ def test_bad_torque_rows_are_one_line_errors(tmp_path, rows, sets, match):
                                  "-o", str(tmp_path / "cal.toml")])
     assert r.exit_code == 2 and match in r.output and len(r.output.strip().splitlines()) == 1, r.output
     assert not (tmp_path / "cal.toml").exists()
+
+
+def test_the_docs_torque_example():
+    """docs/td.md's example: docs/td/torque_calibration.csv on well_4200 gives the numbers the manual prints,
+    0.22 within three standard errors."""
+    from pathlib import Path
+
+    c, res = load_case("wormti_paper/data/cases/well_4200.toml")
+    r = calibrate_case(c, res, read_measured_csv("docs/td/torque_calibration.csv"), source="x")
+    mu, se = r.fit.torque_friction["all"], r.fit.torque_std_error["all"]
+    assert abs(mu - MU_ROT) < 3 * se
+    line = dict(r.summary("field"))["torque"]  # the manual wraps it: compare with single spaces
+    assert " ".join(line.split()) in " ".join(Path("docs/td.md").read_text().split())
