@@ -19,8 +19,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.case import Case
-from ..numerics.discretise import discretise, node_friction
-from ..numerics.loadcases import load_cases
+from ..numerics.discretise import discretise
+from ..numerics.loadcases import case_friction, load_cases
 from ..numerics.torsion import torsion_limits, von_mises_ratio
 from .depth import case_at_depth
 from .search import ReachRequest, _qs_bracket, scan_depths, search_range_m, tolerance_m
@@ -40,7 +40,9 @@ def rotating_margins(cases: Sequence[Case], depth_m: float, wob_n: float, min_ho
     c0 = case_at_depth(cases[0], depth_m, tools=False)
     c0 = dataclasses.replace(c0, drilling=dataclasses.replace(c0.drilling, initial_wob_n=float(wob_n)))
     grid = discretise(c0)
-    mu = np.stack([node_friction(dataclasses.replace(c0, friction=c.friction), grid).mu_d for c in cases])
+    # the turning modes' own friction: `friction.rotating` (calibrated from torque, §17.6) where the case sets it
+    mu = np.stack([case_friction(dataclasses.replace(c0, friction=c.friction), grid, ["drilling"])[0]
+                   for c in cases])
     with np.errstate(invalid="ignore", over="ignore"):
         lc = load_cases(c0, grid, ["drilling"] * len(cases), mu)
         lim = torsion_limits(c0, grid)  # per node, the weaker section's at a boundary
