@@ -167,6 +167,22 @@ def statics(case_file, sets, unit_system, as_json):
         click.echo(f"{grid.s_m[i] * lf:9.1f}   {st.node_tension_n[i] * ff:12.2f}   {fn[i] * cf:19.2f}   "
                    f"{grid.inc_rad[i] * RAD_TO_DEG:17.2f}")
     click.echo(buckling_line(p.buckling.row(), unit_system))
+    for row in p.rotating:
+        click.echo(torsion_line(row, unit_system))
+
+
+def torsion_line(row: dict, unit_system: str = "si") -> str:
+    """One line of a turning T&D row (`HookLoadTable.rows()`): hook load, surface torque, torsional limits."""
+    from wormti.units import display_unit
+
+    (fu, ff), (qu, qf) = display_unit("N", unit_system), display_unit("N m", unit_system)
+    q, h = row["surface_torque_n_m"], row["hook_load_n"]
+    torque = "locked up" if q is None else f"surface torque {q * qf:.2f} {qu}"
+    flags = [f for f, on in (("MAKE-UP TORQUE", row.get("make_up_torque_exceeded")),
+                             ("TOP DRIVE", row.get("over_torque_limit"))) if on]
+    return (f"{row['mode']:<17} turning: hook load {h * ff:.1f} {fu}, {torque}; max Q/Q_y "
+            f"{row['max_torsion_ratio']:.3f}, von Mises {row['max_von_mises_ratio']:.3f}"
+            f"{'; ' + ', '.join(flags) + ' EXCEEDED' if flags else ''}")
 
 
 def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") -> str:

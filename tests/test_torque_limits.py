@@ -227,3 +227,23 @@ def test_plot_broomstick_quantity_torque(td_run, tmp_path):
                         str(tmp_path / "p.h5")])
     none = runner.invoke(cli, ["plot", "broomstick", str(tmp_path / "p.h5"), "--quantity", "torque"])
     assert none.exit_code == 2 and "no torque of a turning mode" in none.output
+
+
+def test_statics_reports_the_turning_states_torque_and_limits():
+    """`wormti statics`: beside the (non-turning) initial state, the string turning off and on bottom at TD: the
+    rows of the T&D table itself (the same numbers, not a second computation), in the JSON and one line each."""
+    from click.testing import CliRunner
+
+    from wormti.model.casefile import load_case
+    from wormti.numerics.loadcases import hook_load_table
+    from wormti_cli.main import cli
+
+    r = CliRunner().invoke(cli, ["statics", "--json"])
+    assert r.exit_code == 0, r.output
+    got = json.loads(r.stdout)["rotating"]
+    want = hook_load_table(load_case(None)[0], ("rotating", "drilling")).rows()
+    assert [g["mode"] for g in got] == ["rotating", "drilling"]
+    assert [g["surface_torque_n_m"] for g in got] == [w["surface_torque_n_m"] for w in want]
+    assert all(g["surface_torque_n_m"] > 0 and g["max_von_mises_ratio"] > 0 for g in got)
+    text = CliRunner().invoke(cli, ["statics"]).stdout.splitlines()
+    assert [line.split()[0] for line in text[-2:]] == ["rotating", "drilling"] and "surface torque" in text[-1]

@@ -10,6 +10,7 @@ import numpy as np
 from ..model.case import Case
 from .buckling import BucklingLimits, BucklingSummary, buckling_limits, buckling_state, state_names, summarise
 from .discretise import Grid, discretise
+from .loadcases import hook_load_table
 from .statics import StaticState, solve_initial_state
 
 TABLE_ROWS = 12
@@ -27,6 +28,9 @@ class InitialProfile:
     limits: BucklingLimits
     states: np.ndarray
     buckling: BucklingSummary
+    rotating: tuple[dict, ...] = ()
+    """The string turning at `drilling.rpm` at TD (engineering.md §17): the `rotating` (off bottom) and `drilling`
+    (on bottom) rows of `loadcases.hook_load_table`, with their surface torque and torsional limits (§17.5)."""
 
     @property
     def protocol(self) -> str:
@@ -50,7 +54,7 @@ class InitialProfile:
             "md_m": self.grid.s_m, "tension_n": st.node_tension_n, "normal_force_n_per_m": self.normal_force_n_per_m,
             "sinusoidal_critical_n": lim.sinusoidal_critical_n, "helical_critical_n": lim.helical_critical_n,
             "buckling_state": state_names(self.states), "yield_force_n": lim.yield_force_n,
-            "buckling": self.buckling.row(),
+            "buckling": self.buckling.row(), "rotating": list(self.rotating),
         }
 
 
@@ -62,4 +66,9 @@ def initial_profile(case: Case) -> InitialProfile:
     lim = buckling_limits(case, grid)
     states = buckling_state(st.node_tension_n, lim)
     return InitialProfile(case=case, grid=grid, state=st, limits=lim, states=states,
-                          buckling=summarise(st.node_tension_n, lim, states=states))
+                          buckling=summarise(st.node_tension_n, lim, states=states),
+                          rotating=tuple(hook_load_table(case, ROTATING_STATES).rows()))
+
+
+ROTATING_STATES = ("rotating", "drilling")
+"""The turning states `statics` reports beside the initial one (which does not turn: the dynamics do not rotate)."""
