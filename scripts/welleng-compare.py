@@ -12,10 +12,10 @@ Then welleng's two-radius bug: its torque march zips the reversed intervals with
 strings of the same pipe, one with tool joints on the upper half, one on the lower half: welleng's torques swap,
 wormti's do not, and welleng with `self.radius[::-1]` in that zip agrees with wormti.
 
-Run with a Python that has welleng 0.30.0 and wormti's dependencies (welleng is no dependency of wormti):
-    python3 -m venv /tmp/wlvenv && /tmp/wlvenv/bin/pip install welleng==0.30.0 -e .
-    /tmp/wlvenv/bin/python scripts/welleng-compare.py
-or PYTHONPATH=. with a welleng venv that has wormti's requirements.
+welleng is no dependency of wormti: run it from the repository root with a venv of its own and wormti (and the
+project venv's packages) on the path:
+    python3 -m venv /tmp/wlvenv && /tmp/wlvenv/bin/pip install welleng==0.30.0
+    PYTHONPATH=.:$(echo .venv/lib/python3*/site-packages) /tmp/wlvenv/bin/python scripts/welleng-compare.py
 """
 
 from __future__ import annotations
