@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import InputError
-from ..model.case import Case, Fluid, n_elements
+from ..model.case import FRICTION_LAWS, Case, Fluid, n_elements
 from ..model.tools import PULSE_SHAPES, Tools
 from .buckling import buckling_limits
 from .discretise import (
@@ -27,7 +27,8 @@ from .discretise import (
 )
 from .statics import StaticState, initial_velocity_m_s, solve_initial_state
 
-LAWS = {"stick_slip": 0, "seed_literal": 1}
+LAWS = {name: i for i, name in enumerate(FRICTION_LAWS)}
+"""The kernels' law template value of each friction law (`model.case.FRICTION_LAWS`, in its order)."""
 STICK_TOLERANCE = 1e-9
 """Relative tolerance of the stick test |Q| <= mu_s N (1 + tol): the initial state sits exactly on the limit."""
 
