@@ -18,6 +18,7 @@ index and kept aside in `keep` while the interior loop passes it. No I/O here; T
 
 import numpy as np
 
+from ..numerics.batch import SEED_LITERAL, STICK_SLIP
 from ..numerics.outputs import BIG
 from .backend import taichi
 from .layout import (
@@ -302,7 +303,7 @@ class CpuKernel:
         invd = self.ld(g, p, N_INVD)
         v_new = v_old
         ff = q
-        if ti.static(law == 1):
+        if ti.static(law == SEED_LITERAL):
             v_new = friction_literal(q, nf, mus, mud, v_old, invd)
             ff = friction_force(q, v_new, nf, nf, mus, mud, v_old, law)
         elif ti.static(curved):
@@ -349,10 +350,10 @@ class CpuKernel:
                 nf = ti.sqrt(x) + helical_force(self.ld(g, p, N_TN0) + 0.5 * ds, self.ld(g, p, N_HC),
                                                 ds <= self.ld(g, p, N_HTHR))
             stickn = nf
-            if ti.static(law == 0):
+            if ti.static(law == STICK_SLIP):
                 stickn = mus * nf * STICK_FACTOR if ti.static(helical) else self.ld(g, p, N_STKN)
             is_held = False
-            if ti.static(law == 0):
+            if ti.static(law == STICK_SLIP):
                 is_held = self.held(g, p, v_old, r, stickn, x, curved and not helical)
             if is_held:
                 n_rec = r  # straight hole records no contact force (`record_friction`)
@@ -364,7 +365,7 @@ class CpuKernel:
                 if ti.static(curved and not helical):
                     nf = ti.sqrt(x)
                     stickn = nf
-                    if ti.static(law == 0):
+                    if ti.static(law == STICK_SLIP):
                         stickn = mus * nf * STICK_FACTOR
                 self.slide(g, p, r, ds, w0, v_old, nf, stickn, mus, mud, tau, ton, ev, curved, mode, law)
         return d_right, w1

@@ -7,6 +7,7 @@ kernel, one SIMD lane per instance). Same arithmetic, in the same order, as `ref
 import math
 
 from ..model.tools import OFFSET_25_75, POSITIVE_HALF
+from ..numerics.batch import STICK_SLIP
 from .backend import taichi
 from .layout import LANES, STICK_FACTOR
 
@@ -80,7 +81,7 @@ def friction_literal(q, nf, mus, mud, v_old, invd):
 def friction_update(q, nf, mus, mud, v_old, invd, law: ti.template()):
     """Velocity after the friction decision: stick_slip (law 0) or seed_literal (law 1)."""
     v_new = v_old
-    if ti.static(law == 0):
+    if ti.static(law == STICK_SLIP):
         v_new = friction_stick_slip(q, mud * nf, mus * nf * STICK_FACTOR, v_old, invd)
     else:
         v_new = friction_literal(q, nf, mus, mud, v_old, invd)
@@ -92,7 +93,7 @@ def friction_force(q, v_new, mudn, nf, mus, mud, v_old, law: ti.template()):
     """The friction the update applied (positive uphole; engineering.md §12), as `reference.friction_force`:
     stick_slip Q when stuck, +-mu_d N along the new motion when sliding; seed_literal sgn(v_old) mu N."""
     ff = q
-    if ti.static(law == 0):
+    if ti.static(law == STICK_SLIP):
         ff = ti.select(v_new == 0.0, q, ti.select(v_new > 0.0, mudn, -mudn))
     else:
         ff = sgn(v_old) * ti.select(v_old <= 0.0, mus, mud) * nf
@@ -132,7 +133,7 @@ def bit_contact(q, nf, mus, mud, vfree, v_old, invd, wb, bottom, tau, dirichlet,
     to mu_s N when that is none); seed_literal as Eq 11/21 print it, from the previous step's motion."""
     vc = (bottom - wb) / tau
     fc = q  # declared with q's type (lanes on the CPU, a scalar on the GPU)
-    if ti.static(law == 0):
+    if ti.static(law == STICK_SLIP):
         fc = ti.select(vc == 0.0, ti.min(ti.max(q, -mus * nf), mus * nf), mud * nf * sgn(vc))
     else:
         fc = sgn(v_old) * ti.select(v_old <= 0.0, mus, mud) * nf

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.tools import pulse_of
-from ..numerics.batch import LAWS, STICK_TOLERANCE, Batch
+from ..numerics.batch import LAWS, STICK_SLIP, STICK_TOLERANCE, Batch
 from ..numerics.outputs import RawOutputs
 
 TWO_PI = 2.0 * np.pi
@@ -30,7 +30,7 @@ def helical_on(tn, critical_n):
 
 def friction_update(q, nf, mus, mud, v_old, invd, law: int):
     """Velocity after the friction decision of spec §4 (stick_slip) or Eq 11/21 (seed_literal)."""
-    if law == 0:
+    if law == STICK_SLIP:
         so = _sgn(v_old)
         vs = (q - mud * nf * so) * invd
         keep = (so != 0) & (vs * so > 0)
@@ -45,7 +45,7 @@ def friction_force(q, v_new, nf, mus, mud, v_old, law: int):
     """The friction the update applied (N, positive uphole, i.e. against downhole motion; engineering.md §12):
     stick_slip: Q when the node sticks, +-mu_d N along its new motion when it slides (kept or broken away, the
     motion's sign is the friction's); seed_literal: Eq 11/21's sgn(v_old) mu N."""
-    if law == 0:
+    if law == STICK_SLIP:
         mudn = mud * nf
         return np.where(v_new == 0, q, np.where(v_new > 0, mudn, -mudn))
     return _sgn(v_old) * np.where(v_old <= 0, mus, mud) * nf
@@ -110,7 +110,7 @@ class Reference:
         vfree = v_new[:, -1]
         bottom = b.rop_m_s * ((k + 1) * b.time_step_s)
         vc = (bottom - wb) / b.time_step_s
-        if law == 0:  # stick_slip: against the motion the bottom imposes, held by up to mu_s N when none
+        if law == STICK_SLIP:  # stick_slip: against the motion the bottom imposes, held by up to mu_s N when none
             mus_b, mud_b = b.mu_s[:, -1], b.mu_d[:, -1]
             fc = np.where(vc == 0, np.clip(qb, -mus_b * nb, mus_b * nb), mud_b * nb * _sgn(vc))
         else:  # seed_literal: Eq 11/21 as printed, from the previous step's motion

@@ -29,6 +29,7 @@ from .statics import StaticState, initial_velocity_m_s, solve_initial_state
 
 LAWS = {name: i for i, name in enumerate(FRICTION_LAWS)}
 """The kernels' law template value of each friction law (`model.case.FRICTION_LAWS`, in its order)."""
+STICK_SLIP, SEED_LITERAL = LAWS["stick_slip"], LAWS["seed_literal"]
 STICK_TOLERANCE = 1e-9
 """Relative tolerance of the stick test |Q| <= mu_s N (1 + tol): the initial state sits exactly on the limit."""
 
