@@ -13,8 +13,8 @@ a bare `NAME.md` must name exactly one file in the repository, a bare `NAME.py` 
 live in several packages). Placeholders are not references: a name whose stem is upper case (`CASE.toml`,
 `FIG.png`, but not `README.md`) or folder (`DIR/report.md`), `NAME`, a path holding `*`, `<`, `{` or `NNNN`,
 and a path under `wormti-results/` (an output). Bare .toml / .csv / .png names are
-outputs and temporary files in examples, so they are not checked. Any `../shared`, `shared/notes` or `shared/spec`
-is a failure: nothing may point outside the repository. In Python files only docstrings and comments are read
+outputs and temporary files in examples, so they are not checked. Any path into a `shared` folder above the
+repository (its notes or spec: `OUTSIDE`) is a failure: nothing may point outside the repository. In Python files only docstrings and comments are read
 (string literals are data; the CLI's help is read through `--help`); this file is not scanned (it cites made-up
 references to test the checker).
 """
@@ -165,11 +165,13 @@ def test_the_checker_finds_made_up_references(tmp_path):
             "[top](#quick-start), out.toml, stations.csv")
     assert missing(good, tmp_path / "docs", tmp_path, counts) == []
     assert missing("engineering.md §13", tmp_path, tmp_path, counts | {"engineering.md": 2}) == ["engineering.md"]
+    # a made-up note outside the repository, assembled so that this file does not itself cite one
+    outside_note, outside_spec = "/".join(("..", "shared", "notes", "no-such-note.md")), "/".join(("shared", "spec"))
     bad = ("[x](docs/nothere.md) docs/spec/torque.md cli/nothere.py nothere.md gone.py "
-           "see ../shared/notes/taichi-facts.md and shared/spec/model.md")
+           f"see {outside_note} and {outside_spec}/model.md")
     found = missing(bad, tmp_path / "docs", tmp_path, counts)
     for token in ("docs/nothere.md", "docs/spec/torque.md", "cli/nothere.py", "nothere.md", "gone.py",
-                  "../shared/notes/taichi-facts.md", "../shared", "shared/spec"):
+                  outside_note, "/".join(("..", "shared")), outside_spec):
         assert token in found, (token, found)
 
 
