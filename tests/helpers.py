@@ -3,10 +3,12 @@ the paper's start, and the engine-against-reference tolerance check."""
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import fields
 
 import numpy as np
 
+from wormti.model.casefile import build_case, resolve
 from wormti.numerics.outputs import BIG, RawOutputs
 
 PAPER_START = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0")
@@ -71,3 +73,31 @@ def assert_identical(a: RawOutputs, b: RawOutputs, what: str = "") -> None:
         x, y = getattr(a, f.name), getattr(b, f.name)
         assert x.shape == y.shape, (what, f.name)
         np.testing.assert_array_equal(x, y, err_msg=f"{what}: {f.name}")
+
+
+BUILD_WELL_TOML = """[well]
+profile = "build"
+td_m = 2000.0
+kickoff_m = 500.0
+build_rate_deg_per_30m = 3.0
+landing_inc_deg = 60.0
+[[well.hole]]
+bottom_md_m = 800.0
+diameter_m = 0.2445
+cased = true
+friction_dynamic = 0.15
+friction_static = 0.2
+[[well.hole]]
+diameter_m = 0.2159
+"""
+"""The T&D tests' well: a 2000 m build (kickoff 500 m, 3 deg/30 m to 60 deg), cased to 800 m with its own
+friction, then open hole; TOML of the [well] table with its two hole sections."""
+
+
+def case_from_toml(text: str, *edits):
+    """(Case, resolved raw) of a case file's TOML `text`, each `edit(raw)` applied to the parsed tables first."""
+    raw = tomllib.loads(text)
+    for edit in edits:
+        edit(raw)
+    res = resolve(raw)
+    return build_case(res), res

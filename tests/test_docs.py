@@ -14,9 +14,9 @@ live in several packages). Placeholders are not references: a name whose stem is
 `FIG.png`, but not `README.md`) or folder (`DIR/report.md`), `NAME`, a path holding `*`, `<`, `{` or `NNNN`,
 and a path under `wormti-results/` (an output). Bare .toml / .csv / .png names are
 outputs and temporary files in examples, so they are not checked. Any path into a `shared` folder above the
-repository (its notes or spec: `OUTSIDE`) is a failure: nothing may point outside the repository. In Python files only docstrings and comments are read
-(string literals are data; the CLI's help is read through `--help`); this file is not scanned (it cites made-up
-references to test the checker).
+repository (its notes or spec: `OUTSIDE`) is a failure: nothing may point outside the repository. In Python
+files only docstrings and comments are read (string literals are data; the CLI's help is read through
+`--help`); this file is not scanned (it cites made-up references to test the checker).
 """
 
 from __future__ import annotations

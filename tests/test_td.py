@@ -12,6 +12,8 @@ import tomllib
 
 import numpy as np
 import pytest
+from helpers import BUILD_WELL_TOML
+from helpers import case_from_toml as from_toml
 
 from wormti.errors import InputError
 from wormti.model.casefile import CaseError, build_case, case_hash, default_raw, load_case, resolve, resolved_toml
@@ -27,21 +29,7 @@ G_S = RHO * math.pi / 4 * (OD**2 - ID**2) * G_M_S2 * (1 - RHO_MUD / RHO)
 
 HOLE = """
 name = "td"
-[well]
-profile = "build"
-td_m = 2000.0
-kickoff_m = 500.0
-build_rate_deg_per_30m = 3.0
-landing_inc_deg = 60.0
-[[well.hole]]
-bottom_md_m = 800.0
-diameter_m = 0.2445
-cased = true
-friction_dynamic = 0.15
-friction_static = 0.2
-[[well.hole]]
-diameter_m = 0.2159
-[[string.sections]]
+""" + BUILD_WELL_TOML + """[[string.sections]]
 [numerics]
 node_spacing_m = 10.0
 time_step_s = 5e-4
@@ -50,14 +38,6 @@ duration_s = 8.0
 block_weight_n = 150000.0
 initial_wob_n = 20000.0
 """
-
-
-def from_toml(text: str, *edits):
-    raw = tomllib.loads(text)
-    for edit in edits:
-        edit(raw)
-    res = resolve(raw)
-    return build_case(res), res
 
 
 def straight_case(inc_deg: float, length: float = 1000.0, h: float = 10.0, **fluid):

@@ -9,13 +9,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tomllib
 
 import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from helpers import NO_TOOLS
+from helpers import BUILD_WELL_TOML, NO_TOOLS, case_from_toml
 
 from wormti import units
 from wormti.model.casefile import CaseError, build_case, default_raw, load_case, resolve
@@ -41,21 +40,7 @@ ROTATING = ("rotating", "drilling", "reaming", "backreaming")
 
 CASE = """
 name = "torque"
-[well]
-profile = "build"
-td_m = 2000.0
-kickoff_m = 500.0
-build_rate_deg_per_30m = 3.0
-landing_inc_deg = 60.0
-[[well.hole]]
-bottom_md_m = 800.0
-diameter_m = 0.2445
-cased = true
-friction_dynamic = 0.15
-friction_static = 0.2
-[[well.hole]]
-diameter_m = 0.2159
-[[string.sections]]
+""" + BUILD_WELL_TOML + """[[string.sections]]
 tool_joint_od_m = 0.1683
 make_up_torque_n_m = 40000.0
 [[string.sections]]
@@ -77,10 +62,7 @@ rop_m_s = 0.01
 
 
 def from_toml(text: str = CASE, *edits):
-    raw = tomllib.loads(text)
-    for edit in edits:
-        edit(raw)
-    return build_case(resolve(raw))
+    return case_from_toml(text, *edits)[0]
 
 
 def straight(inc_deg: float, length: float = 1000.0, h: float = 10.0):

@@ -9,12 +9,13 @@ import tomllib
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import case_from_toml
 
 from wormti.analysis.tnd import calibrate, calibrate_case
 from wormti.errors import InputError
 from wormti.io.measured import read_measured_csv
 from wormti.io.tdstore import open_td
-from wormti.model.casefile import build_case, load_case, resolve
+from wormti.model.casefile import load_case
 from wormti.numerics.discretise import discretise, node_friction
 from wormti.numerics.loadcases import RPM_TO_RAD_S, hook_load_table, load_cases, motion, trip
 from wormti.units import TO_SI
@@ -52,11 +53,7 @@ MU_HOOK, MU_ROT = 0.27, 0.22
 
 
 def from_toml(text: str = CASE, *edits):
-    raw = tomllib.loads(text)
-    for edit in edits:
-        edit(raw)
-    res = resolve(raw)
-    return build_case(res), res
+    return case_from_toml(text, *edits)
 
 
 def synthetic(path, mu_rot=MU_ROT, noise_n_m=0.0, per_kind=None, seed=11, header="surface_torque_n_m",
