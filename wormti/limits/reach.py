@@ -192,8 +192,8 @@ class ReachResult:
         fu, ff = display_unit("N", units)
         req = self.request
         mc = f", {len(self.reach_without_tools_m)} friction draws" if self.draws == "monte_carlo" else ""
-        head = (f"case          {self.case_name}: sliding with WOB {req.wob_target_n * ff:g} {fu}, hook load >= "
-                f"{req.min_hook_load_n * ff:g} {fu}{mc}")
+        head = (f"case          {self.case_name}: sliding with WOB {req.wob_target_n * ff:.4g} {fu}, hook load >= "
+                f"{req.min_hook_load_n * ff:.4g} {fu}{mc}")
         return [head, *(self._table_lines(units) if self.draws == "list" else self._reach_lines(units))]
 
     def _table_lines(self, units: str) -> list[str]:
