@@ -178,8 +178,9 @@ def torsion_line(row: dict, unit_system: str = "si") -> str:
     (fu, ff), (qu, qf) = display_unit("N", unit_system), display_unit("N m", unit_system)
     q, h = row["surface_torque_n_m"], row["hook_load_n"]
     torque = "locked up" if q is None else f"surface torque {q * qf:.2f} {qu}"
-    flags = [f for f, on in (("MAKE-UP TORQUE", row.get("make_up_torque_exceeded")),
-                             ("TOP DRIVE", row.get("over_torque_limit"))) if on]
+    from wormti.numerics.loadcases import limit_flags
+
+    flags = limit_flags(row)
     return (f"{row['mode']:<17} turning: hook load {h * ff:.1f} {fu}, {torque}; max Q/Q_y "
             f"{row['max_torsion_ratio']:.3f}, von Mises {row['max_von_mises_ratio']:.3f}"
             f"{'; ' + ', '.join(flags) + ' EXCEEDED' if flags else ''}")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from wormti.numerics.loadcases import MODES
+from wormti.numerics.loadcases import MODES, limit_flags
 
 from .common import (
     Column,
@@ -30,13 +30,7 @@ def _friction(row: dict) -> str:
 
 
 def _flags(row: dict) -> str:
-    """The limits a row passes (engineering.md §14, §17.5): YIELD (axial or von Mises), MAKE-UP (a joint's make-up
-    torque), TOP-DRIVE (the top drive's torque limit); ok when none."""
-    vm = row["max_von_mises_ratio"]
-    flags = [name for name, on in (("YIELD", row["yielded"] or (vm is not None and vm > 1.0)),
-                                   ("MAKE-UP", row["make_up_torque_exceeded"]),
-                                   ("TOP-DRIVE", row["over_torque_limit"])) if on]
-    return ",".join(flags) or "ok"
+    return ",".join(limit_flags(row)) or "ok"
 
 
 LOAD_COLUMNS = (Column("mode", "mode", width=11, align="<"), Column("friction", get=_friction, width=8, gap=1),
@@ -214,6 +208,6 @@ def calibrate(case_file, measured_csv, sets, per_hole_kind, output, store, plot,
         _figure(r.store, Path(plot), unit_system)
     show(as_json, lambda: r.to_json(store, plot), lambda: [
         *r.summary(unit_system), *table_lines(POINT_COLUMNS, r.points(), unit_system),
-        *(table_lines(TORQUE_POINT_COLUMNS, r.torque_points(), unit_system) if r.torque_points() else []),
+        *(table_lines(TORQUE_POINT_COLUMNS, tp, unit_system) if (tp := r.torque_points()) else []),
         *r.written(),
         *output_lines(store=store, figure=plot)])

@@ -19,6 +19,7 @@ from .errors import InputError
 FT_TO_M = 0.3048
 DEG_TO_RAD = math.pi / 180.0
 RAD_TO_DEG = 180.0 / math.pi
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 LBF_TO_N = 4.4482216152605
 PSI_TO_PA = 6894.757293168
 PPG_TO_KG_M3 = 119.826427

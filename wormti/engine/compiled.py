@@ -48,13 +48,13 @@ def variant_key(kernel: str, templates: tuple) -> str:
                      repr(templates)])
 
 
-def _path() -> Path:
-    return backend.cache_dir() / REGISTRY
+def _path(folder: Path | None = None) -> Path:
+    return (backend.cache_dir() if folder is None else folder) / REGISTRY
 
 
-def _read() -> dict:
+def _read(folder: Path | None = None) -> dict:
     try:
-        return json.loads(_path().read_text())
+        return json.loads(_path(folder).read_text())
     except (OSError, ValueError):
         return {}
 
@@ -97,9 +97,9 @@ def compiling(kernel: str, templates: tuple, bodies: int, what: str):
         _write(entries)
 
 
-def compiled_variants() -> list[str]:
-    """Keys of the variants this machine has compiled (as recorded)."""
-    return sorted(_read())
+def compiled_variants(folder: Path | None = None) -> list[str]:
+    """Keys of the variants recorded in the cache `folder` (None: this process's, `backend.cache_dir()`)."""
+    return sorted(_read(folder))
 
 
 def _taichi_version() -> str:

@@ -80,6 +80,7 @@ from .layout import (
     N_VMAXE,
     N_W,
     RUN_BODIES,
+    SLOT_UNROLL,
     STICK_FACTOR,
     kinds_mask,
     runs,
@@ -104,8 +105,6 @@ ti = taichi()
 
 HELD_MIN_SQ = 1e-250
 """Curved hole: the squared held test is trusted only above this contact force squared (far from underflow)."""
-SLOT_PIECE = 16
-"""Node slots copied per statically unrolled piece (Taichi warns past 32 statements in one unrolled loop)."""
 
 
 class CpuKernel:
@@ -427,8 +426,8 @@ class CpuKernel:
             p = self.top_l[g, ln]
             if p > t0:
                 m = lane == ln
-                for c0 in ti.static(range(0, N_SLOTS, SLOT_PIECE)):
-                    for c in ti.static(range(c0, min(c0 + SLOT_PIECE, N_SLOTS))):
+                for c0 in ti.static(range(0, N_SLOTS, SLOT_UNROLL)):
+                    for c in ti.static(range(c0, min(c0 + SLOT_UNROLL, N_SLOTS))):
                         keep = ti.Vector([self.keep[g, ln][c, j] for j in ti.static(range(LANES))])
                         self.st(g, p, c, ti.select(m, keep, self.ld(g, p, c)))
 

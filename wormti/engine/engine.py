@@ -71,6 +71,7 @@ from .layout import (
     N_W,
     SAMPLES_PER_CHUNK,
     SERIES,
+    SLOT_UNROLL,
     STICK_FACTOR,
     block_shape,
     engine_capacity,
@@ -82,8 +83,6 @@ from .step import StepWork
 
 ti = taichi()
 
-SLOT_UNROLL = 16
-"""Node slots copied per unrolled piece in `_put_nodes` / `_get_nodes` (the same code as one loop of N_SLOTS)."""
 
 
 @ti.data_oriented

@@ -20,6 +20,9 @@ SAMPLES_PER_CHUNK = 256
 """Output samples held on the device between two read-backs (one kernel launch advances at most these)."""
 LANES = 4
 """Instances per SIMD group (4 doubles = one AVX2 register)."""
+SLOT_UNROLL = 16
+"""Node slots copied per statically unrolled piece (the node copies of `engine.py` and `cpu.py`): Taichi warns past
+32 statements in one unrolled loop."""
 MAX_BLOCK_THREADS = 512
 """Default cap on threads per block: each thread holds ~26 float64 per node in registers (65536 32-bit
 registers per block leave 128 per thread at 512 threads, the cap `backend` gives ptxas on CUDA). The two per-node

@@ -22,7 +22,6 @@ from ..errors import InputError
 from ..numerics.loadcases import MODES, ROTATING
 from ..units import TO_SI, Conversion, split_rows
 
-MEASURED_MODES = MODES
 EXPECTED = "md_m or md_ft, hook_load_n, hook_load_kn or hook_load_klbf, and mode"
 _MODE_SPELLINGS = {"pickup": "pickup", "puoh": "pickup", "po": "pickup", "pu": "pickup", "slackoff": "slackoff",
                    "so": "slackoff", "rih": "slackoff", "rotating": "rotating", "rot": "rotating",
@@ -106,7 +105,7 @@ def read_measured_csv(path: str | Path) -> Measured:
         m = _MODE_SPELLINGS.get(_key(raw_mode))
         if m is None:
             raise InputError(f"measured CSV {str(path)!r} row {lineno}: mode {raw_mode!r} is not one of "
-                             f"{', '.join(MEASURED_MODES)}")
+                             f"{', '.join(MODES)}")
         mode.append(m)
         where = f"measured CSV {str(path)!r} row {lineno}"
         q = _optional(row, cols.get("torque"), where, "torque")

@@ -37,6 +37,7 @@ from ..model.case import Case
 from ..model.drillstring import DrillString
 from ..model.tools import Tools
 from ..model.well import Survey
+from ..units import RPM_TO_RAD_S
 from .buckling import SUMMARY_KEYS, BucklingLimits, buckling_limits, buckling_state, summarise
 from .discretise import Grid, contact_radius_per_node_m, discretise, node_friction, node_rotating_friction
 from .statics import contact_force, helical_contact, helical_term, locked_up, march, node_tension
@@ -52,7 +53,6 @@ ROTATING = ("rotating", "drilling", "reaming", "backreaming")
 """The modes turning at `drilling.rpm`; the others have no torque."""
 ON_BOTTOM = ("sliding", "drilling")
 """The modes on bottom: WOB `drilling.initial_wob_n` at the bit, moving at the ROP."""
-RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 LIMIT_KEYS = (*SUMMARY_KEYS, *TORSION_KEYS)
 """The per-row limit scalars of a hook-load table (`HookLoadTable.buckling`): buckling and yield (§14), torsion
 and combined load (§17.5)."""
@@ -300,6 +300,15 @@ class HookLoadTable:
                  **{key: float(o[key][k]) for key in ("bit_depth_m", "wob_n", "hook_load_n",
                                                        "max_compression_ratio")}}
                 for k in range(len(o.get("bit_depth_m", [])))]
+
+
+def limit_flags(row: dict) -> list[str]:
+    """The limits a `HookLoadTable.rows()` row exceeds (engineering.md §14, §17.5): YIELD (axial or von Mises),
+    MAKE-UP (a joint's make-up torque), TOP-DRIVE (the top drive's torque limit); [] when none."""
+    vm = row.get("max_von_mises_ratio")
+    return [name for name, on in (("YIELD", row.get("yielded") or (vm is not None and vm > 1.0)),
+                                  ("MAKE-UP", row.get("make_up_torque_exceeded")),
+                                  ("TOP-DRIVE", row.get("over_torque_limit"))) if on]
 
 
 def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions: Sequence[float | None] = (None,),

@@ -7,7 +7,6 @@ so a shared machine's drift falls on both.
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
 import subprocess
@@ -17,7 +16,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ..engine.backend import CACHE_ENV
-from ..engine.compiled import REGISTRY
+from ..engine.compiled import compiled_variants
 from ..errors import InputError
 
 COLD_TIMEOUT_S = 1800.0
@@ -51,10 +50,7 @@ def cold_start(command: Sequence[str], repeats: int = 1,
             cache = Path(tmp) / "cache"
             cold.append(_timed(command, cache))
             if variants is None:
-                try:
-                    variants = len(json.loads((cache / REGISTRY).read_text()))
-                except (OSError, ValueError):
-                    variants = 0
+                variants = len(compiled_variants(cache))
             warm.append(_timed(command, cache))
         if progress is not None:
             progress(i + 1, repeats)
