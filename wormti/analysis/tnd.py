@@ -42,6 +42,7 @@ from ..numerics.loadcases import (
     motion,
     trip,
 )
+from ..numerics.ragged import pad_ragged
 from ..units import display_unit
 
 FRICTION_MODES = ("pickup", "slackoff", "sliding")
@@ -514,12 +515,7 @@ def fitted_store(case: Case, res: dict[str, Any], measured: Measured, cal: Calib
 
 def _stacked(parts: Sequence[np.ndarray], width: int, fill: float = np.nan) -> np.ndarray:
     """Row blocks (R_i, N_i) stacked into one (sum R_i, width) array, each padded with `fill` past its N_i."""
-    out = np.full((sum(p.shape[0] for p in parts), width), fill, dtype=parts[0].dtype)
-    k = 0
-    for p in parts:
-        out[k:k + p.shape[0], :p.shape[1]] = p
-        k += p.shape[0]
-    return out
+    return pad_ragged(parts, width, fill, parts[0].dtype)
 
 
 def concat_tables(tables: Sequence[HookLoadTable]) -> HookLoadTable:

@@ -13,16 +13,14 @@ import numpy as np
 
 from ..model.case import Case
 from ..numerics.discretise import Grid, node_friction, yield_force_per_node_n
+from ..numerics.ragged import pad_ragged
 from ..numerics.statics import HelicalContact, StackedGrid, helical_contact, locked_up, march
 from .depth import grids_at, group_candidates, nodes_for
 
 
 def _bottom_aligned(rows: Sequence[np.ndarray], n: int) -> np.ndarray:
     """(B, n): row i holds rows[i] in its last columns (its bit at n - 1), zeros above."""
-    out = np.zeros((len(rows), n))
-    for i, r in enumerate(rows):
-        out[i, n - r.size:] = r
-    return out
+    return pad_ragged(rows, n, fill=0.0, dtype=float, align="end")
 
 
 @dataclass(frozen=True)

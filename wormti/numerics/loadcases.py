@@ -40,6 +40,7 @@ from ..model.well import Survey
 from ..units import RPM_TO_RAD_S
 from .buckling import SUMMARY_KEYS, BucklingLimits, buckling_limits, buckling_state, summarise
 from .discretise import Grid, contact_radius_per_node_m, discretise, node_friction, node_rotating_friction
+from .ragged import pad_ragged
 from .statics import contact_force, helical_contact, helical_term, locked_up, march, node_tension
 from .torsion import BOOL_KEYS, TORSION_KEYS, summarise_torsion, torsion_limits
 
@@ -334,7 +335,6 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
         c = trip(case, depth)
         grid = discretise(c)
         lim = buckling_limits(c, grid)
-        own = node_friction(c, grid).mu_d
         combos = [(m, f) for f in frictions for m in modes]
         case_mu = dict(zip(modes, case_friction(c, grid, modes)))
         mu = np.stack([case_mu[m] if f is None else np.full(grid.n_nodes, float(f)) for m, f in combos])
@@ -348,7 +348,8 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
             bk[key].extend(np.asarray(getattr(tors, key)).tolist())
         if onset:
             for f in frictions:
-                wob, hook, r = helical_onset(c, grid, own if f is None else np.full(grid.n_nodes, float(f)), lim)
+                own = node_friction(c, grid).mu_d if f is None else np.full(grid.n_nodes, float(f))
+                wob, hook, r = helical_onset(c, grid, own, lim)
                 for key, v in zip(on, (np.nan if f is None else float(f), depth, wob, hook, r)):
                     on[key].append(v)
         for i, (m, f) in enumerate(combos):
@@ -371,10 +372,7 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
     width = max(a.size for a in out["md"])
 
     def pad(arrs, fill=np.nan, dtype=float):
-        res = np.full((len(arrs), width), fill, dtype=dtype)
-        for i, a in enumerate(arrs):
-            res[i, :a.size] = a
-        return res
+        return pad_ragged(arrs, width, fill, dtype)
 
     return HookLoadTable(mode=out["mode"], friction=np.array(out["friction"]), bit_depth_m=np.array(out["depth"]),
                          hook_load_n=np.array(out["hook"]), top_tension_n=np.array(out["top"]), md_m=pad(out["md"]),
