@@ -99,19 +99,25 @@ def yield_force_per_node_n(case: Case, grid: Grid) -> np.ndarray:
     return out
 
 
+def cell_mean(bounds, length_m: float, grid: Grid, value_of) -> np.ndarray:
+    """(N,) the length-weighted mean of `value_of(section)` over each node's control volume (clipped to
+    [0, length_m]), for `bounds` the (top, bottom, section) of the string's or the hole's sections; a cell inside
+    one section takes its value exactly (no (a b) / b rounding)."""
+    lo = np.clip(grid.s_m - grid.h_m / 2, 0.0, length_m)
+    hi = np.clip(grid.s_m + grid.h_m / 2, 0.0, length_m)
+    out = np.zeros(grid.n_nodes)
+    for sec, _lo, _hi, ln in _overlaps(bounds, lo, hi):
+        out += value_of(sec) * ln
+    out = out / (hi - lo)
+    for sec, _lo, _hi, ln in _overlaps(bounds, lo, hi):
+        out[ln == hi - lo] = value_of(sec)
+    return out
+
+
 def contact_radius_per_node_m(case: Case, grid: Grid) -> np.ndarray:
     """(N,) the torque's lever arm of each node's control volume (engineering.md §17): its string sections'
     `contact_radius_m` (the tool joint's where given), weighted by length (a cell across a boundary the mean)."""
-    length = case.length_m
-    lo = np.clip(grid.s_m - grid.h_m / 2, 0.0, length)
-    hi = np.clip(grid.s_m + grid.h_m / 2, 0.0, length)
-    r = np.zeros(grid.n_nodes)
-    for sec, _lo, _hi, ln in _overlaps(case.string.boundaries_m(length), lo, hi):
-        r += sec.contact_radius_m * ln
-    r = r / (hi - lo)
-    for sec, _lo, _hi, ln in _overlaps(case.string.boundaries_m(length), lo, hi):
-        r[ln == hi - lo] = sec.contact_radius_m  # a cell inside one section takes its radius exactly
-    return r
+    return cell_mean(case.string.boundaries_m(case.length_m), case.length_m, grid, lambda sec: sec.contact_radius_m)
 
 
 def warn_resolution(case: Case) -> None:
@@ -221,22 +227,10 @@ def node_friction(case: Case, grid: Grid) -> NodeFriction:
     f = case.friction
     if not case.well.hole:
         return NodeFriction(np.full(n, f.static), np.full(n, f.dynamic), np.zeros(n))
-    length = case.length_m
-    lo = np.clip(grid.s_m - grid.h_m / 2, 0.0, length)
-    hi = np.clip(grid.s_m + grid.h_m / 2, 0.0, length)
-    mu_s, mu_d, cased = np.zeros(n), np.zeros(n), np.zeros(n)
-    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
-        s_i, d_i = case.hole_friction(sec)
-        mu_s += s_i * ln
-        mu_d += d_i * ln
-        cased += float(sec.cased) * ln
-    cell = hi - lo
-    mu_s, mu_d, cased = mu_s / cell, mu_d / cell, cased / cell
-    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
-        whole = ln == cell  # a cell inside one section takes its coefficients exactly (no (a b) / b rounding)
-        s_i, d_i = case.hole_friction(sec)
-        mu_s[whole], mu_d[whole], cased[whole] = s_i, d_i, float(sec.cased)
-    return NodeFriction(mu_s, mu_d, cased)
+    bounds, length = case.well.hole_bounds_m(), case.length_m
+    return NodeFriction(cell_mean(bounds, length, grid, lambda sec: case.hole_friction(sec)[0]),
+                        cell_mean(bounds, length, grid, lambda sec: case.hole_friction(sec)[1]),
+                        cell_mean(bounds, length, grid, lambda sec: float(sec.cased)))
 
 
 def node_rotating_friction(case: Case, grid: Grid) -> np.ndarray:
@@ -248,16 +242,7 @@ def node_rotating_friction(case: Case, grid: Grid) -> np.ndarray:
         return node_friction(case, grid).mu_d
     if not case.well.hole:
         return np.full(grid.n_nodes, f.rotating)
-    length = case.length_m
-    lo = np.clip(grid.s_m - grid.h_m / 2, 0.0, length)
-    hi = np.clip(grid.s_m + grid.h_m / 2, 0.0, length)
-    mu = np.zeros(grid.n_nodes)
-    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
-        mu += case.hole_rotating_friction(sec) * ln
-    mu /= hi - lo
-    for sec, _lo, _hi, ln in _overlaps(case.well.hole_bounds_m(), lo, hi):
-        mu[ln == hi - lo] = case.hole_rotating_friction(sec)  # a cell inside one section: its value exactly
-    return mu
+    return cell_mean(case.well.hole_bounds_m(), case.length_m, grid, case.hole_rotating_friction)
 
 
 @dataclass(frozen=True)
