@@ -23,7 +23,7 @@ from ..numerics.discretise import discretise
 from ..numerics.loadcases import case_friction, load_cases
 from ..numerics.torsion import torsion_limits, von_mises_ratio
 from .depth import case_at_depth
-from .search import ReachRequest, _qs_bracket, scan_depths, search_range_m, tolerance_m
+from .search import ReachRequest, _qs_bracket, bracket_probes, scan_depths, search_range_m, tolerance_m
 
 ROTATING_LIMITED_BY = ("top_drive_torque", "make_up_torque", "combined_yield", "helical_lockup", "hook_load",
                        "search_range")
@@ -80,15 +80,8 @@ def _rot_root(pts: dict[float, tuple], lo: float, hi: float) -> float | None:
 
 
 def _rot_probes(pts: dict[float, tuple], tol: float) -> list[float]:
-    """The next depths of one draw: +-tol/2 around the interpolated root (the middle where it misses), or the
-    bracket's middle once it is within 2 tol; none once within the tolerance (as `search._qs_probes`)."""
-    lo, hi = _qs_bracket(pts)
-    if lo is None or hi is None or hi - lo <= tol:
-        return []
-    est = _rot_root(pts, lo, hi)
-    if est is None or not (lo < est < hi):
-        est = 0.5 * (lo + hi)
-    return [d for d in ((est - tol / 2, est + tol / 2) if hi - lo > 2 * tol else (0.5 * (lo + hi),)) if lo < d < hi]
+    """The next depths of one draw (`search.bracket_probes` on the binding limit's root)."""
+    return bracket_probes(pts, tol, lambda lo, hi: _rot_root(pts, lo, hi))
 
 
 def check_rotating(case: Case) -> None:

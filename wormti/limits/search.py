@@ -136,12 +136,17 @@ def _hook_root(pts: dict[float, tuple], lo: float, hi: float, hmin: float) -> fl
 
 
 def _qs_probes(pts: dict[float, tuple], tol: float, hmin: float) -> list[float]:
-    """The next depths of one row: +-tol/2 around the interpolated root (bisection where it misses), or the
-    bracket's middle once it is within 2 tol; none once within the tolerance."""
+    """The next depths of one row of the reach without tools (`bracket_probes` on the hook load's root)."""
+    return bracket_probes(pts, tol, lambda lo, hi: _hook_root(pts, lo, hi, hmin))
+
+
+def bracket_probes(pts: dict[float, tuple], tol: float, root) -> list[float]:
+    """The next depths of one row: +-tol/2 around `root(lo, hi)`, the interpolated root in the bracket (bisection
+    where it misses or is None), or the bracket's middle once it is within 2 tol; none once within the tolerance."""
     lo, hi = _qs_bracket(pts)
     if lo is None or hi is None or hi - lo <= tol:
         return []
-    est = _hook_root(pts, lo, hi, hmin)
+    est = root(lo, hi)
     if est is None or not (lo < est < hi):
         est = 0.5 * (lo + hi)
     return [d for d in ((est - tol / 2, est + tol / 2) if hi - lo > 2 * tol else (0.5 * (lo + hi),)) if lo < d < hi]
