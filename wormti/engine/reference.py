@@ -10,7 +10,7 @@ import numpy as np
 
 from ..model.tools import pulse_of
 from ..numerics.batch import LAWS, STICK_SLIP, STICK_TOLERANCE, Batch
-from ..numerics.outputs import RawOutputs
+from ..numerics.outputs import RawOutputs, RawRotation
 
 TWO_PI = 2.0 * np.pi
 
@@ -63,6 +63,11 @@ class Reference:
         self.v = np.repeat(np.asarray(batch.v0_m_s, dtype=float)[:, None], N, axis=1)  # sliding: ROP, else 0
         self.k = 0
         self.helical = np.zeros((B, N), dtype=bool)
+        self.rot = None
+        if batch.rot is not None:
+            from .reference_rotation import RotationState
+
+            self.rot = RotationState(batch)
 
     def tool_forces(self, t: float) -> np.ndarray:
         """Nodal tool forces (B, N) at time t: each shaker's pair spread by linear interpolation."""
@@ -103,6 +108,11 @@ class Reference:
         nf = contact(tn, b.ka, b.kp, b.lat, b.sign[:, None]) + np.where(hel, b.helical_per_n2 * tn * tn, 0.0)
         q = r + b.c_minus * self.v
         law = LAWS[b.law]
+        if self.rot is not None:
+            from .reference_rotation import rotation_step
+
+            v_new, wob, ff = rotation_step(self, k, q, nf, b.time_step_s, b.rop_m_s * ((k + 1) * b.time_step_s), law)
+            return self._advance_state(v_new, tn, wob, ff, nf, hel)
         v_new = friction_update(q, nf, b.mu_s, b.mu_d, self.v, b.inv_d, law)
         ff = friction_force(q, v_new, nf, b.mu_s, b.mu_d, self.v, law)
         # the bit node against the hole bottom
@@ -121,6 +131,10 @@ class Reference:
         v_new[:, -1] = np.where(contact_on, vc, vfree)
         ff[:, -1] = np.where(contact_on, fc, ff[:, -1])
         wob = np.where(contact_on, np.where(b.dirichlet == 1, wob_c, np.maximum(wob_c, 0.0)), 0.0)
+        return self._advance_state(v_new, tn, wob, ff, nf, hel)
+
+    def _advance_state(self, v_new, tn, wob, ff, nf, hel):
+        b = self.b
         self.w = self.w + b.time_step_s * v_new
         v_old = self.v
         self.v = v_new
@@ -138,9 +152,19 @@ class Reference:
         out.stuck_fraction[:, 0] = np.asarray(b.v0_m_s) == 0.0
         tau = b.time_step_s
         fold = bool(np.all(np.asarray(b.k_eval) >= np.asarray(b.k_on)))  # always, for cases (t_eval >= t_on)
+        rr = None
+        if self.rot is not None:
+            from .reference_rotation import record_rotation, sample_rotation
+
+            rr = out.rotation = RawRotation.empty(B, N, b.n_samples)
+            sample_rotation(self, rr, 0)
         s = 1
         for k in range(b.n_steps):
+            if rr is not None:
+                rr.toolface_ref_rad = np.where(k == b.k_eval, self.rot.theta(b)[:, -1], rr.toolface_ref_rad)
             v_new, v_old, tn, wob, ff, nf = self.step()
+            if rr is not None:
+                record_rotation(self, rr, k >= b.k_eval)
             acc = v_new - v_old  # dv: scaled to the acceleration at the end, as the kernels' accumulators are
             on = (k >= b.k_on)[:, None]
             ev = (k >= b.k_eval)[:, None]
@@ -177,6 +201,8 @@ class Reference:
                 out.top_velocity_m_s[:, s] = v_new[:, 0]
                 out.top_displacement_m[:, s] = b.u0_top_m + self.w[:, 0]
                 out.stuck_fraction[:, s] = np.count_nonzero(v_new == 0, axis=1) / N
+                if rr is not None:
+                    sample_rotation(self, rr, s)
                 s += 1
                 if progress is not None:
                     progress(k + 1)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from ..errors import InputError
 from .drillstring import DrillString
+from .rotation import Rotation
 from .tools import Tools
 from .well import Well
 
@@ -28,8 +29,14 @@ class Fluid:
     plastic_viscosity_pa_s: float = 0.02
     pulse_speed_m_s: float = 1200.0
     drag_n_s_m2: float = 50.0
+    torsional_drag_n_m_s: float | None = None
+    """The mud's drag on the string's rotation, torque per length per angular velocity (N m s per m per rad, per
+    node times its cell); None: the laminar Couette drag from `plastic_viscosity_pa_s` (engineering.md §18)."""
 
     def __post_init__(self) -> None:
+        if self.torsional_drag_n_m_s is not None and not (0 <= self.torsional_drag_n_m_s < math.inf):
+            raise InputError(f"fluid.torsional_drag_n_m_s must be a finite drag >= 0 N m s/m (got "
+                             f"{self.torsional_drag_n_m_s:g}); or omit it for the laminar Couette drag")
         if not (self.density_kg_m3 >= 0):
             raise InputError("fluid.density_kg_m3 must be >= 0 (mud density, e.g. 1200)")
         if not (self.plastic_viscosity_pa_s >= 0):
@@ -168,6 +175,7 @@ class Case:
     tools: Tools = field(default_factory=Tools)
     numerics: Numerics = field(default_factory=Numerics)
     name: str = "case"
+    rotation: Rotation = field(default_factory=Rotation)
 
     def __post_init__(self) -> None:
         self.string.boundaries_m(self.well.td_m)  # raises on lengths that do not fit TD
@@ -178,6 +186,11 @@ class Case:
                 raise InputError(f"well.hole[{i}]: dynamic friction {mu_d:g} exceeds static friction {mu_s:g} there; "
                                  "lower friction_dynamic or raise friction_static (a value not given is [friction]'s)")
         self.check_clearance()
+        if self.rotation.active and self.friction.law != "stick_slip":
+            rot = self.rotation
+            raise InputError(f"rotation (top = {rot.top!r}, bit = {rot.bit!r}) needs friction.law = \"stick_slip\": "
+                             "the paper's literal law (seed_literal) has no rotation; set the law, or rotation.top = "
+                             "\"fixed\" with bit = \"free\"")
         if self.numerics.node_spacing_m > self.well.td_m:
             raise InputError(
                 f"numerics.node_spacing_m ({self.numerics.node_spacing_m:g} m) exceeds the string length "

@@ -21,6 +21,7 @@ from .. import units
 from ..errors import InputError
 from .case import Case, Drilling, Fluid, Friction, Numerics, check_stability
 from .drillstring import DrillString, Section
+from .rotation import Rotation
 from .tools import Tools
 from .well import HoleSection, Well, read_survey_csv
 
@@ -32,7 +33,8 @@ _NUMSTR = (str, int, float)
 TYPES: dict[str, dict[str, tuple[type, ...]]] = {
     "well": {"profile": (str,), "td_m": _NUM, "kickoff_m": _NUM, "build_rate_deg_per_30m": _NUM,
              "landing_inc_deg": _NUM, "azimuth_deg": _NUM, "survey_csv": (str,)},
-    "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM},
+    "fluid": {"density_kg_m3": _NUM, "plastic_viscosity_pa_s": _NUM, "pulse_speed_m_s": _NUM, "drag_n_s_m2": _NUM,
+              "torsional_drag_n_m_s": _NUM},
     "friction": {"static": _NUM, "dynamic": _NUM, "law": (str,), "normal_force_sign": (str,),
                  "buckling_contact": (str,), "rotating": _NUM},
     "drilling": {"rop_m_s": _NUM, "bit_bc": (str,), "initial_wob_n": _NUM, "top_force_n": _NUMSTR,
@@ -44,21 +46,24 @@ TYPES: dict[str, dict[str, tuple[type, ...]]] = {
               "pulse_shape": (str,)},
     "numerics": {"node_spacing_m": _NUM, "time_step_s": _NUM, "duration_s": _NUM, "output_interval_s": _NUM,
                  "settle_s": _NUM},
+    "rotation": {"top": (str,), "bit": (str,), "ramp_s": _NUM, "start_s": _NUM, "rocking_amplitude_deg": _NUM,
+                 "rocking_period_s": _NUM, "bit_torque_factor": _NUM, "bit_diameter_m": _NUM},
 }
 SECTION_TYPES: dict[str, tuple[type, ...]] = {"length_m": _NUM, "od_m": _NUM, "id_m": _NUM, "weight_kg_per_m": _NUM,
                                               "density_kg_m3": _NUM, "youngs_modulus_pa": _NUM, "grade": (str,),
                                               "yield_strength_pa": _NUM, "tool_joint_od_m": _NUM,
-                                              "make_up_torque_n_m": _NUM}
+                                              "make_up_torque_n_m": _NUM, "shear_modulus_pa": _NUM}
 HOLE_TYPES: dict[str, tuple[type, ...]] = {"bottom_md_m": _NUM, "diameter_m": _NUM, "cased": (bool,),
                                            "friction_static": _NUM, "friction_dynamic": _NUM,
                                            "friction_rotating": _NUM}
 """Keys of each `[[well.hole]]` table (engineering.md §13); those whose default is None are optional."""
 OPTIONAL_KEYS = {("drilling", "block_weight_n"), ("drilling", "torque_on_bit_n_m"), ("drilling", "rpm"),
-                 ("drilling", "trip_speed_m_s")}
+                 ("drilling", "trip_speed_m_s"), *(("rotation", k) for k in TYPES["rotation"])}
 """Keys added after case hashes were first recorded: written into the resolved form only when given, so a case
-that does not use them resolves (and hashes) exactly as before. `[[well.hole]]` is treated the same way."""
+that does not use them resolves (and hashes) exactly as before. `[[well.hole]]` and `[rotation]` (absent when
+none of its keys is given) are treated the same way."""
 CLASSES = {"well": Well, "fluid": Fluid, "friction": Friction, "drilling": Drilling, "tools": Tools,
-           "numerics": Numerics}
+           "numerics": Numerics, "rotation": Rotation}
 FILE_UNITS: dict[str, tuple[str, units.Conversion]] = {
     key: (field, units.TO_SI[units.unit_of_key(key)]) for key, field in (
         ("build_rate_deg_per_30m", "build_rate_rad_per_m"), ("landing_inc_deg", "landing_inc_rad"),
@@ -205,6 +210,8 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
                                   no_default=tuple(k for s_, k in OPTIONAL_KEYS if s_ == sec), extra=extra)
         if "hole" in extra and "hole" in given:
             out[sec]["hole"] = _resolve_list("well.hole", given["hole"], HOLE_SCHEMA, "[[well.hole]]")
+        if sec == "rotation" and not out[sec]:
+            del out[sec]
         if sec == "tools" and given.get("shaker_above_bit_m") and given.get("shaker_positions_m"):
             raise CaseError("tools.shaker_positions_m (measured depths) and tools.shaker_above_bit_m (distances "
                             "above the bit) say the same thing; give one of them")
@@ -287,6 +294,7 @@ def build_case(res: dict[str, Any]) -> Case:
             drilling=Drilling(**d),
             tools=Tools(**t),
             numerics=Numerics(**res["numerics"]),
+            rotation=Rotation(**res.get("rotation", {})),
         )
         check_stability(case)  # every path to a Case (case files, sweep points, placement) refuses it here
         return case

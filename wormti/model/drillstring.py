@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from .. import units
 from ..errors import InputError
+from .rotation import POISSON_RATIO
 
 GRADE_YIELD_PSI = {"E-75": 75_000.0, "X-95": 95_000.0, "G-105": 105_000.0, "S-135": 135_000.0}
 """API drill-pipe grades: minimum yield strength (psi)."""
@@ -30,8 +31,13 @@ class Section:
     make_up_torque_n_m: float | None = None
     """The joints' make-up torque (N m); None: not given. A node whose torque exceeds it is flagged (engineering.md
     §17.5)."""
+    shear_modulus_pa: float | None = None
+    """Shear modulus G (Pa) of the torsional dynamics (engineering.md §18); None: E / (2 (1 + nu)), nu = 0.3."""
 
     def __post_init__(self) -> None:
+        if self.shear_modulus_pa is not None and not (0 < self.shear_modulus_pa < math.inf):
+            raise InputError(f"string.sections.shear_modulus_pa must be > 0 Pa (got {self.shear_modulus_pa:g}); "
+                             "e.g. 80.8e9 for steel, or omit it for E / 2.6")
         if self.grade not in GRADE_YIELD_PSI:
             raise InputError(f"string.sections.grade {self.grade!r}: choose one of {', '.join(GRADE_YIELD_PSI)} "
                              "or give yield_strength_pa")
@@ -116,6 +122,16 @@ class Section:
     @property
     def bar_wave_speed_m_s(self) -> float:
         return math.sqrt(self.youngs_modulus_pa / self.density_kg_m3)
+
+    @property
+    def shear_modulus(self) -> float:
+        """G (Pa): the one given, else E / (2 (1 + nu)) with steel's Poisson ratio."""
+        return self.shear_modulus_pa or self.youngs_modulus_pa / (2.0 * (1.0 + POISSON_RATIO))
+
+    @property
+    def torsional_wave_speed_m_s(self) -> float:
+        """c_t = sqrt(G / rho) (m/s)."""
+        return math.sqrt(self.shear_modulus / self.density_kg_m3)
 
 
 @dataclass(frozen=True)

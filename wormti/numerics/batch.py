@@ -25,6 +25,7 @@ from .discretise import (
     warn_resolution,
     warn_rounding,
 )
+from .rotation import TorsionBatch, rotating_state, steady_rotation, torsion_batch, torsion_grid
 from .statics import StaticState, initial_velocity_m_s, solve_initial_state
 
 LAWS = {name: i for i, name in enumerate(FRICTION_LAWS)}
@@ -84,6 +85,9 @@ class Batch:
     helical_per_n2: np.ndarray      # r cell / (4 E I): the node's helical contact force is this times T^2
     grids: list[Grid] = field(default_factory=list)
     statics: list[StaticState] = field(default_factory=list)
+    rot: TorsionBatch | None = None
+    """The torsional inputs (engineering.md §18) when some instance turns (`Rotation.active`); None: the axial model,
+    nothing torsional is advanced (the static choice rotation off)."""
 
     @property
     def n_instances(self) -> int:
@@ -107,6 +111,8 @@ class Batch:
                 kw[name] = val[idx]
             elif name in ("cases", "grids", "statics"):
                 kw[name] = [val[int(i)] for i in idx] if val else []
+            elif name == "rot":
+                kw[name] = None if val is None else val.select(idx)
             else:
                 kw[name] = val
         return Batch(**kw)
@@ -167,7 +173,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     if not cases:
         raise InputError("a batch needs at least one case")
     baseline = baseline or [False] * len(cases)
-    grids, tables, stats, frictions, helicals = [], [], [], [], []
+    grids, tables, stats, frictions, helicals, tgrids, rstates = [], [], [], [], [], [], []
     # a grid depends on the geometry and numerics only; its static state also on friction and initial WOB
     grid_cache: dict[tuple, Grid] = {}
     stat_cache: dict[tuple, StaticState] = {}
@@ -175,12 +181,12 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     checked: set[tuple] = set()
     for c in cases:
         key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
-        skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2)
+        skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2, steady_rotation(c))
         if key not in grid_cache:
             grid_cache[key] = discretise(c)
         g = grid_cache[key]
         if skey not in stat_cache:
-            stat_cache[skey] = solve_initial_state(g, c)
+            stat_cache[skey] = solve_initial_state(g, c) if not steady_rotation(c) else None
         # each warning once per batch: rounding per numerics, resolution per grid and frequency
         for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
                                 ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c),
@@ -195,6 +201,12 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         helicals.append(hel_cache[hkey])
         grids.append(g)
         stats.append(stat_cache[skey])
+        if any(c.rotation.active for c in cases):
+            tg = torsion_grid(c, g)
+            tgrids.append(tg)
+            rstates.append(rotating_state(c, g, tg) if steady_rotation(c) else None)
+            if rstates[-1] is not None:
+                stats[-1] = rstates[-1].axial
         frictions.append(node_friction(c, g))  # per hole section (engineering.md §13), as the initial state
         tables.append(shaker_table(c, g))
     if len({batch_key(c) for c in cases}) != 1:
@@ -255,5 +267,6 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
         sh_ju=sh[0].astype(np.int32), sh_fu=sh[1], sh_jl=sh[2].astype(np.int32), sh_fl=sh[3],
         sh_amp_n=sh[4], sh_delay_s=sh[5], helical_critical_n=arr(lambda i: helicals[i][0]),
         helical_per_n2=arr(lambda i: helicals[i][1]), grids=grids, statics=stats,
+        rot=torsion_batch(cases, grids, tgrids, rstates, tau) if tgrids else None,
     )
 

@@ -66,6 +66,8 @@ class RawOutputs:
     n_eval: np.ndarray
     final_w: np.ndarray
     final_v: np.ndarray
+    rotation: RawRotation | None = None
+    """The torsional accumulators of a turning batch; None: the axial model."""
 
     @classmethod
     def empty(cls, B: int, N: int, S: int) -> RawOutputs:
@@ -113,7 +115,54 @@ class RawOutputs:
         self.sum_normal_n = np.where(straight, self.n_eval.astype(float)[:, None] * np.abs(lat), self.sum_normal_n)
 
     def select(self, idx) -> RawOutputs:
-        return RawOutputs(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+        return RawOutputs(**{f.name: (None if getattr(self, f.name) is None else getattr(self, f.name)[idx])
+                             if f.name == "rotation" else getattr(self, f.name)[idx] for f in fields(self)})
+
+
+@dataclass
+class RawRotation:
+    """The torsional accumulators of a turning batch (engineering.md §18): (B, S) series, (B, N) per node over the
+    evaluation window, (B,) window scalars. Rotations in rad (theta = twist + rotation since t = 0)."""
+
+    surface_torque_n_m: np.ndarray
+    top_rotation_rad: np.ndarray
+    bit_rotation_rad: np.ndarray
+    top_omega_rad_s: np.ndarray
+    bit_omega_rad_s: np.ndarray
+    max_omega_eval_rad_s: np.ndarray
+    sum_omega2_eval: np.ndarray
+    torque_sum_n_m: np.ndarray
+    torque_max_abs_n_m: np.ndarray
+    toolface_ref_rad: np.ndarray
+    toolface_excursion_rad: np.ndarray
+
+    @classmethod
+    def empty(cls, B: int, N: int, S: int) -> RawRotation:
+        z = lambda *s: np.zeros(s)  # noqa: E731
+        return cls(surface_torque_n_m=z(B, S), top_rotation_rad=z(B, S), bit_rotation_rad=z(B, S),
+                   top_omega_rad_s=z(B, S), bit_omega_rad_s=z(B, S), max_omega_eval_rad_s=z(B, N),
+                   sum_omega2_eval=z(B, N), torque_sum_n_m=z(B), torque_max_abs_n_m=z(B), toolface_ref_rad=z(B),
+                   toolface_excursion_rad=z(B))
+
+    def select(self, idx) -> RawRotation:
+        return RawRotation(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+
+ROTATION_KEYS = ("surface_torque_mean_n_m", "surface_torque_max_n_m", "toolface_excursion_deg", "max_omega_rad_s",
+                 "rms_omega_rad_s")
+"""The reduced outputs of a turning batch (`reduce_rotation`)."""
+
+
+def reduce_rotation(rr: RawRotation, n_eval: np.ndarray) -> dict[str, np.ndarray]:
+    """The window's surface torque (mean, peak |M|), the toolface excursion at the bit (degrees) and the per-node
+    max and RMS angular velocity (engineering.md §18)."""
+    n = np.asarray(n_eval, dtype=float)
+    has = n > 0
+    return {"surface_torque_mean_n_m": _div(rr.torque_sum_n_m, n),
+            "surface_torque_max_n_m": np.where(has, rr.torque_max_abs_n_m, np.nan),
+            "toolface_excursion_deg": np.where(has, np.degrees(rr.toolface_excursion_rad), np.nan),
+            "max_omega_rad_s": np.where(has[:, None], rr.max_omega_eval_rad_s, np.nan),
+            "rms_omega_rad_s": np.sqrt(_div(rr.sum_omega2_eval, n[:, None]))}
 
 
 def _div(a, n):
