@@ -406,6 +406,10 @@ def engine_for(B: int, N: int, S: int, runtime: backend.Runtime | None = None) -
 
 def run_batch(batch: Batch, progress=None, runtime: backend.Runtime | None = None) -> RawOutputs:
     """Run `batch` on the Taichi engine of the (initialised) runtime."""
+    if batch.rot is not None:  # interim: the kernels' rotation is not built yet; the NumPy reference advances it
+        from .reference import Reference
+
+        return Reference(batch).run(progress)
     return engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
 
 
@@ -426,6 +430,8 @@ def run_batches(batches: Sequence[Batch], progress=None, runtime: backend.Runtim
     """Run batches of one `launch_key` (node counts may differ) in one engine launch per chunk -> one RawOutputs
     per batch, each bit-identical to `run_batch` of that batch alone."""
     batches = list(batches)
+    if any(b.rot is not None for b in batches):  # interim, as run_batch
+        return [run_batch(b, progress, runtime) for b in batches]
     eng = engine_for(launch_slots(batches), max(b.n_nodes for b in batches), max(b.n_shakers for b in batches),
                      runtime)
     return eng.run_many(batches, progress)
