@@ -13,11 +13,12 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..numerics.batch import LAWS, Batch
-from ..numerics.outputs import BIG, RawOutputs
+from ..numerics.outputs import BIG, RawOutputs, RawRotation
 from . import backend, compiled
 from .backend import GPU_ARCHS, taichi
 from .cpu import CpuKernel
 from .gpu import GpuKernel
+from .rotation import ROT_SERIES, RotationKernel
 from .layout import (
     ACCUMULATORS,
     H_AMP,
@@ -86,7 +87,7 @@ ti = taichi()
 
 
 @ti.data_oriented
-class Engine(CpuKernel, GpuKernel, StepWork):
+class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
     """Fields for up to `cap_b` instances, `cap_n` nodes and `cap_s` shakers on `arch`; reused between batches."""
 
     def __init__(self, cap_b: int, cap_n: int, cap_s: int, arch: str = "cpu"):
@@ -147,6 +148,9 @@ class Engine(CpuKernel, GpuKernel, StepWork):
         if len(keys) != 1:
             raise ValueError("batches of one launch must share time step, step count, output interval, friction "
                              f"law and window fold (got {sorted(keys)})")
+        self._rot = any(b.rot is not None for b in batches)
+        if self._rot and len(batches) > 1:
+            raise ValueError("a turning batch (rotation) is launched alone")
         L = LANES
         N = max(b.n_nodes for b in batches)
         S = max(b.n_shakers for b in batches)
@@ -249,6 +253,8 @@ class Engine(CpuKernel, GpuKernel, StepWork):
         self._fold = next(iter(keys))[-1]  # launch_key's fold: every batch of the launch has the same
         self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
         self._mixed_tops = bool((tl[:G] != tg[:G, None]).any())  # some lane shorter than its group's top node
+        if self._rot:
+            self._load_rotation(batches[0], pad, G)
 
     def advance(self, k0: int, nsteps: int) -> None:
         """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every
@@ -258,7 +264,7 @@ class Engine(CpuKernel, GpuKernel, StepWork):
             raise ValueError(f"advance: {nsteps} steps hold more than {SAMPLES_PER_CHUNK} output samples; "
                              "advance in chunks")
         arch = self.arch
-        if arch in GPU_ARCHS:
+        if arch in GPU_ARCHS and not self._rot:
             T, npt = block_shape(N, self.block_threads)
             if S > T:  # threads 0..S-1 load the shakers and compute their forces
                 raise backend.BackendError(f"the GPU kernel takes at most {T} shakers per instance at {T} threads "
@@ -279,6 +285,12 @@ class Engine(CpuKernel, GpuKernel, StepWork):
         for a, n, mode, move in self._segments(k0, nsteps):
             if move is not None:
                 self._move_sets(G, N, move)
+            if self._rot:  # the axial-torsional kernel (rotation.py): every arch, the general body
+                rt = (mode, arch == "vulkan")
+                self._compiled("_advance_rot", rt, 1, lambda a=a, rt=rt: self._advance_rot(
+                    a, 0, k0 // every, G, N, S, tau, every, fold, *rt))
+                self._advance_rot(a, n, k0 // every, G, N, S, tau, every, fold, *rt)
+                continue
             templates = (law, mode, self._kinds, self._mixed_tops)
             bodies = bin(self._kinds).count("1") * (2 if mode == M_MIXED else 1)
             self._compiled("_advance", templates, bodies, lambda a=a, tp=templates: self._advance(
@@ -318,6 +330,8 @@ class Engine(CpuKernel, GpuKernel, StepWork):
             out.wob_n[:, 0] = batch.initial_wob_n
             out.top_displacement_m[:, 0] = batch.u0_top_m
             out.stuck_fraction[:, 0] = np.asarray(batch.v0_m_s) == 0.0
+            if batch.rot is not None:
+                out.rotation = initial_rotation(batch)
             outs.append(out)
         rows = self._rows
         one = len(batches) == 1
@@ -331,6 +345,8 @@ class Engine(CpuKernel, GpuKernel, StepWork):
                 x = getattr(self, name).to_numpy()
                 for out, r in zip(outs, rows):
                     getattr(out, name)[:, s0 : s0 + ns] = x[: r.size, :ns] if one else x[r, :ns]
+            if self._rot:
+                self._read_rotation_series(outs[0].rotation, rows[0], s0, ns)
             if progress is not None:
                 progress(k + n)
         G, N = self._groups, self._dims[1]
@@ -339,6 +355,8 @@ class Engine(CpuKernel, GpuKernel, StepWork):
         ins_all = np.moveaxis(self.ins.to_numpy()[:G], -1, 1).reshape(G * L, I_SLOTS)
         for batch, out, r, t0 in zip(batches, outs, rows, self._tops):
             self._read_back(batch, out, nd, ins_all, r, t0)
+            if batch.rot is not None:
+                self._read_rotation(batch, out.rotation, r)
         return outs
 
     def _read_back(self, batch: Batch, out: RawOutputs, nd: np.ndarray, ins_all: np.ndarray, rows: np.ndarray,
@@ -391,6 +409,16 @@ class Engine(CpuKernel, GpuKernel, StepWork):
                         a[g, p, c, ln] = self.nd[g, p][c, ln]
 
 
+def initial_rotation(batch: Batch) -> RawRotation:
+    """A turning batch's torsional accumulators with the series' first sample (t = 0) filled in."""
+    rb = batch.rot
+    rr = RawRotation.empty(batch.n_instances, batch.n_nodes, batch.n_samples)
+    for name, x in zip(ROT_SERIES, (rb.surface_torque0_n_m, rb.twist0_rad[:, 0], rb.twist0_rad[:, -1],
+                                    rb.omega0_rad_s, rb.omega0_rad_s)):
+        getattr(rr, name)[:, 0] = x
+    return rr
+
+
 def engine_for(B: int, N: int, S: int, runtime: backend.Runtime | None = None) -> Engine:
     """An engine of the runtime (default: the process's) whose fields fit (B, N, S); engines are kept by the
     runtime and reused across batches to avoid recompiling. The runtime must be initialised."""
@@ -406,10 +434,6 @@ def engine_for(B: int, N: int, S: int, runtime: backend.Runtime | None = None) -
 
 def run_batch(batch: Batch, progress=None, runtime: backend.Runtime | None = None) -> RawOutputs:
     """Run `batch` on the Taichi engine of the (initialised) runtime."""
-    if batch.rot is not None:  # interim: the kernels' rotation is not built yet; the NumPy reference advances it
-        from .reference import Reference
-
-        return Reference(batch).run(progress)
     return engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
 
 
@@ -430,7 +454,7 @@ def run_batches(batches: Sequence[Batch], progress=None, runtime: backend.Runtim
     """Run batches of one `launch_key` (node counts may differ) in one engine launch per chunk -> one RawOutputs
     per batch, each bit-identical to `run_batch` of that batch alone."""
     batches = list(batches)
-    if any(b.rot is not None for b in batches):  # interim, as run_batch
+    if len(batches) > 1 and any(b.rot is not None for b in batches):  # a turning batch is launched alone
         return [run_batch(b, progress, runtime) for b in batches]
     eng = engine_for(launch_slots(batches), max(b.n_nodes for b in batches), max(b.n_shakers for b in batches),
                      runtime)
