@@ -48,7 +48,7 @@ from .layout import (
     STICK_FACTOR,
     to_lanes,
 )
-from .physics import all_lanes, contact, friction_stick_slip_ff, helical_force, sgn, sin_f64, vmax
+from .physics import all_lanes, any_lanes, contact, friction_stick_slip_ff, helical_force, sgn, sin_f64, vmax
 from .step import phase_flags, wob_sums
 
 ti = taichi()
@@ -117,12 +117,18 @@ def slide_one(p, m, f, c, x0):
 
 @ti.func
 def friction_pair(pa, pt, ma, mt, f, fs, va_old, vt_old, invd):
-    """`reference_rotation.friction_pair` -> (v, r_c omega, axial friction, tangential friction)."""
+    """`reference_rotation.friction_pair` -> (v, r_c omega, axial friction, tangential friction). The axial law and
+    the root are formed only where some lane takes them (the other lanes' values are not used)."""
     one_d = (pt == 0.0) & (vt_old == 0.0)
-    v1, f1 = friction_stick_slip_ff(pa, f, fs, va_old, invd)
+    v1, f1 = pa, pa
+    if any_lanes(one_d):
+        v1, f1 = friction_stick_slip_ff(pa, f, fs, va_old, invd)
     pn = ti.sqrt(pa * pa + pt * pt)
-    ua, ut = slide_pair(pa, pt, ma, mt, f, pn, ti.sqrt(va_old * va_old + vt_old * vt_old))
-    keep = ((va_old != 0.0) | (vt_old != 0.0)) & (pn > f) & (ua * va_old + ut * vt_old > 0.0)
+    was = (va_old != 0.0) | (vt_old != 0.0)
+    ua, ut = pa * 0.0, pa * 0.0
+    if any_lanes(~one_d & ((was & (pn > f)) | (pn > fs))):
+        ua, ut = slide_pair(pa, pt, ma, mt, f, pn, ti.sqrt(va_old * va_old + vt_old * vt_old))
+    keep = was & (pn > f) & (ua * va_old + ut * vt_old > 0.0)
     moving = keep | (pn > fs)
     va, vt = ti.select(moving, ua, 0.0), ti.select(moving, ut, 0.0)
     fa, ft = ti.select(moving, pa - ma * ua, pa), ti.select(moving, pt - mt * ut, pt)

@@ -33,9 +33,11 @@ from the last step's speed one or two."""
 ONE_STEPS = 40
 """Newton steps at most of the root with one component prescribed (the top turning, the bit on bottom): its
 function has a kink of width |c|, so a cold start far from it needs up to ~20 (two nodes per instance: cheap)."""
-ROOT_TOLERANCE = 1e-13
-"""An element's root iteration stops after a step below this times its value: with quadratic convergence the error
-left is far below round-off. Per element, so an instance's numbers do not depend on its batch."""
+ROOT_TOLERANCE = 1e-8
+"""An element's root iteration stops after a step below this times its value: Newton converges quadratically, so the
+error left after that step is of order its square, below round-off (the residuals measured over random inputs stay
+at ~6e-16 with 1e-8, as with 1e-13; 1e-7 leaves 4e-15). Per element, so an instance's numbers do not depend on its
+batch."""
 ROOT_FLOOR = 1e-300
 """The bracket's lower end is at least this (m/s): the root's iteration never divides 0 by 0 at a frictionless node."""
 ROTATION_BITS = ("free", "motor", "rotating")
