@@ -210,6 +210,9 @@ def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") ->
               help="Steps timed on the NumPy reference (default: min(steps, 200)), on at most 1024 instances.")
 @click.option("--block-threads", type=click.IntRange(32, 1024), default=None,
               help="GPU kernel: threads per block (one block per instance) at most; default 512.")
+@click.option("--rotation", type=click.Choice(["fixed", "constant", "rocking"]), default="fixed", show_default=True,
+              help="The bench batch's top drive (engineering.md §18); turning, the axial engine is timed on the same "
+                   "batch with the top fixed too, and the ratio printed.")
 @click.option("--cold", is_flag=True,
               help="Instead: the wall time of `wormti run` on the default case with an empty kernel cache (a fresh "
                    "WORMTI_CACHE_DIR, as on a new machine) and right after it warm.")
@@ -218,7 +221,7 @@ def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") ->
 @engine_options
 @json_option
 @handles_errors
-def bench(instances, nodes, steps, reference_steps, block_threads, cold, repeats, arch, threads, as_json):
+def bench(instances, nodes, steps, reference_steps, block_threads, rotation, cold, repeats, arch, threads, as_json):
     """Node-updates per second of the Taichi engine and of the NumPy reference on the same batch; with --cold, the
     first run's compile against the warm run."""
     from wormti.studies.bench import bench_lines, run_bench
@@ -229,7 +232,7 @@ def bench(instances, nodes, steps, reference_steps, block_threads, cold, repeats
 
     # stages: building the batch, each batch size, the reference
     with progress_bar(0, "bench", enabled=not as_json, unit="stage") as update:
-        r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads, update)
+        r = run_bench(instances or None, nodes, steps, arch, threads, reference_steps, block_threads, update, rotation)
     show(as_json, r, bench_lines(r), width=10)
 
 

@@ -18,7 +18,6 @@ from . import backend, compiled
 from .backend import GPU_ARCHS, taichi
 from .cpu import CpuKernel
 from .gpu import GpuKernel
-from .rotation import ROT_SERIES, RotationKernel
 from .layout import (
     ACCUMULATORS,
     H_AMP,
@@ -80,6 +79,7 @@ from .layout import (
     tension_extreme,
     to_lanes,
 )
+from .rotation import ROT_SERIES, RotationKernel
 from .step import StepWork
 
 ti = taichi()

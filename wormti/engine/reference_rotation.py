@@ -44,7 +44,9 @@ def slide_pair(pa, pt, ma, mt, f, pn, lam0):
             done = done | (np.abs(step) <= ROOT_TOLERANCE * lam)
             if done.all():
                 break
-    return pa * lam / (ma * lam + f), pt * lam / (mt * lam + f)
+    aa, at = ma * lam + f, mt * lam + f
+    inv = 1.0 / (aa * at)  # one division for both
+    return pa * lam * (at * inv), pt * lam * (aa * inv)
 
 
 def slide_one(p, m, f, c, x0):
@@ -121,7 +123,7 @@ def rotation_step(ref, k, q, nf, tau, bottom, law):
     rt[:, -1] -= np.where(rb.bit_code == BIT_CODES["motor"], tb, 0.0)
     qt = rt + rb.ct_minus * rs.om
     rc = rb.rc_m
-    pt = qt / rc
+    pt = qt * rb.inv_rc
     ma, mt = 1.0 / b.inv_d, 1.0 / (rc * rc * rb.inv_dt)
     f, fs = b.mu_d * nf, b.mu_s * nf * STICK_FACTOR
     vt_old = rc * rs.om
@@ -143,7 +145,7 @@ def rotation_step(ref, k, q, nf, tau, bottom, law):
     v_new, wob, fa_b, vt_b = bit_on_bottom(ref, q[:, -1], pt[:, -1], ma[:, -1], mt[:, -1], f[:, -1], fs[:, -1],
                                            nf[:, -1], va[:, -1], vt[:, -1], fa[:, -1], vt_old[:, -1], tb, bottom, tau)
     va[:, -1], fa[:, -1], vt[:, -1] = v_new, fa_b, vt_b
-    om_new = vt / rc
+    om_new = vt * rb.inv_rc
     rs.phi = rs.phi + tau * om_new
     rs.om_old, rs.om = rs.om, om_new
     rs.wob_prev = wob
@@ -164,10 +166,9 @@ def bit_on_bottom(ref, qb, ptb, mab, mtb, fb, fsb, nb, va_f, vt_f, fa_f, vt_old,
     it does not turn). -> (v, WOB, axial friction, r_c omega)."""
     b = ref.b
     rb = b.rot
-    rc = rb.rc_m[:, -1]
     wb = ref.w[:, -1]
     vc = (bottom - wb) / tau
-    fbit = np.where(rb.bit_code == BIT_CODES["rotating"], tb / rc, 0.0)
+    fbit = np.where(rb.bit_code == BIT_CODES["rotating"], tb * rb.inv_rc[:, -1], 0.0)
     mus_b = b.mu_s[:, -1]
     # held axially (vc = 0): the tangential one-dimensional law with the wall's and the bit's friction
     s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mtb)

@@ -40,6 +40,7 @@ from .layout import (
     N_LATS,
     N_MUD,
     N_MUS,
+    N_NF0,
     N_R0,
     N_TN0,
     N_V,
@@ -54,8 +55,8 @@ from .step import phase_flags, wob_sums
 ti = taichi()
 
 # torsional node slots (each an L-vector)
-R_PHI, R_OM, R_GJH, R_M0, R_CTM, R_INVDT, R_RC, R_MA, R_MT, R_OMAX, R_OM2, R_TW0 = range(12)
-R_SLOTS = 12
+R_PHI, R_OM, R_GJH, R_M0, R_CTM, R_INVDT, R_RC, R_MA, R_MT, R_OMAX, R_OM2, R_TW0, R_IRC = range(13)
+R_SLOTS = 14
 # torsional instance slots
 (Q_TOP, Q_BIT, Q_OMTOP, Q_AMP, Q_PER, Q_START, Q_RAMP, Q_TOBM, Q_WOBP, Q_MTOP, Q_TSUM, Q_TMAX, Q_TFREF,
  Q_TFEXC) = range(14)
@@ -92,7 +93,9 @@ def slide_pair(pa, pt, ma, mt, f, pn, lam0):
         done = done | (ti.abs(step) <= ROOT_TOLERANCE * lam)
         if all_lanes(done):
             break
-    return pa * lam / (ma * lam + f), pt * lam / (mt * lam + f)
+    aa, at = ma * lam + f, mt * lam + f
+    inv = 1.0 / (aa * at)
+    return pa * lam * (at * inv), pt * lam * (aa * inv)
 
 
 @ti.func
@@ -194,7 +197,7 @@ class RotationKernel:
         rt = np.zeros((G, N, R_SLOTS, LANES))
         omega0 = np.repeat(rb.omega0_rad_s[:, None], N, axis=1)
         for slot, a in ((R_OM, omega0), (R_GJH, rb.gj_h), (R_M0, rb.m0_n_m), (R_CTM, rb.ct_minus),
-                        (R_INVDT, rb.inv_dt), (R_RC, rb.rc_m), (R_MA, 1.0 / batch.inv_d),
+                        (R_INVDT, rb.inv_dt), (R_RC, rb.rc_m), (R_IRC, rb.inv_rc), (R_MA, 1.0 / batch.inv_d),
                         (R_MT, 1.0 / (rb.rc_m * rb.rc_m * rb.inv_dt)), (R_TW0, rb.twist0_rad)):
             rt[:, :, slot] = to_lanes(a, pad, G)
         self._put_rt(rt)
@@ -259,10 +262,13 @@ class RotationKernel:
 
     @ti.func
     def axial_loads(self, g, p, r, tn, rec, hthr_rec):
-        """The node's axial force to stop it and contact force: (q, N, v_old)."""
+        """The node's axial force to stop it and contact force: (q, N, v_old). Straight hole without helical
+        contact in every lane: the constant |lat| (the contact force's sqrt gives it exactly there)."""
         v_old = self.ld(g, p, N_V)
-        nf = contact(tn, self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_LATS)) + helical_force(
-            tn, self.ld(g, p, N_HC), rec <= hthr_rec)
+        ka, kp, hc = self.ld(g, p, N_KA), self.ld(g, p, N_KP), self.ld(g, p, N_HC)
+        nf = self.ld(g, p, N_NF0)
+        if not all_lanes((ka == 0.0) & (kp == 0.0) & (hc == 0.0)):
+            nf = contact(tn, ka, kp, self.ld(g, p, N_LATS)) + helical_force(tn, hc, rec <= hthr_rec)
         return r + self.ld(g, p, N_CM) * v_old, nf, v_old
 
     @ti.func
@@ -272,7 +278,7 @@ class RotationKernel:
         rc = self.lr(g, p, R_RC)
         qt = rtq + self.lr(g, p, R_CTM) * self.lr(g, p, R_OM)
         f, fs = self.ld(g, p, N_MUD) * nf, self.ld(g, p, N_MUS) * nf * STICK_FACTOR
-        return qt, qt / rc, f, fs, rc * self.lr(g, p, R_OM)
+        return qt, qt * self.lr(g, p, R_IRC), f, fs, rc * self.lr(g, p, R_OM)
 
     @ti.func
     def pair_node(self, g, p, q, nf, v_old, rtq):
@@ -322,7 +328,7 @@ class RotationKernel:
         self.record(g, 0, va, v_old, tn, fa, nf, ton, ev, mode, True)
         ft = ti.select(turning, ft0, 0.0)
         self.sq(g, Q_MTOP, om_top / self.lr(g, 0, R_INVDT) - qt + rc * ft)
-        om_new = s0 / rc
+        om_new = s0 * self.lr(g, 0, R_IRC)
         self.record_omega(g, 0, om_new, ev)
         self.move_node(g, 0, w0, va, phi0, om_new, tau)
         return va, d_right, t_right
@@ -330,18 +336,31 @@ class RotationKernel:
     @ti.func
     def rot_interior(self, g, p, d_left, t_left, w0, phi0, tau, ton, ev, mode: ti.template()):
         """Interior node p in place (w0, phi0 its old values, carried) -> (element p's increments, old w, phi of
-        p + 1)."""
+        p + 1). A node at rest in every lane that stays stuck (|P| within static friction) only records its friction
+        and tension (its motion and rotation records would add exact zeros), as the axial kernel's held nodes."""
         w1, phi1 = self.ld(g, p + 1, N_W), self.lr(g, p + 1, R_PHI)
         d_right = self.ld(g, p, N_EAH) * (w1 - w0)
         t_right = self.lr(g, p, R_GJH) * (phi1 - phi0)
         ds = d_left + d_right
         r = self.ld(g, p, N_R0) + d_right - d_left + self.ld(g, p, N_F)
         q, nf, v_old = self.axial_loads(g, p, r, self.ld(g, p, N_TN0) + 0.5 * ds, ds, self.ld(g, p, N_HTHR))
-        va, vt, fa, _, _, _ = self.pair_node(g, p, q, nf, v_old, self.lr(g, p, R_M0) + t_right - t_left)
-        self.record(g, p, va, v_old, ds, fa, nf, ton, ev, mode, True)
-        om_new = vt / self.lr(g, p, R_RC)
-        self.record_omega(g, p, om_new, ev)
-        self.move_node(g, p, w0, va, phi0, om_new, tau)
+        rtq = self.lr(g, p, R_M0) + t_right - t_left
+        qt, pt, f, fs, vt_old = self.torsion_loads(g, p, nf, rtq)
+        if all_lanes((pt == 0.0) & (vt_old == 0.0)):  # no torsion in any lane: the axial law (friction_pair's)
+            va, fa = friction_stick_slip_ff(q, f, fs, v_old, self.ld(g, p, N_INVD))
+            self.record(g, p, va, v_old, ds, fa, nf, ton, ev, mode, True)
+            self.st(g, p, N_V, va)
+            self.st(g, p, N_W, w0 + tau * va)
+        elif all_lanes((v_old == 0.0) & (vt_old == 0.0) & (ti.sqrt(q * q + pt * pt) <= fs)):
+            self.record_friction(g, p, q, nf, ev, mode, True)
+            self.record_tension(g, p, ds, ton, ev, mode)
+        else:
+            va, vt, fa, _ = friction_pair(q, pt, self.lr(g, p, R_MA), self.lr(g, p, R_MT), f, fs, v_old, vt_old,
+                                          self.ld(g, p, N_INVD))
+            self.record(g, p, va, v_old, ds, fa, nf, ton, ev, mode, True)
+            om_new = vt * self.lr(g, p, R_IRC)
+            self.record_omega(g, p, om_new, ev)
+            self.move_node(g, p, w0, va, phi0, om_new, tau)
         return d_right, t_right, w1, phi1
 
     @ti.func
@@ -358,7 +377,7 @@ class RotationKernel:
         rc, mtb = self.lr(g, b, R_RC), self.lr(g, b, R_MT)
         vt_old = rc * self.lr(g, b, R_OM)
         vc = (bottom - wb) / tau
-        fbit = ti.select(bitc == ROTATING, tb / rc, 0.0)
+        fbit = ti.select(bitc == ROTATING, tb * self.lr(g, b, R_IRC), 0.0)
         mus_b = self.ld(g, b, N_MUS)
         s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mtb)
         fa_still = ti.select(s_still == 0.0, vclip(q, -mus_b * nf, mus_b * nf), 0.0)
@@ -374,7 +393,7 @@ class RotationKernel:
         fa = ti.select(contact_on, fc, fa_f)
         vt = ti.select(contact_on, s, vt_f)
         self.record(g, b, v_new, v_old, tn, fa, nf, ton, ev, mode, True)
-        om_new = vt / rc
+        om_new = vt * self.lr(g, b, R_IRC)
         self.record_omega(g, b, om_new, ev)
         self.move_node(g, b, wb, v_new, phi0, om_new, tau)
         self.sq(g, Q_WOBP, wob)

@@ -140,6 +140,7 @@ class TorsionBatch:
     gj_h: np.ndarray            # (B, N) element p's G J / h in column p (last column unused, 0)
     m0_n_m: np.ndarray          # (B, N) the constant torque part: the steady state's element torques' balance
     rc_m: np.ndarray            # (B, N) contact radius
+    inv_rc: np.ndarray          # (B, N) 1 / r_c
     twist0_rad: np.ndarray      # (B, N) initial rotation of each node relative to the top
     omega0_rad_s: np.ndarray    # (B,) initial angular velocity of every node
     top_code: np.ndarray        # (B,) int32, TOP_CODES
@@ -186,7 +187,7 @@ def torsion_batch(cases, grids, tgrids, states, time_step_s: float) -> TorsionBa
     return TorsionBatch(
         inv_dt=1.0 / (inertia / tau + drag / 2), ct_minus=inertia / tau - drag / 2, gj_h=arr(gj),
         m0_n_m=arr(lambda i: zeros if states[i] is None else node_torque_balance(states[i].element_torque_n_m)),
-        rc_m=arr(lambda i: tgrids[i].contact_radius_m),
+        rc_m=arr(lambda i: tgrids[i].contact_radius_m), inv_rc=1.0 / arr(lambda i: tgrids[i].contact_radius_m),
         twist0_rad=arr(lambda i: zeros if states[i] is None else states[i].twist_rad),
         omega0_rad_s=np.array([initial_omega_rad_s(c) for c in cases]),
         top_code=np.array([TOP_CODES[r.top] for r in rot], dtype=np.int32),

@@ -30,12 +30,19 @@ GPU_NODES = 841
 """`wormti bench --arch cuda` defaults: the 4200 m well at 5 m, from a GPU-filling batch down."""
 
 
-def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000) -> Batch:
-    """B instances of an N-node curved-well case with three shakers, `steps` steps long."""
+ROTATIONS = ("fixed", "constant", "rocking")
+"""`wormti bench --rotation`: the top drive of the bench batch (engineering.md §18; rocking and constant at the
+`[rotation]` defaults: 360 degrees each way every 10 s, `drilling.rpm`)."""
+
+
+def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000, rotation: str = "fixed") -> Batch:
+    """B instances of an N-node curved-well case with three shakers, `steps` steps long, its top `rotation`."""
     if instances < 1 or nodes < 8 or steps < 1:
         raise InputError("bench needs --instances >= 1, --nodes >= 8 and --steps >= 1")
+    if rotation not in ROTATIONS:
+        raise InputError(f"bench --rotation {rotation!r}: choose {', '.join(ROTATIONS)}")
     if instances > DISTINCT:
-        return bench_batch(DISTINCT, nodes, steps).select(np.arange(instances) % DISTINCT)
+        return bench_batch(DISTINCT, nodes, steps, rotation).select(np.arange(instances) % DISTINCT)
     h = Numerics.node_spacing_m  # the defaults: 5 m, 5e-4 s
     td = (nodes - 1) * h
     kick = round(td / 6 / h) * h
@@ -48,6 +55,8 @@ def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000) -> B
         # the paper's start, fixed so timings compare across versions whatever the default protocol
         'drilling.initial_state="static_limit"', "drilling.initial_wob_n=0",
     ]
+    if rotation != "fixed":
+        sets.append(f'rotation.top="{rotation}"')
     base, _ = load_case(None, sets)
     from dataclasses import replace
 
@@ -115,10 +124,13 @@ def _engine_runs(base, sizes, nodes: int, steps: int, block_threads: int | None,
 
 def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None = None, steps: int = 2000,
               arch: str = "cpu", threads: int | None = None, reference_steps: int | None = None,
-              block_threads: int | None = None, progress: Callable[[int, int], None] | None = None) -> dict:
+              block_threads: int | None = None, progress: Callable[[int, int], None] | None = None,
+              rotation: str = "fixed") -> dict:
     """Measure the engine on one or several batch sizes and the reference once; `wormti bench --json`.
 
-    progress(done, total) after building the batch, after each size and after the reference.
+    progress(done, total) after building the batch, after each size and after the reference. With a turning
+    `rotation` the axial engine is timed on the same batch with its top fixed too, alternated with the turning one
+    (`rotation_time_ratio`: the turning run's time per node-update over the axial run's).
 
     Defaults: B = 1024, N = 601 on the CPU; B in GPU_INSTANCES, N = GPU_NODES on a GPU arch. With one
     batch size the figures are top-level keys; with several, `runs` lists one entry per size and the
@@ -142,9 +154,18 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
         if progress is not None:
             progress(k, total)
 
-    base = bench_batch(min(max(sizes), DISTINCT), nodes, steps)
+    base = bench_batch(min(max(sizes), DISTINCT), nodes, steps, rotation)
     done(1)
     runs = _engine_runs(base, sizes, nodes, steps, block_threads, lambda k: done(1 + k))
+    if rotation != "fixed":
+        axial = _engine_runs(bench_batch(min(max(sizes), DISTINCT), nodes, steps), sizes, nodes, steps,
+                             block_threads, lambda k: None)
+        again = _engine_runs(base, sizes, nodes, steps, block_threads, lambda k: None)  # alternated: t, a, t
+        for r, a, r2 in zip(runs, axial, again):
+            r["engine_seconds"] = min(r["engine_seconds"], r2["engine_seconds"])
+            r["node_updates_per_s"] = r["instances"] * nodes * steps / r["engine_seconds"]
+            r["axial_node_updates_per_s"] = a["node_updates_per_s"]
+            r["rotation_time_ratio"] = a["node_updates_per_s"] / r["node_updates_per_s"]
     k_ref = reference_steps or max(5, min(steps, 200))
     t_ref, b_ref = time_reference(base, k_ref)
     done(total)
@@ -160,6 +181,7 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
         "reference_steps": k_ref,
         "reference_instances": b_ref,
         "reference_seconds": t_ref,
+        "rotation": rotation,
         "arch": cfg.arch,
         "threads": backend.threads_in_use() if cfg.arch == "cpu" else None,
     }
@@ -177,10 +199,14 @@ def bench_lines(r: dict) -> list[tuple[str, str]]:
     batch size's engine rate and speed-up, the reference's rate, the device."""
     where = f"{r['threads']} threads" if r["threads"] else \
         f"{r['block_threads']} threads x {r['nodes_per_thread']} nodes per instance block"
-    return [("batch", f"B x {r['nodes']} nodes, curved well, stick-slip, 3 shakers, {r['steps']} steps, "
+    top = "" if r.get("rotation", "fixed") == "fixed" else f", top {r['rotation']}"
+    return [("batch", f"B x {r['nodes']} nodes, curved well, stick-slip, 3 shakers{top}, {r['steps']} steps, "
                       f"{r['arch']} ({where})"),
             *(("engine", f"B = {run['instances']:6d}: {run['node_updates_per_s']:.3e} node-updates/s  "
                          f"({run['speedup']:.1f}x the reference)") for run in r.get("runs", [r])),
+            *(("axial", f"B = {run['instances']:6d}: {run['axial_node_updates_per_s']:.3e} node-updates/s with the "
+                        f"top fixed: the turning run takes {run['rotation_time_ratio']:.2f}x its time per node-update")
+              for run in r.get("runs", [r]) if "rotation_time_ratio" in run),
             ("reference", f"{r['reference_node_updates_per_s']:.3e} node-updates/s  ({r['reference_steps']} steps on "
                           f"{r['reference_instances']} instances, NumPy)"),
             ("device", r["device"])]
