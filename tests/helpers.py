@@ -67,10 +67,19 @@ def assert_matches_reference(out: RawOutputs, ref: RawOutputs, what: str = "") -
         assert not bad.any(), f"{what}: {f.name} differs in instances {np.unique(np.nonzero(bad)[0])}"
 
 
-def assert_identical(a: RawOutputs, b: RawOutputs, what: str = "") -> None:
-    """Two runs' raw outputs equal bit for bit (batch invariance: instances never interact)."""
+def assert_identical(a: RawOutputs, b: RawOutputs, what: str = "", rotation: bool = True) -> None:
+    """Two runs' raw outputs equal bit for bit (batch invariance: instances never interact); with `rotation`
+    their torsional accumulators too (both None, or equal field by field), without it those are not compared (a
+    fixed-top instance of a turning batch against the axial model, which has none)."""
     for f in fields(RawOutputs):
         x, y = getattr(a, f.name), getattr(b, f.name)
+        if f.name == "rotation":
+            if rotation:
+                assert (x is None) == (y is None), (what, f.name)
+                for g in fields(x) if x is not None else ():
+                    np.testing.assert_array_equal(getattr(x, g.name), getattr(y, g.name),
+                                                  err_msg=f"{what}: rotation.{g.name}")
+            continue
         assert x.shape == y.shape, (what, f.name)
         np.testing.assert_array_equal(x, y, err_msg=f"{what}: {f.name}")
 
