@@ -93,12 +93,13 @@ def test_the_rotation_keys_round_trip_and_are_sweepable():
                                        "tau <= h / max(c_a, c_t)")
 def test_a_time_step_beyond_the_torsional_limit_is_refused():
     """A shear modulus above E (a typo: 6e11 Pa) makes c_t = 8700 m/s > c_a = 5200 m/s; a tau within the axial
-    limit (1.93 ms at h = 10 m) but beyond the torsional one (1.14 ms) must be refused, not blow up (today: NaN
-    torque within 0.5 s)."""
+    limit (1.93 ms at h = 10 m), 1.66 times the torsional one (1.14 ms), must be refused, not blow up (today: NaN
+    torque within 0.57 s; at 1.09 times the limit the wall friction's implicit damping still holds it)."""
     sets = ['drilling.initial_state="sliding"', "drilling.initial_wob_n=2e4", "tools.arrangement='none'",
-            "tools.shaker_positions_m=[]", "well.td_m=500", "numerics.node_spacing_m=10", "numerics.duration_s=0.5",
-            "numerics.settle_s=0.1", "tools.start_s=0.1", "numerics.time_step_s=1.25e-3", 'rotation.top="rocking"',
-            "rotation.rocking_amplitude_deg=10", "rotation.rocking_period_s=1",
+            "tools.shaker_positions_m=[]", "well.td_m=500", "numerics.node_spacing_m=10", "numerics.duration_s=0.57",
+            "numerics.settle_s=0.1", "tools.start_s=0.1", "numerics.time_step_s=1.9e-3",
+            "numerics.output_interval_s=0.019", 'rotation.top="rocking"', "rotation.rocking_amplitude_deg=10",
+            "rotation.rocking_period_s=1",
             "string.sections.0.shear_modulus_pa=6e11"]
     try:
         c = load_case(None, sets)[0]
