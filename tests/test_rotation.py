@@ -26,7 +26,7 @@ from wormti.model.well import Survey
 from wormti.numerics.batch import build_batch
 from wormti.numerics.buckling import hole_diameter_per_node
 from wormti.numerics.loadcases import load_cases
-from wormti.numerics.outputs import RawOutputs, RawRotation
+from wormti.numerics.outputs import RawOutputs, RawRotation, reduce_rotation
 from wormti.numerics.rotation import PAIR_STEPS, torsion_grid
 from wormti.units import RPM_TO_RAD_S
 
@@ -137,6 +137,17 @@ def test_the_axial_friction_is_split_by_the_velocity_ratio(steady):
     scale = (b.mu_d * nf).max(axis=1, keepdims=True)
     assert np.all(np.abs(fa - expect) <= 1e-12 * scale), (np.abs(fa - expect) / scale).max(axis=1)
     assert (w_t / ROP).max() > 300 and (w_t / ROP).min() < 7  # the split spans nearly all axial to nearly none
+    # the torsional outputs of the steady slide: every node at omega_0, the torque constant, the bit turned by
+    # omega_0 times the window; the same round-off as the state's (1e-10)
+    red = reduce_rotation(raw.rotation, raw.n_eval)
+    om0 = b.rot.omega0_rad_s
+    for key in ("max_omega_rad_s", "rms_omega_rad_s"):
+        np.testing.assert_allclose(red[key], np.broadcast_to(om0[:, None], red[key].shape), rtol=1e-10, atol=0)
+    m0 = raw.rotation.surface_torque_n_m[:, 0]
+    np.testing.assert_allclose(red["surface_torque_mean_n_m"], m0, rtol=1e-10, atol=0)
+    np.testing.assert_allclose(red["surface_torque_max_n_m"], m0, rtol=1e-10, atol=0)
+    turned = np.degrees(om0 * raw.n_eval * b.time_step_s)
+    np.testing.assert_allclose(red["toolface_excursion_deg"], turned, rtol=1e-10, atol=0)
 
 
 # ----------------------------------------------------------------------------- free torsional oscillation
@@ -206,6 +217,37 @@ def test_a_vanishing_rocking_amplitude_tends_to_the_fixed_top_run():
     wob = raw.wob_n
     assert np.abs(wob[3] - wob[0]).max() < 1e-3  # 1e-4 deg moves the WOB by < 1 mN (observed 4e-5 N)
     assert raw.rotation.torque_max_abs_n_m[1] > 0.1  # the rocking does reach the string (0.5 N m at 1e-2 deg)
+
+
+def test_where_nodes_stick_the_rocking_limit_has_a_kinetic_top_node():
+    """The paper's start pushed by 200 kN (nodes stick and slip): as the amplitude falls the rocked runs tend to the
+    fixed-top run whose top node has mu_s = mu_d (a turning node slides: at a vanishing tangential speed its axial
+    friction is kinetic), not to the plain fixed-top run, whose friction sums stay ~600 N away. The stuck fraction
+    is the exception: the rocked top node is never at rest (its axial speed ~ q r_c omega / (mu_d N - |q|) -> 0),
+    so it differs by that one node."""
+    base = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0", *NO_TOOLS, "well.td_m=600",
+            "numerics.node_spacing_m=10", "numerics.duration_s=1", "numerics.settle_s=0.2", "tools.start_s=0.1",
+            "drilling.top_force_n=-2e5")
+    amps = (1e-2, 1e-3, 1e-4)
+    cases = [case(*base)] * 2 + [case(*base, 'rotation.top="rocking"', f"rotation.rocking_amplitude_deg={a}",
+                                      "rotation.rocking_period_s=0.5") for a in amps]
+    b = build_batch(cases)
+    b.mu_s[1, 0] = b.mu_d[1, 0]  # instance 1: the top node's static friction replaced by kinetic
+    raw = Reference(b).run()
+    assert raw.stuck_fraction[1].max() > 0.5  # sticking indeed
+    for f in fields(RawOutputs):
+        if f.name == "rotation":
+            continue
+        x = np.asarray(getattr(raw, f.name), dtype=float)
+        d = [np.abs(np.where(np.abs(x[1]) >= 1e300, 0.0, x[i] - x[1])).max() for i in (2, 3, 4)]
+        if f.name == "stuck_fraction":
+            assert max(d) <= 1.0 / b.n_nodes + 1e-15  # the top node only
+            continue
+        floor = 1e-12 * output_scale(x).max()
+        # pre-asymptotic in the first decade (observed ratios <= 0.42), linear in the second (<= 0.134)
+        assert d[1] <= 0.5 * d[0] + floor and d[2] <= 0.2 * d[1] + floor, (f.name, d)
+    plain = [np.abs(raw.sum_friction_n[i] - raw.sum_friction_n[0]).max() for i in (3, 4)]
+    assert plain[1] > 0.5 * plain[0] and plain[1] > 100.0  # the plain fixed top is not the limit (observed 617 N)
 
 
 # ----------------------------------------------------------------------------- energy of a rocked string
