@@ -206,13 +206,13 @@ def test_the_spec_has_the_sections_the_code_cites():
     spec = ROOT / "docs" / "spec"
     heads = {int(m.group(1)) for f in ("model.md", "engineering.md")
              for m in re.finditer(r"^## (\d+)\. ", (spec / f).read_text(), flags=re.M)}
-    assert heads == set(range(1, 18))
+    assert heads == set(range(1, 19))
     cite = re.compile(r"(engineering\.md|model\.md|spec) ?§ ?(\d+)")
     wrong = set()
     for path in cited_files():
         for m in cite.finditer(cited_text(path)):
             n = int(m.group(2))
-            where = {"model.md": range(1, 11), "engineering.md": range(11, 18), "spec": range(1, 18)}[m.group(1)]
+            where = {"model.md": range(1, 11), "engineering.md": range(11, 19), "spec": range(1, 19)}[m.group(1)]
             if n not in where:
                 wrong.add(f"{path.relative_to(ROOT)}: {m.group(0)}")
     assert wrong == set()

@@ -29,6 +29,11 @@ PLANS = {
                             "swept_keys": ["tools.pressure_amplitude_pa", "tools.frequency_hz"]},
     "spacing": {"instances": 5, "baselines": 1, "batches": 1, "swept_keys": ["tools.shaker_spacing_m"]},
     "reach_well_4200": {"instances": 64, "baselines": 64, "batches": 1, "swept_keys": ["friction.dynamic"]},
+    # 8 rocking points, each with the agitators and without them (the tools-off baseline keeps the rocking)
+    "rocking_vs_agitator": {"instances": 8, "baselines": 8, "batches": 1,
+                            "swept_keys": ["rotation.rocking_amplitude_deg", "rotation.rocking_period_s"]},
+    "rocking_horizontal_3000": {"instances": 8, "baselines": 8, "batches": 1,
+                                "swept_keys": ["rotation.rocking_amplitude_deg", "rotation.rocking_period_s"]},
 }
 """The plan `wormti sweep FILE --dry-run` prints for each example study."""
 
