@@ -408,7 +408,6 @@ def pick(raw: RawOutputs, idx) -> RawOutputs:
                          for f in fields(RawOutputs)})
 
 
-@pytest.mark.xfail(strict=True, reason="RawOutputs.select indexes its RawRotation instead of calling its select")
 def test_select_keeps_the_rotation():
     raw = RawOutputs.empty(3, 4, 2)
     raw.rotation = RawRotation.empty(3, 4, 2)

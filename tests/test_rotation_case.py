@@ -89,8 +89,6 @@ def test_the_rotation_keys_round_trip_and_are_sweepable():
         check_case_key("rotation.nope", "sweep")
 
 
-@pytest.mark.xfail(strict=True, reason="check_stability takes the axial wave speed only; §18 asks for "
-                                       "tau <= h / max(c_a, c_t)")
 def test_a_time_step_beyond_the_torsional_limit_is_refused():
     """A shear modulus above E (a typo: 6e11 Pa) makes c_t = 8700 m/s > c_a = 5200 m/s; a tau within the axial
     limit (1.93 ms at h = 10 m), 1.66 times the torsional one (1.14 ms), must be refused, not blow up (today: NaN

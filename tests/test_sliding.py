@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from wormti.engine.reference import friction_force
+from wormti.engine.reference_law import friction_force
 from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
 from wormti.numerics.discretise import discretise

@@ -90,7 +90,7 @@ def friction_update(q, nf, mus, mud, v_old, invd, law: ti.template()):
 
 @ti.func
 def friction_force(q, v_new, mudn, nf, mus, mud, v_old, law: ti.template()):
-    """The friction the update applied (positive uphole; engineering.md §12), as `reference.friction_force`:
+    """The friction the update applied (positive uphole; engineering.md §12), as `reference_law.friction_force`:
     stick_slip Q when stuck, +-mu_d N along the new motion when sliding; seed_literal sgn(v_old) mu N."""
     ff = q
     if ti.static(law == STICK_SLIP):

@@ -9,48 +9,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.tools import pulse_of
-from ..numerics.batch import LAWS, STICK_SLIP, STICK_TOLERANCE, Batch
+from ..numerics.batch import LAWS, STICK_SLIP, Batch
 from ..numerics.outputs import RawOutputs, RawRotation
+from .reference_law import _sgn, contact, friction_force, friction_update, helical_on
+from .reference_rotation import RotationState, record_rotation, rotation_step, sample_rotation
 
 TWO_PI = 2.0 * np.pi
-
-
-def _sgn(x):
-    return (x > 0).astype(float) - (x < 0).astype(float)
-
-
-def contact(tn, ka, kp, lat, sign):
-    return np.sqrt((tn * ka - sign * lat) ** 2 + (tn * kp) ** 2)
-
-
-def helical_on(tn, critical_n):
-    """Where the compression -T reaches the helical limit F_h (engineering.md §14)."""
-    return -tn >= critical_n
-
-
-def friction_update(q, nf, mus, mud, v_old, invd, law: int):
-    """Velocity after the friction decision of spec §4 (stick_slip) or Eq 11/21 (seed_literal)."""
-    if law == STICK_SLIP:
-        so = _sgn(v_old)
-        vs = (q - mud * nf * so) * invd
-        keep = (so != 0) & (vs * so > 0)
-        vb = (q - mud * nf * _sgn(q)) * invd
-        stick = np.abs(q) <= mus * nf * (1.0 + STICK_TOLERANCE)
-        return np.where(keep, vs, np.where(stick, 0.0, vb))
-    mu = np.where(v_old <= 0, mus, mud)
-    return (q - _sgn(v_old) * mu * nf) * invd
-
-
-def friction_force(q, v_new, nf, mus, mud, v_old, law: int):
-    """The friction the update applied (N, positive uphole, i.e. against downhole motion; engineering.md §12):
-    stick_slip: Q when the node sticks, +-mu_d N along its new motion when it slides (kept or broken away, the
-    motion's sign is the friction's); seed_literal: Eq 11/21's sgn(v_old) mu N."""
-    if law == STICK_SLIP:
-        mudn = mud * nf
-        return np.where(v_new == 0, q, np.where(v_new > 0, mudn, -mudn))
-    return _sgn(v_old) * np.where(v_old <= 0, mus, mud) * nf
-
-
 
 
 class Reference:
@@ -65,8 +29,6 @@ class Reference:
         self.helical = np.zeros((B, N), dtype=bool)
         self.rot = None
         if batch.rot is not None:
-            from .reference_rotation import RotationState
-
             self.rot = RotationState(batch)
 
     def tool_forces(self, t: float) -> np.ndarray:
@@ -109,8 +71,6 @@ class Reference:
         q = r + b.c_minus * self.v
         law = LAWS[b.law]
         if self.rot is not None:
-            from .reference_rotation import rotation_step
-
             v_new, wob, ff = rotation_step(self, k, q, nf, b.time_step_s, b.rop_m_s * ((k + 1) * b.time_step_s), law)
             return self._advance_state(v_new, tn, wob, ff, nf, hel)
         v_new = friction_update(q, nf, b.mu_s, b.mu_d, self.v, b.inv_d, law)
@@ -154,8 +114,6 @@ class Reference:
         fold = bool(np.all(np.asarray(b.k_eval) >= np.asarray(b.k_on)))  # always, for cases (t_eval >= t_on)
         rr = None
         if self.rot is not None:
-            from .reference_rotation import record_rotation, sample_rotation
-
             rr = out.rotation = RawRotation.empty(B, N, b.n_samples)
             sample_rotation(self, rr, 0)
         s = 1

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..numerics.rotation import BIT_CODES, ONE_STEPS, PAIR_STEPS, ROOT_FLOOR, ROOT_TOLERANCE, TOP_CODES, top_rotation
 from .layout import STICK_FACTOR
-from .reference import _sgn, friction_force, friction_update
+from .reference_law import _sgn, friction_force, friction_update
 
 
 def slide_pair(pa, pt, ma, mt, f, pn, lam0):

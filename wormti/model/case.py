@@ -249,8 +249,11 @@ def n_elements(case: Case) -> int:
 
 
 def max_stable_time_step_s(case: Case) -> float:
-    """Largest tau allowed by Eq 26 on this case's grid: h_eff / max sqrt(E/rho)."""
+    """Largest tau allowed by Eq 26 on this case's grid: h_eff / max sqrt(E/rho); with rotation (engineering.md
+    §18) the torsional wave speed sqrt(G/rho) too (below the axial one for steel, not for any G given)."""
     c = max(s.bar_wave_speed_m_s for s in case.string.sections)
+    if case.rotation.active:
+        c = max(c, *(s.torsional_wave_speed_m_s for s in case.string.sections))
     return case.length_m / n_elements(case) / c
 
 
@@ -260,6 +263,7 @@ def check_stability(case: Case) -> None:
     tau = case.numerics.time_step_s
     if tau > tau_max * (1 + 1e-12):
         raise StabilityError(
-            f"numerics.time_step_s = {tau:g} s is beyond the stability limit sqrt(E/rho) tau / h <= 1; "
+            f"numerics.time_step_s = {tau:g} s is beyond the stability limit c tau / h <= 1 (c the fastest wave "
+            "speed, sqrt(E/rho), with rotation also sqrt(G/rho)); "
             f"the largest allowed at node_spacing_m = {case.numerics.node_spacing_m:g} is {tau_max:.4g} s"
         )

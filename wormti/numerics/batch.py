@@ -122,11 +122,12 @@ def tools_off(case: Case) -> Case:
     """The same case with the tools switched off (the delta_wob baseline); windows unchanged.
 
     Keys that only shape the pulse (frequency, amplitude, pulse speed, mud viscosity) are reset to their
-    defaults, so cases differing only in those share one baseline.
+    defaults, so cases differing only in those share one baseline; a turning case keeps its viscosity (it sets the
+    Couette drag on its rotation, engineering.md §18).
     """
+    viscosity = case.fluid.plastic_viscosity_pa_s if case.rotation.active else Fluid.plastic_viscosity_pa_s
     return replace(case, tools=Tools(arrangement="none", start_s=case.tools.start_s),
-                   fluid=replace(case.fluid, pulse_speed_m_s=Fluid.pulse_speed_m_s,
-                                 plastic_viscosity_pa_s=Fluid.plastic_viscosity_pa_s))
+                   fluid=replace(case.fluid, pulse_speed_m_s=Fluid.pulse_speed_m_s, plastic_viscosity_pa_s=viscosity))
 
 
 def batch_key(case: Case) -> tuple:

@@ -115,8 +115,8 @@ class RawOutputs:
         self.sum_normal_n = np.where(straight, self.n_eval.astype(float)[:, None] * np.abs(lat), self.sum_normal_n)
 
     def select(self, idx) -> RawOutputs:
-        return RawOutputs(**{f.name: (None if getattr(self, f.name) is None else getattr(self, f.name)[idx])
-                             if f.name == "rotation" else getattr(self, f.name)[idx] for f in fields(self)})
+        rot = None if self.rotation is None else self.rotation.select(idx)
+        return RawOutputs(**{f.name: rot if f.name == "rotation" else getattr(self, f.name)[idx] for f in fields(self)})
 
 
 @dataclass
