@@ -10,6 +10,7 @@ import click
 from .common import (
     ARRANGEMENTS_EPILOG,
     case_options,
+    echo_lines,
     emit_json,
     engine_options,
     fail,
@@ -107,8 +108,9 @@ def _results_path(case, output, plot: bool) -> Path:
 
 
 def _print_run(case, res: dict, s: dict, unit_system: str) -> None:
-    """The run's summary (`Results.summary`): start, top force, WOB over the window, baseline, friction, gain and
-    buckling, forces in the unit system's."""
+    """The run's summary (`Results.summary`): start, top force, WOB over the window, baseline, friction, gain, a
+    turning string's rotation, torque and toolface, and buckling, forces in the unit system's."""
+    from wormti.analysis.turning import rotation_lines
     from wormti.units import display_unit
 
     f_unit, kn = display_unit("N", unit_system)
@@ -126,9 +128,11 @@ def _print_run(case, res: dict, s: dict, unit_system: str) -> None:
     click.echo(f"WOB drift   {s['wob_drift_n'] * kn:10.1f} {f_unit}   (window's 2nd half - 1st half: "
                f"{'steady' if s['steady'] else 'NOT steady, lengthen numerics.duration_s'})")
     click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} {f_unit}   (tools off, same initial state)")
+    axial = "axial " if "rotation_top" in s else ""  # a turning string: the friction's axial component
     click.echo(f"friction    {s['effective_friction']:10.3f}      effective over the window "
-               f"(friction / contact force; mu_d = {s['friction_dynamic']:g})")
+               f"({axial}friction / contact force; mu_d = {s['friction_dynamic']:g})")
     click.echo(f"delta WOB   {s['delta_wob_n'] * kn:10.1f} {f_unit}")
+    echo_lines(rotation_lines(s, unit_system))
     if s.get("helical_length_m") is not None:
         hf = s.get("max_helical_fraction")
         line = buckling_line(s, unit_system, "buckling")

@@ -22,6 +22,7 @@ from .measures import (
     wob_steady_state,
 )
 from .queries import (
+    ROTATION_TABLE_SCALARS,
     SELECT_SPECIAL,
     TABLE_SCALARS,
     arrangement_label,
@@ -38,6 +39,7 @@ from .queries import (
     select_instances,
     source_title,
     swept_keys,
+    table_scalars,
 )
 
 __all__ = [
@@ -64,6 +66,8 @@ __all__ = [
     "swept_keys",
     "display_values",
     "TABLE_SCALARS",
+    "ROTATION_TABLE_SCALARS",
+    "table_scalars",
     "scalar_table",
     "key_groups",
     "group_of",

@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from ..io.results import OPT_FORMAT, Results, file_format, file_kind, open_optimization, open_results
-from ..units import display_key, display_unit, kind_of_key
-from .queries import TABLE_SCALARS, scalar_table
+from ..units import KEY_SUFFIXES, display_key, display_unit, kind_of_key
+from .queries import ROTATION_TABLE_SCALARS, TABLE_SCALARS, scalar_table
 
 
 @dataclass(frozen=True)
@@ -83,19 +83,20 @@ def _scaled(x, f: float):
 def display_table(res: Results, by: Sequence[str] = (), baselines: bool = False,
                   unit_system: str = "si") -> tuple[list[str], list[list]]:
     """`scalar_table` in the display units: the scalars' unit suffix becomes the display unit's
-    (wob_mean_n -> wob_mean_kn), and in field units a numeric swept key's values are converted, its header
-    naming the unit ("tools.pressure_amplitude_pa [psi]")."""
+    (wob_mean_n -> wob_mean_kn, surface_torque_mean_n_m -> surface_torque_mean_kn_m), and in field units a numeric
+    swept key's values are converted, its header naming the unit ("tools.pressure_amplitude_pa [psi]")."""
     head, rows = scalar_table(res, by, baselines)
+    scalars = TABLE_SCALARS + ROTATION_TABLE_SCALARS
     scale: dict[int, float] = {}
     for i, c in enumerate(head):
         kind = kind_of_key(c)
-        if kind is None or (c not in TABLE_SCALARS and unit_system == "si"):
+        if kind is None or (c not in scalars and unit_system == "si"):
             continue
         unit, f = display_unit(kind.unit, unit_system, c)
         if unit == kind.unit:
             continue
         scale[i] = f
         tag = unit.replace("/", "_per_").replace(" ", "_").lower()
-        head[i] = f"{c.rsplit('_', 2 if kind.unit == 'm/s2' else 1)[0]}_{tag}" if c in TABLE_SCALARS \
-            else f"{c} [{unit}]"
+        suffix = next(s for s, k in KEY_SUFFIXES if k == kind.name and c.endswith(s))
+        head[i] = f"{c[: -len(suffix)]}_{tag}" if c in scalars else f"{c} [{unit}]"
     return head, [[_scaled(x, scale[i]) if i in scale else x for i, x in enumerate(row)] for row in rows]

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io.results import Results, open_results
+from ..io.results import ROTATION_SUMMARY, Results, open_results
 from .measures import AnalysisError
 
 # ----------------------------------------------------------------------------- swept keys and selection
@@ -58,10 +58,20 @@ def display_values(res: Results, key: str) -> list:
 TABLE_SCALARS = ("wob_mean_n", "delta_wob_n", "wob_std_n", "hook_load_n", "max_tension_fluctuation_n",
                  "max_acceleration_string_m_s2")
 """The per-instance scalars of `scalar_table` (SI: N, m/s2)."""
+ROTATION_TABLE_SCALARS = ROTATION_SUMMARY
+"""The scalars `scalar_table` adds when an instance of the store turns (engineering.md §18: mean and peak surface
+torque in N m, toolface excursion in deg)."""
+
+
+def table_scalars(res: Results) -> tuple[str, ...]:
+    """The scalars of `scalar_table` for `res`: `TABLE_SCALARS`, then `ROTATION_TABLE_SCALARS` where an instance
+    turns."""
+    turning = any(res.turns(i) for i in range(res.n_instances))
+    return TABLE_SCALARS + (ROTATION_TABLE_SCALARS if turning else ())
 
 
 def scalar_table(res: Results, by: Sequence[str] = (), baselines: bool = False) -> tuple[list[str], list[list]]:
-    """Per-instance scalars (`TABLE_SCALARS`, in SI) with the swept keys' values -> (header, rows).
+    """Per-instance scalars (`table_scalars`, in SI) with the swept keys' values -> (header, rows).
 
     Without `by`: one row per instance (`instance`, every swept key, the scalars). With `by`: one row per
     distinct combination of those keys, the scalars averaged over its instances (NaN-aware), then `count`.
@@ -78,12 +88,13 @@ def scalar_table(res: Results, by: Sequence[str] = (), baselines: bool = False) 
     groups: dict[tuple, list[int]] = {}
     for i in np.flatnonzero(keep):
         groups.setdefault(tuple(values[k][i] for k in keys) if by else (int(i),), []).append(int(i))
-    head = (list(keys) if by else ["instance", *keys]) + list(TABLE_SCALARS) + (["count"] if by else [])
+    scalars = table_scalars(res)
+    head = (list(keys) if by else ["instance", *keys]) + list(scalars) + (["count"] if by else [])
     rows = []
     for g, members in groups.items():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN group stays NaN
-            nums = [float(np.nanmean(res.data[c][members])) for c in TABLE_SCALARS]
+            nums = [float(np.nanmean(res.data[c][members])) for c in scalars]
         label = list(g) if by else [g[0], *[values[k][g[0]] for k in keys]]
         rows.append([*label, *nums] + ([len(members)] if by else []))
     return head, rows

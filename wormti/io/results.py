@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from ..model.case import Case
 
 FORMAT = "wormti-results"
-FORMAT_VERSION = 3
-"""2, 3: add the datasets of ADDED (older files open with them NaN)."""
+FORMAT_VERSION = 4
+"""2, 3, 4: add the datasets of ADDED (older files open with them NaN); 4: the rotation's (ROTATION_DATASETS)."""
 
 # dataset -> (dims, units, long name)
 SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -47,7 +47,8 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_tension_eval_n": (("instance", "md_m"), "N", "max node tension over the evaluation window"),
     "min_tension_eval_n": (("instance", "md_m"), "N", "min node tension over the evaluation window"),
     "effective_friction": (("instance", "md_m"), "1",
-                           "effective friction over the evaluation window: sum of friction / sum of contact force"),
+                           "effective axial friction over the evaluation window: sum of axial friction / sum of "
+                           "contact force (a turning string: the axial component of the wall friction)"),
     "buckling_state": (("instance", "md_m"), "1",
                        "buckling state of the node at the evaluation window's minimum tension (-1: no node)"),
     "sinusoidal_critical_n": (("instance", "md_m"), "N", "critical compression for sinusoidal buckling"),
@@ -70,7 +71,8 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "max_acceleration_string_m_s2": (("instance",), "m/s2", "largest |a| along the string"),
     "max_tension_string_eval_n": (("instance",), "N", "max tension anywhere along the string, evaluation window"),
     "max_acceleration_string_eval_m_s2": (("instance",), "m/s2", "largest |a| along the string, evaluation window"),
-    "effective_friction_string": (("instance",), "1", "effective friction of the whole string, evaluation window"),
+    "effective_friction_string": (("instance",), "1", "effective axial friction of the whole string, evaluation "
+                                  "window (a turning string: the axial component)"),
     "sinusoidal_length_m": (("instance",), "m", "length buckled sinusoidally (not helically) at the window's "
                             "minimum tension"),
     "helical_length_m": (("instance",), "m", "length buckled helically at the window's minimum tension"),
@@ -94,9 +96,30 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "eval_start_s": (("instance",), "s", "start of the evaluation window (t_on + settle)"),
     "n_shakers": (("instance",), "1", "number of shakers"),
     "shaker_positions_m": (("instance", "shaker"), "m", "shaker centre measured depths (NaN = none)"),
+    # the string's rotation (engineering.md §18); NaN for an instance that does not turn
+    "surface_torque_n_m": (("instance", "time_s"), "N m", "surface torque: the top drive's torque on the string "
+                           "(positive in the sense of positive rotation)"),
+    "top_rotation_rad": (("instance", "time_s"), "rad", "rotation of the top of the string since t = 0"),
+    "bit_rotation_rad": (("instance", "time_s"), "rad", "rotation of the bit since t = 0 (the toolface)"),
+    "top_omega_rad_s": (("instance", "time_s"), "rad/s", "angular velocity of the top of the string"),
+    "bit_omega_rad_s": (("instance", "time_s"), "rad/s", "angular velocity of the bit"),
+    "max_omega_rad_s": (("instance", "md_m"), "rad/s", "max |omega| over the evaluation window"),
+    "rms_omega_rad_s": (("instance", "md_m"), "rad/s", "RMS angular velocity over the evaluation window"),
+    "surface_torque_mean_n_m": (("instance",), "N m", "mean surface torque over the evaluation window"),
+    "surface_torque_max_n_m": (("instance",), "N m", "peak surface torque max |M| over the evaluation window"),
+    "toolface_excursion_deg": (("instance",), "deg", "toolface excursion at the bit: max |theta_bit - "
+                               "theta_bit(window start)| over the evaluation window"),
+    "rocking_amplitude_deg": (("instance",), "deg", "rocking amplitude of the top drive (NaN: not rocking)"),
+    "rocking_period_s": (("instance",), "s", "rocking period of the top drive (NaN: not rocking)"),
+    "rotary_speed_rpm": (("instance",), "1/min", "rotary speed of the top drive under rotation.top = constant "
+                         "(drilling.rpm; NaN: not turning at constant speed)"),
 }
 STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
-               "case_name": "case name", "initial_state": "starting protocol (static_limit or sliding)"}
+               "case_name": "case name", "initial_state": "starting protocol (static_limit or sliding)",
+               "rotation_top": "top drive boundary (fixed, constant or rocking)",
+               "rotation_bit": "bit's torsional boundary (free, motor or rotating)"}
+STRING_DEFAULTS = {"rotation_top": "fixed", "rotation_bit": "free"}
+"""The value of a string variable a file written before it was added holds for every instance."""
 SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n",
                        "wob_drift_n", "effective_friction_string")
 ADDED = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_velocity_eval_m_s",
@@ -105,6 +128,15 @@ ADDED = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_v
                          "max_acceleration_string_eval_m_s2", "effective_friction_string")}
 ADDED.update({k: 3 for k in ("buckling_state", "sinusoidal_critical_n", "helical_critical_n", "yield_force_n",
                              "helical_fraction", *SUMMARY_KEYS)})
+ROTATION_SERIES = ("surface_torque_n_m", "top_rotation_rad", "bit_rotation_rad", "top_omega_rad_s", "bit_omega_rad_s")
+"""The series of a turning run (`RawRotation`'s fields of the same names)."""
+ROTATION_SUMMARY = ("surface_torque_mean_n_m", "surface_torque_max_n_m", "toolface_excursion_deg")
+"""The window scalars of a turning instance that `Results.summary` (and `wormti run`) give."""
+ROTATION_DATASETS = (*ROTATION_SERIES, "max_omega_rad_s", "rms_omega_rad_s", *ROTATION_SUMMARY,
+                     "rocking_amplitude_deg", "rocking_period_s", "rotary_speed_rpm")
+"""The datasets of the string's rotation (engineering.md §18): NaN where an instance does not turn. A file of a run
+in which nothing turns holds them without storage (HDF5's fill value NaN), so they cost nothing there."""
+ADDED.update({k: 4 for k in ROTATION_DATASETS})
 """Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
 (the values were not recorded; written again, a NaN `buckling_state` becomes -1)."""
 INT8 = ("buckling_state", "yielded")
@@ -170,12 +202,15 @@ class Results:
             "eval_start_s": np.array([c.eval_start_s for c in cases]),
             "n_shakers": np.array([len(c.tools.shaker_positions_m) for c in cases], dtype=np.int32),
             "shaker_positions_m": pos,
+            **rotation_data(batch, raw),
         }
         strings = {
             "arrangement": [c.tools.arrangement for c in cases],
             "normal_force_sign": [c.friction.normal_force_sign for c in cases],
             "case_name": [c.name for c in cases],
             "initial_state": [c.drilling.initial_state for c in cases],
+            "rotation_top": [c.rotation.top for c in cases],
+            "rotation_bit": [c.rotation.bit for c in cases],
         }
         time_s = np.arange(batch.n_samples) * batch.output_every * batch.time_step_s
         attrs = {"arch": arch, "elapsed_s": float(elapsed_s), "time_step_s": batch.time_step_s,
@@ -184,8 +219,31 @@ class Results:
         md = grids[0].copy() if all(np.array_equal(g, grids[0]) for g in grids) else np.stack(grids)
         return cls(time_s=time_s, md_m=md, data=data, strings=strings, attrs=attrs)
 
+    def turns(self, instance: int = 0) -> bool:
+        """Whether the instance's string turns (has a torsional state: `model.rotation.Rotation.active`)."""
+        from ..model.rotation import Rotation
+
+        top, bit = (self.strings.get(k, [STRING_DEFAULTS[k]] * self.n_instances)[instance]
+                    for k in ("rotation_top", "rotation_bit"))
+        return Rotation(top=top, bit=bit).active
+
+    def rotation_summary(self, instance: int = 0) -> dict[str, Any]:
+        """A turning instance's rotation: the top's and the bit's boundary (with the rocking amplitude and period, or
+        the rotary speed), the window's mean and peak surface torque (N m) and the toolface excursion (deg); {} for
+        an instance that does not turn."""
+        if not self.turns(instance):
+            return {}
+        top = self.strings["rotation_top"][instance]
+        out: dict[str, Any] = {"rotation_top": top, "rotation_bit": self.strings["rotation_bit"][instance]}
+        shown = {"rocking": ("rocking_amplitude_deg", "rocking_period_s"), "constant": ("rotary_speed_rpm",)}
+        for k in (*shown.get(top, ()), *ROTATION_SUMMARY):
+            v = float(self.data[k][instance])
+            out[k] = None if np.isnan(v) else v
+        return out
+
     def summary(self, instance: int = 0) -> dict[str, float]:
-        """Scalars of one instance (N), plus the hook load, the top force applied and the starting protocol."""
+        """Scalars of one instance (N), plus the hook load, the top force applied and the starting protocol; for a
+        turning instance also its `rotation_summary`."""
         out: dict = {k: float(self.data[k][instance]) for k in SCALARS_FOR_SUMMARY}
         out["hook_load_n"] = float(self.data["hook_load_n"][instance])
         out["top_force_n"] = float(self.data["top_force_n"][instance])
@@ -199,7 +257,32 @@ class Results:
         if "helical_fraction" in self.data:
             hf = np.asarray(self.data["helical_fraction"][instance], dtype=float)
             out["max_helical_fraction"] = None if np.all(np.isnan(hf)) else float(np.nanmax(hf))
-        return out
+        return {**out, **self.rotation_summary(instance)}
+
+
+def rotation_data(batch, raw) -> dict[str, np.ndarray]:
+    """The ROTATION_DATASETS of a batch run: the series and `numerics.outputs.reduce_rotation`'s reductions of
+    `raw.rotation`, and the top's rocking or rotary speed, NaN where an instance does not turn (all of them NaN,
+    as read-only views that hold no memory, where the batch has no torsional state)."""
+    (B, S), N = raw.wob_n.shape, raw.final_v.shape[1]
+    turns = np.array([c.rotation.active for c in batch.cases])
+    rot = [c.rotation for c in batch.cases]
+    top = np.array([r.top for r in rot])
+    out = {"rocking_amplitude_deg": np.where(top == "rocking", np.degrees([r.amplitude_rad for r in rot]), np.nan),
+           "rocking_period_s": np.where(top == "rocking", [r.period_s for r in rot], np.nan),
+           "rotary_speed_rpm": np.where(top == "constant", [c.drilling.rpm for c in batch.cases], np.nan)}
+    if raw.rotation is None or not turns.any():
+        shapes = {"instance": B, "time_s": S, "md_m": N}
+        return {**{k: np.broadcast_to(np.nan, tuple(shapes[d] for d in SCHEMA[k][0]))
+                   for k in ROTATION_DATASETS if k not in out}, **out}
+    from ..numerics.outputs import reduce_rotation
+
+    rr = raw.rotation
+    values = {**{k: getattr(rr, k) for k in ROTATION_SERIES}, **reduce_rotation(rr, raw.n_eval)}
+    for k, v in values.items():
+        v = np.asarray(v, dtype=float)
+        out[k] = np.where(turns.reshape((B,) + (1,) * (v.ndim - 1)), v, np.nan)
+    return out
 
 
 
@@ -224,6 +307,26 @@ def _write_var(f: h5py.File, name: str, arr: np.ndarray, dims: tuple[str, ...], 
     for axis, dim in enumerate(dims):
         ds.dims[axis].attach_scale(scales[dim])
     return ds
+
+
+def _unrecorded(arr) -> bool:
+    """Whether `arr` holds nothing but NaN (a dataset not recorded for any instance)."""
+    arr = np.asarray(arr)
+    if arr.dtype.kind != "f":
+        return False
+    if arr.size and all(st == 0 for st in arr.strides):  # a broadcast NaN (`rotation_data`): one value to look at
+        return bool(np.isnan(arr.flat[0]))
+    return bool(np.isnan(arr).all())
+
+
+def _write_unrecorded(f: h5py.Group, name: str, shape: tuple[int, ...], dims: tuple[str, ...], units: str,
+                      long_name: str, scales: dict[str, h5py.Dataset]) -> None:
+    """A dataset with no storage: HDF5 gives its fill value, NaN, for every element (h5py and xarray read NaN)."""
+    ds = f.create_dataset(name, shape=shape, dtype="f8", fillvalue=np.nan)
+    ds.attrs["units"] = units
+    ds.attrs["long_name"] = long_name
+    for axis, dim in enumerate(dims):
+        ds.dims[axis].attach_scale(scales[dim])
 
 
 def _write_atomic(path: str | Path, fill) -> Path:
@@ -308,6 +411,9 @@ def write_group(f: h5py.Group, results: Results, attrs: dict[str, Any],
         ds.dims[1].attach_scale(scales["md_m"])
     for name, arr in results.data.items():
         dims, units, long_name = SCHEMA[name]
+        if name in ROTATION_DATASETS and _unrecorded(arr):
+            _write_unrecorded(f, name, np.shape(arr), dims, units, long_name, scales)
+            continue
         if name in INT8:  # a padded sweep store's NaN -> -1
             arr = np.where(np.isnan(arr), -1, arr).astype(np.int8) if np.issubdtype(np.asarray(arr).dtype,
                                                                                      np.floating) else arr
@@ -356,6 +462,8 @@ def read_group(f: h5py.Group) -> Results:
                           else f["node"].shape[0] for d in dims)
             data[k] = np.full(shape, np.nan)
     strings = {k: [s.decode() if isinstance(s, bytes) else str(s) for s in f[k][()]] for k in STRING_VARS if k in f}
+    for k, default in STRING_DEFAULTS.items():  # an older file: nothing turned
+        strings.setdefault(k, [default] * data["wob_n"].shape[0])
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     for k in ("format", "format_version", "created"):
         attrs.pop(k, None)

@@ -1,0 +1,47 @@
+"""A turning run's outputs in words (engineering.md §18): the top's rocking or rotation, the surface torque and the
+toolface excursion, as the (label, text) lines `wormti run` prints under its summary."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from ..units import display_unit
+
+BIT_WORDS = {"free": "", "motor": ", mud motor at the bit", "rotating": ", the bit turning with the string"}
+"""How the bit's torsional boundary (`rotation.bit`) reads after the top's."""
+
+
+def rotation_text(s: Mapping[str, Any]) -> str:
+    """The top's motion and the bit's boundary of a turning instance (`Results.rotation_summary`): "rocking 360 deg
+    every 10 s", "constant 60 rpm", "top fixed, mud motor at the bit"."""
+    top = s["rotation_top"]
+    if top == "rocking":
+        text = f"rocking {_g(s.get('rocking_amplitude_deg'))} deg every {_g(s.get('rocking_period_s'))} s"
+    elif top == "constant":
+        text = f"constant {_g(s.get('rotary_speed_rpm'))} rpm"
+    else:
+        text = f"top {top}"
+    return text + BIT_WORDS.get(s.get("rotation_bit", "free"), f", bit {s.get('rotation_bit')}")
+
+
+def rotation_lines(s: Mapping[str, Any], unit_system: str = "si") -> list[tuple[str, str]]:
+    """The (label, text) lines of a run's summary `s` (`Results.summary`) for a turning instance: its rotation, the
+    window's mean and peak surface torque (kN m; field: kft lbf) and the toolface excursion; [] when it does not
+    turn (a summary without `rotation_top`)."""
+    if "rotation_top" not in s:
+        return []
+    qu, qf = display_unit("N m", unit_system)
+    mean, peak = (_scaled(s.get(k), qf) for k in ("surface_torque_mean_n_m", "surface_torque_max_n_m"))
+    return [("rotation", rotation_text(s)),
+            ("torque", f"{mean:10.2f} {qu}   mean surface torque over the window; peak |torque| {peak:.2f} {qu}"),
+            ("toolface", f"{_scaled(s.get('toolface_excursion_deg'), 1.0):10.1f} deg    the bit's largest turn "
+                         "from its angle at the window start")]
+
+
+def _scaled(v, f: float) -> float:
+    return float("nan") if v is None else v * f
+
+
+def _g(v) -> str:
+    return "?" if v is None else f"{v:g}"
