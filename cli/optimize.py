@@ -56,7 +56,7 @@ def optimize(opt_file, output, sets, max_iter, start_from, use_global, arch, thr
 
         def progress(kind, r):
             if not as_json:
-                echo_above(search_line(kind, r, unit_system))
+                echo_above(search_line(kind, r, unit_system, prob))
 
         r = place(prob, out, arch, threads, starts, progress, on_call)
     show(as_json, r.to_json, lambda: r.lines(unit_system), width=7)

@@ -97,6 +97,7 @@ def reach(case_file, sets, wob_target, min_hook_load, depths, tolerance, candida
     protocol at the minimum hook load, the candidate depths of each search step in one batch; reach = the
     deepest depth whose window-mean WOB reaches the target. Tools keep their distances above the bit.
     --rotating: also the deepest depth the string can be rotated on bottom (engineering.md §14.6).
+    A case's [rotation] (e.g. rotation.top = "rocking") turns every dynamic run; without tools it is searched alone.
     """
     from wormti.limits import ReachRequest, draws_of, plan_text
     from wormti.limits.reach import reach as search

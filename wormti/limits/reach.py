@@ -19,7 +19,12 @@ Reach = the largest bit depth at which sliding with the target WOB still needs a
   `search.dynamic_reach`.
 
 The case at depth D is the well extended or tripped (`numerics.loadcases.trip`) to D, the tools kept at their
-distances above the bit (`depth.case_at_depth`).
+distances above the bit (`depth.case_at_depth`), its `[rotation]` kept (engineering.md §18).
+
+With rotation in the dynamics (a turning case: `Rotation.active`, e.g. top-drive rocking) the dynamic runs turn:
+the reach with tools is then that with tools and rotation, and a turning case without tools has a dynamic reach
+too (with the rotation alone, labelled so). The march without tools (and the ceiling D0, and each candidate's W0)
+does not turn: it is the sliding load case.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.case import Case
+from ..model.rotation import Rotation
 from ..units import display_unit
 from .draws import Draws
 from .rotating import check_rotating, rotating_reach
@@ -48,6 +54,7 @@ from .search import (
     search_range_m,
     tolerance_m,
 )
+from .turning import rotation_json, rotation_text
 
 LIMITED_BY = ("hook_load", "helical_lockup", "yield", "search_range")
 """Why the reach ends there: the hook load reached the minimum (the WOB fell below the target, with tools), the
@@ -80,6 +87,7 @@ class ReachResult:
     rotating_reach_m: np.ndarray | None = None  # the rotating reach (engineering.md §14.6; None: not asked for)
     limited_by_rotating: tuple[str, ...] = ()   # `rotating.ROTATING_LIMITED_BY`
     rotating_surface_torque_n_m: np.ndarray | None = None  # the drilling march's surface torque at that reach
+    rotation: Rotation = Rotation()             # the case's rotation in the dynamics (engineering.md §18)
 
     @property
     def gain_m(self) -> np.ndarray:
@@ -87,7 +95,16 @@ class ReachResult:
 
     @property
     def tools_searched(self) -> bool:
-        return self.tools_asked and self.case_has_tools
+        """Whether the dynamic reach was searched: asked for, and the case has tools or turns (rotation.active)."""
+        return self.tools_asked and (self.case_has_tools or self.rotation.active)
+
+    @property
+    def dynamic_label(self) -> str:
+        """What the dynamic runs add to the sliding string: "with tools", or "with rocking" / "with rotation" for a
+        turning case without tools."""
+        if self.case_has_tools or not self.rotation.active:
+            return "with tools"
+        return "with rocking" if self.rotation.top == "rocking" else "with rotation"
 
     @property
     def rotating_asked(self) -> bool:
@@ -141,6 +158,9 @@ class ReachResult:
             "draws": len(self.reach_without_tools_m), "batches": self.batches, "instances": self.instances,
             "elapsed_s": self.elapsed_s,
         }
+        if self.rotation.active:
+            out["rotation"] = rotation_json(self.rotation)
+            out["dynamic_runs"] = "tools and rotation" if self.case_has_tools else "rotation"
         if self.rotating_asked:
             out.update(rotating_reach_m=self._pick(self.rotating_reach_m),
                        rotating_limited_by=_most_common(self.limited_by_rotating),
@@ -194,7 +214,16 @@ class ReachResult:
         mc = f", {len(self.reach_without_tools_m)} friction draws" if self.draws == "monte_carlo" else ""
         head = (f"case          {self.case_name}: sliding with WOB {req.wob_target_n * ff:.4g} {fu}, hook load >= "
                 f"{req.min_hook_load_n * ff:.4g} {fu}{mc}")
-        return [head, *(self._table_lines(units) if self.draws == "list" else self._reach_lines(units))]
+        return [head, *self._rotation_lines(),
+                *(self._table_lines(units) if self.draws == "list" else self._reach_lines(units))]
+
+    def _rotation_lines(self) -> list[str]:
+        """The rotation of the dynamic runs in one line (none where the case does not turn)."""
+        if not self.rotation.active:
+            return []
+        where = ("in the dynamic runs (" + self.dynamic_label + ")" if self.tools_searched
+                 else "not used (the dynamic reach was not searched: --no-tools)")
+        return [f"rotation      {rotation_text(self.rotation)}: {where}; the march without tools does not turn"]
 
     def _table_lines(self, units: str) -> list[str]:
         """One row per friction of a list."""
@@ -222,7 +251,7 @@ class ReachResult:
         out = [f"without tools {what}{_depth(r0, lf)} {lu}  (limited by {s['limited_by_without_tools']})"]
         if tools:
             cap = "; at the depth where the string cannot slide without tools: a lower bound" if s["capped"] else ""
-            out += [f"with tools    {what}{_depth(r1, lf)} {lu}  (limited by {s['limited_by']}{cap})",
+            out += [f"{self.dynamic_label:<14}{what}{_depth(r1, lf)} {lu}  (limited by {s['limited_by']}{cap})",
                     f"gain          {what}{_depth(r1 - r0, lf)} {lu}  ({self.batches} batches, {self.instances} "
                     f"instances, {self.elapsed_s:.0f} s)"]
         else:
@@ -303,7 +332,7 @@ def reach(cases: Case | Sequence[Case] | Draws, request: ReachRequest, tools: bo
     t0 = time.perf_counter()
     rot = rotating_reach(cases, request) if rotating else (None, (), None)  # cheap, and refuses rpm 0 first
     c0 = cases[0]
-    searched = tools and c0.tools.active
+    searched = tools and dynamic_asked(c0)
     rng = search_range_m(c0, request, searched)
     m = len(cases)
     if searched:
@@ -323,7 +352,13 @@ def reach(cases: Case | Sequence[Case] | Draws, request: ReachRequest, tools: bo
         batches=sum(len(s["batches"]) for s in steps), instances=sum(s["instances"] for s in steps),
         elapsed_s=time.perf_counter() - t0, steps=tuple(steps), request=request, case_name=c0.name,
         draws=draws.kind, tools_asked=tools, case_has_tools=c0.tools.active, rotating_reach_m=rot[0],
-        limited_by_rotating=rot[1], rotating_surface_torque_n_m=rot[2])
+        limited_by_rotating=rot[1], rotating_surface_torque_n_m=rot[2], rotation=c0.rotation)
+
+
+def dynamic_asked(case: Case) -> bool:
+    """Whether `case` has a dynamic reach to search: it has tools, or it turns (engineering.md §18: rocking, a
+    turning top, a motor), so that dynamic runs differ from the sliding march."""
+    return case.tools.active or case.rotation.active
 
 
 def plan_text(cases: Sequence[Case] | Draws, request: ReachRequest,
@@ -336,7 +371,7 @@ def plan_text(cases: Sequence[Case] | Draws, request: ReachRequest,
     c0 = cases[0]
     if rotating:
         check_rotating(c0)
-    searched = tools and c0.tools.active
+    searched = tools and dynamic_asked(c0)
     start, stop = search_range_m(c0, request, searched)
     tol = tolerance_m(c0, request)
     n = c0.numerics
@@ -348,13 +383,24 @@ def plan_text(cases: Sequence[Case] | Draws, request: ReachRequest,
                      f"candidates x {len(cases)} draws = {request.candidates * len(cases)} instances, the later "
                      f"ones {request.refine_candidates} x the draws not yet within the tolerance (each candidate on "
                      f"its own grid, one engine launch per step), {n.n_steps} time steps of {n.time_step_s:g} s")
-    elif c0.tools.active:
-        lines.append("tools      --no-tools: the reach with tools is not searched")
+    elif c0.tools.active or c0.rotation.active:
+        lines.append(f"tools      --no-tools: the reach {'with tools' if c0.tools.active else 'with rotation'} is not "
+                     "searched")
     else:
         lines.append("tools      none in the case: the reach with tools is not searched")
+    if c0.rotation.active:
+        lines.append(_rotation_plan(c0, searched))
     if rotating:
         lines.append(_rotating_plan(c0, len(cases)))
     return lines
+
+
+def _rotation_plan(case: Case, searched: bool) -> str:
+    """The rotation in the dynamics (engineering.md §18) in one line: what turns, and where it applies."""
+    what = (f"in every dynamic run ({'with the tools' if case.tools.active else 'no tools: the rotation alone'})"
+            if searched else "unused (--no-tools)")
+    return (f"rotation   {rotation_text(case.rotation)}: {what}; the marches without tools (the reach without tools, "
+            "the ceiling D0, each candidate's W0) do not turn")
 
 
 def _rotating_plan(case: Case, draws: int) -> str:

@@ -1,9 +1,12 @@
 """Shaker placement as an optimisation problem over a Case (spec §9): maximise delta_wob subject to the
 string's limits, solved by `wormti.optimize.solve` with every batch of points run as one engine batch.
 
-Variables: the shaker centres x (m, ascending). Constraints (all as `>= 0`):
+Variables: the shaker centres x (m, ascending) and, with `[optimize] rocking_amplitude_deg = [low, high]` on a
+rocking base case (engineering.md §18), the top drive's rocking amplitude as one more coordinate, scaled to
+`fd_step_m / rocking_fd_step_deg` m per degree so that its finite-difference step is the positions' (`Amplitude`).
+Constraints (all as `>= 0`):
   linear      x_1 - d/2 - lo_1 >= 0, hi_n - d/2 - x_n >= 0 (inside the string / user bounds), user bounds
-              per shaker, x_{i+1} - x_i - D_min >= 0 (spacing);
+              per shaker, x_{i+1} - x_i - D_min >= 0 (spacing); the amplitude's bounds;
   nonlinear   T_max - max T(x) >= 0, T_fat_max - max fluctuation(x) >= 0 (linearised by finite differences).
 """
 
@@ -54,9 +57,24 @@ class Options:
     global_seed: int = 1
 
 
+@dataclass(frozen=True)
+class Amplitude:
+    """The rocking amplitude (degrees) as a variable of the search: its bounds, its start (the base case's
+    `rotation.rocking_amplitude_deg`) and finite-difference step. The solver's coordinate is the amplitude times
+    `scale_m_per_deg` (= fd_step_m / fd_step_deg): its finite-difference step equals the positions', and the
+    step limit and tolerances (in m, N/m) apply to it in those units."""
+
+    low_deg: float
+    high_deg: float
+    start_deg: float
+    fd_step_deg: float
+    scale_m_per_deg: float
+
+
 @dataclass
 class Problem:
-    """A placement problem: the base case, its limits and the start layout."""
+    """A placement problem: the base case, its limits and the start layout (and, optionally, the rocking
+    amplitude as one more variable: `amplitude`)."""
 
     name: str
     case: Case
@@ -65,13 +83,75 @@ class Problem:
     options: Options
     text: str = ""
     resolved: dict = field(default_factory=dict)
+    amplitude: Amplitude | None = None
 
     @property
     def n(self) -> int:
+        """The number of shakers."""
         return self.start_m.size
 
+    @property
+    def n_vars(self) -> int:
+        """The solver's coordinates: the shakers' positions, then the rocking amplitude where it is a variable."""
+        return self.n + (self.amplitude is not None)
+
+    @property
+    def x_start(self) -> np.ndarray:
+        """The solver's start point (the start layout; the scaled start amplitude where it is a variable)."""
+        a = self.amplitude
+        return self.start_m.copy() if a is None else np.append(self.start_m, a.start_deg * a.scale_m_per_deg)
+
+    def with_start_amplitude(self, positions) -> np.ndarray:
+        """Shaker positions (m, n) -> solver points (m, n_vars): the start amplitude appended where it is a
+        variable (a layout from elsewhere, a global start's, a sweep's)."""
+        p = np.atleast_2d(np.asarray(positions, dtype=float))
+        if self.amplitude is None:
+            return p
+        return np.column_stack([p, np.full(len(p), self.x_start[-1])])
+
+    def positions_m(self, x) -> np.ndarray:
+        """The shaker positions (m) of solver point(s) x."""
+        return np.asarray(x, dtype=float)[..., : self.n]
+
+    def amplitude_deg(self, x) -> float | np.ndarray | None:
+        """The rocking amplitude (degrees) of solver point(s) x: the variable's value, the case's where it is not
+        one, None where the case does not rock."""
+        if self.amplitude is not None:
+            return np.asarray(x, dtype=float)[..., self.n] / self.amplitude.scale_m_per_deg
+        rot = self.case.rotation
+        return math.degrees(rot.amplitude_rad) if rot.top == "rocking" else None
+
     def linear(self) -> tuple[np.ndarray, np.ndarray]:
-        """A, b of the linear constraints A x + b >= 0 (rows: bounds low, bounds high, spacing)."""
+        """A, b of the linear constraints A x + b >= 0 over the solver's coordinates (rows: bounds low, bounds high,
+        spacing; then the amplitude's low and high bound where it is a variable)."""
+        A, b = self.layout_linear()
+        a = self.amplitude
+        if a is None:
+            return A, b
+        A = np.column_stack([A, np.zeros(len(A))]) if len(A) else np.zeros((0, self.n + 1))
+        e = np.zeros(self.n + 1)
+        e[-1] = 1.0
+        return (np.vstack([A, e, -e]),
+                np.concatenate([b, [-a.low_deg * a.scale_m_per_deg, a.high_deg * a.scale_m_per_deg]]))
+
+    def variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-coordinate bounds of the solver's points (n_vars,), (n_vars,)."""
+        lo, hi = self.lower_upper_m()
+        a = self.amplitude
+        if a is None:
+            return lo, hi
+        return np.append(lo, a.low_deg * a.scale_m_per_deg), np.append(hi, a.high_deg * a.scale_m_per_deg)
+
+    def case_at(self, x) -> Case:
+        """The base case at solver point x: the shakers at its positions, rocking at its amplitude."""
+        case = self.with_positions(self.positions_m(x))
+        if self.amplitude is None:
+            return case
+        return replace(case, rotation=replace(case.rotation, rocking_amplitude_deg=float(self.amplitude_deg(x))))
+
+    def layout_linear(self) -> tuple[np.ndarray, np.ndarray]:
+        """A, b of the layout's linear constraints A x + b >= 0 over the positions (rows: bounds low, bounds high,
+        spacing)."""
         n = self.n
         rows, rhs = [], []
         for i, (lo, hi) in enumerate(self.limits.bounds_m):
@@ -121,10 +201,11 @@ def pipe_yield_n(case: Case, grade: str) -> float:
 
 
 OPT_KEYS = {"start_m", "grade", "max_tension_n", "fatigue_fraction", "max_fluctuation_n", "min_spacing_m",
-            "bounds_m", "fd_step_m", "max_step_m", "max_iter", "tol_grad_n_per_m", "tol_step_m", "global_start"}
+            "bounds_m", "fd_step_m", "max_step_m", "max_iter", "tol_grad_n_per_m", "tol_step_m", "global_start",
+            "rocking_amplitude_deg", "rocking_fd_step_deg"}
 TOP_KEYS = (*STUDY_KEYS, "optimize")
 _NUMBER_KEYS = {"max_tension_n", "fatigue_fraction", "max_fluctuation_n", "min_spacing_m", "fd_step_m",
-                "max_step_m", "tol_grad_n_per_m", "tol_step_m"}
+                "max_step_m", "tol_grad_n_per_m", "tol_step_m", "rocking_fd_step_deg"}
 GLOBAL_KEYS = ("n", "best", "seed")
 
 
@@ -150,6 +231,11 @@ def _check_optimize_types(opt: dict[str, Any]) -> None:
     if "bounds_m" in opt and not (isinstance(opt["bounds_m"], list) and all(
             isinstance(b, list) and len(b) == 2 and all(_is_number(v) for v in b) for b in opt["bounds_m"])):
         raise PlacementError("optimize.bounds_m: expected one pair [low, high] (m) per shaker, from the top")
+    if "rocking_amplitude_deg" in opt and not (isinstance(opt["rocking_amplitude_deg"], list)
+                                               and len(opt["rocking_amplitude_deg"]) == 2
+                                               and all(_is_number(v) for v in opt["rocking_amplitude_deg"])):
+        raise PlacementError(f"optimize.rocking_amplitude_deg: expected bounds [low, high] in degrees such as "
+                             f"[90.0, 1080.0], got {opt['rocking_amplitude_deg']!r}")
     gs = opt.get("global_start", {})
     if not isinstance(gs, dict):
         raise PlacementError("optimize.global_start must be a table: [optimize.global_start] with n, best, seed")
@@ -200,9 +286,10 @@ def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) 
     start = np.sort(np.asarray(opt.get("start_m", case.tools.shaker_positions_m), dtype=float))
     if start.size != len(case.tools.shaker_positions_m):
         case = replace(case, tools=replace(case.tools, shaker_positions_m=tuple(start)))
+    options = _options(case, opt, max_iter)
     prob = Problem(name=str(raw.get("name", path.stem)), case=case, start_m=start,
-                   limits=_limits(case, opt, start.size), options=_options(case, opt, max_iter), text=text,
-                   resolved=res)
+                   limits=_limits(case, opt, start.size), options=options, text=text, resolved=res,
+                   amplitude=_amplitude(case, opt, options.fd_step_m))
     check_start(prob, prob.start_m)
     return prob
 
@@ -255,9 +342,40 @@ def _options(case: Case, opt: dict[str, Any], max_iter: int | None) -> Options:
     return options
 
 
+def _amplitude(case: Case, opt: dict[str, Any], fd_step_m: float) -> Amplitude | None:
+    """[optimize]'s rocking amplitude variable (None: not asked for, or bounds [a, a]: the case's amplitude a, fixed).
+    Its start is the base case's `rotation.rocking_amplitude_deg`, which must lie within the bounds."""
+    if "rocking_amplitude_deg" not in opt:
+        if "rocking_fd_step_deg" in opt:
+            raise PlacementError("optimize.rocking_fd_step_deg is given without optimize.rocking_amplitude_deg "
+                                 "(the amplitude's bounds [low, high], degrees)")
+        return None
+    rot = case.rotation
+    if rot.top != "rocking":
+        raise PlacementError(f"optimize.rocking_amplitude_deg needs a rocking base case: set rotation.top = "
+                             f"\"rocking\" (it is {rot.top!r}) or remove the key")
+    lo, hi = (float(v) for v in opt["rocking_amplitude_deg"])
+    if not 0.0 <= lo <= hi:
+        raise PlacementError(f"optimize.rocking_amplitude_deg [{lo:g}, {hi:g}]: expected [low, high] with "
+                             "0 <= low <= high (degrees)")
+    start = math.degrees(rot.amplitude_rad)
+    if not lo - 1e-9 <= start <= hi + 1e-9:
+        raise PlacementError(f"the base case's rotation.rocking_amplitude_deg ({start:g} deg) lies outside "
+                             f"optimize.rocking_amplitude_deg [{lo:g}, {hi:g}]: it is the search's start; set it "
+                             "within the bounds")
+    if hi == lo:
+        return None  # the amplitude fixed: the search over the positions alone
+    fd = float(opt.get("rocking_fd_step_deg", (hi - lo) / 20))
+    if not 0.0 < fd <= hi - lo:
+        raise PlacementError(f"optimize.rocking_fd_step_deg ({fd:g} deg) must be > 0 and at most the bounds' width "
+                             f"({hi - lo:g} deg)")
+    return Amplitude(lo, hi, min(max(start, lo), hi), fd, fd_step_m / fd)
+
+
 def check_start(prob: Problem, x: np.ndarray) -> None:
     """Raise PlacementError naming the violated linear constraint, by how much, and the nearest feasible point."""
-    A, b = prob.linear()
+    A, b = prob.layout_linear()
+    x = prob.positions_m(x)
     slack = A @ x + b
     if np.all(slack >= -1e-9):
         return

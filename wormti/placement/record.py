@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import WormtiError
 from ..io.files import exclusive
+from ..limits.turning import rotation_json, rotation_text
 from ..numerics.outputs import UnsteadyWarning, unsteady_message
 from .evaluate import Evaluator
 from .journal import Journal, journal_path
@@ -18,13 +19,15 @@ from .solver import InfeasibleStart, Result, solve
 
 
 def latin_layouts(prob: Problem, n: int, seed: int) -> np.ndarray:
-    """n feasible layouts from a Latin hypercube over the bounds (sorted, pushed apart to D_min)."""
+    """n feasible solver points from a Latin hypercube over the bounds (the layouts sorted, pushed apart to D_min;
+    the rocking amplitude, where it is a variable, drawn within its bounds as one more dimension)."""
     from scipy.stats import qmc
 
-    lo, hi = prob.lower_upper_m()
-    u = qmc.LatinHypercube(d=prob.n, seed=np.random.default_rng(seed)).random(n)
-    pts = np.sort(lo + u * (hi - lo), axis=1)  # each shaker within its own bounds
-    return np.array([prob.nearest_feasible(p) for p in pts])
+    lo, hi = prob.variable_bounds()
+    u = qmc.LatinHypercube(d=prob.n_vars, seed=np.random.default_rng(seed)).random(n)
+    pts = lo + u * (hi - lo)
+    pos = np.sort(pts[:, : prob.n], axis=1)  # each shaker within its own bounds
+    return np.column_stack([np.array([prob.nearest_feasible(p) for p in pos]), pts[:, prob.n:]])
 
 
 @dataclass
@@ -34,7 +37,7 @@ class Outcome:
     problem: Problem
     local: Result                     # the paper's local search from its starting point
     globals_: list[Result]            # searches from the best global-start layouts
-    population: np.ndarray            # (P, n) global-start layouts evaluated (may be empty)
+    population: np.ndarray            # (P, n_vars) global-start points evaluated (may be empty)
     population_f: np.ndarray          # (P,) objective F = -delta WOB (N) of each, feasible or not
     population_feasible: np.ndarray   # (P,) bool: every nonlinear constraint holds there
     evaluator: Evaluator
@@ -60,18 +63,18 @@ def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: 
             return solve(ev, x0, A, b, fd_step=o.fd_step_m, max_iter=o.max_iter, tol_grad=o.tol_grad_n_per_m,
                          tol_step=o.tol_step_m, max_step=o.max_step_m, n_nonlinear=2)
         except InfeasibleStart as exc:
-            raise PlacementError(f"infeasible start {np.round(x0, 1).tolist()}: {exc} "
+            raise PlacementError(f"infeasible start {np.round(prob.positions_m(x0), 1).tolist()}: {exc} "
                                  "(a tension limit is exceeded there)") from None
 
-    res_local = local(prob.start_m)
+    res_local = local(prob.x_start)
     if progress:
         progress("local", res_local)
-    population = np.zeros((0, prob.n))
+    population = np.zeros((0, prob.n_vars))
     pop_f = np.zeros(0)
     pop_ok = np.zeros(0, bool)
     globals_ = []
     if starts is not None and len(starts):
-        cand = np.asarray(starts, dtype=float)
+        cand = prob.with_start_amplitude(starts)
     elif o.global_n > 0:
         population = latin_layouts(prob, o.global_n, o.global_seed)
         F, G = ev(population)
@@ -80,7 +83,7 @@ def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: 
         order = np.argsort(ranked)[: o.global_best]
         cand = population[order[np.isfinite(ranked[order])]]
     else:
-        cand = np.zeros((0, prob.n))
+        cand = np.zeros((0, prob.n_vars))
     for x0 in cand:
         check_start(prob, x0)
         r = local(x0)
@@ -104,7 +107,7 @@ def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
         raise PlacementError(f"{str(path)!r} holds no feasible layout with {prob.n} shakers")
     idx = idx[np.argsort(-d["delta_wob_n"][idx])]
     out = []
-    A, b = prob.linear()
+    A, b = prob.layout_linear()
     for i in idx:
         x = np.sort(d["shaker_positions_m"][i][: prob.n])
         if np.all(A @ x + b >= -1e-9) and not any(np.allclose(x, y) for y in out):
@@ -122,11 +125,15 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
 
     searches = [out.local, *out.globals_]
     its = [(s, h) for s, r in enumerate(searches) for h in r.history]
-    n = out.problem.n
+    prob = out.problem
+    n = prob.n
     recs = out.evaluator.records
+    xi = np.array([h.x for _, h in its]).reshape(-1, prob.n_vars)
+    xe = np.array([r["x"] for r in recs]).reshape(-1, prob.n_vars)
+    gi = np.array([-h.gradient for _, h in its]).reshape(-1, prob.n_vars)
     t = {
         "iterate_search": (("iterate",), np.array([s for s, _ in its], dtype=np.int32), "1"),
-        "iterate_positions_m": (("iterate", "shaker"), np.array([h.x for _, h in its]).reshape(-1, n), "m"),
+        "iterate_positions_m": (("iterate", "shaker"), xi[:, :n], "m"),
         "iterate_delta_wob_n": (("iterate",), np.array([-h.f for _, h in its]), "N"),
         "iterate_constraint_slack_n": (("iterate", "constraint"),
                                        np.array([h.g for _, h in its]).reshape(len(its), -1), "N"),
@@ -135,18 +142,23 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
         "iterate_released": (("iterate",), np.array([json.dumps(h.released) for _, h in its], dtype=object), "1"),
         "iterate_multipliers": (("iterate",), np.array([json.dumps(np.asarray(h.multipliers).tolist())
                                                         for _, h in its], dtype=object), "1"),
-        "iterate_gradient_n_per_m": (("iterate", "shaker"), np.array([-h.gradient for _, h in its]).reshape(-1, n),
-                                     "N/m"),
+        "iterate_gradient_n_per_m": (("iterate", "shaker"), gi[:, :n], "N/m"),
         "evaluation_call": (("evaluation",), np.array([r["call"] for r in recs], dtype=np.int32), "1"),
-        "evaluation_positions_m": (("evaluation", "shaker"), np.array([r["x"] for r in recs]).reshape(-1, n), "m"),
+        "evaluation_positions_m": (("evaluation", "shaker"), xe[:, :n], "m"),
         "evaluation_delta_wob_n": (("evaluation",), np.array([r["delta_wob_n"] for r in recs]), "N"),
         "evaluation_max_tension_n": (("evaluation",), np.array([r["max_tension_n"] for r in recs]), "N"),
         "evaluation_max_fluctuation_n": (("evaluation",), np.array([r["max_fluctuation_n"] for r in recs]), "N"),
         "evaluation_wob_drift_n": (("evaluation",), np.array([r["wob_drift_n"] for r in recs]), "N"),
         "evaluation_steady": (("evaluation",), np.array([r["steady"] for r in recs]), "1"),
     }
+    if prob.amplitude is not None:  # the rocking amplitude's column, in degrees (its gradient per degree)
+        t["iterate_rocking_amplitude_deg"] = (("iterate",), prob.amplitude_deg(xi), "deg")
+        t["iterate_gradient_n_per_deg"] = (("iterate",), gi[:, n] * prob.amplitude.scale_m_per_deg, "N/deg")
+        t["evaluation_rocking_amplitude_deg"] = (("evaluation",), prob.amplitude_deg(xe), "deg")
     if len(out.population):
-        t["candidate_positions_m"] = (("candidate", "shaker"), out.population, "m")
+        t["candidate_positions_m"] = (("candidate", "shaker"), out.population[:, :n], "m")
+        if prob.amplitude is not None:
+            t["candidate_rocking_amplitude_deg"] = (("candidate",), prob.amplitude_deg(out.population), "deg")
         t["candidate_delta_wob_n"] = (("candidate",), -out.population_f, "N")
         t["candidate_feasible"] = (("candidate",), out.population_feasible.astype(np.int8), "1")
     return t
@@ -155,15 +167,16 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
 def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
     best = out.best
     loc = out.local
+    prob = out.problem
     return {
-        "start_m": out.problem.start_m.tolist(),
+        "start_m": prob.start_m.tolist(),
         "start_delta_wob_n": -loc.history[0].f,
-        "final_m": loc.x.tolist(),
+        "final_m": prob.positions_m(loc.x).tolist(),
         "final_delta_wob_n": -loc.f,
         "iterations": loc.iterations,
         "rejected_steps": loc.rejected,
         "reason": loc.reason,
-        "best_m": best.x.tolist(),
+        "best_m": prob.positions_m(best.x).tolist(),
         "best_delta_wob_n": -best.f,
         "global_start_improved": bool(best is not loc and best.f < loc.f),
         "global_searches": len(out.globals_),
@@ -175,7 +188,25 @@ def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
         "max_tension_limit_n": out.problem.limits.max_tension_n,
         "max_fluctuation_limit_n": out.problem.limits.max_fluctuation_n,
         "elapsed_s": elapsed_s,
+        **rotation_summary(prob, loc.x, best.x),
     }
+
+
+def rotation_summary(prob: Problem, final_x: np.ndarray, best_x: np.ndarray) -> dict:
+    """The summary's rotation entries: the base case's rotation (`rotation`) and, where it rocks, the rocking
+    amplitude (degrees) at the start, the local search's end and the best point, and whether it was a variable
+    (with its bounds). Nothing where the base case does not turn."""
+    rot = prob.case.rotation
+    if not rot.active:
+        return {}
+    out: dict = {"rotation": rotation_json(rot)}
+    if rot.top == "rocking":
+        a = prob.amplitude
+        out.update(start_rocking_amplitude_deg=float(prob.amplitude_deg(prob.x_start)),
+                   final_rocking_amplitude_deg=float(prob.amplitude_deg(final_x)),
+                   best_rocking_amplitude_deg=float(prob.amplitude_deg(best_x)),
+                   rocking_amplitude_bounds_deg=None if a is None else [a.low_deg, a.high_deg])
+    return out
 
 
 def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu", threads: int | None = None,
@@ -204,8 +235,7 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
         except WormtiError:  # bad input (e.g. a start beyond the tension limit): nothing worth resuming
             journal.remove()
             raise
-        runs = simulate([prob.with_positions(prob.start_m), prob.with_positions(outcome.best.x)], arch=arch,
-                        threads=threads)
+        runs = simulate([prob.case_at(prob.x_start), prob.case_at(outcome.best.x)], arch=arch, threads=threads)
         summary = outcome_summary(outcome, time.perf_counter() - t0)
         msg = unsteady_message(np.array([r["steady"] != 0 for r in outcome.evaluator.records]),
                                prob.case.numerics.duration_s, "evaluated layouts")
@@ -223,21 +253,45 @@ def plural(k: int, noun: str) -> str:
     return f"{k} {noun}{'' if k == 1 else 's'}"
 
 
-def layout_text(xs, unit_system: str = "si") -> str:
-    """Shaker positions (m) as printed: "[150, 260, 400] m", in the display length unit."""
+def layout_text(xs, unit_system: str = "si", amplitude_deg: float | None = None) -> str:
+    """Shaker positions (m) as printed: "[150, 260, 400] m", in the display length unit; with `amplitude_deg`,
+    the rocking amplitude after them: "[150, 260, 400] m, rocking +-360 deg"."""
     from ..units import display_unit
 
     lu, lf = display_unit("m", unit_system)
-    return f"[{', '.join(f'{v * lf:.0f}' for v in xs)}] {lu}"
+    rock = "" if amplitude_deg is None else f", rocking +-{amplitude_deg:.0f} deg"
+    return f"[{', '.join(f'{v * lf:.0f}' for v in xs)}] {lu}{rock}"
 
 
-def search_line(kind: str, r: Result, unit_system: str = "si") -> str:
-    """One line on a finished search (`kind`: local or global): its moves, delta WOB, layout and why it stopped."""
+def search_line(kind: str, r: Result, unit_system: str = "si", prob: Problem | None = None) -> str:
+    """One line on a finished search (`kind`: local or global): its moves, delta WOB, layout (and, with `prob`,
+    the rocking amplitude where it is a variable) and why it stopped."""
     from ..units import display_unit
 
     fu, kn = display_unit("N", unit_system)
+    xs, amp = (r.x, None) if prob is None else (prob.positions_m(r.x), None if prob.amplitude is None
+                                                else float(prob.amplitude_deg(r.x)))
     return (f"{kind:6s} search: {plural(r.iterations, 'move')} ({plural(r.rejected, 'rejected step')}), "
-            f"delta WOB {-r.f * kn:.1f} {fu} at {layout_text(r.x, unit_system)} ({r.reason})")
+            f"delta WOB {-r.f * kn:.1f} {fu} at {layout_text(xs, unit_system, amp)} ({r.reason})")
+
+
+def rotation_lines(summary: dict) -> list[tuple[str, str]]:
+    """The summary's rotation as (label, text) lines: the base case's rotation, whether the amplitude was a variable
+    (its bounds), and what the baseline is; none where the base case does not turn."""
+    if "rotation" not in summary:
+        return []
+    from ..model.rotation import Rotation
+
+    r = summary["rotation"]
+    rot = Rotation(top=r["top"], bit=r["bit"], start_s=r["start_s"], ramp_s=r["ramp_s"],
+                   rocking_amplitude_deg=r.get("rocking_amplitude_deg"), rocking_period_s=r.get("rocking_period_s"))
+    bounds = summary.get("rocking_amplitude_bounds_deg")
+    if bounds:
+        what = (f"; the amplitude a variable in [{bounds[0]:g}, {bounds[1]:g}] deg; delta WOB over the base case "
+                "without tools (rocking at the start amplitude)")
+    else:
+        what = "; delta WOB over the tools-off run turning the same"
+    return [("rotation", f"{rotation_text(rot)}{what}")]
 
 
 @dataclass(frozen=True)
@@ -260,10 +314,13 @@ class Placement:
         s = self.summary
 
         def at(key: str) -> str:
-            return f"{layout_text(s[key + '_m'], unit_system)}   delta WOB {s[key + '_delta_wob_n'] * kn:.1f} {fu}"
+            amp = s.get(f"{key}_rocking_amplitude_deg")
+            return (f"{layout_text(s[key + '_m'], unit_system, amp)}   delta WOB {s[key + '_delta_wob_n'] * kn:.1f} "
+                    f"{fu}")
 
-        out = [("start", at("start")), ("local", f"{at('final')}   ({plural(s['iterations'], 'move')}, "
-                                                 f"{plural(s['rejected_steps'], 'rejected step')}, {s['reason']})")]
+        out = [*rotation_lines(s), ("start", at("start")),
+               ("local", f"{at('final')}   ({plural(s['iterations'], 'move')}, "
+                         f"{plural(s['rejected_steps'], 'rejected step')}, {s['reason']})")]
         if s["global_searches"]:
             better = "better than" if s["global_start_improved"] else "not better than"
             out.append(("global", f"{at('best')}   ({better} the local search)"))
