@@ -12,7 +12,7 @@ import pytest
 from click.testing import CliRunner
 
 from wormti.io.results import open_optimization
-from wormti.placement.evaluate import baseline_case
+from wormti.numerics.batch import tools_off
 from wormti.placement.problem import PlacementError, load_problem
 from wormti.placement.record import Placement, latin_layouts, optimise, outcome_summary
 from wormti_cli.main import cli
@@ -45,12 +45,12 @@ def opt_file(tmp_path, extra="", top="rocking", amplitude=ROCKING, name="opt.tom
 def test_baseline_turns_and_keeps_the_mud_that_drags_the_rotation(tmp_path):
     prob = load_problem(opt_file(tmp_path, "rocking_amplitude_deg = [2.0, 20.0]"))
     case = replace(prob.case, fluid=replace(prob.case.fluid, plastic_viscosity_pa_s=0.05))
-    off = baseline_case(case)
+    off = tools_off(case)
     assert not off.tools.active and off.rotation == case.rotation
     assert off.fluid.plastic_viscosity_pa_s == 0.05  # the Couette drag of the turning string is the case's
     fixed = replace(case, rotation=replace(case.rotation, top="fixed", rocking_amplitude_deg=None,
                                            rocking_period_s=None))
-    assert baseline_case(fixed).fluid.plastic_viscosity_pa_s != 0.05  # not turning: the pulse-only key is reset
+    assert tools_off(fixed).fluid.plastic_viscosity_pa_s != 0.05  # not turning: the pulse-only key is reset
 
 
 def test_rocking_case_optimises_on_turning_runs_and_bounds_a_a_fix_the_amplitude(tmp_path):

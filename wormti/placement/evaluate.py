@@ -1,34 +1,22 @@
 """The objective of shaker placement: a batch of layouts -> (-delta WOB, constraint slacks), one engine batch.
 
 With rotation (engineering.md §18: a `[rotation]` table in the base case) every layout runs turning, and so does the
-tools-off baseline (`baseline_case`); with the rocking amplitude as a variable, the baseline is the base case's own
-(at the start amplitude), so delta WOB is the gain over the base case without tools: the tools' and the amplitude's
-change together."""
+tools-off baseline (`numerics.batch.tools_off`, turning as the case turns); with the rocking amplitude as a variable,
+the baseline is the base case's own (at the start amplitude), so delta WOB is the gain over the base case without
+tools: the tools' and the amplitude's change together."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from ..model.case import Case
 from ..numerics.batch import tools_off
 from .journal import Journal
 from .problem import Problem
 
 ROUND_OFF_M = 1e-6
 """Positions this close outside their bounds are simulated on the bound (optimiser round-off)."""
-
-
-def baseline_case(case: Case) -> Case:
-    """The delta-WOB baseline of `case`: `tools_off`, turning as the case turns. `tools_off` resets the mud's
-    plastic viscosity (it only shapes the pulse without rotation), but a turning string's Couette drag comes from
-    it (engineering.md §18, unless `fluid.torsional_drag_n_m_s` is given): a turning case keeps its own."""
-    off = tools_off(case)
-    if case.rotation.active and case.fluid.torsional_drag_n_m_s is None:
-        off = replace(off, fluid=replace(off.fluid, plastic_viscosity_pa_s=case.fluid.plastic_viscosity_pa_s))
-    return off
 
 
 class Evaluator:
@@ -64,7 +52,7 @@ class Evaluator:
         cases = [self.prob.case_at(x) for x in np.where(near, np.clip(X, lo, hi), X)]
         need_base = self._baseline_mean is None
         if need_base:
-            cases.append(baseline_case(self.prob.case))
+            cases.append(tools_off(self.prob.case))
         t0 = time.perf_counter()
         batch = build_batch(cases, [False] * len(X) + [True] * need_base)
         raw = run_raw(batch, self.engine, self.arch, self.threads)
