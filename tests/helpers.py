@@ -59,12 +59,14 @@ def assert_matches_reference(out: RawOutputs, ref: RawOutputs, what: str = "") -
     Same float64 arithmetic in the same order (observed bit-identical on CPU). rtol 1e-9 leaves room for libm sin
     and FMA contraction (ulps) grown over a few thousand steps; atol = 1e-9 of each instance's own scale of that
     quantity, so a sample near zero (a WOB crossing, a stuck velocity) is judged against its series."""
-    for f in fields(RawOutputs):
-        a, r = getattr(out, f.name), getattr(ref, f.name)
-        assert a.shape == r.shape, (what, f.name)
+    ra = dict(ref.arrays())
+    assert dict.fromkeys(ra) == dict.fromkeys(name for name, _ in out.arrays()), what
+    for name, a in out.arrays():
+        r = ra[name]
+        assert a.shape == r.shape, (what, name)
         atol = (1e-9 * np.maximum(output_scale(r), 1e-300)).reshape((-1,) + (1,) * (r.ndim - 1))
         bad = np.abs(a - r) > 1e-9 * np.abs(r) + atol
-        assert not bad.any(), f"{what}: {f.name} differs in instances {np.unique(np.nonzero(bad)[0])}"
+        assert not bad.any(), f"{what}: {name} differs in instances {np.unique(np.nonzero(bad)[0])}"
 
 
 def assert_identical(a: RawOutputs, b: RawOutputs, what: str = "", rotation: bool = True) -> None:

@@ -207,7 +207,12 @@ def test_the_docs_case_and_sweep_examples_load(tmp_path):
     opt = next(b for b in blocks if b.startswith('name = "optimize_erd"'))
     prob = load_problem(write(tmp_path, opt, "opt.toml"))
     assert list(prob.start_m) == [1219.2, 2133.6, 3048.0] and prob.limits.min_spacing_m == 9.144
-    assert len(blocks) == 6  # every TOML block of the docs is loaded: above, and the [[well.hole]] case in test_td
+    rocking = next(b for b in blocks if b.startswith('[overrides]\n"rotation.top" = "rocking"'))
+    overrides, keys = rocking.split("[optimize]\n")  # a fragment of the optimisation file above
+    rock = opt.replace("[overrides]\n", overrides).replace("[optimize]\n", "[optimize]\n" + keys)
+    rprob = load_problem(write(tmp_path, rock, "rock.toml"))
+    assert rprob.case.rotation.top == "rocking"
+    assert len(blocks) == 7  # every TOML block of the docs is loaded: above, and the [[well.hole]] case in test_td
 
 
 def test_numerics_warnings_come_once_with_the_run():

@@ -5,15 +5,13 @@ The batch (tests/engine_cases.py) fits one compiled engine: the kernel compiles 
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 import pytest
 from engine_cases import LAWS, VARIANTS, batch_for
 from helpers import assert_matches_reference
 
 from wormti.numerics.batch import build_batch
-from wormti.numerics.outputs import RawOutputs, reduce_outputs
+from wormti.numerics.outputs import reduce_outputs
 from wormti.simulate import run_raw
 
 
@@ -79,10 +77,11 @@ def test_instance_alone_equals_instance_in_batch(engine, law_runs):
     for i in (range(b.n_instances) if engine == "taichi" else (1, 4)):
         for alone_batch in (b.select([i]), build_batch([cases[i]])):  # sub-batch, and a batch of its own
             alone = run_raw(alone_batch, engine)
-            for f in fields(RawOutputs):
+            full_arrays = dict(full.arrays())
+            for name, x in alone.arrays():
                 # instances never interact: exactly equal (one shaker slot or three changes nothing either)
-                np.testing.assert_array_equal(getattr(alone, f.name)[0], getattr(full, f.name)[i],
-                                              err_msg=f"{law}/{engine}: instance {i} {f.name}")
+                np.testing.assert_array_equal(x[0], full_arrays[name][i],
+                                              err_msg=f"{law}/{engine}: instance {i} {name}")
 
 
 def test_permuted_batch_permutes_results(law_runs):
@@ -92,9 +91,10 @@ def test_permuted_batch_permutes_results(law_runs):
     perm = np.array([4, 1, 6, 9, 5, 0, 8, 3, 7, 2])
     assert sorted(perm) == list(range(b.n_instances))
     out = run_raw(b.select(perm), "taichi")
-    for f in fields(RawOutputs):
-        np.testing.assert_array_equal(getattr(out, f.name), getattr(tai, f.name)[perm], err_msg=f"{law}: {f.name}")
+    want = dict(tai.arrays())
+    for name, x in out.arrays():
+        np.testing.assert_array_equal(x, want[name][perm], err_msg=f"{law}: {name}")
     # and a batch built from the permuted cases (its own shaker-slot layout) gives the same
     out2 = run_raw(build_batch([cases[j] for j in perm]), "taichi")
-    for f in fields(RawOutputs):
-        np.testing.assert_array_equal(getattr(out2, f.name), getattr(tai, f.name)[perm], err_msg=f"{law}: {f.name}")
+    for name, x in out2.arrays():
+        np.testing.assert_array_equal(x, want[name][perm], err_msg=f"{law}: {name}")

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 from helpers import short_case
 
 from wormti.numerics.batch import build_batch
-from wormti.numerics.outputs import RawOutputs, reduce_outputs
+from wormti.numerics.outputs import reduce_outputs
 from wormti.simulate import run_raw
 
 TOOLS = ("well.td_m=600", "tools.shaker_positions_m=[150, 300, 450]", "numerics.duration_s=0.6")
@@ -31,8 +29,9 @@ def test_window_statistics_exclude_the_start_and_fold_to_the_whole_run():
     b = build_batch([short_case(*TOOLS, "tools.start_s=0.1", "numerics.settle_s=0.2")])
     raw = run_raw(b, "taichi")
     ref = run_raw(b, "reference")
-    for f in fields(RawOutputs):  # the CPU kernel equals the reference bit for bit, new outputs included
-        np.testing.assert_array_equal(getattr(raw, f.name), getattr(ref, f.name), err_msg=f.name)
+    want = dict(ref.arrays())
+    for name, x in raw.arrays():  # the CPU kernel equals the reference bit for bit, new outputs included
+        np.testing.assert_array_equal(x, want[name], err_msg=name)
     red = reduce_outputs(raw, np.array([0]))
     assert np.all(red["max_velocity_eval_m_s"] <= red["max_velocity_m_s"])
     assert np.all(red["max_tension_eval_n"] <= red["max_tension_n"])

@@ -114,6 +114,15 @@ class RawOutputs:
             straight = straight & (np.asarray(helical_per_n2) == 0.0)
         self.sum_normal_n = np.where(straight, self.n_eval.astype(float)[:, None] * np.abs(lat), self.sum_normal_n)
 
+    def arrays(self):
+        """(name, array) of every output, the torsional ones (when present) as "rotation.<name>"."""
+        for f in fields(self):
+            if f.name != "rotation":
+                yield f.name, getattr(self, f.name)
+        if self.rotation is not None:
+            for f in fields(self.rotation):
+                yield f"rotation.{f.name}", getattr(self.rotation, f.name)
+
     def select(self, idx) -> RawOutputs:
         rot = None if self.rotation is None else self.rotation.select(idx)
         return RawOutputs(**{f.name: rot if f.name == "rotation" else getattr(self, f.name)[idx] for f in fields(self)})
