@@ -29,9 +29,11 @@ def _given(name: str) -> bool:
               help="Keep the instances with KEY=VALUE (repeatable; different keys: all must match, the same key "
                    "twice: either). KEY: a swept key (e.g. fluid.drag_n_s_m2), instance, arrangement, is_baseline.")
 @click.option("--csv", "as_csv", is_flag=True, help="Also write the data behind the figure: FIG.csv, or stdout.")
-@click.option("--quantity", type=click.Choice(["velocity", "acceleration", "friction", "hook-load", "torque"]),
-              default=None, help="profile: velocity (default), acceleration or effective friction along the string; "
-                                 "broomstick: hook-load (default) or torque (surface torque of the turning modes).")
+@click.option("--quantity", type=click.Choice(["velocity", "acceleration", "friction", "rotation", "hook-load",
+                                               "torque"]),
+              default=None, help="profile: velocity (default), acceleration, effective (axial) friction or, for a "
+                                 "turning run, angular velocity (rotation) along the string; broomstick: hook-load "
+                                 "(default) or torque (surface torque of the turning modes).")
 @click.option("--whole-run", "whole_run", is_flag=True,
               help="profile: statistics over [t_on, t_end] instead of the evaluation window (they include the first "
                    "slip transient, which does not converge with the grid).")
@@ -48,8 +50,8 @@ def plot(kind, file, output, selects, as_csv, quantity, whole_run, x_key, y_key,
 
     \b
     wob           WOB (kN) against time, baselines dashed, evaluation window shaded
-    profile       max and RMS velocity/acceleration, or effective friction, along measured depth over the
-                  evaluation window (--whole-run: from t_on), shakers marked
+    profile       max and RMS velocity/acceleration/angular velocity, or effective friction, along measured depth
+                  over the evaluation window (--whole-run: from t_on), shakers marked
     sweep         a scalar against a swept key (--x, --hue, --heatmap); Monte-Carlo: histogram + scatter
     optimization  WOB before/after, positions and objective against iteration (paper Fig 11)
     well          trajectory (vertical section, plan) with static tension and contact force

@@ -1,4 +1,5 @@
-"""Along the string: max and RMS velocity or acceleration, or the effective friction, against measured depth."""
+"""Along the string: max and RMS velocity, acceleration or angular velocity, or the effective friction, against
+measured depth."""
 
 from __future__ import annotations
 
@@ -14,10 +15,12 @@ from .labels import instance_label
 
 PROFILE = {"velocity": (("max_velocity_eval_m_s", "rms_velocity_eval_m_s"), "velocity", "m/s"),
            "acceleration": (("max_acceleration_eval_m_s2", "rms_acceleration_eval_m_s2"), "acceleration", "m/s2"),
-           "friction": (("effective_friction",), "effective friction", "1")}
+           "friction": (("effective_friction",), "effective friction", "1"),
+           "rotation": (("max_omega_rad_s", "rms_omega_rad_s"), "angular velocity", "rad/s")}
 """quantity -> (datasets over the evaluation window, one panel each; word; unit). `window=False` takes the
 whole-run [t_on, t_end] ones (the name without `_eval`; they include the first slip transient, which does not
-converge with the grid: engineering.md §15)."""
+converge with the grid: engineering.md §15). "rotation" (a turning run, engineering.md §18): where the top's rocking
+or rotation reaches along the string, over the window only; "friction" is the axial component's."""
 
 
 def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity: str = "velocity",
@@ -34,9 +37,12 @@ def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity:
     names, word, unit = PROFILE[quantity]
     unit, yf = display_unit(unit, units)
     lu, lf = display_unit("m", units)
-    if not window and quantity != "friction":
+    if not window and quantity in ("velocity", "acceleration"):
         names = tuple(n.replace("_eval", "") for n in names)
     if np.all(np.isnan(res.data[names[0]][inst])):
+        if quantity == "rotation":
+            raise PlotError("--quantity rotation: these instances do not turn (rotation.top = \"fixed\"); run a case "
+                            "with rotation.top = \"rocking\" or \"constant\"")
         raise PlotError(f"{names[0]} is not in this file (written before wormti recorded it); rerun the case")
     fig, axes = plt.subplots(len(names), 1, figsize=(9, 3.2 * len(names) + 0.8), sharex=True, layout="constrained",
                              squeeze=False)
@@ -54,7 +60,7 @@ def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity:
     if quantity == "friction":
         axes[0].set_ylabel("friction / contact force (1)")
     else:
-        sym = "v" if quantity == "velocity" else "a"
+        sym = {"velocity": "v", "acceleration": "a", "rotation": "omega"}[quantity]
         axes[0].set_ylabel(f"max |{sym}| ({unit})")
         axes[1].set_ylabel(f"RMS {sym} ({unit})")
     axes[-1].set_xlabel(f"measured depth ({lu})")
