@@ -86,3 +86,58 @@ def mixed_batches(law):
     if law == "seed_literal":
         specs = [(1000, ("earthworm", "build")), (600, ("build", "no_tools", "earthworm"))]
     return [build_batch(cases_at(td, names, law)) for td, names in specs]
+
+
+# ----------------------------------------------------------------------------- a turning batch (engineering.md §18)
+
+ROT_BASE = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0", "well.td_m=800",
+            "numerics.node_spacing_m=10", "numerics.time_step_s=1e-3", "numerics.duration_s=1.2",
+            "numerics.settle_s=0.3", "tools.start_s=0.1", "numerics.output_interval_s=1e-3")
+"""81 nodes, 1200 steps, a sample every step: 1200 samples, 5 engine chunks (256 samples each, a partial last one);
+the tools start (step 100) and the window opens (step 300, 450 for one instance) inside a chunk."""
+_SLIDE = ('drilling.initial_state="sliding"', "drilling.initial_wob_n=2e4")
+_BUILD = ('well.profile="build"', "well.kickoff_m=200", "well.build_rate_deg_per_30m=6")
+_TOOLS = ("tools.shaker_positions_m=[300.0, 550.0]",)
+_OFF = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")
+_ROCK = ('rotation.top="rocking"', "rotation.rocking_amplitude_deg=90", "rotation.rocking_period_s=0.5")
+ROT_HOLES = [{"bottom_md_m": 400.0, "diameter_m": 0.2445, "cased": True, "friction_dynamic": 0.15,
+              "friction_static": 0.2}, {"diameter_m": 0.2159}]
+"""`[[well.hole]]` of the per-hole friction instance: cased to 400 m with its own friction, then open hole."""
+ROT_VARIANTS = {
+    # the top held, the bit free: the axial model (engineering.md §18.3), stick-slip under the tools
+    "fixed": (*_BUILD, *_SLIDE, *_TOOLS),
+    # the steady rotating slide (§18.5): constant from t = 0 in the sliding start, tools off
+    "steady": (*_BUILD, *_SLIDE, *_OFF, 'rotation.top="constant"', "drilling.rpm=60"),
+    # constant with a later start and a ramp, from the static limit (nodes stuck at first)
+    "ramped": (*_BUILD, *_TOOLS, 'rotation.top="constant"', "drilling.rpm=30", "rotation.ramp_s=0.3",
+               "rotation.start_s=0.2"),
+    "rocking_tools": (*_SLIDE, *_TOOLS, *_ROCK),
+    # rocking a rotating bit in the build, its window later (the steps before it run masked per lane: M_MIXED)
+    "rocking_rotating_build": (*_BUILD, *_SLIDE, *_TOOLS, 'rotation.top="rocking"', 'rotation.bit="rotating"',
+                               "rotation.rocking_amplitude_deg=120", "rotation.rocking_period_s=0.4",
+                               "numerics.settle_s=0.45"),
+    "motor_fixed_top": (*_BUILD, *_SLIDE, *_TOOLS, 'rotation.bit="motor"'),
+    # helical contact (engineering.md §14): 220 kN on the bit, nodes in and out of helical buckling
+    "helical_rocking": (*_BUILD, *_SLIDE, *_TOOLS, "drilling.initial_wob_n=2.2e5",
+                        "friction.buckling_contact='helical'", 'rotation.top="rocking"',
+                        "rotation.rocking_amplitude_deg=60", "rotation.rocking_period_s=0.3"),
+    "dirichlet_constant": (*_SLIDE, *_TOOLS, 'drilling.bit_bc="dirichlet"', "drilling.rop_m_s=0.01",
+                           'rotation.top="constant"', "drilling.rpm=40", "rotation.start_s=0.05"),
+    "holes_rocking": (*_BUILD, *_SLIDE, *_TOOLS, *_ROCK),  # with ROT_HOLES
+}
+
+
+def rotation_case(name: str, *sets: str):
+    """The ROT_VARIANTS case `name` (on ROT_BASE, then `sets`); "holes_rocking" with its `[[well.hole]]`."""
+    from wormti.model.casefile import apply_overrides, build_case, default_raw, resolve
+
+    raw = apply_overrides(default_raw(), [*ROT_BASE, *ROT_VARIANTS[name], *sets])
+    if name == "holes_rocking":
+        raw["well"]["hole"] = [dict(h) for h in ROT_HOLES]
+    return build_case(resolve(raw))
+
+
+def rotation_batch(*sets: str):
+    """(the turning batch, its cases): one instance per entry of ROT_VARIANTS, 81 nodes each."""
+    cases = [rotation_case(n, *sets) for n in ROT_VARIANTS]
+    return build_batch(cases), cases

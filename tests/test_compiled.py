@@ -66,6 +66,7 @@ run-time value.)"""
 def test_the_default_run_compiles_one_variant_with_its_two_bodies(probed):
     assert len(RUN_BODIES) == 5 and DEFAULT_VARIANT[2] == repr(0b101)
     assert _templates(probed["default"]) == [DEFAULT_VARIANT]
+    assert probed["default"]["_advance_rot"] == []  # no turning instance: the rotation kernel is not compiled
     # the other engine kernels have no templates but the set move's (clear at t_on, move at t_eval: both run)
     assert {n: len(v) for n, v in probed["default"].items() if v} == {"_advance": 1, "_get_nodes": 1,
                                                                       "_move_sets": 2, "_put_nodes": 1}

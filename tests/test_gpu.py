@@ -159,6 +159,67 @@ def test_gpu_kernel_agrees_with_the_reference(arch, tmp_path):
             assert check["permutation_identical"] and check["alone_identical"], check
 
 
+# the turning batch of tests/test_rotation_engine.py (every top and bit mode, helical contact, a Dirichlet bit,
+# per-hole friction, both accumulator phases) on the arch, against the reference, per output and instance
+ROTATION_SCRIPT = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    sys.path.insert(0, {tests!r})
+    from wormti.engine import backend
+    from wormti.simulate import run_raw
+    from engine_cases import ROT_VARIANTS, rotation_batch
+    arch = {arch!r}
+    backend.init(arch)
+    b, _ = rotation_batch()
+    ref = dict(run_raw(b, "reference").arrays())
+    report = {{"device": backend.device_name(), "names": list(ROT_VARIANTS), "worst": {{}}, "identical": {{}}}}
+    for name, a in run_raw(b, "taichi", arch).arrays():
+        r = ref[name]
+        report["identical"][name] = [bool(np.array_equal(a[i], r[i])) for i in range(b.n_instances)]
+        if a.dtype.kind == "f":
+            scale = np.max(np.abs(r[np.abs(r) < 1e299]), initial=0.0) or 1.0
+            report["worst"][name] = float(np.max(np.where(np.abs(r) < 1e299, np.abs(a - r), 0.0)) / scale)
+    print("REPORT" + json.dumps(report))
+""")
+
+
+class VulkanDispatchRefused(AssertionError):
+    """The rotation kernel's launch refused by the Vulkan device (`Dispatch error : RhiResult(not_supported)`)."""
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, raises=VulkanDispatchRefused, reason=(
+    "rotation.py's _advance_rot sets ti.loop_config(block_dim=1) on a range-for with a run-time bound: Taichi's "
+    "SPIR-V path dispatches kMaxNumThreadsGridStrideLoop (131072) threads / block_dim workgroups, above "
+    "maxComputeWorkGroupCount[0] = 65535 of lavapipe (and of many other Vulkan devices): the launch is refused"))
+def test_rotation_kernel_on_vulkan_agrees_with_the_reference(tmp_path):
+    ok, why = _available("vulkan", tmp_path)
+    if not ok:
+        pytest.skip(WHY["vulkan"].format(why=why))
+    r = subprocess.run([sys.executable, "-c", ROTATION_SCRIPT.format(tests=str(TESTS), arch="vulkan")],
+                       capture_output=True, text=True, timeout=1800)
+    if r.returncode != 0 and "Dispatch error : RhiResult(not_supported)" in r.stderr:
+        raise VulkanDispatchRefused(r.stderr[-600:])
+    assert r.returncode == 0, r.stderr[-3000:]
+    report = json.loads(r.stdout.split("REPORT")[-1])
+    print(json.dumps(report, indent=1))
+    # The CPU engine equals the reference bit for bit (tests/test_rotation_engine.py), so this is the CPU/Vulkan
+    # agreement. The axial Vulkan test's tolerance, for its reason: the Vulkan path's float64 sine (`sin_f64`, in the
+    # tools' pulse and the rocking top's rotation) differs from the C library's in the last ulp on ~3 % of phases;
+    # grown over the run such differences stay near 1e-11 of each output's scale, a stick/slip decision flipped by
+    # one would jump by ~1e-3, a wrong kernel by O(1).
+    bad = {name: w for name, w in report["worst"].items() if not w < 1e-9}
+    assert not bad, bad
+    # the window's counts exactly (a count one off would be 1e-3 of its scale)
+    for name in ("helical_steps", "n_late", "n_on", "n_eval"):
+        assert all(report["identical"][name]), name
+    if "llvmpipe" in report["device"]:
+        # lavapipe neither fuses nor reorders, and the steady rotating slide (tools off, constant top) takes no
+        # sine: the kernel does the reference's arithmetic in its order, bit for bit
+        steady = report["names"].index("steady")
+        assert all(ident[steady] for ident in report["identical"].values()), report["identical"]
+
+
 def test_float64_sine_of_the_vulkan_path_is_within_one_ulp():
     """`sin_f64` (fdlibm's reduction and kernels) against the C library's sine, on the CPU backend."""
     from wormti.engine import backend
