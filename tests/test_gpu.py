@@ -188,10 +188,6 @@ class VulkanDispatchRefused(AssertionError):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=VulkanDispatchRefused, reason=(
-    "rotation.py's _advance_rot sets ti.loop_config(block_dim=1) on a range-for with a run-time bound: Taichi's "
-    "SPIR-V path dispatches kMaxNumThreadsGridStrideLoop (131072) threads / block_dim workgroups, above "
-    "maxComputeWorkGroupCount[0] = 65535 of lavapipe (and of many other Vulkan devices): the launch is refused"))
 def test_rotation_kernel_on_vulkan_agrees_with_the_reference(tmp_path):
     ok, why = _available("vulkan", tmp_path)
     if not ok:

@@ -84,6 +84,10 @@ from .step import StepWork
 
 ti = taichi()
 
+GPU_ROTATION_SAMPLES = 128
+"""Output samples per launch of the turning kernel on a GPU arch: on Vulkan (lavapipe, Taichi 1.7.4) a launch of 256
+one-step samples lost its last eight samples' torsional updates of the top node (a launch of 200 or fewer did not;
+cause not found), so turning launches hold half a chunk there."""
 
 
 @ti.data_oriented
@@ -157,14 +161,16 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
         counts = [b.n_instances for b in batches]
         offs = np.concatenate([[0], np.cumsum(counts)]).astype(int)
         B = int(offs[-1])
-        G = (B + L - 1) // L
+        solo = solo_groups(batches[0], self.arch)
+        G = B if solo else (B + L - 1) // L
         top_i = np.concatenate([np.full(b.n_instances, N - b.n_nodes, dtype=np.int64) for b in batches])
         # slots -> instances: instance order (one batch), or by node count, deepest first; the last group's
         # dummy lanes copy its first member (never read back)
         order = np.arange(B) if len(batches) == 1 else np.argsort(top_i, kind="stable")
-        pad = np.concatenate([order, np.full(G * L - B, order[(G - 1) * L], dtype=np.int64)])
+        pad = np.repeat(order, L) if solo else \
+            np.concatenate([order, np.full(G * L - B, order[(G - 1) * L], dtype=np.int64)])
         slot_of = np.empty(B, dtype=np.int64)
-        slot_of[order] = np.arange(B)
+        slot_of[order] = np.arange(B) * (L if solo else 1)
 
         def lanes(a):
             return to_lanes(a, pad, G)
@@ -286,7 +292,7 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
             if move is not None:
                 self._move_sets(G, N, move)
             if self._rot:  # the axial-torsional kernel (rotation.py): every arch, the general body
-                rt = (mode, arch == "vulkan")
+                rt = (mode, arch == "vulkan", arch in GPU_ARCHS)
                 self._compiled("_advance_rot", rt, 1, lambda a=a, rt=rt: self._advance_rot(
                     a, 0, k0 // every, G, N, S, tau, every, fold, *rt))
                 self._advance_rot(a, n, k0 // every, G, N, S, tau, every, fold, *rt)
@@ -309,8 +315,10 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
 
     def chunks(self, k0: int, n_steps: int):
         """(first step, steps) of the launches advancing the loaded batch from step k0 by n_steps: each holds
-        at most SAMPLES_PER_CHUNK output samples (the series fields hold no more)."""
-        chunk = SAMPLES_PER_CHUNK * self._every
+        at most SAMPLES_PER_CHUNK output samples (the series fields hold no more); a turning batch on a GPU arch
+        at most GPU_ROTATION_SAMPLES."""
+        per = GPU_ROTATION_SAMPLES if self._rot and self.arch in GPU_ARCHS else SAMPLES_PER_CHUNK
+        chunk = per * self._every
         for k in range(k0, k0 + n_steps, chunk):
             yield k, min(chunk, k0 + n_steps - k)
 
@@ -334,7 +342,7 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
                 out.rotation = initial_rotation(batch)
             outs.append(out)
         rows = self._rows
-        one = len(batches) == 1
+        one = len(batches) == 1 and np.array_equal(rows[0], np.arange(batches[0].n_instances))
         batch0 = batches[0]
         every = batch0.output_every
         for k, n in self.chunks(0, batch0.n_steps):
@@ -432,9 +440,17 @@ def engine_for(B: int, N: int, S: int, runtime: backend.Runtime | None = None) -
     return eng
 
 
+def solo_groups(batch: Batch, arch: str) -> bool:
+    """Whether `batch` runs one instance per group of LANES (its lanes copies of it): a turning batch on a GPU arch.
+    There the turning kernel's groups of different instances gave wrong results on Vulkan (lavapipe, Taichi 1.7.4;
+    groups of one instance and every group on the CPU are bit for bit the reference; cause not found)."""
+    return batch.rot is not None and arch in GPU_ARCHS
+
+
 def run_batch(batch: Batch, progress=None, runtime: backend.Runtime | None = None) -> RawOutputs:
     """Run `batch` on the Taichi engine of the (initialised) runtime."""
-    return engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
+    slots = batch.n_instances * (LANES if solo_groups(batch, (runtime or backend.RUNTIME).require().arch) else 1)
+    return engine_for(slots, batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
 
 
 def launch_key(batch: Batch) -> tuple:

@@ -112,7 +112,8 @@ def slide_one(p, m, f, c, x0):
         dg = m + f * (c * c) / (r * r * r)
         step = g / dg
         x = ti.select(done, x, vclip(x - step, lo, hi))
-        done = done | ~(ti.abs(step) > ROOT_TOLERANCE * x)
+        done = done | ti.select(ti.abs(step) > ROOT_TOLERANCE * x, 0, 1)  # a NaN step stops too; no `~`: a
+        # comparison's true is -1 on LLVM but 1 on SPIR-V, where ~true is not false
         if all_lanes(done):
             break
     return sgn(p) * x
@@ -129,7 +130,7 @@ def friction_pair(pa, pt, ma, mt, f, fs, va_old, vt_old, invd):
     pn = ti.sqrt(pa * pa + pt * pt)
     was = (va_old != 0.0) | (vt_old != 0.0)
     ua, ut = pa * 0.0, pa * 0.0
-    if any_lanes(~one_d & ((was & (pn > f)) | (pn > fs))):
+    if any_lanes(((pt != 0.0) | (vt_old != 0.0)) & ((was & (pn > f)) | (pn > fs))):  # some lane not one_d
         ua, ut = slide_pair(pa, pt, ma, mt, f, pn, ti.sqrt(va_old * va_old + vt_old * vt_old))
     keep = was & (pn > f) & (ua * va_old + ut * vt_old > 0.0)
     moving = keep | (pn > fs)
@@ -180,14 +181,14 @@ class RotationKernel:
             return
         L, f64 = LANES, ti.f64
         self.rt = ti.Matrix.field(R_SLOTS, L, f64)
-        self.rins = ti.Matrix.field(Q_SLOTS, L, f64)
         fb = ti.FieldsBuilder()
         fb.dense(ti.i, self.cap_g).dense(ti.j, self.cap_n).place(self.rt)
-        fb.dense(ti.i, self.cap_g).place(self.rins)
-        for name in ROT_SERIES:
-            setattr(self, "rs_" + name, ti.field(f64))
-            fb.dense(ti.ij, (self.cap_g * L, SAMPLES_PER_CHUNK)).place(getattr(self, "rs_" + name))
         self._rt_tree = fb.finalize()
+        # each its own field (tree): with the series placed beside the node slots in one tree, Vulkan wrote the last
+        # samples of a chunk over the top node's slots (lavapipe, Taichi 1.7)
+        self.rins = ti.Matrix.field(Q_SLOTS, L, f64, shape=self.cap_g)
+        for name in ROT_SERIES:
+            setattr(self, "rs_" + name, ti.field(f64, shape=(self.cap_g * L, SAMPLES_PER_CHUNK)))
 
     def _load_rotation(self, batch, pad: np.ndarray, G: int) -> None:
         """The torsional slots of one turning batch (its instances in groups 0 .. G-1, top node 0)."""
@@ -419,37 +420,45 @@ class RotationKernel:
             self.rs_top_omega_rad_s[i, s] = self.rt[g, 0][R_OM, ln]
             self.rs_bit_omega_rad_s[i, s] = self.rt[g, b][R_OM, ln]
 
+    @ti.func
+    def rot_group(self, g, k0, nsteps, s_base, N, S, tau, every, fold, mode: ti.template(), poly_sin: ti.template()):
+        """Steps k0 .. k0 + nsteps - 1 of group g."""
+        kon, kev, kmid = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV), self.ld_insi(g, J_KMID)
+        dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
+        wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
+        wmin, wmax, wsuml = self.ld_ins(g, I_WMIN), self.ld_ins(g, I_WMAX), self.ld_ins(g, I_WSUML)
+        for kk in range(nsteps):
+            k = k0 + kk
+            _, ev, ton = phase_flags(k, kon, kev, fold)
+            self.sq(g, Q_TFREF, ti.select(k == kev, self.lr(g, N - 1, R_TW0) + self.lr(g, N - 1, R_PHI),
+                                          self.lq(g, Q_TFREF)))
+            self.tool_forces(g, k * tau, S, poly_sin)
+            v_top, d_left, t_left = self.rot_top(g, k, tau, ton, ev, mode, poly_sin)
+            w_c, phi_c = self.ld(g, 1, N_W), self.lr(g, 1, R_PHI)
+            for p in range(1, N - 1):
+                d_left, t_left, w_c, phi_c = self.rot_interior(g, p, d_left, t_left, w_c, phi_c, tau, ton, ev, mode)
+            wob = self.rot_bit(g, N - 1, d_left, t_left, rop * ((k + 1) * tau), tau, dirichlet, ton, ev, mode)
+            self.clear_tool_forces(g, S)
+            self.rot_window(g, N - 1, ev)
+            wsum, wsum2, wmin, wmax, wsuml = wob_sums(wsum, wsum2, wmin, wmax, wsuml, wob, ev, k >= kmid,
+                                                      mode == M_MIXED)
+            if (k + 1) % every == 0:
+                s = (k + 1) // every - s_base - 1
+                self.samples(g, s, 0, N, wob, v_top)
+                self.rot_samples(g, s, N - 1)
+        for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML), (wsum, wsum2, wmin, wmax, wsuml))):
+            self.st_ins(g, c, x)
+
     @ti.kernel
     def _advance_rot(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, G: ti.i32, N: ti.i32, S: ti.i32, tau: ti.f64,
-                     every: ti.i32, fold: ti.i32, mode: ti.template(), poly_sin: ti.template()):
-        """Steps k0 .. k0 + nsteps - 1 of every group of a turning batch (one node count, top node 0)."""
-        ti.loop_config(block_dim=1)
-        for g in range(G):
-            kon, kev, kmid = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV), self.ld_insi(g, J_KMID)
-            dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
-            wsum, wsum2 = self.ld_ins(g, I_WSUM), self.ld_ins(g, I_WSUM2)
-            wmin, wmax, wsuml = self.ld_ins(g, I_WMIN), self.ld_ins(g, I_WMAX), self.ld_ins(g, I_WSUML)
-            for kk in range(nsteps):
-                k = k0 + kk
-                _, ev, ton = phase_flags(k, kon, kev, fold)
-                self.sq(g, Q_TFREF, ti.select(k == kev, self.lr(g, N - 1, R_TW0) + self.lr(g, N - 1, R_PHI),
-                                              self.lq(g, Q_TFREF)))
-                self.tool_forces(g, k * tau, S, poly_sin)
-                v_top, d_left, t_left = self.rot_top(g, k, tau, ton, ev, mode, poly_sin)
-                w_c, phi_c = self.ld(g, 1, N_W), self.lr(g, 1, R_PHI)
-                for p in range(1, N - 1):
-                    d_left, t_left, w_c, phi_c = self.rot_interior(g, p, d_left, t_left, w_c, phi_c, tau, ton, ev,
-                                                                   mode)
-                wob = self.rot_bit(g, N - 1, d_left, t_left, rop * ((k + 1) * tau), tau, dirichlet, ton, ev, mode)
-                self.clear_tool_forces(g, S)
-                self.rot_window(g, N - 1, ev)
-                wsum, wsum2, wmin, wmax, wsuml = wob_sums(wsum, wsum2, wmin, wmax, wsuml, wob, ev, k >= kmid,
-                                                          mode == M_MIXED)
-                if (k + 1) % every == 0:
-                    s = (k + 1) // every - s_base - 1
-                    self.samples(g, s, 0, N, wob, v_top)
-                    self.rot_samples(g, s, N - 1)
-            for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML), (wsum, wsum2, wmin, wmax, wsuml))):
-                self.st_ins(g, c, x)
-
-
+                     every: ti.i32, fold: ti.i32, mode: ti.template(), poly_sin: ti.template(), gpu: ti.template()):
+        """Steps k0 .. k0 + nsteps - 1 of every group of a turning batch (one node count, top node 0). On the CPU one
+        group per task (block_dim 1, as the axial kernel); on a GPU the backend's block size (Vulkan devices refuse
+        the 131072 single-thread workgroups that block_dim 1 asks for over a run-time bound)."""
+        if ti.static(gpu):
+            for g in range(G):
+                self.rot_group(g, k0, nsteps, s_base, N, S, tau, every, fold, mode, poly_sin)
+        else:
+            ti.loop_config(block_dim=1)
+            for g in range(G):
+                self.rot_group(g, k0, nsteps, s_base, N, S, tau, every, fold, mode, poly_sin)
