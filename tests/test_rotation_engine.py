@@ -171,9 +171,10 @@ def launched_variants(monkeypatch, batch):
 
 def test_a_turning_batch_launches_one_rotation_variant_per_phase_and_no_axial_kernel(runs, monkeypatch):
     b, cases, _, _ = runs
-    assert launched_variants(monkeypatch, b) == {("_advance_rot", (M_MIXED, False)), ("_advance_rot", (M_EVAL, False))}
+    assert launched_variants(monkeypatch, b) == {("_advance_rot", (M_MIXED, False, False)),
+                                                 ("_advance_rot", (M_EVAL, False, False))}
     one_window = b.select([i for i in range(b.n_instances) if b.k_eval[i] == b.k_eval[0]])
-    assert launched_variants(monkeypatch, one_window) == {("_advance_rot", (M_EVAL, False))}
+    assert launched_variants(monkeypatch, one_window) == {("_advance_rot", (M_EVAL, False, False))}
     axial = launched_variants(monkeypatch, build_batch([cases[FIXED]]))  # no turning instance
     assert axial and {k for k, _ in axial} == {"_advance"}
 
@@ -199,13 +200,13 @@ print(json.dumps(compiled()))
 @pytest.mark.slow  # a cold compile of its own in the fresh process (~20 s on 2 cores); the launch spy above is cheap
 def test_a_fresh_process_compiles_one_rotation_variant_and_no_axial_one():
     """In a fresh process (the suite's has compiled much else), a turning batch with one window compiles one
-    `_advance_rot` variant (M_EVAL, the CPU's sine) and neither axial kernel. (The axial default run compiles no
-    `_advance_rot`: tests/test_compiled.py.)"""
+    `_advance_rot` variant (M_EVAL, the CPU's sine and block size) and neither axial kernel. (The axial default run
+    compiles no `_advance_rot`: tests/test_compiled.py.)"""
     r = subprocess.run([sys.executable, "-c", PROBE.format(tests=str(TESTS))], capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     got = json.loads(r.stdout.strip().splitlines()[-1])
-    assert [key[-2:] for key in got["_advance_rot"]] == [[repr(M_EVAL), "False"]]
+    assert [key[-3:] for key in got["_advance_rot"]] == [[repr(M_EVAL), "False", "False"]]
     assert got["_advance"] == [] and got["_advance_block"] == []
 
 
