@@ -9,8 +9,8 @@ STORE is a `wormti sweep` store of a rocking sweep (sweeps/rocking_*.toml): ever
 point starts in the same steady sliding state at the same top force, so "gain" is the window-mean WOB against the
 held top without tools. Prints one markdown row per point: the peak top speed, the WOB and gain of rocking alone
 and with the agitators, what the agitators add, the surface torque (mean and peak |M|), the toolface excursion at
-the bit (over the window, `toolface_excursion_deg`, and over the whole run from t = 0), how deep rocking reaches (the deepest node whose window max |omega| is at least 10 % of the top's, and
-1 %), the effective friction along the string (engineering.md §12) and whether both runs are steady (their
+the bit (over the window, `toolface_excursion_deg`, and over the whole run from t = 0), how deep rocking reaches
+(the deepest node whose window max |omega| is at least 10 % of the top's, and 1 %), the effective friction along the string (engineering.md §12) and whether both runs are steady (their
 `steady` flag, and the larger |wob_drift_n|).
 
 --figures DIR draws into DIR: NAME-gain.png (the WOB gain against the amplitude, one line per period, rocking
@@ -183,7 +183,8 @@ def factorial(sweep: Path, amplitudes: list[float], periods: list[float]) -> str
     """The rocking sweep file `sweep` with its grid the held top and every amplitude at every period."""
     text = sweep.read_text()
     pairs = [[0.0, 10.0]] + [[a, p] for p in periods for a in amplitudes]
-    rows = ",\n          ".join(", ".join(f"[{float(a)!r}, {float(p)!r}]" for a, p in pairs[k:k + 5]) for k in range(0, len(pairs), 5))
+    cells = [f"[{float(a)!r}, {float(p)!r}]" for a, p in pairs]
+    rows = ",\n          ".join(", ".join(cells[k:k + 5]) for k in range(0, len(cells), 5))
     text, n = re.subn(r"(?ms)^values = \[\[.*\]\]\s*$", f"values = [{rows}]\n", text)
     if n != 1:
         raise SystemExit(f"{sweep}: no single `values = [[...]]` grid at the end")
