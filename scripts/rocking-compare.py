@@ -10,8 +10,9 @@ point starts in the same steady sliding state at the same top force, so "gain" i
 held top without tools. Prints one markdown row per point: the peak top speed, the WOB and gain of rocking alone
 and with the agitators, what the agitators add, the surface torque (mean and peak |M|), the toolface excursion at
 the bit (over the window, `toolface_excursion_deg`, and over the whole run from t = 0), how deep rocking reaches
-(the deepest node whose window max |omega| is at least 10 % of the top's, and 1 %), the effective friction along the string (engineering.md §12) and whether both runs are steady (their
-`steady` flag, and the larger |wob_drift_n|).
+(the deepest node whose window max |omega| is at least 10 % of the top's, and 1 %), the effective friction along
+the string (engineering.md §12) and whether both runs are steady (their `steady` flag, and the larger
+|wob_drift_n|).
 
 --figures DIR draws into DIR: NAME-gain.png (the WOB gain against the amplitude, one line per period, rocking
 alone and with the agitators, the agitators alone as a level) and NAME-reach.png (the per-node max |omega| over the
