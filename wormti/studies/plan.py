@@ -112,14 +112,23 @@ ASSUMED_CPU_RATE = 2.0e8
 machine: docs/performance.md)."""
 
 
+ASSUMED_TURNING_COST = 13.0
+"""The cost of a turning node-update (engineering.md §18) in axial ones, for `dry_run_estimate`: 13-15x measured on
+the rocking sweeps (sweeps/rocking_*.toml, 5 m, 2-core AMD EPYC; `wormti bench --rotation rocking` gives 5-7x on its
+shorter, stuck-start batch: docs/performance.md)."""
+
+
 def dry_run_estimate(pl: Plan, arch: str = "cpu", threads: int | None = None) -> dict:
     """What a sweep would cost: {'node_updates', 'estimated_seconds' (None off the CPU: no GPU rate has been
-    measured), 'threads', 'assumed_rate_per_thread', 'peak_batch_bytes'}."""
+    measured; a turning case's node-updates count ASSUMED_TURNING_COST each), 'threads', 'assumed_rate_per_thread',
+    'peak_batch_bytes'}."""
     thr = threads or os.cpu_count() or 1
     work = node_updates(pl)
+    turning = float(sum((n_elements(c) + 1) * c.numerics.n_steps for c in pl.cases if c.rotation.active))
+    cost = work + (ASSUMED_TURNING_COST - 1.0) * turning
     return {
         "node_updates": work,
-        "estimated_seconds": work / (ASSUMED_CPU_RATE * thr) if arch == "cpu" else None,
+        "estimated_seconds": cost / (ASSUMED_CPU_RATE * thr) if arch == "cpu" else None,
         "threads": thr if arch == "cpu" else None,
         "assumed_rate_per_thread": ASSUMED_CPU_RATE if arch == "cpu" else None,
         "peak_batch_bytes": peak_batch_bytes(pl),
