@@ -2,7 +2,8 @@
 
 Compiled only for a batch with `Batch.rot` (rotation on, the static choice): the axial kernels and their variants
 are untouched by it. Laid out as the CPU kernel (groups of LANES instances, one SIMD lane each; the time and node
-loops serial inside a group) and runs on every arch (on a GPU one thread per group: correct, not yet fast). Its
+loops serial inside a group) and runs on every arch (on a GPU one thread per group, one instance per group: `engine.solo_groups`; correct, not yet
+fast). Its
 torsional node slots live in their own field, allocated at the first turning batch, so an axial engine's memory and
 node stride are as before. Same arithmetic, in the same order, as `reference_rotation.py` (bit for bit).
 
