@@ -2,10 +2,10 @@
 
 Compiled only for a batch with `Batch.rot` (rotation on, the static choice): the axial kernels and their variants
 are untouched by it. Laid out as the CPU kernel (groups of LANES instances, one SIMD lane each; the time and node
-loops serial inside a group) and runs on every arch (on a GPU one thread per group, one instance per group: `engine.solo_groups`; correct, not yet
-fast). Its
-torsional node slots live in their own field, allocated at the first turning batch, so an axial engine's memory and
-node stride are as before. Same arithmetic, in the same order, as `reference_rotation.py` (bit for bit).
+loops serial inside a group) and runs on every arch (on a GPU one thread per group, one instance per group:
+`engine.solo_groups`; correct, not yet fast). Its torsional node slots live in their own field, allocated at the
+first turning batch, so an axial engine's memory and node stride are as before. Same arithmetic, in the same
+order, as `reference_rotation.py` (bit for bit).
 
 Every node takes the general body (contact force from the tension, helical term, tool force); a node with no
 tangential load and no rotation takes model.md §6's axial law itself, so a non-turning instance of a turning batch
