@@ -430,3 +430,36 @@ def test_an_instance_is_the_same_alone_and_in_a_mixed_batch_and_a_fixed_top_is_t
     assert together.stuck_fraction[0].max() > 0 and together.stuck_fraction[4].max() > 0  # stick-slip exercised
     assert np.all(together.rotation.surface_torque_n_m[4] == 0.0) and np.all(together.rotation.top_rotation_rad[4]
                                                                                == 0.0)
+
+
+PULLED = [*NO_TOOLS, "well.td_m=600", "numerics.node_spacing_m=10", "numerics.duration_s=1.0", "numerics.settle_s=0.2",
+          "tools.start_s=0", "drilling.initial_wob_n=0", 'drilling.bit_bc="dirichlet"', "drilling.rop_m_s=0",
+          "drilling.top_force_n=2e5",
+          'drilling.initial_state="static_limit"', 'rotation.top="rocking"', "rotation.rocking_amplitude_deg=90",
+          "rotation.rocking_period_s=1", "rotation.bit_torque_factor=2"]
+
+
+def test_a_pulled_bit_takes_no_bit_torque():
+    """A Dirichlet bit pulled off its load (WOB < 0) has no bit torque: TOB = factor max(WOB, 0) D / 3, so a rotating
+    bit and a motor give exactly the free bit's run (before, the negative TOB drove the bit to ~6000 rpm)."""
+    cases = [load_case(None, [*PULLED, f'rotation.bit="{bit}"'])[0] for bit in ("free", "rotating", "motor")]
+    raw = Reference(build_batch(cases)).run()
+    assert raw.wob_n.max() <= 0.0 and raw.wob_n.min() < -1e5  # pulled all along
+    for name, x in raw.arrays():
+        for i in (1, 2):
+            np.testing.assert_array_equal(x[i], x[0], err_msg=f"{name} of bit {cases[i].rotation.bit}")
+
+
+def test_a_constant_top_at_zero_rpm_starts_sliding_and_stays_the_axial_run():
+    """`top = "constant"` at drilling.rpm = 0 is a held top: §11's sliding start (not a rotating slide with all its
+    friction in torque), and every axial output is the fixed top's bit for bit (no node ever turns)."""
+    from wormti.numerics.rotation import steady_rotation
+
+    sets = [*NO_TOOLS, "well.td_m=600", "numerics.node_spacing_m=10", "numerics.duration_s=0.5",
+            "numerics.settle_s=0.2", "tools.start_s=0"]
+    held = load_case(None, [*sets, 'rotation.top="constant"', "drilling.rpm=0"])[0]
+    assert held.rotation.active and not steady_rotation(held)
+    turning = Reference(build_batch([held])).run()
+    axial = Reference(build_batch([load_case(None, sets)[0]])).run()
+    assert_identical(turning, axial, "rpm 0", rotation=False)
+    assert np.all(turning.rotation.surface_torque_n_m == 0.0)

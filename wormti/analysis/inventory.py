@@ -97,6 +97,6 @@ def display_table(res: Results, by: Sequence[str] = (), baselines: bool = False,
             continue
         scale[i] = f
         tag = unit.replace("/", "_per_").replace(" ", "_").lower()
-        suffix = next(s for s, k in KEY_SUFFIXES if k == kind.name and c.endswith(s))
-        head[i] = f"{c[: -len(suffix)]}_{tag}" if c in scalars else f"{c} [{unit}]"
+        suffix = next((s for s, k in KEY_SUFFIXES if k == kind.name and c.endswith(s)), None)
+        head[i] = f"{c[: -len(suffix)]}_{tag}" if c in scalars and suffix else f"{c} [{unit}]"
     return head, [[_scaled(x, scale[i]) if i in scale else x for i, x in enumerate(row)] for row in rows]

@@ -163,6 +163,9 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
         B = int(offs[-1])
         solo = solo_groups(batches[0], self.arch)
         G = B if solo else (B + L - 1) // L
+        if G > self.cap_g or N > self.cap_n or S > self.cap_s:
+            raise ValueError(f"load_many: {G} groups x {N} nodes x {S} shakers exceed the engine's "
+                             f"{self.cap_g} x {self.cap_n} x {self.cap_s}")
         top_i = np.concatenate([np.full(b.n_instances, N - b.n_nodes, dtype=np.int64) for b in batches])
         # slots -> instances: instance order (one batch), or by node count, deepest first; the last group's
         # dummy lanes copy its first member (never read back)
@@ -470,7 +473,7 @@ def run_batches(batches: Sequence[Batch], progress=None, runtime: backend.Runtim
     """Run batches of one `launch_key` (node counts may differ) in one engine launch per chunk -> one RawOutputs
     per batch, each bit-identical to `run_batch` of that batch alone."""
     batches = list(batches)
-    if len(batches) > 1 and any(b.rot is not None for b in batches):  # a turning batch is launched alone
+    if any(b.rot is not None for b in batches):  # a turning batch is launched alone (and sized by run_batch)
         return [run_batch(b, progress, runtime) for b in batches]
     eng = engine_for(launch_slots(batches), max(b.n_nodes for b in batches), max(b.n_shakers for b in batches),
                      runtime)

@@ -119,7 +119,8 @@ def rotation_step(ref, k, q, nf, tau, bottom, law):
     rt = rb.m0_n_m.copy()
     rt[:, :-1] += dte
     rt[:, 1:] -= dte
-    tb = rb.bit_torque_m * rs.wob_prev  # the bit's torque from the last step's WOB (explicit)
+    # the bit's torque from the last step's WOB (explicit), none from a pull (a Dirichlet bit's WOB may be < 0)
+    tb = rb.bit_torque_m * np.maximum(rs.wob_prev, 0.0)
     rt[:, -1] -= np.where(rb.bit_code == BIT_CODES["motor"], tb, 0.0)
     qt = rt + rb.ct_minus * rs.om
     rc = rb.rc_m
@@ -147,7 +148,7 @@ def rotation_step(ref, k, q, nf, tau, bottom, law):
     va[:, -1], fa[:, -1], vt[:, -1] = v_new, fa_b, vt_b
     om_new = vt * rb.inv_rc
     rs.phi = rs.phi + tau * om_new
-    rs.om_old, rs.om = rs.om, om_new
+    rs.om = om_new
     rs.wob_prev = wob
     return va, wob, fa
 

@@ -373,7 +373,7 @@ class RotationKernel:
         q, nf, v_old = self.axial_loads(g, b, self.ld(g, b, N_R0) - d_left + self.ld(g, b, N_F), tn, tn,
                                         self.ld(g, b, N_HTHR))
         bitc = self.lq(g, Q_BIT)
-        tb = self.lq(g, Q_TOBM) * self.lq(g, Q_WOBP)
+        tb = self.lq(g, Q_TOBM) * ti.max(self.lq(g, Q_WOBP), 0.0)  # no bit torque from a pull (Dirichlet)
         rtq = self.lr(g, b, R_M0) - t_left - ti.select(bitc == MOTOR, tb, 0.0)
         va_f, vt_f, fa_f, ptb, fb, fsb = self.pair_node(g, b, q, nf, v_old, rtq)
         rc, mtb = self.lr(g, b, R_RC), self.lr(g, b, R_MT)

@@ -100,7 +100,8 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "surface_torque_n_m": (("instance", "time_s"), "N m", "surface torque: the top drive's torque on the string "
                            "(positive in the sense of positive rotation)"),
     "top_rotation_rad": (("instance", "time_s"), "rad", "rotation of the top of the string since t = 0"),
-    "bit_rotation_rad": (("instance", "time_s"), "rad", "rotation of the bit since t = 0 (the toolface)"),
+    "bit_rotation_rad": (("instance", "time_s"), "rad", "angle of the bit relative to the top's initial one: the "
+                         "initial twist plus the rotation since t = 0 (the toolface)"),
     "top_omega_rad_s": (("instance", "time_s"), "rad/s", "angular velocity of the top of the string"),
     "bit_omega_rad_s": (("instance", "time_s"), "rad/s", "angular velocity of the bit"),
     "max_omega_rad_s": (("instance", "md_m"), "rad/s", "max |omega| over the evaluation window"),
@@ -122,7 +123,7 @@ STRING_DEFAULTS = {"rotation_top": "fixed", "rotation_bit": "free"}
 """The value of a string variable a file written before it was added holds for every instance."""
 SCALARS_FOR_SUMMARY = ("wob_mean_n", "wob_std_n", "wob_min_n", "wob_max_n", "delta_wob_n", "baseline_wob_mean_n",
                        "wob_drift_n", "effective_friction_string")
-ADDED = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_velocity_eval_m_s",
+ADDED: dict[str, int] = {k: 2 for k in ("wob_drift_n", "steady", "max_velocity_eval_m_s", "rms_velocity_eval_m_s",
                          "max_acceleration_eval_m_s2", "rms_acceleration_eval_m_s2", "max_tension_eval_n",
                          "min_tension_eval_n", "effective_friction", "max_tension_string_eval_n",
                          "max_acceleration_string_eval_m_s2", "effective_friction_string")}
@@ -137,8 +138,8 @@ ROTATION_DATASETS = (*ROTATION_SERIES, "max_omega_rad_s", "rms_omega_rad_s", *RO
 """The datasets of the string's rotation (engineering.md §18): NaN where an instance does not turn. A file of a run
 in which nothing turns holds them without storage (HDF5's fill value NaN), so they cost nothing there."""
 ADDED.update({k: 4 for k in ROTATION_DATASETS})
-"""Datasets added after format version 1 -> the version that added them: a file without them opens with NaN
-(the values were not recorded; written again, a NaN `buckling_state` becomes -1)."""
+# ADDED: datasets added after format version 1 -> the version that added them: a file without them opens with NaN
+# (the values were not recorded; written again, a NaN `buckling_state` becomes -1)
 INT8 = ("buckling_state", "yielded")
 """Stored as int8 (NaN -> -1)."""
 

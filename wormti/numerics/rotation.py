@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.case import Case
-from ..model.rotation import TOP_MODES
+from ..model.rotation import BIT_MODES, TOP_MODES
 from ..units import RPM_TO_RAD_S
 from .buckling import hole_diameter_per_node
 from .discretise import Grid, _overlaps, cell_mean, contact_radius_per_node_m, node_friction
@@ -38,10 +38,9 @@ ROOT_TOLERANCE = 1e-8
 error left after that step is of order its square, below round-off (the residuals measured over random inputs stay
 at ~6e-16 with 1e-8, as with 1e-13; 1e-7 leaves 4e-15). Per element, so an instance's numbers do not depend on its
 batch."""
-ROOT_FLOOR = 1e-300
-"""The bracket's lower end is at least this (m/s): the root's iteration never divides 0 by 0 at a frictionless node."""
-ROTATION_BITS = ("free", "motor", "rotating")
-"""The kernels' bit-mode codes, in `model.rotation.BIT_MODES`' order."""
+ROOT_FLOOR = 1e-150
+"""The bracket's lower end is at least this (m/s): a frictionless node at rest (f = 0, |P| = 0) keeps (m_a lam + f)
+(m_t lam + f) ~ 1e-290 above underflow, so the iteration forms no 0 * inf (its values are not used there anyway)."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,6 @@ class TorsionGrid:
     contact_radius_m: np.ndarray    # (N,) r_c
     drag_n_m_s: np.ndarray          # (N,) mud drag on rotation over the cell (N m per rad/s)
     bit_torque_m: float             # bit_torque_factor * D / 3: the bit's torque per newton of WOB (m)
-    wave_speed_m_s: float           # the fastest section's torsional wave speed sqrt(G / rho)
 
 
 def couette_per_m(viscosity_pa_s, r_o, r_h):
@@ -80,15 +78,14 @@ def torsion_grid(case: Case, grid: Grid) -> TorsionGrid:
     d_bit = 2 * float(r_h[-1]) if rot.bit_diameter_m is None else rot.bit_diameter_m
     return TorsionGrid(inertia_kg_m2=inertia, gj_per_h_n_m=1.0 / compliance,
                        contact_radius_m=contact_radius_per_node_m(case, grid), drag_n_m_s=drag,
-                       bit_torque_m=rot.bit_torque_factor * d_bit / 3.0,
-                       wave_speed_m_s=max(s.torsional_wave_speed_m_s for s in case.string.sections))
+                       bit_torque_m=rot.bit_torque_factor * d_bit / 3.0)
 
 
 def steady_rotation(case: Case) -> bool:
     """Whether the case starts in the steady rotating slide: sliding, the top turning at drilling.rpm from t = 0."""
     rot = case.rotation
     return (rot.top == "constant" and case.drilling.initial_state == "sliding" and rot.start_s == 0.0
-            and rot.ramp_s == 0.0)
+            and rot.ramp_s == 0.0 and case.drilling.rpm > 0.0)  # at 0 rpm the top is held: §11's sliding start
 
 
 def initial_omega_rad_s(case: Case) -> float:
@@ -104,7 +101,6 @@ class RotatingState:
     element_torque_n_m: np.ndarray   # (N-1,) torque carried down through each element (> 0: the top leads)
     twist_rad: np.ndarray            # (N,) theta of each node relative to the top's
     surface_torque_n_m: float        # the top drive's torque
-    bit_torque_n_m: float            # the torque the bit takes (the bit's TOB)
 
 
 def rotating_state(case: Case, grid: Grid, tg: TorsionGrid) -> RotatingState:
@@ -121,19 +117,19 @@ def rotating_state(case: Case, grid: Grid, tg: TorsionGrid) -> RotatingState:
     qe, q_top = torque_march(inc[None, :], np.array([tob]))
     twist = np.zeros(grid.n_nodes)
     twist[1:] = -np.cumsum(qe[0] / tg.gj_per_h_n_m)
-    return RotatingState(axial=st, element_torque_n_m=qe[0], twist_rad=twist, surface_torque_n_m=float(q_top[0]),
-                         bit_torque_n_m=tob)
+    return RotatingState(axial=st, element_torque_n_m=qe[0], twist_rad=twist, surface_torque_n_m=float(q_top[0]))
 
 
 TOP_CODES = {name: i for i, name in enumerate(TOP_MODES)}
 """The kernels' top-mode codes."""
-BIT_CODES = {name: i for i, name in enumerate(ROTATION_BITS)}
+BIT_CODES = {name: i for i, name in enumerate(BIT_MODES)}
 
 
 @dataclass
 class TorsionBatch:
     """The torsional inputs of a batch whose instances turn (`Batch.rot`). (B, N) per node, (B,) per instance; an
-    instance with `rotation.top = "fixed"` and a free bit has zeros (it stays at rest in torsion)."""
+    instance with `rotation.top = "fixed"` and a free bit has its inertia and stiffness but no torque (it stays at
+    rest in torsion, and so takes the axial law at every node)."""
 
     inv_dt: np.ndarray          # (B, N) 1 / (I / tau + c_t / 2)
     ct_minus: np.ndarray        # (B, N) I / tau - c_t / 2

@@ -124,7 +124,8 @@ def dry_run_estimate(pl: Plan, arch: str = "cpu", threads: int | None = None) ->
     'peak_batch_bytes'}."""
     thr = threads or os.cpu_count() or 1
     work = node_updates(pl)
-    turning = float(sum((n_elements(c) + 1) * c.numerics.n_steps for c in pl.cases if c.rotation.active))
+    turning = float(sum((n_elements(pl.cases[i]) + 1) * pl.cases[i].numerics.n_steps for b in pl.batches
+                        if any(pl.cases[i].rotation.active for i in b) for i in b))  # a turning batch: all of it
     cost = work + (ASSUMED_TURNING_COST - 1.0) * turning
     return {
         "node_updates": work,

@@ -37,6 +37,9 @@ def profile_plot(res: Results, instances: Sequence[int] | None = None, quantity:
     names, word, unit = PROFILE[quantity]
     unit, yf = display_unit(unit, units)
     lu, lf = display_unit("m", units)
+    if not window and quantity == "rotation":
+        raise PlotError("--whole-run: the angular velocity is recorded over the evaluation window only; drop "
+                        "--whole-run")
     if not window and quantity in ("velocity", "acceleration"):
         names = tuple(n.replace("_eval", "") for n in names)
     if np.all(np.isnan(res.data[names[0]][inst])):
