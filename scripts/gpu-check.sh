@@ -5,7 +5,8 @@
 # Prepare with scripts/gpu-wheels.sh; then run from the repository root: bash scripts/gpu-check.sh
 # (with the device tool: carry [".whl"], timeout_s 590; about 5 minutes, each step has its own timeout and
 # writes its file as it ends, so what finished comes back even if the call is cut short).
-# Writes to $OUT (default ./gpu-check-out): check.log, tests.log, bench.json, bench-block-<T>.json.
+# Writes to $OUT (default ./gpu-check-out): check.log, tests.log, bench.json, bench-rotation.json,
+# bench-block-<T>.json.
 # A dry run on a CPU through lavapipe: NO_INSTALL=1 ARCH=vulkan BENCH="--instances 8 --nodes 101 --steps 50" \
 #   BLOCK_BENCH="--instances 8 --nodes 101 --steps 50" BLOCKS=64:128 bash scripts/gpu-check.sh
 set -uo pipefail
@@ -44,6 +45,10 @@ date +%T; echo "== agreement test"
 timeout 240 python3 -m pytest -q -rs -s -p no:cacheprovider tests/test_gpu.py -k "$ARCH or sine" 2>&1 | tee "$OUT/tests.log"
 date +%T; echo "== bench (defaults)"
 timeout 300 wormti bench --arch "$ARCH" $BENCH --json > "$OUT/bench.json"; echo "rc=$?"; cat "$OUT/bench.json"; echo
+# rotation (engineering.md §18): the turning kernel against the axial one on the same batch (never measured on a GPU)
+date +%T; echo "== bench --rotation rocking ${ROT_BENCH:---instances 1024 --steps 500}"
+timeout 150 wormti bench --arch "$ARCH" --rotation rocking ${ROT_BENCH:---instances 1024 --steps 500} --reference-steps 5 \
+    --json > "$OUT/bench-rotation.json"; echo "rc=$?"; cat "$OUT/bench-rotation.json"; echo
 # other block shapes (N = 841: the default 512 cap runs 448 threads x 2 nodes): 224 x 4 at the default
 # register cap, and 864 x 1, which needs <= 72 registers per thread (more spilling) to launch
 for spec in ${BLOCKS:-256:128 1024:72}; do

@@ -183,19 +183,21 @@ ROTATION_SCRIPT = textwrap.dedent("""
 """)
 
 
-class VulkanDispatchRefused(AssertionError):
-    """The rotation kernel's launch refused by the Vulkan device (`Dispatch error : RhiResult(not_supported)`)."""
+class DispatchRefused(AssertionError):
+    """The rotation kernel's launch refused by the device (`Dispatch error : RhiResult(not_supported)`)."""
 
 
-@pytest.mark.slow
-def test_rotation_kernel_on_vulkan_agrees_with_the_reference(tmp_path):
-    ok, why = _available("vulkan", tmp_path)
+@pytest.mark.parametrize("arch", [pytest.param("vulkan", marks=pytest.mark.slow), "cuda"])
+def test_rotation_kernel_on_a_gpu_arch_agrees_with_the_reference(arch, tmp_path):
+    """The turning kernel on a GPU arch (one instance per group there, `engine.solo_groups`) against the reference.
+    cuda: never run yet (no GPU lent to a session so far); scripts/gpu-check.sh selects it."""
+    ok, why = _available(arch, tmp_path)
     if not ok:
-        pytest.skip(WHY["vulkan"].format(why=why))
-    r = subprocess.run([sys.executable, "-c", ROTATION_SCRIPT.format(tests=str(TESTS), arch="vulkan")],
+        pytest.skip(WHY[arch].format(why=why))
+    r = subprocess.run([sys.executable, "-c", ROTATION_SCRIPT.format(tests=str(TESTS), arch=arch)],
                        capture_output=True, text=True, timeout=1800)
     if r.returncode != 0 and "Dispatch error : RhiResult(not_supported)" in r.stderr:
-        raise VulkanDispatchRefused(r.stderr[-600:])
+        raise DispatchRefused(r.stderr[-600:])
     assert r.returncode == 0, r.stderr[-3000:]
     report = json.loads(r.stdout.split("REPORT")[-1])
     print(json.dumps(report, indent=1))

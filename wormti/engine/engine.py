@@ -450,10 +450,14 @@ def solo_groups(batch: Batch, arch: str) -> bool:
     return batch.rot is not None and arch in GPU_ARCHS
 
 
+def batch_slots(batch: Batch, runtime: backend.Runtime | None = None) -> int:
+    """Instance slots the engine needs for `batch` alone on the runtime's arch (LANES per instance in solo groups)."""
+    return batch.n_instances * (LANES if solo_groups(batch, (runtime or backend.RUNTIME).require().arch) else 1)
+
+
 def run_batch(batch: Batch, progress=None, runtime: backend.Runtime | None = None) -> RawOutputs:
     """Run `batch` on the Taichi engine of the (initialised) runtime."""
-    slots = batch.n_instances * (LANES if solo_groups(batch, (runtime or backend.RUNTIME).require().arch) else 1)
-    return engine_for(slots, batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
+    return engine_for(batch_slots(batch, runtime), batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
 
 
 def launch_key(batch: Batch) -> tuple:
