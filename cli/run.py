@@ -171,6 +171,10 @@ def statics(case_file, sets, unit_system, as_json):
         click.echo(f"{grid.s_m[i] * lf:9.1f}   {st.node_tension_n[i] * ff:12.2f}   {fn[i] * cf:19.2f}   "
                    f"{grid.inc_rad[i] * RAD_TO_DEG:17.2f}")
     click.echo(buckling_line(p.buckling.row(), unit_system))
+    if p.rotation is not None:
+        qu, qf = display_unit("N m", unit_system)
+        click.echo(f"rotation          the steady rotating slide at {case.drilling.rpm:g} rpm: surface torque "
+                   f"{p.rotation.surface_torque_n_m * qf:.2f} {qu} (friction along the sliding velocity)")
     for row in p.rotating:
         click.echo(torsion_line(row, unit_system))
 

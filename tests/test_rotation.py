@@ -463,3 +463,21 @@ def test_a_constant_top_at_zero_rpm_starts_sliding_and_stays_the_axial_run():
     axial = Reference(build_batch([load_case(None, sets)[0]])).run()
     assert_identical(turning, axial, "rpm 0", rotation=False)
     assert np.all(turning.rotation.surface_torque_n_m == 0.0)
+
+
+def test_statics_shows_the_state_the_dynamics_start_from():
+    """`wormti statics` of a case turning at constant speed from t = 0 reports the steady rotating slide (its hook load
+    and surface torque), the very state the batch starts from; a held top's stays §11's."""
+    from wormti.numerics.initial import initial_profile
+
+    sets = [*NO_TOOLS, "well.td_m=800", "numerics.node_spacing_m=10", "numerics.duration_s=0.5",
+            "numerics.settle_s=0.2", "tools.start_s=0"]
+    for top in ("constant", "fixed"):
+        case = load_case(None, [*sets, f'rotation.top="{top}"'])[0]
+        p, b = initial_profile(case), build_batch([case])
+        assert p.state.hook_load_n == b.hook_load_n[0]  # the same march, bit for bit
+        np.testing.assert_array_equal(p.state.node_tension_n, b.tn0_n[0])
+        if top == "constant":
+            assert p.rotation.surface_torque_n_m == b.rot.surface_torque0_n_m[0] > 0
+        else:
+            assert p.rotation is None

@@ -11,7 +11,8 @@ from ..model.case import Case
 from .buckling import BucklingLimits, BucklingSummary, buckling_limits, buckling_state, state_names, summarise
 from .discretise import Grid, discretise
 from .loadcases import hook_load_table
-from .statics import StaticState, solve_initial_state
+from .rotation import RotatingState, initial_state
+from .statics import StaticState
 
 TABLE_ROWS = 12
 """About this many evenly spaced nodes (and the last) make the printed profile."""
@@ -31,6 +32,9 @@ class InitialProfile:
     rotating: tuple[dict, ...] = ()
     """The string turning at `drilling.rpm` at TD (engineering.md §17): the `rotating` (off bottom) and `drilling`
     (on bottom) rows of `loadcases.hook_load_table`, with their surface torque and torsional limits (§17.5)."""
+    rotation: RotatingState | None = None
+    """The steady rotating slide the dynamics start from (`rotation.top = "constant"` from t = 0 while sliding,
+    engineering.md §18); None: the initial state does not turn."""
 
     @property
     def protocol(self) -> str:
@@ -55,20 +59,21 @@ class InitialProfile:
             "sinusoidal_critical_n": lim.sinusoidal_critical_n, "helical_critical_n": lim.helical_critical_n,
             "buckling_state": state_names(self.states), "yield_force_n": lim.yield_force_n,
             "buckling": self.buckling.row(), "rotating": list(self.rotating),
+            "initial_surface_torque_n_m": None if self.rotation is None else self.rotation.surface_torque_n_m,
         }
 
 
 def initial_profile(case: Case) -> InitialProfile:
-    """The case's initial state (`statics.solve_initial_state`) on its grid with its buckling: the state of each
-    node and the summary from the initial node tensions."""
+    """The case's initial state, as its dynamics start from it (`rotation.initial_state`), on its grid with its
+    buckling: the state of each node and the summary from the initial node tensions."""
     grid = discretise(case)
-    st = solve_initial_state(grid, case)
+    st, rot = initial_state(case, grid)
     lim = buckling_limits(case, grid)
     states = buckling_state(st.node_tension_n, lim)
     return InitialProfile(case=case, grid=grid, state=st, limits=lim, states=states,
                           buckling=summarise(st.node_tension_n, lim, states=states),
-                          rotating=tuple(hook_load_table(case, ROTATING_STATES).rows()))
+                          rotating=tuple(hook_load_table(case, ROTATING_STATES).rows()), rotation=rot)
 
 
 ROTATING_STATES = ("rotating", "drilling")
-"""The turning states `statics` reports beside the initial one (which does not turn: the dynamics do not rotate)."""
+"""The turning T&D rows `statics` reports beside the initial state (which turns only in the steady rotating slide)."""

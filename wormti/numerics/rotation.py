@@ -24,7 +24,7 @@ from ..units import RPM_TO_RAD_S
 from .buckling import hole_diameter_per_node
 from .discretise import Grid, _overlaps, cell_mean, contact_radius_per_node_m, node_friction
 from .loadcases import friction_split, torque_march
-from .statics import StaticState, helical_contact, solve_statics
+from .statics import StaticState, helical_contact, solve_initial_state, solve_statics
 
 PAIR_STEPS = 8
 """Newton steps at most of the scalar root of the implicit kinetic friction of a node free in both components
@@ -118,6 +118,15 @@ def rotating_state(case: Case, grid: Grid, tg: TorsionGrid) -> RotatingState:
     twist = np.zeros(grid.n_nodes)
     twist[1:] = -np.cumsum(qe[0] / tg.gj_per_h_n_m)
     return RotatingState(axial=st, element_torque_n_m=qe[0], twist_rad=twist, surface_torque_n_m=float(q_top[0]))
+
+
+def initial_state(case: Case, grid: Grid) -> tuple[StaticState, RotatingState | None]:
+    """The case's initial state as its dynamics start from it: the steady rotating slide (its axial part, and itself)
+    where `steady_rotation`, else §11's by `drilling.initial_state` (and None)."""
+    if steady_rotation(case):
+        rs = rotating_state(case, grid, torsion_grid(case, grid))
+        return rs.axial, rs
+    return solve_initial_state(grid, case), None
 
 
 TOP_CODES = {name: i for i, name in enumerate(TOP_MODES)}
