@@ -186,7 +186,7 @@ def trip(case: Case, bit_depth_m: float) -> Case:
     check_bit_depth(case, bit_depth_m)
     td = case.length_m
     if abs(bit_depth_m - td) <= 1e-9:
-        return dataclasses.replace(case, tools=Tools())
+        return dataclasses.replace(case, tools=Tools(start_s=case.tools.start_s))  # the window stays valid
     lengths = [bottom - top for top, bottom, _ in case.string.boundaries_m(td)]
     cut = td - bit_depth_m
     secs = list(case.string.sections)
@@ -205,7 +205,7 @@ def trip(case: Case, bit_depth_m: float) -> Case:
         changes.update(profile="survey", survey=Survey((0.0, float(bit_depth_m)), (0.0, 0.0),
                                                        (well.azimuth_rad, well.azimuth_rad), source="vertical"))
     return dataclasses.replace(case, well=dataclasses.replace(well, **changes), string=DrillString(tuple(new)),
-                               tools=Tools())
+                               tools=Tools(start_s=case.tools.start_s))
 
 
 ONSET_REL_TOL = 1e-9
