@@ -481,3 +481,21 @@ def test_statics_shows_the_state_the_dynamics_start_from():
             assert p.rotation.surface_torque_n_m == b.rot.surface_torque0_n_m[0] > 0
         else:
             assert p.rotation is None
+
+
+def test_the_root_iterations_never_reach_their_cap(monkeypatch):
+    """Each element's root iteration stops at its own tolerance, and a stopped element never changes: if no element
+    ever ran into PAIR_STEPS or ONE_STEPS, more steps allowed change no value. Over the engine tests' turning batch
+    (every top and bit mode, shakers, helical contact, a Dirichlet bit) and a rocked, shaken string that breaks
+    loose from the static limit, the runs with 4x the caps equal the runs as built bit for bit."""
+    from engine_cases import rotation_batch
+
+    from wormti.studies.bench import bench_batch
+
+    for b in (rotation_batch()[0], bench_batch(4, 101, 1500, "rocking")):
+        base = Reference(b).run()
+        monkeypatch.setattr(rrot, "PAIR_STEPS", 4 * rrot.PAIR_STEPS)
+        monkeypatch.setattr(rrot, "ONE_STEPS", 4 * rrot.ONE_STEPS)
+        more = Reference(b).run()
+        monkeypatch.undo()
+        assert_identical(base, more, "4x the root caps")
