@@ -173,7 +173,12 @@ def bit_on_bottom(ref, qb, ptb, mab, mtb, fb, fsb, nb, va_f, vt_f, fa_f, vt_old,
     mus_b = b.mu_s[:, -1]
     # held axially (vc = 0): the tangential one-dimensional law with the wall's and the bit's friction
     s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mtb)
-    fa_still = np.where(s_still == 0.0, np.clip(qb, -mus_b * nb, mus_b * nb), 0.0)
+    # held in both: the wall's static friction is a disk of radius mu_s N; what the bit's turning needs of it
+    # (beyond the bit's own torque) leaves the rest to hold it axially (no turning load: mu_s N exactly)
+    hold = mus_b * nb
+    ftw = np.minimum(np.maximum(np.abs(ptb) - fbit, 0.0), hold)
+    cap = np.sqrt(np.maximum(hold * hold - ftw * ftw, 0.0))
+    fa_still = np.where(s_still == 0.0, np.clip(qb, -cap, cap), 0.0)
     # moving axially: the bit's torque holds it, or it turns against wall and bit
     held = np.abs(ptb) <= fbit
     s_mov = np.where(held, 0.0, slide_one(ptb - fbit * _sgn(ptb), mtb, fb, vc, vt_old))

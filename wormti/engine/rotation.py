@@ -382,7 +382,10 @@ class RotationKernel:
         fbit = ti.select(bitc == ROTATING, tb * self.lr(g, b, R_IRC), 0.0)
         mus_b = self.ld(g, b, N_MUS)
         s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mtb)
-        fa_still = ti.select(s_still == 0.0, vclip(q, -mus_b * nf, mus_b * nf), 0.0)
+        hold = mus_b * nf  # the wall's static disk, the bit's turning first (reference_rotation.bit_on_bottom)
+        ftw = ti.min(ti.max(ti.abs(ptb) - fbit, 0.0), hold)
+        cap = ti.sqrt(ti.max(hold * hold - ftw * ftw, 0.0))
+        fa_still = ti.select(s_still == 0.0, vclip(q, -cap, cap), 0.0)
         held = ti.abs(ptb) <= fbit
         s_mov = ti.select(held, 0.0, slide_one(ptb - fbit * sgn(ptb), mtb, fb, vc, vt_old))
         fa_mov = ti.select(s_mov == 0.0, fb * sgn(vc), fb * vc / ti.sqrt(vc * vc + s_mov * s_mov))
