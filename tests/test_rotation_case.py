@@ -76,12 +76,12 @@ def test_the_rotation_keys_round_trip_and_are_sweepable():
     assert again == res and case_hash(again) == case_hash(res)
     r = c.rotation
     assert r.amplitude_rad == pytest.approx(math.pi / 2, rel=1e-15) and r.period_s == 8.0 and r.active
-    assert c.string.sections[0].shear_modulus == 8e10
+    assert c.string.sections[0].shear_modulus_in_use_pa == 8e10
     # defaults of a rocking top: a turn each way in ten seconds
     d = load_case(None, ['rotation.top="rocking"'])[0].rotation
     assert d.amplitude_rad == pytest.approx(math.radians(ROCKING_AMPLITUDE_DEG)) and d.period_s == ROCKING_PERIOD_S
     sec = load_case(None, [])[0].string.sections[0]
-    assert sec.shear_modulus == pytest.approx(sec.youngs_modulus_pa / 2.6, rel=1e-15)  # G = E / (2 (1 + 0.3))
+    assert sec.shear_modulus_in_use_pa == pytest.approx(sec.youngs_modulus_pa / 2.6, rel=1e-15)  # G = E / (2 (1 + 0.3))
     for key in TYPES["rotation"]:
         check_case_key(f"rotation.{key}", "sweep")  # sweepable: no CaseError
     check_case_key("fluid.torsional_drag_n_m_s", "sweep")

@@ -124,14 +124,14 @@ class Section:
         return math.sqrt(self.youngs_modulus_pa / self.density_kg_m3)
 
     @property
-    def shear_modulus(self) -> float:
+    def shear_modulus_in_use_pa(self) -> float:
         """G (Pa): the one given, else E / (2 (1 + nu)) with steel's Poisson ratio."""
         return self.shear_modulus_pa or self.youngs_modulus_pa / (2.0 * (1.0 + POISSON_RATIO))
 
     @property
     def torsional_wave_speed_m_s(self) -> float:
         """c_t = sqrt(G / rho) (m/s)."""
-        return math.sqrt(self.shear_modulus / self.density_kg_m3)
+        return math.sqrt(self.shear_modulus_in_use_pa / self.density_kg_m3)
 
 
 @dataclass(frozen=True)

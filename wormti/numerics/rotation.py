@@ -66,7 +66,7 @@ def torsion_grid(case: Case, grid: Grid) -> TorsionGrid:
     inertia = cell_mean(bounds, length, grid, lambda s: s.density_kg_m3 * s.polar_moment_m4) * grid.cell_m
     compliance = np.zeros(grid.n_nodes - 1)
     for sec, _lo, _hi, ln in _overlaps(bounds, grid.s_m[:-1], grid.s_m[1:]):
-        compliance += ln / (sec.shear_modulus * sec.polar_moment_m4)
+        compliance += ln / (sec.shear_modulus_in_use_pa * sec.polar_moment_m4)
     r_h = hole_diameter_per_node(case, grid) / 2
     fl = case.fluid
     if fl.torsional_drag_n_m_s is None:
