@@ -105,6 +105,16 @@ diameter_m = 0.2159
 friction, then open hole; TOML of the [well] table with its two hole sections."""
 
 
+TD_TAIL_TOML = """[numerics]
+node_spacing_m = 10.0
+time_step_s = 5e-4
+duration_s = 8.0
+[drilling]
+block_weight_n = 150000.0
+"""
+"""The T&D tests' case tail: a 10 m grid and the travelling block's weight; each test's [drilling] keys follow it."""
+
+
 def case_from_toml(text: str, *edits):
     """(Case, resolved raw) of a case file's TOML `text`, each `edit(raw)` applied to the parsed tables first."""
     raw = tomllib.loads(text)

@@ -12,7 +12,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from helpers import BUILD_WELL_TOML
+from helpers import BUILD_WELL_TOML, TD_TAIL_TOML
 from helpers import case_from_toml as from_toml
 
 from wormti.errors import InputError
@@ -30,13 +30,7 @@ G_S = RHO * math.pi / 4 * (OD**2 - ID**2) * G_M_S2 * (1 - RHO_MUD / RHO)
 HOLE = """
 name = "td"
 """ + BUILD_WELL_TOML + """[[string.sections]]
-[numerics]
-node_spacing_m = 10.0
-time_step_s = 5e-4
-duration_s = 8.0
-[drilling]
-block_weight_n = 150000.0
-initial_wob_n = 20000.0
+""" + TD_TAIL_TOML + """initial_wob_n = 20000.0
 """
 
 

@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from helpers import BUILD_WELL_TOML, NO_TOOLS, case_from_toml
+from helpers import BUILD_WELL_TOML, NO_TOOLS, TD_TAIL_TOML, case_from_toml
 
 from wormti import units
 from wormti.model.casefile import CaseError, build_case, default_raw, load_case, resolve
@@ -47,13 +47,7 @@ make_up_torque_n_m = 40000.0
 length_m = 300.0
 od_m = 0.127
 id_m = 0.0762
-[numerics]
-node_spacing_m = 10.0
-time_step_s = 5e-4
-duration_s = 8.0
-[drilling]
-block_weight_n = 150000.0
-initial_wob_n = 40000.0
+""" + TD_TAIL_TOML + """initial_wob_n = 40000.0
 torque_on_bit_n_m = 5000.0
 rpm = 80.0
 trip_speed_m_s = 0.25

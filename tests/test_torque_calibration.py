@@ -9,7 +9,7 @@ import tomllib
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from helpers import case_from_toml
+from helpers import TD_TAIL_TOML, case_from_toml
 
 from wormti.analysis.tnd import calibrate, calibrate_case
 from wormti.errors import InputError
@@ -37,13 +37,7 @@ cased = true
 diameter_m = 0.2159
 [[string.sections]]
 tool_joint_od_m = 0.1683
-[numerics]
-node_spacing_m = 10.0
-time_step_s = 5e-4
-duration_s = 8.0
-[drilling]
-block_weight_n = 150000.0
-initial_wob_n = 20000.0
+""" + TD_TAIL_TOML + """initial_wob_n = 20000.0
 torque_on_bit_n_m = 3000.0
 """
 DEPTHS = np.arange(700.0, 1501.0, 100.0)
