@@ -122,3 +122,15 @@ def case_from_toml(text: str, *edits):
         edit(raw)
     res = resolve(raw)
     return build_case(res), res
+
+
+SHORT_CASE = """
+base = "default"
+[overrides]
+"well.td_m" = 500.0
+"tools.shaker_positions_m" = [150.0, 260.0, 400.0]
+"numerics.duration_s" = 1.2
+"numerics.settle_s" = 0.3
+"""
+"""The short case of the optimisation tests' files (a 500 m string, three shakers, 1.2 s), and of the sweep whose
+layouts seed one (they must agree)."""

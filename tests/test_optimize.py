@@ -8,6 +8,7 @@ import textwrap
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import SHORT_CASE
 
 from wormti.placement.solver import InfeasibleStart, fd_points, gradient_from, multipliers, projector, solve
 from wormti_cli.main import cli
@@ -120,15 +121,6 @@ def test_infeasible_start():
         solve(quad([0, 0]), [1.5, 1.5], A, B, fd_step=1e-3)
 
 
-SHORT_CASE = """
-base = "default"
-[overrides]
-"well.td_m" = 500.0
-"tools.shaker_positions_m" = [150.0, 260.0, 400.0]
-"numerics.duration_s" = 1.2
-"numerics.settle_s" = 0.3
-"""
-"""The short case of the optimisation files, and of the sweep whose layouts seed one (they must agree)."""
 OPT = 'name = "short"' + SHORT_CASE + """[optimize]
 {extra}
 """

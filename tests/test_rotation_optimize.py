@@ -10,6 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import SHORT_CASE
 
 from wormti.io.results import open_optimization
 from wormti.numerics.batch import tools_off
@@ -17,14 +18,7 @@ from wormti.placement.problem import PlacementError, load_problem
 from wormti.placement.record import Placement, latin_layouts, optimise, outcome_summary
 from wormti_cli.main import cli
 
-ROCKING_CASE = """
-base = "default"
-[overrides]
-"well.td_m" = 500.0
-"tools.shaker_positions_m" = [150.0, 260.0, 400.0]
-"numerics.node_spacing_m" = 10.0
-"numerics.duration_s" = 1.2
-"numerics.settle_s" = 0.3
+ROCKING_CASE = SHORT_CASE + """"numerics.node_spacing_m" = 10.0
 "rotation.top" = "{top}"
 {amplitude}
 """
