@@ -25,7 +25,15 @@ from .discretise import (
     warn_resolution,
     warn_rounding,
 )
-from .rotation import TorsionBatch, rotating_state, steady_rotation, torsion_batch, torsion_grid
+from .rotation import (
+    RotatingState,
+    TorsionBatch,
+    TorsionGrid,
+    rotating_state,
+    steady_rotation,
+    torsion_batch,
+    torsion_grid,
+)
 from .statics import StaticState, initial_velocity_m_s, solve_initial_state
 
 LAWS = {name: i for i, name in enumerate(FRICTION_LAWS)}
@@ -179,15 +187,28 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     grid_cache: dict[tuple, Grid] = {}
     stat_cache: dict[tuple, StaticState] = {}
     hel_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+    # with rotation: the torsional grid also on the mud and the bit, the steady rotating slide on both
+    tg_cache: dict[tuple, TorsionGrid] = {}
+    rs_cache: dict[tuple, RotatingState] = {}
+    turning = any(c.rotation.active for c in cases)
     checked: set[tuple] = set()
     for c in cases:
         key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
-        skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2, steady_rotation(c))
+        steady = steady_rotation(c)
+        skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2)
         if key not in grid_cache:
             grid_cache[key] = discretise(c)
         g = grid_cache[key]
-        if skey not in stat_cache:
-            stat_cache[skey] = solve_initial_state(g, c) if not steady_rotation(c) else None
+        if turning:
+            tkey = (key, c.fluid, c.rotation.bit, c.rotation.bit_torque_factor, c.rotation.bit_diameter_m)
+            if tkey not in tg_cache:
+                tg_cache[tkey] = torsion_grid(c, g)
+            tgrids.append(tg_cache[tkey])
+            if steady and (skey, tkey) not in rs_cache:
+                rs_cache[skey, tkey] = rotating_state(c, g, tg_cache[tkey])
+            rstates.append(rs_cache[skey, tkey] if steady else None)
+        if not steady and skey not in stat_cache:
+            stat_cache[skey] = solve_initial_state(g, c)
         # each warning once per batch: rounding per numerics, resolution per grid and frequency
         for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
                                 ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c),
@@ -201,13 +222,7 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
             hel_cache[hkey] = helical_per_node(c, g)
         helicals.append(hel_cache[hkey])
         grids.append(g)
-        stats.append(stat_cache[skey])
-        if any(c.rotation.active for c in cases):
-            tg = torsion_grid(c, g)
-            tgrids.append(tg)
-            rstates.append(rotating_state(c, g, tg) if steady_rotation(c) else None)
-            if rstates[-1] is not None:
-                stats[-1] = rstates[-1].axial
+        stats.append(rstates[-1].axial if steady else stat_cache[skey])
         frictions.append(node_friction(c, g))  # per hole section (engineering.md §13), as the initial state
         tables.append(shaker_table(c, g))
     if len({batch_key(c) for c in cases}) != 1:
