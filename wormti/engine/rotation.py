@@ -151,7 +151,8 @@ def stick_slip_1d(p, kinetic, static, v_old, m):
 
 @ti.func
 def top_theta(t, top, omtop, amp, per, start, ramp_s, poly_sin: ti.template()):
-    """`numerics.rotation.top_rotation`'s theta and omega at time t (lane vectors)."""
+    """`numerics.rotation.top_rotation`'s theta at time t and, for a constant top, its omega (rocking's is 0 here: the
+    kernel takes a rocking step's speed from the thetas at its ends) (lane vectors)."""
     x = ti.max(t - start, 0.0)
     pos = ramp_s > 0.0
     rs = ti.select(pos, ramp_s, 1.0)
@@ -185,8 +186,7 @@ class RotationKernel:
         fb = ti.FieldsBuilder()
         fb.dense(ti.i, self.cap_g).dense(ti.j, self.cap_n).place(self.rt)
         self._rt_tree = fb.finalize()
-        # each its own field (tree): with the series placed beside the node slots in one tree, Vulkan wrote the last
-        # samples of a chunk over the top node's slots (lavapipe, Taichi 1.7)
+        # the node slots in two nested dense levels as the axial ones (engine.py); the rest plain fields
         self.rins = ti.Matrix.field(Q_SLOTS, L, f64, shape=self.cap_g)
         for name in ROT_SERIES:
             setattr(self, "rs_" + name, ti.field(f64, shape=(self.cap_g * L, SAMPLES_PER_CHUNK)))
