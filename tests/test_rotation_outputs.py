@@ -121,7 +121,7 @@ def test_summary_and_its_lines(runs):
     assert "rotation_top" not in mixed.summary(0) and set(still.summary(0)) == set(mixed.summary(0))
     assert rotation_lines(still.summary(0)) == []
     si, field = dict(rotation_lines(s)), dict(rotation_lines(s, "field"))
-    assert list(si) == ["rotation", "torque", "toolface"]
+    assert list(si) == ["rotation", "torque", "toolface"] and s["held_top_wob_n"] is None  # the paper's start
     assert si["torque"].split()[:2] == [f"{s['surface_torque_mean_n_m'] * 1e-3:.2f}", "kN"]
     kft_lbf = 1e3 * FT_TO_M * LBF_TO_N
     assert field["torque"].split()[:3] == [f"{s['surface_torque_mean_n_m'] / kft_lbf:.2f}", "kft", "lbf"]
@@ -190,3 +190,19 @@ def test_run_json_and_summary(tmp_path):
     t = CliRunner().invoke(cli, ["table", str(out), "--baselines", "--csv"])
     assert t.exit_code == 0 and t.stdout.splitlines()[0].endswith(
         "surface_torque_mean_kn_m,surface_torque_max_kn_m,toolface_excursion_deg")
+
+
+def test_a_rocked_sliding_start_states_the_rotation_s_own_gain():
+    """From the sliding start a held top keeps its WOB exactly (tools off, the same surface load): the summary says
+    what the rotation alone adds over it (the tools-off run's WOB over the start's), and the held top's run shows it
+    is the held WOB (steady to round-off)."""
+    sliding = ("drilling.initial_state='sliding'", "drilling.initial_wob_n=20000")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnsteadyWarning)
+        res = simulate([short_case(*SHORT, *sliding), short_case(*SHORT, *sliding, *ROCKING)], engine="reference")
+    held, rocked = res.summary(0), res.summary(1)
+    assert rocked["held_top_wob_n"] == 20000.0
+    assert abs(held["baseline_wob_mean_n"] - 20000.0) < 1e-6  # the held top's tools-off run stays there
+    line = dict(rotation_lines(rocked))["turning gain"]
+    assert line.split()[:2] == [f"{(rocked['baseline_wob_mean_n'] - 20000.0) * 1e-3:.1f}", "kN"]
+    assert rocked["baseline_wob_mean_n"] > 20000.0  # rocking frees the upper string: more WOB at the same load

@@ -32,8 +32,13 @@ def rotation_lines(s: Mapping[str, Any], unit_system: str = "si") -> list[tuple[
     if "rotation_top" not in s:
         return []
     qu, qf = display_unit("N m", unit_system)
+    fu, ff = display_unit("N", unit_system)
     mean, peak = (_scaled(s.get(k), qf) for k in ("surface_torque_mean_n_m", "surface_torque_max_n_m"))
-    return [("rotation", rotation_text(s)),
+    held = s.get("held_top_wob_n")
+    gain = [] if held is None else [(
+        "turning gain", f"{(s['baseline_wob_mean_n'] - held) * ff:10.1f} {fu}   the rotation alone (the tools-off run) "
+                        f"over the held top's {held * ff:.1f} {fu} (the sliding start: the same surface load)")]
+    return [("rotation", rotation_text(s)), *gain,
             ("torque", f"{mean:10.2f} {qu}   mean surface torque over the window; peak |torque| {peak:.2f} {qu}"),
             ("toolface", f"{_scaled(s.get('toolface_excursion_deg'), 1.0):10.1f} deg    the bit's largest turn "
                          "from its angle at the window start")]

@@ -240,6 +240,11 @@ class Results:
         for k in (*shown.get(top, ()), *ROTATION_SUMMARY):
             v = float(self.data[k][instance])
             out[k] = None if np.isnan(v) else v
+        # started from the sliding state at rest in rotation: a held top would keep its WOB exactly (tools off, the
+        # same surface load), so the rotation's own gain is the tools-off run's WOB over it
+        held = (self.strings.get("initial_state", ["static_limit"] * self.n_instances)[instance] == "sliding"
+                and float(self.data["top_omega_rad_s"][instance][0]) == 0.0)
+        out["held_top_wob_n"] = float(self.data["wob_n"][instance][0]) if held else None
         return out
 
     def summary(self, instance: int = 0) -> dict[str, float]:
