@@ -92,6 +92,8 @@ def instance_label(res: Results, i: int, units: str = "si") -> str:
     if res.columns:
         return f"#{i} " + ", ".join(_swept_parts(res, i, units))
     arr = res.strings.get("arrangement", ["?"] * res.n_instances)[i]
+    if arr == "none":
+        return f"#{i} no tools"
     pos = d["shaker_positions_m"][i]
     (lu, lf), (pu, pf) = display_unit("m", units), display_unit("Pa", units)
     pos = ", ".join(f"{x * lf:.6g}" for x in pos[np.isfinite(pos)])
