@@ -8,7 +8,8 @@ initialised once, by the first tree, and the others' runtimes are told so. Every
 own `bench_batch(INSTANCES, 601, 2000)` (fresh load, the run's launches, compile excluded) in rotating order, so the
 noise of a shared machine falls on every tree alike; it prints one JSON line: per tree the best and median seconds
 and the median of the per-round ratios baseline time / tree time (> 1: faster than the baseline).
-Environment: THREADS (default 2), CPU=1 to time process CPU seconds instead of wall seconds.
+Environment: THREADS (default 2), CPU=1 to time process CPU seconds instead of wall seconds, ROTATION=rocking or
+constant the batch's top drive (trees with engineering.md §18; default fixed), STEPS (default 2000).
 """
 import importlib
 import json
@@ -23,6 +24,7 @@ def main() -> None:
     specs = [a.rsplit(":", 1) for a in sys.argv[3:]]
     threads = int(os.environ.get("THREADS", "2"))
     clock = time.process_time if os.environ.get("CPU") else time.perf_counter
+    rotation, steps = os.environ.get("ROTATION", "fixed"), int(os.environ.get("STEPS", "2000"))
     runs = []
     ti = None
     for tree, label in specs:
@@ -42,8 +44,9 @@ def main() -> None:
             be.RUNTIME.config = be.BackendConfig.of("cpu", threads)
         else:
             be._current = be.BackendConfig("cpu", threads)
-        batch = bench.bench_batch(n_inst, 601, 2000)
-        eng = em.engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers)
+        batch = bench.bench_batch(n_inst, 601, steps, *([rotation] if rotation != "fixed" else []))
+        slots = em.batch_slots(batch) if hasattr(em, "batch_slots") else batch.n_instances
+        eng = em.engine_for(slots, batch.n_nodes, batch.n_shakers)
         every = batch.output_every
         eng.load(batch)
         if hasattr(type(eng), "chunks"):
@@ -66,13 +69,13 @@ def main() -> None:
             ti.sync()
             times[label].append(clock() - t0)
     base = runs[0][0]
-    out = {"time": time.strftime("%Y-%m-%d %H:%M:%S"), "instances": n_inst, "nodes": 601, "steps": 2000,
+    out = {"time": time.strftime("%Y-%m-%d %H:%M:%S"), "instances": n_inst, "nodes": 601, "steps": steps, "rotation": rotation,
            "threads": threads, "rounds": rounds, "load_average": os.getloadavg()[0], "baseline": base}
     for label, ts in times.items():
         s = sorted(ts)
         ratios = sorted(a / b for a, b in zip(times[base], ts))
         out[label] = {"best_s": round(s[0], 4), "median_s": round(s[len(s) // 2], 4),
-                      "node_updates_per_s_median": n_inst * 601 * 2000 / s[len(s) // 2],
+                      "node_updates_per_s_median": n_inst * 601 * steps / s[len(s) // 2],
                       "speed_vs_baseline": round(ratios[len(ratios) // 2], 3),
                       "speed_vs_baseline_range": [round(ratios[0], 3), round(ratios[-1], 3)]}
     print(json.dumps(out))

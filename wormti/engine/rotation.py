@@ -84,12 +84,9 @@ def slide_pair(pa, pt, ma, mt, f, pn, lam0):
     done = ti.Vector([0] * LANES)
     for _ in range(PAIR_STEPS):
         aa, at = ma * lam + f, mt * lam + f
-        inv = 1.0 / (aa * at)
-        ia, it = at * inv, aa * inv
-        ra, rt = pa * ia, pt * it
-        s2 = ra * ra + rt * rt
-        ds = -2.0 * (ra * ra * (ma * ia) + rt * rt * (mt * it))
-        step = 2.0 * (1.0 - ti.sqrt(s2)) * (s2 / ds)
+        a2, t2 = pa * pa * at, pt * pt * aa
+        n2 = a2 * at + t2 * aa
+        step = (ti.sqrt(n2) - aa * at) * n2 / (a2 * ma * at * at + t2 * mt * aa * aa)
         lam = ti.select(done, lam, vclip(lam + step, lo, hi))
         done = done | (ti.abs(step) <= ROOT_TOLERANCE * lam)
         if all_lanes(done):
