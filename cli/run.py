@@ -220,7 +220,7 @@ def buckling_line(bk: dict, unit_system: str = "si", label: str = "buckling") ->
               help="GPU kernel: threads per block (one block per instance) at most; default 512.")
 @click.option("--rotation", type=click.Choice(["fixed", "constant", "rocking"]), default="fixed", show_default=True,
               help="The bench batch's top drive (engineering.md §18); turning, the axial engine is timed on the same "
-                   "batch with the top fixed too, and the ratio printed.")
+                   "batch with the top fixed too, and the ratio printed. With --cold: the default case's top drive.")
 @click.option("--cold", is_flag=True,
               help="Instead: the wall time of `wormti run` on the default case with an empty kernel cache (a fresh "
                    "WORMTI_CACHE_DIR, as on a new machine) and right after it warm.")
@@ -235,7 +235,7 @@ def bench(instances, nodes, steps, reference_steps, block_threads, rotation, col
     from wormti.studies.bench import bench_lines, run_bench
 
     if cold:
-        _cold(repeats, arch, threads, as_json)
+        _cold(repeats, arch, threads, rotation, as_json)
         return
 
     # stages: building the batch, each batch size, the reference
@@ -244,14 +244,12 @@ def bench(instances, nodes, steps, reference_steps, block_threads, rotation, col
     show(as_json, r, bench_lines(r), width=10)
 
 
-def _cold(repeats: int, arch: str, threads: int | None, as_json: bool) -> None:
+def _cold(repeats: int, arch: str, threads: int | None, rotation: str, as_json: bool) -> None:
     import sys
 
-    from wormti.studies.coldstart import cold_lines, cold_start
+    from wormti.studies.coldstart import cold_command, cold_lines, cold_start
 
-    command = [sys.executable, "-m", "wormti_cli.main", "run", "--json", "--no-plot", "--arch", arch]
-    if threads:
-        command += ["--threads", str(threads)]
+    command = cold_command(sys.executable, arch, threads, rotation)
     with progress_bar(repeats, "bench --cold", enabled=not as_json, unit="pair") as update:
         r = cold_start(command, repeats, update)
     show(as_json, r, cold_lines(r), width=10)

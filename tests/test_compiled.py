@@ -134,3 +134,10 @@ def test_cold_start_times_each_pair_in_a_fresh_cache(tmp_path):
     assert [label for label, _ in cold_lines(r)] == ["command", "cold", "warm", "ratio"]
     with pytest.raises(RuntimeError, match="boom"):
         cold_start([sys.executable, "-c", "import sys; sys.exit('boom')"])
+
+
+def test_cold_command_runs_the_default_case_with_its_top_drive():
+    from wormti.studies.coldstart import cold_command
+
+    assert cold_command("py") == ["py", "-m", "wormti_cli.main", "run", "--json", "--no-plot", "--arch", "cpu"]
+    assert cold_command("py", "cpu", 2, "rocking")[-4:] == ["--threads", "2", "--set", 'rotation.top="rocking"']

@@ -114,10 +114,10 @@ def test_summary_and_its_lines(runs):
     assert s["rotation_top"] == "rocking" and s["rotation_bit"] == "free"
     for k in ROTATION_SUMMARY:
         assert s[k] == pytest.approx(float(mixed[k][1]))
-    assert rotation_text(s) == "rocking 180 deg every 4 s"
+    assert rotation_text(s) == "rocking +-180 deg every 4 s (bit free)"
     assert rotation_text({"rotation_top": "constant", "rotary_speed_rpm": 60.0, "rotation_bit": "free"}) == \
-        "constant 60 rpm"
-    assert rotation_text({"rotation_top": "fixed", "rotation_bit": "motor"}) == "top fixed, mud motor at the bit"
+        "turning at 60 rpm (bit free)"
+    assert rotation_text({"rotation_top": "fixed", "rotation_bit": "motor"}) == "top fixed (mud motor at the bit)"
     assert "rotation_top" not in mixed.summary(0) and set(still.summary(0)) == set(mixed.summary(0))
     assert rotation_lines(still.summary(0)) == []
     si, field = dict(rotation_lines(s)), dict(rotation_lines(s, "field"))
@@ -181,7 +181,7 @@ def test_run_json_and_summary(tmp_path):
     assert not keys & set(obj)
     out, text = _run(tmp_path, "rock", *rock, "--units", "field")
     lines = {ln[:12].strip(): ln[12:] for ln in text.splitlines()}
-    assert lines["rotation"] == "rocking 180 deg every 4 s" and "kft lbf" in lines["torque"]
+    assert lines["rotation"] == "rocking +-180 deg every 4 s (bit free)" and "kft lbf" in lines["torque"]
     assert "deg" in lines["toolface"] and "axial friction" in lines["friction"]
     assert out.with_suffix(".png").is_file()
     _, text = _run(tmp_path, "still", "--no-plot")

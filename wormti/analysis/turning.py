@@ -6,23 +6,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from ..model.rotation import rotation_words
 from ..units import display_unit
-
-BIT_WORDS = {"free": "", "motor": ", mud motor at the bit", "rotating": ", the bit turning with the string"}
-"""How the bit's torsional boundary (`rotation.bit`) reads after the top's."""
 
 
 def rotation_text(s: Mapping[str, Any]) -> str:
-    """The top's motion and the bit's boundary of a turning instance (`Results.rotation_summary`): "rocking 360 deg
-    every 10 s", "constant 60 rpm", "top fixed, mud motor at the bit"."""
-    top = s["rotation_top"]
-    if top == "rocking":
-        text = f"rocking {_g(s.get('rocking_amplitude_deg'))} deg every {_g(s.get('rocking_period_s'))} s"
-    elif top == "constant":
-        text = f"constant {_g(s.get('rotary_speed_rpm'))} rpm"
-    else:
-        text = f"top {top}"
-    return text + BIT_WORDS.get(s.get("rotation_bit", "free"), f", bit {s.get('rotation_bit')}")
+    """`model.rotation.rotation_words` of a turning instance's summary (`Results.rotation_summary`)."""
+    return rotation_words(s["rotation_top"], s.get("rotation_bit", "free"), s.get("rocking_amplitude_deg"),
+                          s.get("rocking_period_s"), s.get("rotary_speed_rpm"))
 
 
 def rotation_lines(s: Mapping[str, Any], unit_system: str = "si") -> list[tuple[str, str]]:
@@ -48,5 +39,3 @@ def _scaled(v, f: float) -> float:
     return float("nan") if v is None else v * f
 
 
-def _g(v) -> str:
-    return "?" if v is None else f"{v:g}"

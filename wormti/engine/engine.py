@@ -79,7 +79,7 @@ from .layout import (
     tension_extreme,
     to_lanes,
 )
-from .rotation import ROT_SERIES, RotationKernel
+from .rotation import COMPILE_BODIES, ROT_SERIES, RotationKernel
 from .step import StepWork
 
 ti = taichi()
@@ -296,7 +296,7 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
                 self._move_sets(G, N, move)
             if self._rot:  # the axial-torsional kernel (rotation.py): every arch, the general body
                 rt = (mode, arch == "vulkan", arch in GPU_ARCHS)
-                self._compiled("_advance_rot", rt, 1, lambda a=a, rt=rt: self._advance_rot(
+                self._compiled("_advance_rot", rt, COMPILE_BODIES, lambda a=a, rt=rt: self._advance_rot(
                     a, 0, k0 // every, G, N, S, tau, every, fold, *rt))
                 self._advance_rot(a, n, k0 // every, G, N, S, tau, every, fold, *rt)
                 continue

@@ -62,6 +62,9 @@ R_SLOTS = 14
 (Q_TOP, Q_BIT, Q_OMTOP, Q_AMP, Q_PER, Q_START, Q_RAMP, Q_TOBM, Q_WOBP, Q_MTOP, Q_TSUM, Q_TMAX, Q_TFREF,
  Q_TFEXC) = range(14)
 Q_SLOTS = 14
+COMPILE_BODIES = 4
+"""The turning kernel's compile in axial node-run bodies, for the compile notice's estimate (`compiled.estimate_s`):
+11-16 s cold on the 2-core CI machine against ~3 s per axial body."""
 ROT_SERIES = ("surface_torque_n_m", "top_rotation_rad", "bit_rotation_rad", "top_omega_rad_s", "bit_omega_rad_s")
 """The torsional series (RawRotation's), held on the device like `layout.SERIES`."""
 CONSTANT, ROCKING = float(TOP_CODES["constant"]), float(TOP_CODES["rocking"])

@@ -5,28 +5,16 @@ from __future__ import annotations
 
 import math
 
-from ..model.rotation import Rotation
+from ..model.rotation import Rotation, rotation_words
 
 
 def rotation_text(rot: Rotation, amplitude_deg: float | None = None) -> str:
-    """The rotation in words: "rocking +-360 deg every 10 s (bit free)"; "none (top fixed, bit free)" when the string
-    does not turn. `amplitude_deg`: the rocking amplitude shown instead of the case's (an optimised one)."""
+    """`model.rotation.rotation_words` of a case's rotation; "none (top fixed, bit free)" when the string does not
+    turn. `amplitude_deg`: the rocking amplitude shown instead of the case's (an optimised one)."""
     if not rot.active:
         return "none (top fixed, bit free)"
-    when = []
-    if rot.start_s > 0:
-        when.append(f"from {rot.start_s:g} s")
-    if rot.ramp_s > 0:
-        when.append(f"ramped over {rot.ramp_s:g} s")
-    tail = f", {', '.join(when)}" if when else ""
-    if rot.top == "rocking":
-        a = math.degrees(rot.amplitude_rad) if amplitude_deg is None else amplitude_deg
-        top = f"rocking +-{a:g} deg every {rot.period_s:g} s{tail}"
-    elif rot.top == "constant":
-        top = f"turning at drilling.rpm{tail}"
-    else:
-        top = "top fixed"
-    return f"{top} (bit {rot.bit})"
+    a = math.degrees(rot.amplitude_rad) if amplitude_deg is None else amplitude_deg
+    return rotation_words(rot.top, rot.bit, a, rot.period_s, None, rot.start_s, rot.ramp_s)
 
 
 def rotation_json(rot: Rotation) -> dict:

@@ -79,3 +79,27 @@ class Rotation:
     def period_s(self) -> float:
         """The rocking period P (s); the default where not rocking (unused)."""
         return ROCKING_PERIOD_S if self.rocking_period_s is None else self.rocking_period_s
+
+
+BIT_WORDS = {"free": "bit free", "motor": "mud motor at the bit", "rotating": "the bit turning with the string"}
+"""How the bit's torsional boundary (`rotation.bit`) reads after the top's."""
+
+
+def rotation_words(top: str, bit: str = "free", amplitude_deg: float | None = None, period_s: float | None = None,
+                   rpm: float | None = None, start_s: float = 0.0, ramp_s: float = 0.0) -> str:
+    """A rotation in words, the one wording of every printout: "rocking +-360 deg every 10 s, ramped over 5 s (bit
+    free)", "turning at 60 rpm (mud motor at the bit)", "top fixed (mud motor at the bit)". `rpm` None: "at
+    drilling.rpm"; an unknown amplitude or period "?"."""
+    when = [f"from {start_s:g} s"] * (start_s > 0) + [f"ramped over {ramp_s:g} s"] * (ramp_s > 0)
+    tail = "".join(", " + w for w in when)
+    if top == "rocking":
+        text = f"rocking +-{_g(amplitude_deg)} deg every {_g(period_s)} s{tail}"
+    elif top == "constant":
+        text = f"turning at {'drilling.rpm' if rpm is None else f'{rpm:g} rpm'}{tail}"
+    else:
+        text = f"top {top}"
+    return f"{text} ({BIT_WORDS.get(bit, f'bit {bit}')})"
+
+
+def _g(v: float | None) -> str:
+    return "?" if v is None else f"{v:g}"

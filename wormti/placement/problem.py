@@ -70,6 +70,31 @@ class Amplitude:
     fd_step_deg: float
     scale_m_per_deg: float
 
+    START_SLACK_DEG = 1e-9
+    """A start this far outside the bounds (the case's amplitude through radians and back) is the bound."""
+
+    def __post_init__(self) -> None:
+        lo, hi, start, fd = self.low_deg, self.high_deg, self.start_deg, self.fd_step_deg
+        if not 0.0 <= lo <= hi:
+            raise PlacementError(f"optimize.rocking_amplitude_deg [{lo:g}, {hi:g}]: expected [low, high] with "
+                                 "0 <= low <= high (degrees)")
+        if not lo - self.START_SLACK_DEG <= start <= hi + self.START_SLACK_DEG:
+            raise PlacementError(f"the base case's rotation.rocking_amplitude_deg ({start:g} deg) lies outside "
+                                 f"optimize.rocking_amplitude_deg [{lo:g}, {hi:g}]: it is the search's start; set it "
+                                 "within the bounds")
+        if not self.fixed and not 0.0 < fd <= hi - lo:
+            raise PlacementError(f"optimize.rocking_fd_step_deg ({fd:g} deg) must be > 0 and at most the bounds' "
+                                 f"width ({hi - lo:g} deg)")
+        if not self.scale_m_per_deg > 0.0:
+            raise PlacementError(f"the amplitude's scale ({self.scale_m_per_deg:g} m/deg) must be > 0: "
+                                 "optimize.fd_step_m must be > 0")
+        object.__setattr__(self, "start_deg", min(max(start, lo), hi))
+
+    @property
+    def fixed(self) -> bool:
+        """Bounds [a, a]: the amplitude is the case's, not a variable."""
+        return self.high_deg == self.low_deg
+
 
 @dataclass
 class Problem:
@@ -344,7 +369,7 @@ def _options(case: Case, opt: dict[str, Any], max_iter: int | None) -> Options:
 
 def _amplitude(case: Case, opt: dict[str, Any], fd_step_m: float) -> Amplitude | None:
     """[optimize]'s rocking amplitude variable (None: not asked for, or bounds [a, a]: the case's amplitude a, fixed).
-    Its start is the base case's `rotation.rocking_amplitude_deg`, which must lie within the bounds."""
+    Its start is the base case's `rotation.rocking_amplitude_deg` (checked by `Amplitude`)."""
     if "rocking_amplitude_deg" not in opt:
         if "rocking_fd_step_deg" in opt:
             raise PlacementError("optimize.rocking_fd_step_deg is given without optimize.rocking_amplitude_deg "
@@ -355,21 +380,9 @@ def _amplitude(case: Case, opt: dict[str, Any], fd_step_m: float) -> Amplitude |
         raise PlacementError(f"optimize.rocking_amplitude_deg needs a rocking base case: set rotation.top = "
                              f"\"rocking\" (it is {rot.top!r}) or remove the key")
     lo, hi = (float(v) for v in opt["rocking_amplitude_deg"])
-    if not 0.0 <= lo <= hi:
-        raise PlacementError(f"optimize.rocking_amplitude_deg [{lo:g}, {hi:g}]: expected [low, high] with "
-                             "0 <= low <= high (degrees)")
-    start = math.degrees(rot.amplitude_rad)
-    if not lo - 1e-9 <= start <= hi + 1e-9:
-        raise PlacementError(f"the base case's rotation.rocking_amplitude_deg ({start:g} deg) lies outside "
-                             f"optimize.rocking_amplitude_deg [{lo:g}, {hi:g}]: it is the search's start; set it "
-                             "within the bounds")
-    if hi == lo:
-        return None  # the amplitude fixed: the search over the positions alone
     fd = float(opt.get("rocking_fd_step_deg", (hi - lo) / 20))
-    if not 0.0 < fd <= hi - lo:
-        raise PlacementError(f"optimize.rocking_fd_step_deg ({fd:g} deg) must be > 0 and at most the bounds' width "
-                             f"({hi - lo:g} deg)")
-    return Amplitude(lo, hi, min(max(start, lo), hi), fd, fd_step_m / fd)
+    amp = Amplitude(lo, hi, math.degrees(rot.amplitude_rad), fd, fd_step_m / fd if fd > 0.0 else 1.0)
+    return None if amp.fixed else amp  # fixed: the search over the positions alone
 
 
 def check_start(prob: Problem, x: np.ndarray) -> None:

@@ -1,8 +1,8 @@
 """The cold start: a command's wall time with an empty kernel cache, and right after it with the cache it left.
 
-`wormti bench --cold` times `wormti run` (the default case) this way, each cold run in a fresh cache folder
-(`WORMTI_CACHE_DIR`), so the figure is what a new machine or a new CI runner sees. Runs alternate cold and warm,
-so a shared machine's drift falls on both.
+`wormti bench --cold` times `wormti run` (the default case, `--rotation`: its top drive) this way, each cold run
+in a fresh cache folder (`WORMTI_CACHE_DIR`), so the figure is what a new machine or a new CI runner sees. Runs
+alternate cold and warm, so a shared machine's drift falls on both.
 """
 
 from __future__ import annotations
@@ -34,6 +34,17 @@ def _timed(command: Sequence[str], cache: Path) -> float:
         tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
         raise RuntimeError(f"{' '.join(command)} failed (exit {r.returncode}): {tail[0]}")
     return seconds
+
+
+def cold_command(python: str, arch: str = "cpu", threads: int | None = None, rotation: str = "fixed") -> list[str]:
+    """The timed command: `wormti run --json --no-plot` of the default case on `arch`, its top drive `rotation`
+    (`wormti bench --cold --rotation rocking`: the turning kernel's first compile)."""
+    command = [python, "-m", "wormti_cli.main", "run", "--json", "--no-plot", "--arch", arch]
+    if threads:
+        command += ["--threads", str(threads)]
+    if rotation != "fixed":
+        command += ["--set", f'rotation.top="{rotation}"']
+    return command
 
 
 def cold_start(command: Sequence[str], repeats: int = 1,
