@@ -87,9 +87,12 @@ def slide_pair(pa, pt, ma, mt, f, pn, lam0):
     done = ti.Vector([0] * LANES)
     for _ in range(PAIR_STEPS):
         aa, at = ma * lam + f, mt * lam + f
-        a2, t2 = pa * pa * at, pt * pt * aa
-        n2 = a2 * at + t2 * aa
-        step = (ti.sqrt(n2) - aa * at) * n2 / (a2 * ma * at * at + t2 * mt * aa * aa)
+        inv = 1.0 / (aa * at)
+        ia, it = at * inv, aa * inv
+        ra, rt = pa * ia, pt * it
+        s2 = ra * ra + rt * rt
+        ds = -2.0 * (ra * ra * (ma * ia) + rt * rt * (mt * it))
+        step = 2.0 * (1.0 - ti.sqrt(s2)) * (s2 / ds)
         lam = ti.select(done, lam, vclip(lam + step, lo, hi))
         done = done | (ti.abs(step) <= ROOT_TOLERANCE * lam)
         if all_lanes(done):
@@ -327,12 +330,12 @@ class RotationKernel:
         turning = s0 != 0.0
         va = ti.select(turning, x, v1)
         fa = ti.select(turning, q - ma * x, f1)
-        self.record(g, 0, va, v_old, tn, fa, nf, ton, ev, mode, True)
         ft = ti.select(turning, ft0, 0.0)
         self.sq(g, Q_MTOP, om_top / self.lr(g, 0, R_INVDT) - qt + rc * ft)
         om_new = s0 * self.lr(g, 0, R_IRC)
-        self.record_omega(g, 0, om_new, ev)
         self.move_node(g, 0, w0, va, phi0, om_new, tau)
+        self.record_omega(g, 0, om_new, ev)
+        self.record(g, 0, va, v_old, tn, fa, nf, ton, ev, mode, True)
         return va, d_right, t_right
 
     @ti.func
@@ -350,19 +353,19 @@ class RotationKernel:
         qt, pt, f, fs, vt_old = self.torsion_loads(g, p, nf, rtq)
         if all_lanes((pt == 0.0) & (vt_old == 0.0)):  # no torsion in any lane: the axial law (friction_pair's)
             va, fa = friction_stick_slip_ff(q, f, fs, v_old, self.ld(g, p, N_INVD))
-            self.record(g, p, va, v_old, ds, fa, nf, ton, ev, mode, True)
             self.st(g, p, N_V, va)
             self.st(g, p, N_W, w0 + tau * va)
+            self.record(g, p, va, v_old, ds, fa, nf, ton, ev, mode, True)
         elif all_lanes((v_old == 0.0) & (vt_old == 0.0) & (ti.sqrt(q * q + pt * pt) <= fs)):
             self.record_friction(g, p, q, nf, ev, mode, True)
             self.record_tension(g, p, ds, ton, ev, mode)
         else:
             va, vt, fa, _ = friction_pair(q, pt, self.lr(g, p, R_MA), self.lr(g, p, R_MT), f, fs, v_old, vt_old,
                                           self.ld(g, p, N_INVD))
-            self.record(g, p, va, v_old, ds, fa, nf, ton, ev, mode, True)
             om_new = vt * self.lr(g, p, R_IRC)
-            self.record_omega(g, p, om_new, ev)
             self.move_node(g, p, w0, va, phi0, om_new, tau)
+            self.record_omega(g, p, om_new, ev)
+            self.record(g, p, va, v_old, ds, fa, nf, ton, ev, mode, True)
         return d_right, t_right, w1, phi1
 
     @ti.func
@@ -397,11 +400,11 @@ class RotationKernel:
         wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
         fa = ti.select(contact_on, fc, fa_f)
         vt = ti.select(contact_on, s, vt_f)
-        self.record(g, b, v_new, v_old, tn, fa, nf, ton, ev, mode, True)
         om_new = vt * self.lr(g, b, R_IRC)
-        self.record_omega(g, b, om_new, ev)
         self.move_node(g, b, wb, v_new, phi0, om_new, tau)
         self.sq(g, Q_WOBP, wob)
+        self.record_omega(g, b, om_new, ev)
+        self.record(g, b, v_new, v_old, tn, fa, nf, ton, ev, mode, True)
         return wob
 
     @ti.func
