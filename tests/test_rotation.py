@@ -315,18 +315,20 @@ def _root_inputs(n: int, seed: int):
     return ma, mt, f, pn * np.cos(ang), pn * np.sin(ang), rng
 
 
-def test_slide_pair_solves_the_implicit_kinetic_friction_from_a_cold_start(monkeypatch):
+def test_slide_pair_solves_the_implicit_kinetic_friction(monkeypatch):
     """P = m w + mu_d N w / |w| componentwise: the residual is round-off of |P|, and w equals brentq's root of
     sum (P_i / (m_i lam + f))^2 = 1 to the root's conditioning (|dw| <= |dP| / min m: the Jacobian m + f (I - e e^T)
-    / |w| has no eigenvalue below min m). Five Newton steps from lam = 0 already reach round-off (PAIR_STEPS = 8)."""
+    / |w| has no eigenvalue below min m), over mass ratios 0.1-10. Five Newton steps from the first-order start already
+    reach round-off (PAIR_STEPS = 8)."""
     ma, mt, f, pa, pt, _ = _root_inputs(2000, 1)
-    pn = np.sqrt(pa * pa + pt * pt)
+    pn2 = pa * pa + pt * pt
+    pn = np.sqrt(pn2)
 
     def residual(wa, wt):
         lam = np.hypot(wa, wt)
         return np.hypot(pa - ma * wa - f * wa / lam, pt - mt * wt - f * wt / lam) / pn
 
-    wa, wt = slide_pair(pa, pt, ma, mt, f, pn, np.zeros_like(pa))
+    wa, wt = slide_pair(pa, pt, ma, mt, 1 / ma, 1 / mt, f, pn, pn2)
     assert residual(wa, wt).max() < 4e-15  # a few roundings of |P| (observed 5e-16)
     lam = np.empty_like(pa)
     for i in range(pa.size):
@@ -338,9 +340,9 @@ def test_slide_pair_solves_the_implicit_kinetic_friction_from_a_cold_start(monke
     assert np.all(np.hypot(ea, et) <= 8 * bound)  # observed 1.6 eps |P| / min m
     assert PAIR_STEPS >= 5
     monkeypatch.setattr(rrot, "PAIR_STEPS", 5)
-    assert residual(*rrot.slide_pair(pa, pt, ma, mt, f, pn, np.zeros_like(pa))).max() < 4e-15
+    assert residual(*rrot.slide_pair(pa, pt, ma, mt, 1 / ma, 1 / mt, f, pn, pn2)).max() < 4e-15
     # equal masses: the root is linear in lam, exact in one step: w = P (|P| - f) / (m |P|)
-    w1 = rrot.slide_pair(pa, pt, ma, ma, f, pn, np.zeros_like(pa))
+    w1 = rrot.slide_pair(pa, pt, ma, ma, 1 / ma, 1 / ma, f, pn, pn2)
     np.testing.assert_allclose(w1[0], pa * (pn - f) / (ma * pn), rtol=1e-14, atol=0)
 
 

@@ -20,15 +20,18 @@ from .layout import STICK_FACTOR
 from .reference_law import _sgn, friction_force, friction_update
 
 
-def slide_pair(pa, pt, ma, mt, f, pn, lam0):
+def slide_pair(pa, pt, ma, mt, ima, imt, f, pn, pn2):
     """Both components free: w_i = P_i lam / (m_i lam + f), lam = |w| the root of S(lam) = sum (P_i / (m_i lam +
-    f))^2 = 1. Newton on S^(-1/2) - 1 (linear in lam when m_a = m_t, so a step or two from the last step's speed)
-    from lam0 clipped to the root's bracket [(|P| - f) / max m, (|P| - f) / min m]; an element stops once its step
-    is below ROOT_TOLERANCE (its own sequence only: batching changes no value) -> (w_a, w_t)."""
+    f))^2 = 1; `ima`, `imt` the reciprocal masses, `pn`, `pn2` |P| and |P|^2. Newton on S^(-1/2) - 1 (linear in lam
+    when m_a = m_t) from the root to first order in the masses' spread, (|P| - f) / m with m = (P_a^2 m_a + P_t^2
+    m_t) / |P|^2 (exact when they are equal or one component vanishes), clipped to the root's bracket [(|P| - f) /
+    max m, (|P| - f) / min m]; an element stops once its step is below ROOT_TOLERANCE (its own sequence only:
+    batching changes no value) -> (w_a, w_t)."""
     excess = np.maximum(pn - f, 0.0)
-    lo = np.maximum(excess / np.maximum(ma, mt), ROOT_FLOOR)
-    hi = np.maximum(excess / np.minimum(ma, mt), ROOT_FLOOR)
-    lam = np.clip(lam0, lo, hi)
+    lo = np.maximum(excess * np.minimum(ima, imt), ROOT_FLOOR)
+    hi = np.maximum(excess * np.maximum(ima, imt), ROOT_FLOOR)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.clip(excess * pn2 / (pa * pa * ma + pt * pt * mt), lo, hi)
     done = np.zeros(np.shape(lam), dtype=bool)
     with np.errstate(divide="ignore", invalid="ignore"):
         for _ in range(PAIR_STEPS):
@@ -71,13 +74,14 @@ def slide_one(p, m, f, c, x0):
     return _sgn(p) * x
 
 
-def friction_pair(pa, pt, ma, mt, f, fs, va_old, vt_old, invd, mus, mud, nf, law):
+def friction_pair(pa, pt, ma, mt, imt, f, fs, va_old, vt_old, invd, mus, mud, nf, law):
     """Both components free -> (v, r_c omega, axial friction, tangential friction) of engineering.md §18."""
     one_d = (pt == 0.0) & (vt_old == 0.0)
     v1 = friction_update(pa, nf, mus, mud, va_old, invd, law)
     f1 = friction_force(pa, v1, nf, mus, mud, va_old, law)
-    pn = np.sqrt(pa * pa + pt * pt)
-    ua, ut = slide_pair(pa, pt, ma, mt, f, pn, np.sqrt(va_old * va_old + vt_old * vt_old))
+    pn2 = pa * pa + pt * pt
+    pn = np.sqrt(pn2)
+    ua, ut = slide_pair(pa, pt, ma, mt, invd, imt, f, pn, pn2)
     keep = ((va_old != 0.0) | (vt_old != 0.0)) & (pn > f) & (ua * va_old + ut * vt_old > 0.0)
     moving = keep | (pn > fs)
     va, vt = np.where(moving, ua, 0.0), np.where(moving, ut, 0.0)
@@ -128,7 +132,8 @@ def rotation_step(ref, k, q, nf, tau, bottom, law):
     ma, mt = 1.0 / b.inv_d, 1.0 / (rc * rc * rb.inv_dt)
     f, fs = b.mu_d * nf, b.mu_s * nf * STICK_FACTOR
     vt_old = rc * rs.om
-    va, vt, fa, ft = friction_pair(q, pt, ma, mt, f, fs, ref.v, vt_old, b.inv_d, b.mu_s, b.mu_d, nf, law)
+    imt = rc * rc * rb.inv_dt
+    va, vt, fa, ft = friction_pair(q, pt, ma, mt, imt, f, fs, ref.v, vt_old, b.inv_d, b.mu_s, b.mu_d, nf, law)
     # the top: rotation prescribed
     om_top = top_omega(b, k)
     s0 = rc[:, 0] * om_top

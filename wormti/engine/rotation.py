@@ -56,7 +56,7 @@ from .step import phase_flags, wob_sums
 ti = taichi()
 
 # torsional node slots (each an L-vector)
-R_PHI, R_OM, R_GJH, R_M0, R_CTM, R_INVDT, R_RC, R_MA, R_MT, R_OMAX, R_OM2, R_TW0, R_IRC = range(13)
+R_PHI, R_OM, R_GJH, R_M0, R_CTM, R_INVDT, R_RC, R_MA, R_MT, R_OMAX, R_OM2, R_TW0, R_IRC, R_IMT = range(14)
 R_SLOTS = 14
 # torsional instance slots
 (Q_TOP, Q_BIT, Q_OMTOP, Q_AMP, Q_PER, Q_START, Q_RAMP, Q_TOBM, Q_WOBP, Q_MTOP, Q_TSUM, Q_TMAX, Q_TFREF,
@@ -78,12 +78,12 @@ def vclip(x, lo, hi):
 
 
 @ti.func
-def slide_pair(pa, pt, ma, mt, f, pn, lam0):
+def slide_pair(pa, pt, ma, mt, ima, imt, f, pn, pn2):
     """`reference_rotation.slide_pair`: the implicit kinetic root of a node free in both components."""
     excess = ti.max(pn - f, 0.0)
-    lo = ti.max(excess / ti.max(ma, mt), ROOT_FLOOR)
-    hi = ti.max(excess / ti.min(ma, mt), ROOT_FLOOR)
-    lam = vclip(lam0, lo, hi)
+    lo = ti.max(excess * ti.min(ima, imt), ROOT_FLOOR)
+    hi = ti.max(excess * ti.max(ima, imt), ROOT_FLOOR)
+    lam = vclip(excess * pn2 / (pa * pa * ma + pt * pt * mt), lo, hi)
     done = ti.Vector([0] * LANES)
     for _ in range(PAIR_STEPS):
         aa, at = ma * lam + f, mt * lam + f
@@ -124,18 +124,19 @@ def slide_one(p, m, f, c, x0):
 
 
 @ti.func
-def friction_pair(pa, pt, ma, mt, f, fs, va_old, vt_old, invd):
+def friction_pair(pa, pt, ma, mt, imt, f, fs, va_old, vt_old, invd):
     """`reference_rotation.friction_pair` -> (v, r_c omega, axial friction, tangential friction). The axial law and
     the root are formed only where some lane takes them (the other lanes' values are not used)."""
     one_d = (pt == 0.0) & (vt_old == 0.0)
     v1, f1 = pa, pa
     if any_lanes(one_d):
         v1, f1 = friction_stick_slip_ff(pa, f, fs, va_old, invd)
-    pn = ti.sqrt(pa * pa + pt * pt)
+    pn2 = pa * pa + pt * pt
+    pn = ti.sqrt(pn2)
     was = (va_old != 0.0) | (vt_old != 0.0)
     ua, ut = pa * 0.0, pa * 0.0
     if any_lanes(((pt != 0.0) | (vt_old != 0.0)) & ((was & (pn > f)) | (pn > fs))):  # some lane not one_d
-        ua, ut = slide_pair(pa, pt, ma, mt, f, pn, ti.sqrt(va_old * va_old + vt_old * vt_old))
+        ua, ut = slide_pair(pa, pt, ma, mt, invd, imt, f, pn, pn2)
     keep = was & (pn > f) & (ua * va_old + ut * vt_old > 0.0)
     moving = keep | (pn > fs)
     va, vt = ti.select(moving, ua, 0.0), ti.select(moving, ut, 0.0)
@@ -203,7 +204,8 @@ class RotationKernel:
         omega0 = np.repeat(rb.omega0_rad_s[:, None], N, axis=1)
         for slot, a in ((R_OM, omega0), (R_GJH, rb.gj_h), (R_M0, rb.m0_n_m), (R_CTM, rb.ct_minus),
                         (R_INVDT, rb.inv_dt), (R_RC, rb.rc_m), (R_IRC, rb.inv_rc), (R_MA, 1.0 / batch.inv_d),
-                        (R_MT, 1.0 / (rb.rc_m * rb.rc_m * rb.inv_dt)), (R_TW0, rb.twist0_rad)):
+                        (R_MT, 1.0 / (rb.rc_m * rb.rc_m * rb.inv_dt)), (R_IMT, rb.rc_m * rb.rc_m * rb.inv_dt),
+                        (R_TW0, rb.twist0_rad)):
             rt[:, :, slot] = to_lanes(a, pad, G)
         self._put_rt(rt)
         q = np.zeros(self.rins.shape + (Q_SLOTS, LANES))
@@ -289,9 +291,15 @@ class RotationKernel:
     def pair_node(self, g, p, q, nf, v_old, rtq):
         """Both components free at node p: -> (v, r_c omega, axial friction, pt, mu_d N, mu_s N (1 + tol))."""
         _, pt, f, fs, vt_old = self.torsion_loads(g, p, nf, rtq)
-        va, vt, fa, _ = friction_pair(q, pt, self.lr(g, p, R_MA), self.lr(g, p, R_MT), f, fs, v_old, vt_old,
-                                      self.ld(g, p, N_INVD))
+        va, vt, fa = self.node_friction(g, p, q, pt, f, fs, v_old, vt_old)
         return va, vt, fa, pt, f, fs
+
+    @ti.func
+    def node_friction(self, g, p, q, pt, f, fs, v_old, vt_old):
+        """`friction_pair` with node p's step masses -> (v, r_c omega, axial friction)."""
+        va, vt, fa, _ = friction_pair(q, pt, self.lr(g, p, R_MA), self.lr(g, p, R_MT), self.lr(g, p, R_IMT), f, fs,
+                                      v_old, vt_old, self.ld(g, p, N_INVD))
+        return va, vt, fa
 
     @ti.func
     def record_omega(self, g, p, om, ev):
@@ -360,8 +368,7 @@ class RotationKernel:
             self.record_friction(g, p, q, nf, ev, mode, True)
             self.record_tension(g, p, ds, ton, ev, mode)
         else:
-            va, vt, fa, _ = friction_pair(q, pt, self.lr(g, p, R_MA), self.lr(g, p, R_MT), f, fs, v_old, vt_old,
-                                          self.ld(g, p, N_INVD))
+            va, vt, fa = self.node_friction(g, p, q, pt, f, fs, v_old, vt_old)
             om_new = vt * self.lr(g, p, R_IRC)
             self.move_node(g, p, w0, va, phi0, om_new, tau)
             self.record_omega(g, p, om_new, ev)
