@@ -1,0 +1,137 @@
+"""Rocking alone (tools off, no baselines): the grid check of one rocking point and the toolface over a long slide,
+docs/rotation.md's "1080 degrees every 5 s on finer grids" and "Toolface creep over a long slide".
+
+    python scripts/rocking-alone.py run CASE -o OUT.h5 --point 1080,5 --point 1080,10 [--set KEY=VALUE ...]
+        [--threads 1]
+    python scripts/rocking-alone.py table OUT.h5 [--figure PNG]
+
+`run` simulates CASE with `tools.arrangement = "none"` and the top rocking at each `--point AMPLITUDE_DEG,PERIOD_S`,
+all in one batch and without the tools-off baselines a `wormti run` or `wormti sweep` adds (the instances are
+tools-off already: half the cost), writes OUT.h5 (a `wormti run` results file) and prints the table. `table` prints
+it from a results file: per instance the window-mean WOB and its gain over the start's WOB (the held top's, from
+the sliding start), the peak surface torque (`surface_torque_max_n_m`), the toolface excursion over the window
+(`toolface_excursion_deg`) and over the whole run from t = 0 (from `bit_rotation_rad`), the bit's mean angle
+over the window's first and last full rocking periods and its drift (the slope of a line fitted to the per-period
+means of the bit angle over the window, degrees per minute), how deep rocking reaches (10 % / 1 % of the top's
+window max |omega|), `steady` and `wob_drift_n`. --figure draws the bit's rotation over time (and its per-period
+mean) into PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+FRACTIONS = (0.1, 0.01)
+
+
+def run(args: argparse.Namespace) -> None:
+    from wormti.io.results import write_results
+    from wormti.model.casefile import load_case
+    from wormti.simulate import provenance, simulate
+
+    cases = []
+    for p in args.point:
+        a, per = (float(v) for v in p.split(","))
+        sets = [*args.set, 'tools.arrangement="none"', 'rotation.top="rocking"',
+                f"rotation.rocking_amplitude_deg={a}", f"rotation.rocking_period_s={per}"]
+        case, res = load_case(args.case, sets)
+        cases.append(case)
+    t0 = time.perf_counter()
+    results = simulate(cases, threads=args.threads, baselines=False)
+    wall = time.perf_counter() - t0
+    write_results(args.output, results, provenance(res, "cpu"))
+    print(f"{len(cases)} instance(s), {wall:.0f} s wall", file=sys.stderr)
+    table(xr.open_dataset(args.output, engine="h5netcdf"))
+
+
+def period_means(ds: xr.Dataset, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """(mid-times, means) of the bit's rotation (degrees) over each full rocking period inside the window."""
+    t = ds.time_s.values
+    b = np.degrees(ds.bit_rotation_rad.values[i])
+    per = float(ds.rocking_period_s.values[i])
+    t0 = float(ds.eval_start_s.values[i])
+    edges = np.arange(t0, t[-1] + 1e-9, per)
+    mids, means = [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (t >= lo) & (t < hi)
+        mids.append(0.5 * (lo + hi))
+        means.append(b[m].mean())
+    return np.array(mids), np.array(means)
+
+
+def table(ds: xr.Dataset) -> None:
+    print("| amplitude (deg) | period (s) | WOB / gain (kN) | peak torque (kN m) | toolface window / run (deg) "
+          "| bit mean angle, first / last period (deg) | drift (deg/min) | reached 10 % / 1 % (m MD) "
+          "| steady (drift, kN) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    md = ds.md_m.values
+    for i in range(ds.sizes["instance"]):
+        wob, held = float(ds.wob_mean_n[i]), float(ds.wob_n.values[i][0])  # the sliding start's WOB: the held top's
+        b = np.degrees(ds.bit_rotation_rad.values[i])
+        om = ds.max_omega_rad_s.values[i]
+        reach = [md[np.flatnonzero(om >= f * om[0]).max()] for f in FRACTIONS]
+        mids, means = period_means(ds, i)
+        drift = np.polyfit(mids / 60.0, means, 1)[0] if len(mids) > 1 else float("nan")
+        print(f"| {float(ds.rocking_amplitude_deg[i]):g} | {float(ds.rocking_period_s[i]):g} "
+              f"| {wob / 1e3:.1f} / {(wob - held) / 1e3:+.1f} | {float(ds.surface_torque_max_n_m[i]) / 1e3:.2f} "
+              f"| {float(ds.toolface_excursion_deg[i]):.3g} / {np.abs(b - b[0]).max():.3g} "
+              f"| {means[0]:.3g} / {means[-1]:.3g} | {drift:+.3g} | {reach[0]:.0f} / {reach[1]:.0f} "
+              f"| {'yes' if int(ds.steady[i]) == 1 else 'no'} ({float(ds.wob_drift_n[i]) / 1e3:.2f}) |")
+
+
+def figure(ds: xr.Dataset, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=100)
+    t = ds.time_s.values
+    for i in range(ds.sizes["instance"]):
+        lab = f"{float(ds.rocking_amplitude_deg[i]):g} deg / {float(ds.rocking_period_s[i]):g} s"
+        ax.plot(t, np.degrees(ds.bit_rotation_rad.values[i]), lw=0.5, label=f"bit, {lab}")
+        mids, means = period_means(ds, i)
+        ax.plot(mids, means, "k.-", ms=3, lw=0.8, label="mean over each period")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("bit rotation (deg)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path)
+    print(f"figure {path}", file=sys.stderr)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("case")
+    r.add_argument("-o", "--output", required=True)
+    r.add_argument("--point", action="append", required=True, help="AMPLITUDE_DEG,PERIOD_S (repeatable)")
+    r.add_argument("--set", action="append", default=[], help="SECTION.KEY=VALUE (repeatable)")
+    r.add_argument("--threads", type=int, default=None)
+    t = sub.add_parser("table")
+    t.add_argument("store")
+    for p in (r, t):
+        p.add_argument("--figure", default=None, help="draw the bit's rotation over time into this PNG")
+    args = ap.parse_args()
+    if args.cmd == "run":
+        run(args)
+        path = args.output
+    else:
+        path = args.store
+        table(xr.open_dataset(path, engine="h5netcdf"))
+    if args.figure:
+        figure(xr.open_dataset(path, engine="h5netcdf"), args.figure)
+
+
+if __name__ == "__main__":
+    if not Path("wormti").is_dir():
+        print("run from the repository root", file=sys.stderr)
+    main()
