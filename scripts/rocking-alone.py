@@ -5,9 +5,10 @@ docs/rotation.md's "1080 degrees every 5 s on finer grids" and "Toolface creep o
         [--threads 1]
     python scripts/rocking-alone.py table OUT.h5 [--figure PNG]
 
-`run` simulates CASE with `tools.arrangement = "none"` and the top rocking at each `--point AMPLITUDE_DEG,PERIOD_S`,
-all in one batch and without the tools-off baselines a `wormti run` or `wormti sweep` adds (the instances are
-tools-off already: half the cost), writes OUT.h5 (a `wormti run` results file) and prints the table. `table` prints
+`run` simulates CASE without its tools (`tools_off`: a sweep's baseline) and the top rocking at each
+`--point AMPLITUDE_DEG,PERIOD_S`, all in one batch and without the tools-off baselines a `wormti run` or `wormti
+sweep` adds (the instances are tools-off already: half the cost), writes OUT.h5 (a `wormti run` results file) and
+prints the table. `table` prints
 it from a results file: per instance the window-mean WOB and its gain over the start's WOB (the held top's, from
 the sliding start), the peak surface torque (`surface_torque_max_n_m`), the toolface excursion over the window
 (`toolface_excursion_deg`) and over the whole run from t = 0 (from `bit_rotation_rad`), the bit's mean angle
@@ -33,15 +34,16 @@ FRACTIONS = (0.1, 0.01)
 def run(args: argparse.Namespace) -> None:
     from wormti.io.results import write_results
     from wormti.model.casefile import load_case
+    from wormti.numerics.batch import tools_off
     from wormti.simulate import provenance, simulate
 
     cases = []
     for p in args.point:
         a, per = (float(v) for v in p.split(","))
-        sets = [*args.set, 'tools.arrangement="none"', 'rotation.top="rocking"',
-                f"rotation.rocking_amplitude_deg={a}", f"rotation.rocking_period_s={per}"]
+        sets = [*args.set, 'rotation.top="rocking"', f"rotation.rocking_amplitude_deg={a}",
+                f"rotation.rocking_period_s={per}"]
         case, res = load_case(args.case, sets)
-        cases.append(case)
+        cases.append(tools_off(case))  # the sweeps' tools-off baseline of the same rocking: rocking alone
     t0 = time.perf_counter()
     results = simulate(cases, threads=args.threads, baselines=False)
     wall = time.perf_counter() - t0
