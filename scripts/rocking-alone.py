@@ -8,14 +8,13 @@ docs/rotation.md's "1080 degrees every 5 s on finer grids" and "Toolface creep o
 `run` simulates CASE without its tools (`tools_off`: a sweep's baseline) and the top rocking at each
 `--point AMPLITUDE_DEG,PERIOD_S`, all in one batch and without the tools-off baselines a `wormti run` or `wormti
 sweep` adds (the instances are tools-off already: half the cost), writes OUT.h5 (a `wormti run` results file) and
-prints the table. `table` prints
-it from a results file: per instance the window-mean WOB and its gain over the start's WOB (the held top's, from
-the sliding start), the peak surface torque (`surface_torque_max_n_m`), the toolface excursion over the window
-(`toolface_excursion_deg`) and over the whole run from t = 0 (from `bit_rotation_rad`), the bit's mean angle
-over the window's first and last full rocking periods and its drift (the slope of a line fitted to the per-period
-means of the bit angle over the window, degrees per minute), how deep rocking reaches (10 % / 1 % of the top's
-window max |omega|), `steady` and `wob_drift_n`. --figure draws the bit's rotation over time (and its per-period
-mean) into PNG.
+prints the table. `table` prints it from a results file: per instance the window-mean WOB and its gain over the
+start's WOB (the held top's, from the sliding start), the peak surface torque (`surface_torque_max_n_m`), the
+toolface excursion over the window (`toolface_excursion_deg`) and over the whole run from t = 0 (from
+`bit_rotation_rad`), the bit's mean angle over the window's first and last full rocking periods and its drift (the
+slope of a line fitted to the per-period means of the bit angle over the window, degrees per minute), how deep
+rocking reaches (10 % / 1 % of the top's window max |omega|), `steady` and `wob_drift_n`. --figure draws the bit's
+rotation over time (and its per-period mean) into PNG.
 """
 
 from __future__ import annotations
@@ -99,7 +98,7 @@ def figure(ds: xr.Dataset, path: str) -> None:
         lab = f"{float(ds.rocking_amplitude_deg[i]):g} deg / {float(ds.rocking_period_s[i]):g} s"
         ax.plot(t, np.degrees(ds.bit_rotation_rad.values[i]), lw=0.5, label=f"bit, {lab}")
         mids, means = period_means(ds, i)
-        ax.plot(mids, means, "k.-", ms=3, lw=0.8, label="mean over each period")
+        ax.plot(mids, means, "k.-", ms=3, lw=0.8, label="mean over each period" if i == 0 else None)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("bit rotation (deg)")
     ax.grid(alpha=0.3)
