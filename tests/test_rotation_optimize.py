@@ -94,6 +94,45 @@ def test_rocking_amplitude_variable_stays_in_its_bounds_and_moves_the_objective(
     assert runs.n_instances == 4
 
 
+def test_a_torque_limit_holds_the_amplitude_below_where_it_would_go(tmp_path):
+    """The top drive's torque limit as a constraint: free, the amplitude climbs from 5 deg to about 9 deg in the
+    one iteration, the window's peak surface torque from 641 to about 800 N m; limited to 700 N m (a quantity
+    string), the accepted point keeps to the limit as the run measures it (the linearised step lands short of it:
+    676 N m observed) with the amplitude still above its start, and the record and summary carry the limit and
+    every evaluation's peak torque."""
+    out = tmp_path / "o.h5"
+    res = CliRunner().invoke(cli, ["optimize", str(opt_file(tmp_path, 'rocking_amplitude_deg = [2.0, 20.0]\n'
+                                                                      'max_surface_torque_n_m = "0.7 kN*m"')),
+                                   "-o", str(out), "--json", "--no-global"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.stdout)
+    assert s["max_surface_torque_limit_n_m"] == pytest.approx(700.0) and s["max_toolface_excursion_limit_deg"] is None
+    assert 5.0 < s["final_rocking_amplitude_deg"] < 8.0  # free: ~9 deg (tests/test_rotation_optimize.py above)
+    tables, _, _ = open_optimization(out)
+    torque, amps = tables["evaluation_surface_torque_max_n_m"], tables["evaluation_rocking_amplitude_deg"]
+    final = np.isclose(amps, s["final_rocking_amplitude_deg"]) & np.all(
+        np.isclose(tables["evaluation_positions_m"], s["final_m"]), axis=1)
+    assert final.any() and np.all(torque[final] <= 700.0)
+    assert torque[0] == pytest.approx(641.0, rel=0.02) and torque.max() > 700.0  # a candidate beyond was refused
+    from types import SimpleNamespace
+
+    lines = dict(Placement(SimpleNamespace(evaluator=SimpleNamespace(records=[0] * 9)), s, str(out)).lines())
+    assert lines["limits"] == "at most peak surface torque 0.7 kN m over the window"
+
+
+@pytest.mark.parametrize("extra, top, amplitude, fragment", [
+    ("max_surface_torque_n_m = 5000.0", "fixed", "", "optimize.max_surface_torque_n_m limits a turning run"),
+    ("max_toolface_excursion_deg = -1.0", "rocking", ROCKING, "optimize.max_toolface_excursion_deg (-1) must be > 0"),
+    ('max_surface_torque_n_m = "5 kN"', "rocking", ROCKING, "max_surface_torque_n_m"),
+])
+def test_bad_turning_limit_one_line(tmp_path, extra, top, amplitude, fragment):
+    p = opt_file(tmp_path, extra, top=top, amplitude=amplitude)
+    res = CliRunner().invoke(cli, ["optimize", str(p), "-o", str(tmp_path / "o.h5")])
+    assert res.exit_code == 2, res.output
+    assert fragment in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o.h5").exists()
+
+
 def test_global_start_draws_the_amplitude_within_its_bounds(tmp_path):
     prob = load_problem(opt_file(tmp_path, "rocking_amplitude_deg = [2.0, 20.0]"))
     pts = latin_layouts(prob, 8, 1)

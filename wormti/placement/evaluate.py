@@ -20,8 +20,8 @@ ROUND_OFF_M = 1e-6
 
 
 class Evaluator:
-    """Batched objective: points (m, n_vars) -> (-delta_wob (m,), constraint slacks (m, 2)), one engine batch per
-    call.
+    """Batched objective: points (m, n_vars) -> (-delta_wob (m,), constraint slacks (m, k): `Limits.nonlinear`'s),
+    one engine batch per call.
 
     With a `journal`, calls it holds are replayed (no engine run) and new ones are appended to it.
     """
@@ -43,7 +43,7 @@ class Evaluator:
         import time
 
         from ..numerics.batch import build_batch
-        from ..numerics.outputs import reduce_outputs
+        from ..numerics.outputs import reduce_outputs, reduce_rotation
         from ..simulate import run_raw
 
         # a step to a bound may overshoot it by round-off (1e-13 m), enough for the case to refuse the layout
@@ -59,7 +59,10 @@ class Evaluator:
         self.seconds += time.perf_counter() - t0
         red = reduce_outputs(raw, np.arange(len(cases)))
         m = len(X)
-        return {"x": X.tolist(), "wob_mean_n": red["wob_mean_n"][:m].tolist(),
+        turning = {} if raw.rotation is None else {
+            k: reduce_rotation(raw.rotation, raw.n_eval)[k][:m].tolist()
+            for k in ("surface_torque_max_n_m", "toolface_excursion_deg")}
+        return {**turning,"x": X.tolist(), "wob_mean_n": red["wob_mean_n"][:m].tolist(),
                 # the window's maximum (engineering.md §15): the first slip transient does not converge with h
                 "max_tension_n": red["max_tension_string_eval_n"][:m].tolist(),
                 "max_fluctuation_n": red["max_tension_fluctuation_n"][:m].tolist(),
@@ -79,17 +82,14 @@ class Evaluator:
             self._baseline_mean = float(rec["baseline_wob_mean_n"])
         wob = np.asarray(rec["wob_mean_n"], dtype=float)
         delta = wob - self._baseline_mean
-        tmax = np.asarray(rec["max_tension_n"], dtype=float)
-        fluct = np.asarray(rec["max_fluctuation_n"], dtype=float)
-        lim = self.prob.limits
-        G = np.column_stack([lim.max_tension_n - tmax, lim.max_fluctuation_n - fluct])
         nan = [float("nan")] * len(X)  # a journal written before the steady check: not recorded
+        G = np.column_stack([limit - np.asarray(rec[out], dtype=float) for _, out, limit in self.prob.limits.nonlinear])
         drift, steady = rec.get("wob_drift_n", nan), rec.get("steady", nan)
+        outputs = ("max_tension_n", "max_fluctuation_n", "surface_torque_max_n_m", "toolface_excursion_deg")
         for k, x in enumerate(X):
             self.records.append({"call": self.calls, "x": x.copy(), "delta_wob_n": float(delta[k]),
-                                 "wob_mean_n": float(wob[k]), "max_tension_n": float(tmax[k]),
-                                 "max_fluctuation_n": float(fluct[k]), "wob_drift_n": float(drift[k]),
-                                 "steady": float(steady[k])})
+                                 "wob_mean_n": float(wob[k]), **{o: float(rec.get(o, nan)[k]) for o in outputs},
+                                 "wob_drift_n": float(drift[k]), "steady": float(steady[k])})
         self.calls += 1
         if self.on_call is not None:
             self.on_call(self.calls, len(self.records), max(r["delta_wob_n"] for r in self.records))

@@ -39,10 +39,37 @@ class PlacementError(InputError):
 
 @dataclass(frozen=True)
 class Limits:
+    """The search's constraints. The nonlinear ones (`nonlinear`) are linearised by finite differences; the
+    turning ones (the top drive's peak torque, the toolface excursion at the bit over the window) only where asked
+    for, and only on a turning base case."""
+
     max_tension_n: float
     max_fluctuation_n: float
     min_spacing_m: float
     bounds_m: tuple[tuple[float, float], ...]   # per shaker (centre bounds)
+    max_surface_torque_n_m: float | None = None
+    max_toolface_excursion_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        for key in TURNING_LIMITS:
+            v = getattr(self, key)
+            if v is not None and not v > 0.0:
+                raise PlacementError(f"optimize.{key} ({v:g}) must be > 0")
+
+    @property
+    def nonlinear(self) -> tuple[tuple[str, str, float], ...]:
+        """([optimize] key, output, limit) of each nonlinear constraint `limit - output(x) >= 0`, in the slacks'
+        column order."""
+        out = [("max_tension_n", "max_tension_n", self.max_tension_n),
+               ("max_fluctuation_n", "max_fluctuation_n", self.max_fluctuation_n)]
+        return tuple(out + [(key, output, getattr(self, key)) for key, output in TURNING_LIMITS.items()
+                            if getattr(self, key) is not None])
+
+
+TURNING_LIMITS = {"max_surface_torque_n_m": "surface_torque_max_n_m",
+                  "max_toolface_excursion_deg": "toolface_excursion_deg"}
+"""[optimize]'s limits on a turning run's outputs (engineering.md §18) -> the output each bounds: the window's peak
+|surface torque| (the top drive's torque limit) and the toolface excursion at the bit."""
 
 
 @dataclass(frozen=True)
@@ -227,10 +254,10 @@ def pipe_yield_n(case: Case, grade: str) -> float:
 
 OPT_KEYS = {"start_m", "grade", "max_tension_n", "fatigue_fraction", "max_fluctuation_n", "min_spacing_m",
             "bounds_m", "fd_step_m", "max_step_m", "max_iter", "tol_grad_n_per_m", "tol_step_m", "global_start",
-            "rocking_amplitude_deg", "rocking_fd_step_deg"}
+            "rocking_amplitude_deg", "rocking_fd_step_deg", *TURNING_LIMITS}
 TOP_KEYS = (*STUDY_KEYS, "optimize")
 _NUMBER_KEYS = {"max_tension_n", "fatigue_fraction", "max_fluctuation_n", "min_spacing_m", "fd_step_m",
-                "max_step_m", "tol_grad_n_per_m", "tol_step_m", "rocking_fd_step_deg"}
+                "max_step_m", "tol_grad_n_per_m", "tol_step_m", "rocking_fd_step_deg", *TURNING_LIMITS}
 GLOBAL_KEYS = ("n", "best", "seed")
 
 
@@ -320,7 +347,7 @@ def load_problem(path: str | Path | None, sets=(), max_iter: int | None = None) 
 
 
 def _limits(case: Case, opt: dict[str, Any], n: int) -> Limits:
-    """[optimize]'s constraints for n shakers: spacing, bounds, tension and fatigue limits."""
+    """[optimize]'s constraints for n shakers: spacing, bounds, tension and fatigue limits, the turning limits."""
     d = case.tools.shaker_length_m
     length = case.length_m
     d_min = float(opt.get("min_spacing_m", 9.0))
@@ -343,7 +370,11 @@ def _limits(case: Case, opt: dict[str, Any], n: int) -> Limits:
     t_fat = float(opt.get("max_fluctuation_n", float(opt.get("fatigue_fraction", 0.3)) * t_max))
     if not (t_max > 0 and t_fat > 0):
         raise PlacementError("optimize.max_tension_n and the fatigue limit must be > 0 N")
-    return Limits(t_max, t_fat, d_min, bounds)
+    turning = {k: float(opt[k]) for k in TURNING_LIMITS if k in opt}
+    if turning and not case.rotation.active:
+        raise PlacementError(f"optimize.{next(iter(turning))} limits a turning run: the base case does not turn "
+                             "(set rotation.top = \"rocking\" or \"constant\") or remove the key")
+    return Limits(t_max, t_fat, d_min, bounds, **turning)
 
 
 def _options(case: Case, opt: dict[str, Any], max_iter: int | None) -> Options:

@@ -61,10 +61,12 @@ def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: 
     def local(x0):
         try:
             return solve(ev, x0, A, b, fd_step=o.fd_step_m, max_iter=o.max_iter, tol_grad=o.tol_grad_n_per_m,
-                         tol_step=o.tol_step_m, max_step=o.max_step_m, n_nonlinear=2)
+                         tol_step=o.tol_step_m, max_step=o.max_step_m, n_nonlinear=len(prob.limits.nonlinear))
         except InfeasibleStart as exc:
+            what = ("a spacing or bound" if exc.nonlinear is None
+                    else f"optimize.{prob.limits.nonlinear[exc.nonlinear][0]}")
             raise PlacementError(f"infeasible start {np.round(prob.positions_m(x0), 1).tolist()}: {exc} "
-                                 "(a tension limit is exceeded there)") from None
+                                 f"({what} is exceeded there)") from None
 
     res_local = local(prob.x_start)
     if progress:
@@ -151,6 +153,11 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
         "evaluation_wob_drift_n": (("evaluation",), np.array([r["wob_drift_n"] for r in recs]), "N"),
         "evaluation_steady": (("evaluation",), np.array([r["steady"] for r in recs]), "1"),
     }
+    if prob.case.rotation.active:  # the turning outputs the limits may bound (engineering.md §18)
+        t["evaluation_surface_torque_max_n_m"] = (("evaluation",), np.array([r["surface_torque_max_n_m"]
+                                                                             for r in recs]), "N m")
+        t["evaluation_toolface_excursion_deg"] = (("evaluation",), np.array([r["toolface_excursion_deg"]
+                                                                             for r in recs]), "deg")
     if prob.amplitude is not None:  # the rocking amplitude's column, in degrees (its gradient per degree)
         t["iterate_rocking_amplitude_deg"] = (("iterate",), prob.amplitude_deg(xi), "deg")
         t["iterate_gradient_n_per_deg"] = (("iterate",), gi[:, n] * prob.amplitude.scale_m_per_deg, "N/deg")
@@ -193,13 +200,14 @@ def outcome_summary(out: Outcome, elapsed_s: float) -> dict:
 
 
 def rotation_summary(prob: Problem, final_x: np.ndarray, best_x: np.ndarray) -> dict:
-    """The summary's rotation entries: the base case's rotation (`rotation`) and, where it rocks, the rocking
-    amplitude (degrees) at the start, the local search's end and the best point, and whether it was a variable
-    (with its bounds). Nothing where the base case does not turn."""
+    """The summary's rotation entries: the base case's rotation (`rotation`), the turning limits (None: not set)
+    and, where it rocks, the rocking amplitude (degrees) at the start, the local search's end and the best point,
+    and whether it was a variable (with its bounds). Nothing where the base case does not turn."""
     rot = prob.case.rotation
     if not rot.active:
         return {}
-    out: dict = {"rotation": rotation_json(rot)}
+    out: dict = {"rotation": rotation_json(rot), "max_surface_torque_limit_n_m": prob.limits.max_surface_torque_n_m,
+                 "max_toolface_excursion_limit_deg": prob.limits.max_toolface_excursion_deg}
     if rot.top == "rocking":
         a = prob.amplitude
         out.update(start_rocking_amplitude_deg=float(prob.amplitude_deg(prob.x_start)),
@@ -275,12 +283,13 @@ def search_line(kind: str, r: Result, unit_system: str = "si", prob: Problem | N
             f"delta WOB {-r.f * kn:.1f} {fu} at {layout_text(xs, unit_system, amp)} ({r.reason})")
 
 
-def rotation_lines(summary: dict) -> list[tuple[str, str]]:
+def rotation_lines(summary: dict, unit_system: str = "si") -> list[tuple[str, str]]:
     """The summary's rotation as (label, text) lines: the base case's rotation, whether the amplitude was a variable
     (its bounds), and what the baseline is; none where the base case does not turn."""
     if "rotation" not in summary:
         return []
     from ..model.rotation import Rotation
+    from ..units import display_unit
 
     r = summary["rotation"]
     rot = Rotation(top=r["top"], bit=r["bit"], start_s=r["start_s"], ramp_s=r["ramp_s"],
@@ -291,7 +300,17 @@ def rotation_lines(summary: dict) -> list[tuple[str, str]]:
                 "without tools (rocking at the start amplitude)")
     else:
         what = "; delta WOB over the tools-off run turning the same"
-    return [("rotation", f"{rotation_text(rot)}{what}")]
+    lines = [("rotation", f"{rotation_text(rot)}{what}")]
+    torque, toolface = summary.get("max_surface_torque_limit_n_m"), summary.get("max_toolface_excursion_limit_deg")
+    limits = []
+    if torque is not None:
+        qu, qf = display_unit("N m", unit_system)
+        limits.append(f"peak surface torque {torque * qf:.3g} {qu}")
+    if toolface is not None:
+        limits.append(f"toolface excursion {toolface:g} deg")
+    if limits:
+        lines.append(("limits", "at most " + " and ".join(limits) + " over the window"))
+    return lines
 
 
 @dataclass(frozen=True)
@@ -318,7 +337,7 @@ class Placement:
             return (f"{layout_text(s[key + '_m'], unit_system, amp)}   delta WOB {s[key + '_delta_wob_n'] * kn:.1f} "
                     f"{fu}")
 
-        out = [*rotation_lines(s), ("start", at("start")),
+        out = [*rotation_lines(s, unit_system), ("start", at("start")),
                ("local", f"{at('final')}   ({plural(s['iterations'], 'move')}, "
                          f"{plural(s['rejected_steps'], 'rejected step')}, {s['reason']})")]
         if s["global_searches"]:

@@ -50,7 +50,11 @@ class Result:
 
 
 class InfeasibleStart(InputError):
-    """The starting point violates a constraint."""
+    """The starting point violates a constraint (`nonlinear`: its column in G, None for a linear one)."""
+
+    def __init__(self, message: str, nonlinear: int | None = None):
+        super().__init__(message)
+        self.nonlinear = nonlinear
 
 
 def projector(M: np.ndarray) -> np.ndarray:
@@ -212,7 +216,8 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
         f_x, g_x = float(F[0]), G[0]
         if it == 0 and np.any(g_x < 0):
             i = int(np.argmin(g_x))
-            raise InfeasibleStart(f"nonlinear constraint {i} violated by {-g_x[i]:.6g} at the starting point")
+            raise InfeasibleStart(f"nonlinear constraint {i} violated by {-g_x[i]:.6g} at the starting point",
+                                  nonlinear=i)
         grad = gradient_from(F, D)
         J = gradient_from(G, D) if G.shape[1] else np.zeros((0, n))
         # the linearised system A_all x + b_all >= 0 at x (Eqs 31-32)
