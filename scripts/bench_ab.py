@@ -69,8 +69,9 @@ def main() -> None:
             ti.sync()
             times[label].append(clock() - t0)
     base = runs[0][0]
-    out = {"time": time.strftime("%Y-%m-%d %H:%M:%S"), "instances": n_inst, "nodes": 601, "steps": steps, "rotation": rotation,
-           "threads": threads, "rounds": rounds, "load_average": os.getloadavg()[0], "baseline": base}
+    out = {"time": time.strftime("%Y-%m-%d %H:%M:%S"), "instances": n_inst, "nodes": 601, "steps": steps,
+           "rotation": rotation, "threads": threads, "rounds": rounds, "load_average": os.getloadavg()[0],
+           "baseline": base}
     for label, ts in times.items():
         s = sorted(ts)
         ratios = sorted(a / b for a, b in zip(times[base], ts))

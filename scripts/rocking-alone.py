@@ -1,5 +1,5 @@
 """Rocking alone (tools off, no baselines): the grid check of one rocking point and the toolface over a long slide,
-docs/rotation.md's "1080 degrees every 5 s on finer grids" and "Toolface creep over a long slide".
+docs/rotation.md's "1080 degrees every 5 s on finer grids" and "The toolface over a long slide".
 
     python scripts/rocking-alone.py run CASE -o OUT.h5 --point 1080,5 --point 1080,10 [--set KEY=VALUE ...]
         [--threads 1]

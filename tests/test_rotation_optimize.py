@@ -114,6 +114,7 @@ def test_a_torque_limit_holds_the_amplitude_below_where_it_would_go(tmp_path):
         np.isclose(tables["evaluation_positions_m"], s["final_m"]), axis=1)
     assert final.any() and np.all(torque[final] <= 700.0)
     assert torque[0] == pytest.approx(641.0, rel=0.02) and torque.max() > 700.0  # a candidate beyond was refused
+    assert tables["iterate_surface_torque_slack_n_m"][0] == pytest.approx(700.0 - torque[0])
     from types import SimpleNamespace
 
     lines = dict(Placement(SimpleNamespace(evaluator=SimpleNamespace(records=[0] * 9)), s, str(out)).lines())
@@ -130,6 +131,18 @@ def test_bad_turning_limit_one_line(tmp_path, extra, top, amplitude, fragment):
     res = CliRunner().invoke(cli, ["optimize", str(p), "-o", str(tmp_path / "o.h5")])
     assert res.exit_code == 2, res.output
     assert fragment in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o.h5").exists()
+
+
+def test_a_start_beyond_the_torque_limit_is_one_error_naming_it(tmp_path):
+    """Found at the first engine call (the start's peak torque is 641 N m): the last line says which output exceeds
+    which key, in its unit, with the start's amplitude; exit 2, no record."""
+    p = opt_file(tmp_path, "max_surface_torque_n_m = 500.0")
+    res = CliRunner().invoke(cli, ["optimize", str(p), "-o", str(tmp_path / "o.h5")])
+    assert res.exit_code == 2, res.output
+    last = res.stderr.strip().splitlines()[-1].split("\r")[-1].strip()
+    assert last.startswith("error: infeasible start [150, 260, 400] m, rocking +-5 deg: its surface_torque_max_n_m 64")
+    assert last.endswith("N m exceeds optimize.max_surface_torque_n_m = 500 N m")
     assert not (tmp_path / "o.h5").exists()
 
 

@@ -28,8 +28,8 @@ from .statics import StaticState, helical_contact, solve_initial_state, solve_st
 
 PAIR_STEPS = 8
 """Newton steps at most of the scalar root of the implicit kinetic friction of a node free in both components
-(engineering.md §18): from a cold start five reach round-off for step-mass ratios 0.1 to 10 (tests/test_rotation.py),
-from the last step's speed one or two."""
+(engineering.md §18): from its first-order start five reach round-off for step-mass ratios 0.1 to 10
+(tests/test_rotation.py); on the rocking bench one or two."""
 ONE_STEPS = 40
 """Newton steps at most of the root with one component prescribed (the top turning, the bit on bottom): its
 function has a kink of width |c|, so a cold start far from it needs up to ~20 (two nodes per instance: cheap)."""

@@ -59,9 +59,8 @@ class Evaluator:
         self.seconds += time.perf_counter() - t0
         red = reduce_outputs(raw, np.arange(len(cases)))
         m = len(X)
-        turning = {} if raw.rotation is None else {
-            k: reduce_rotation(raw.rotation, raw.n_eval)[k][:m].tolist()
-            for k in ("surface_torque_max_n_m", "toolface_excursion_deg")}
+        rot = {} if raw.rotation is None else reduce_rotation(raw.rotation, raw.n_eval)
+        turning = {k: rot[k][:m].tolist() for k in ("surface_torque_max_n_m", "toolface_excursion_deg") if k in rot}
         return {**turning,"x": X.tolist(), "wob_mean_n": red["wob_mean_n"][:m].tolist(),
                 # the window's maximum (engineering.md §15): the first slip transient does not converge with h
                 "max_tension_n": red["max_tension_string_eval_n"][:m].tolist(),

@@ -63,10 +63,7 @@ def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: 
             return solve(ev, x0, A, b, fd_step=o.fd_step_m, max_iter=o.max_iter, tol_grad=o.tol_grad_n_per_m,
                          tol_step=o.tol_step_m, max_step=o.max_step_m, n_nonlinear=len(prob.limits.nonlinear))
         except InfeasibleStart as exc:
-            what = ("a spacing or bound" if exc.nonlinear is None
-                    else f"optimize.{prob.limits.nonlinear[exc.nonlinear][0]}")
-            raise PlacementError(f"infeasible start {np.round(prob.positions_m(x0), 1).tolist()}: {exc} "
-                                 f"({what} is exceeded there)") from None
+            raise PlacementError(infeasible_text(prob, x0, exc)) from None
 
     res_local = local(prob.x_start)
     if progress:
@@ -104,6 +101,9 @@ def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
     ok = (d["is_baseline"] == 0) & (d["n_shakers"] == prob.n)
     ok &= (d["max_tension_string_n"] <= prob.limits.max_tension_n)
     ok &= (d["max_tension_fluctuation_n"] <= prob.limits.max_fluctuation_n)
+    for _, output, limit in prob.limits.nonlinear[2:]:  # the turning limits, where the store turned
+        if output in d:
+            ok &= ~(d[output] > limit)
     idx = np.flatnonzero(ok)
     if idx.size == 0:
         raise PlacementError(f"{str(path)!r} holds no feasible layout with {prob.n} shakers")
@@ -121,6 +121,29 @@ def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
     return np.array(out)
 
 
+def infeasible_text(prob: Problem, x0: np.ndarray, exc: InfeasibleStart) -> str:
+    """The one-line error of a start beyond a limit: the start (with its rocking amplitude), the output and the
+    limit it exceeds, in the limit's unit."""
+    amp = prob.amplitude_deg(x0)
+    amp = None if amp is None else float(amp)
+    start = f"infeasible start {layout_text(prob.positions_m(x0), 'si', amp)}"
+    if exc.nonlinear is None:
+        return f"{start}: {exc} (a spacing or bound)"
+    key, output, limit = prob.limits.nonlinear[exc.nonlinear]
+    unit, source = LIMIT_UNITS[key], LIMIT_SOURCES.get(key, "")
+    value = limit + exc.violation
+    return f"{start}: its {output} {value:.4g} {unit} exceeds optimize.{key} = {limit:.4g} {unit}{source}"
+
+
+SLACK_TABLES = {"max_surface_torque_n_m": ("iterate_surface_torque_slack_n_m", "N m"),
+                "max_toolface_excursion_deg": ("iterate_toolface_slack_deg", "deg")}
+"""The record's table of each turning limit's slack at the iterates (`Limits.nonlinear`'s columns past the two
+tension ones, whose slacks are `iterate_constraint_slack_n`)."""
+LIMIT_UNITS = {"max_tension_n": "N", "max_fluctuation_n": "N", **{k: u for k, (_, u) in SLACK_TABLES.items()}}
+LIMIT_SOURCES = {"max_tension_n": " (or the grade's yield where not given)",
+                 "max_fluctuation_n": " (or fatigue_fraction times the tension limit where not given)"}
+
+
 def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray, str]]:
     """The optimisation record as named tables (dims, values, units) for `write_optimization`."""
     import json
@@ -133,12 +156,12 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
     xi = np.array([h.x for _, h in its]).reshape(-1, prob.n_vars)
     xe = np.array([r["x"] for r in recs]).reshape(-1, prob.n_vars)
     gi = np.array([-h.gradient for _, h in its]).reshape(-1, prob.n_vars)
+    slack = np.array([h.g for _, h in its]).reshape(len(its), -1)
     t = {
         "iterate_search": (("iterate",), np.array([s for s, _ in its], dtype=np.int32), "1"),
         "iterate_positions_m": (("iterate", "shaker"), xi[:, :n], "m"),
         "iterate_delta_wob_n": (("iterate",), np.array([-h.f for _, h in its]), "N"),
-        "iterate_constraint_slack_n": (("iterate", "constraint"),
-                                       np.array([h.g for _, h in its]).reshape(len(its), -1), "N"),
+        "iterate_constraint_slack_n": (("iterate", "constraint"), slack[:, :2], "N"),  # tension, fluctuation
         "iterate_step": (("iterate",), np.array([h.step for _, h in its]), "m2/N"),  # alpha: m per N/m of d
         "iterate_active": (("iterate",), np.array([json.dumps(h.active) for _, h in its], dtype=object), "1"),
         "iterate_released": (("iterate",), np.array([json.dumps(h.released) for _, h in its], dtype=object), "1"),
@@ -153,6 +176,9 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
         "evaluation_wob_drift_n": (("evaluation",), np.array([r["wob_drift_n"] for r in recs]), "N"),
         "evaluation_steady": (("evaluation",), np.array([r["steady"] for r in recs]), "1"),
     }
+    for j, (key, _, _) in enumerate(prob.limits.nonlinear[2:], start=2):  # a turning limit's slack, its own unit
+        name, unit = SLACK_TABLES[key]
+        t[name] = (("iterate",), slack[:, j], unit)
     if prob.case.rotation.active:  # the turning outputs the limits may bound (engineering.md §18)
         t["evaluation_surface_torque_max_n_m"] = (("evaluation",), np.array([r["surface_torque_max_n_m"]
                                                                              for r in recs]), "N m")
@@ -229,13 +255,16 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
     import time
 
     from .._version import __version__
+    from ..engine.compiled import engine_digest
     from ..io.results import write_optimization
     from ..model.casefile import case_hash
     from ..simulate import simulate
 
     with exclusive(path, "optimisation record"):
         t0 = time.perf_counter()
-        key = f"{case_hash(prob.resolved)}:{arch}:taichi:{__version__}"
+        # the engine's source digest too: a journal of another engine's numbers (or one recorded before the
+        # turning outputs) is not replayed
+        key = f"{case_hash(prob.resolved)}:{arch}:taichi:{__version__}:{engine_digest()}"
         journal = Journal(journal_path(path), key)
         try:
             outcome = optimise(prob, arch=arch, threads=threads, starts=starts, progress=progress, on_call=on_call,
@@ -305,7 +334,7 @@ def rotation_lines(summary: dict, unit_system: str = "si") -> list[tuple[str, st
     limits = []
     if torque is not None:
         qu, qf = display_unit("N m", unit_system)
-        limits.append(f"peak surface torque {torque * qf:.3g} {qu}")
+        limits.append(f"peak surface torque {torque * qf:.4g} {qu}")
     if toolface is not None:
         limits.append(f"toolface excursion {toolface:g} deg")
     if limits:

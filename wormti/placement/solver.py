@@ -50,11 +50,12 @@ class Result:
 
 
 class InfeasibleStart(InputError):
-    """The starting point violates a constraint (`nonlinear`: its column in G, None for a linear one)."""
+    """The starting point violates a constraint (`nonlinear`: its column in G, None for a linear one; `violation`:
+    by how much, in the constraint's units)."""
 
-    def __init__(self, message: str, nonlinear: int | None = None):
+    def __init__(self, message: str, nonlinear: int | None = None, violation: float = float("nan")):
         super().__init__(message)
-        self.nonlinear = nonlinear
+        self.nonlinear, self.violation = nonlinear, violation
 
 
 def projector(M: np.ndarray) -> np.ndarray:
@@ -217,7 +218,7 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
         if it == 0 and np.any(g_x < 0):
             i = int(np.argmin(g_x))
             raise InfeasibleStart(f"nonlinear constraint {i} violated by {-g_x[i]:.6g} at the starting point",
-                                  nonlinear=i)
+                                  nonlinear=i, violation=float(-g_x[i]))
         grad = gradient_from(F, D)
         J = gradient_from(G, D) if G.shape[1] else np.zeros((0, n))
         # the linearised system A_all x + b_all >= 0 at x (Eqs 31-32)
