@@ -212,7 +212,11 @@ def test_the_docs_case_and_sweep_examples_load(tmp_path):
     rock = opt.replace("[overrides]\n", overrides).replace("[optimize]\n", "[optimize]\n" + keys)
     rprob = load_problem(write(tmp_path, rock, "rock.toml"))
     assert rprob.case.rotation.top == "rocking"
-    assert len(blocks) == 7  # every TOML block of the docs is loaded: above, and the [[well.hole]] case in test_td
+    limits = next(b for b in blocks if b.startswith("[optimize]\nmax_surface_torque_n_m"))
+    lprob = load_problem(write(tmp_path, rock.replace("[optimize]\n", limits), "limits.toml"))
+    assert lprob.limits.max_surface_torque_n_m == pytest.approx(30e3 * 1.3558179483314004)  # 30 kft lbf in N m
+    assert lprob.limits.max_toolface_excursion_deg == 5.0
+    assert len(blocks) == 8  # every TOML block of the docs is loaded: above, and the [[well.hole]] case in test_td
 
 
 def test_numerics_warnings_come_once_with_the_run():
