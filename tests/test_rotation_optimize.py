@@ -135,14 +135,15 @@ def test_bad_turning_limit_one_line(tmp_path, extra, top, amplitude, fragment):
 
 
 def test_a_start_beyond_the_torque_limit_is_one_error_naming_it(tmp_path):
-    """Found at the first engine call (the start's peak torque is 641 N m): the last line says which output exceeds
-    which key, in its unit, with the start's amplitude; exit 2, no record."""
-    p = opt_file(tmp_path, "max_surface_torque_n_m = 500.0")
+    """Found at the first engine call (the start's peak torque is 641 N m, its toolface excursion 0.025 deg): the
+    last line names each output beyond its key, in its own unit, with the start's amplitude; exit 2, no record."""
+    p = opt_file(tmp_path, "max_surface_torque_n_m = 500.0\nmax_toolface_excursion_deg = 0.01")
     res = CliRunner().invoke(cli, ["optimize", str(p), "-o", str(tmp_path / "o.h5")])
     assert res.exit_code == 2, res.output
     last = res.stderr.strip().splitlines()[-1].split("\r")[-1].strip()
     assert last.startswith("error: infeasible start [150, 260, 400] m, rocking +-5 deg: its surface_torque_max_n_m 64")
-    assert last.endswith("N m exceeds optimize.max_surface_torque_n_m = 500 N m")
+    assert "N m exceeds optimize.max_surface_torque_n_m = 500 N m; its toolface_excursion_deg 0.02" in last
+    assert last.endswith("deg exceeds optimize.max_toolface_excursion_deg = 0.01 deg")
     assert not (tmp_path / "o.h5").exists()
 
 

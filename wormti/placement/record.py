@@ -127,12 +127,15 @@ def infeasible_text(prob: Problem, x0: np.ndarray, exc: InfeasibleStart) -> str:
     amp = prob.amplitude_deg(x0)
     amp = None if amp is None else float(amp)
     start = f"infeasible start {layout_text(prob.positions_m(x0), 'si', amp)}"
-    if exc.nonlinear is None:
+    if exc.nonlinear is None or exc.slacks is None:
         return f"{start}: {exc} (a spacing or bound)"
-    key, output, limit = prob.limits.nonlinear[exc.nonlinear]
-    unit, source = LIMIT_UNITS[key], LIMIT_SOURCES.get(key, "")
-    value = limit + exc.violation
-    return f"{start}: its {output} {value:.4g} {unit} exceeds optimize.{key} = {limit:.4g} {unit}{source}"
+    over = []
+    for (key, output, limit), slack in zip(prob.limits.nonlinear, exc.slacks):
+        if slack < 0:  # each exceeded limit, in its own unit (the slacks of different limits do not compare)
+            unit = LIMIT_UNITS[key]
+            over.append(f"its {output} {limit - slack:.4g} {unit} exceeds optimize.{key} = {limit:.4g} {unit}"
+                        f"{LIMIT_SOURCES.get(key, '')}")
+    return f"{start}: {'; '.join(over)}"
 
 
 SLACK_TABLES = {"max_surface_torque_n_m": ("iterate_surface_torque_slack_n_m", "N m"),

@@ -50,12 +50,12 @@ class Result:
 
 
 class InfeasibleStart(InputError):
-    """The starting point violates a constraint (`nonlinear`: its column in G, None for a linear one; `violation`:
-    by how much, in the constraint's units)."""
+    """The starting point violates a constraint (`nonlinear`: the most negative column of G, None for a linear
+    constraint; `slacks`: every nonlinear constraint's slack there, each in its own units)."""
 
-    def __init__(self, message: str, nonlinear: int | None = None, violation: float = float("nan")):
+    def __init__(self, message: str, nonlinear: int | None = None, slacks: np.ndarray | None = None):
         super().__init__(message)
-        self.nonlinear, self.violation = nonlinear, violation
+        self.nonlinear, self.slacks = nonlinear, slacks
 
 
 def projector(M: np.ndarray) -> np.ndarray:
@@ -218,7 +218,7 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
         if it == 0 and np.any(g_x < 0):
             i = int(np.argmin(g_x))
             raise InfeasibleStart(f"nonlinear constraint {i} violated by {-g_x[i]:.6g} at the starting point",
-                                  nonlinear=i, violation=float(-g_x[i]))
+                                  nonlinear=i, slacks=np.asarray(g_x, dtype=float).copy())
         grad = gradient_from(F, D)
         J = gradient_from(G, D) if G.shape[1] else np.zeros((0, n))
         # the linearised system A_all x + b_all >= 0 at x (Eqs 31-32)
