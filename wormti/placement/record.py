@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import units
 from ..errors import WormtiError
 from ..io.files import exclusive
 from ..limits.turning import rotation_json, rotation_text
@@ -132,17 +133,16 @@ def infeasible_text(prob: Problem, x0: np.ndarray, exc: InfeasibleStart) -> str:
     over = []
     for (key, output, limit), slack in zip(prob.limits.nonlinear, exc.slacks):
         if slack < 0:  # each exceeded limit, in its own unit (the slacks of different limits do not compare)
-            unit = LIMIT_UNITS[key]
+            unit = units.unit_of_key(key)
             over.append(f"its {output} {limit - slack:.4g} {unit} exceeds optimize.{key} = {limit:.4g} {unit}"
                         f"{LIMIT_SOURCES.get(key, '')}")
     return f"{start}: {'; '.join(over)}"
 
 
-SLACK_TABLES = {"max_surface_torque_n_m": ("iterate_surface_torque_slack_n_m", "N m"),
-                "max_toolface_excursion_deg": ("iterate_toolface_slack_deg", "deg")}
+SLACK_TABLES = {"max_surface_torque_n_m": "iterate_surface_torque_slack_n_m",
+                "max_toolface_excursion_deg": "iterate_toolface_slack_deg"}
 """The record's table of each turning limit's slack at the iterates (`Limits.nonlinear`'s columns past the two
 tension ones, whose slacks are `iterate_constraint_slack_n`)."""
-LIMIT_UNITS = {"max_tension_n": "N", "max_fluctuation_n": "N", **{k: u for k, (_, u) in SLACK_TABLES.items()}}
 LIMIT_SOURCES = {"max_tension_n": " (or the grade's yield where not given)",
                  "max_fluctuation_n": " (or fatigue_fraction times the tension limit where not given)"}
 
@@ -180,8 +180,7 @@ def outcome_tables(out: Outcome) -> dict[str, tuple[tuple[str, ...], np.ndarray,
         "evaluation_steady": (("evaluation",), np.array([r["steady"] for r in recs]), "1"),
     }
     for j, (key, _, _) in enumerate(prob.limits.nonlinear[2:], start=2):  # a turning limit's slack, its own unit
-        name, unit = SLACK_TABLES[key]
-        t[name] = (("iterate",), slack[:, j], unit)
+        t[SLACK_TABLES[key]] = (("iterate",), slack[:, j], units.unit_of_key(key))
     if prob.case.rotation.active:  # the turning outputs the limits may bound (engineering.md §18)
         t["evaluation_surface_torque_max_n_m"] = (("evaluation",), np.array([r["surface_torque_max_n_m"]
                                                                              for r in recs]), "N m")
