@@ -144,11 +144,12 @@ def test_the_table_shows_the_rotation_scalars(runs):
 def test_the_wob_figure_has_the_torque_and_toolface_panels(runs):
     mixed, still = runs
     fig, data = wob_plot(mixed, units="field")
-    assert len(fig.axes) == 3
-    wob_ax, torque_ax, toolface_ax = fig.axes
-    assert "kft lbf" in torque_ax.get_ylabel() and "deg" in toolface_ax.get_ylabel()
+    assert len(fig.axes) == 4
+    wob_ax, torque_ax, toolface_ax, top_ax = fig.axes            # the top drive on the toolface panel's twin axis
+    assert "kft lbf" in torque_ax.get_ylabel() and "deg" in toolface_ax.get_ylabel() and "deg" in top_ax.get_ylabel()
     assert len(torque_ax.get_lines()) == 2                       # the rocking case and its baseline
-    assert len(toolface_ax.get_lines()) == 2 * 2 + 2             # bit and top each, and the two legend keys
+    assert len(toolface_ax.get_lines()) == 2 + 2                 # the bit of each, and the two legend keys
+    assert len(top_ax.get_lines()) == 2                          # the top of each, on its own scale
     np.testing.assert_allclose(torque_ax.get_lines()[0].get_ydata(),
                                mixed["surface_torque_n_m"][1] / (1e3 * FT_TO_M * LBF_TO_N))
     bit = data["bit_rotation_rel_rad[1]"]

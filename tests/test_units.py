@@ -427,7 +427,7 @@ def test_run_table_info_and_plot_in_field_units(tmp_path):
     fig, _ = wob_plot(res, units="field")
     ax = fig.axes[0]
     assert ax.get_ylabel() == "weight on bit (klbf)" and res.attrs["case_hash"][:10] not in ax.get_title()
-    assert "at MD [492.126, 984.252, 1476.38] ft" in ax.get_legend_handles_labels()[1][0]
+    assert "at MD [492, 984, 1476] ft" in ax.get_legend_handles_labels()[1][0]
     close(fig)
     fig, _ = well_plot(res, units="field")
     assert fig.axes[2].get_xlabel() == "measured depth (ft)" and fig.axes[2].get_ylabel() == "static tension (klbf)"

@@ -96,8 +96,9 @@ def instance_label(res: Results, i: int, units: str = "si") -> str:
         return f"#{i} no tools"
     pos = d["shaker_positions_m"][i]
     (lu, lf), (pu, pf) = display_unit("m", units), display_unit("Pa", units)
-    pos = ", ".join(f"{x * lf:.6g}" for x in pos[np.isfinite(pos)])
-    return f"#{i} {arr} at MD [{pos}] {lu}, {d['pressure_amplitude_pa'][i] * pf:.6g} {pu}, {d['frequency_hz'][i]:g} Hz"
+    # to the unit and four figures: a legend, not a table (the file holds the exact values)
+    pos = ", ".join(f"{x * lf:.0f}" for x in pos[np.isfinite(pos)])
+    return f"#{i} {arr} at MD [{pos}] {lu}, {d['pressure_amplitude_pa'][i] * pf:.4g} {pu}, {d['frequency_hz'][i]:g} Hz"
 
 
 def _swept_parts(res: Results, i: int, units: str) -> list[str]:
