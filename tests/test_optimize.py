@@ -219,6 +219,26 @@ def test_start_from_a_sweep_store(tmp_path):
     assert s["global_searches"] == 2 and s["best_delta_wob_n"] >= s["final_delta_wob_n"]
 
 
+def test_store_starts_judge_the_tension_on_the_window(tmp_path, monkeypatch):
+    """A stored layout is filtered on the window's max tension, as the evaluator judges the search's points: a
+    start-up peak above the limit before the window does not drop it (was: the whole run's maximum)."""
+    from types import SimpleNamespace
+
+    import wormti.io.results as results
+    from wormti.placement.problem import load_problem
+    from wormti.placement.record import starts_from_store
+
+    prob = load_problem(opt_file(tmp_path, "max_iter = 1\nmin_spacing_m = 40.0"))
+    t_max = prob.limits.max_tension_n
+    positions = np.array([[210.0, 330.0, 450.0], [330.0, 390.0, 450.0], [150.0, 270.0, 450.0]])
+    data = {"is_baseline": np.zeros(3, int), "n_shakers": np.full(3, 3), "delta_wob_n": np.array([3.0, 2.0, 1.0]),
+            "shaker_positions_m": positions, "max_tension_fluctuation_n": np.zeros(3),
+            "max_tension_string_n": np.array([1.5, 0.5, 0.5]) * t_max,  # the first peaks above before the window
+            "max_tension_string_eval_n": np.array([0.9, 0.5, 1.2]) * t_max}  # the third exceeds it in the window
+    monkeypatch.setattr(results, "open_results", lambda path: SimpleNamespace(data=data))
+    np.testing.assert_array_equal(starts_from_store("store.h5", prob), positions[:2])
+
+
 def test_nearest_feasible_stays_within_the_bounds():
     """Pushing shakers apart must not leave the bounds when a feasible layout exists (was: [-12, -3, 6])."""
     from types import SimpleNamespace

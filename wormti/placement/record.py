@@ -62,7 +62,7 @@ def optimise(prob: Problem, engine: str = "taichi", arch: str = "cpu", threads: 
     def local(x0):
         try:
             return solve(ev, x0, A, b, fd_step=o.fd_step_m, max_iter=o.max_iter, tol_grad=o.tol_grad_n_per_m,
-                         tol_step=o.tol_step_m, max_step=o.max_step_m, n_nonlinear=len(prob.limits.nonlinear))
+                         tol_step=o.tol_step_m, max_step=o.max_step_m)
         except InfeasibleStart as exc:
             raise PlacementError(infeasible_text(prob, x0, exc)) from None
 
@@ -100,7 +100,9 @@ def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
     r = open_results(path)
     d = r.data
     ok = (d["is_baseline"] == 0) & (d["n_shakers"] == prob.n)
-    ok &= (d["max_tension_string_n"] <= prob.limits.max_tension_n)
+    # the evaluator's tension is the window's (a sweep's start-up transient is not the search's), as every limit
+    tension = d["max_tension_string_eval_n"] if "max_tension_string_eval_n" in d else d["max_tension_string_n"]
+    ok &= (tension <= prob.limits.max_tension_n)
     ok &= (d["max_tension_fluctuation_n"] <= prob.limits.max_fluctuation_n)
     for _, output, limit in prob.limits.nonlinear[2:]:  # the turning limits, where the store turned
         if output in d:

@@ -177,8 +177,7 @@ def line_search(evaluate: Evaluate, x: np.ndarray, d: np.ndarray, alpha_max: flo
 
 def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_iter: int = 30,
           tol_grad: float = 1e-6, tol_step: float = 1e-3, max_step: float = 1.0,
-          line_fractions=(0.0625, 0.125, 0.25, 0.5, 1.0), active_tol: float = 1e-7,
-          n_nonlinear: int = 0) -> Result:
+          line_fractions=(0.0625, 0.125, 0.25, 0.5, 1.0), active_tol: float = 1e-7) -> Result:
     """Minimise F from the feasible x0 by gradient projection on the constraints linearised at each iterate.
 
     fd_step: finite-difference step per coordinate (scalar or (n,)); max_step: the longest move per iteration
