@@ -29,7 +29,8 @@ ROCKING = ("rotation.top='rocking'", "rotation.rocking_amplitude_deg=180", "rota
 CLI_SHORT = [a for s in SHORT for a in ("--set", s.replace(" ", ""))]
 UNITS = {"surface_torque_n_m": "N m", "top_rotation_rad": "rad", "bit_rotation_rad": "rad", "top_omega_rad_s": "rad/s",
          "bit_omega_rad_s": "rad/s", "max_omega_rad_s": "rad/s", "rms_omega_rad_s": "rad/s",
-         "surface_torque_mean_n_m": "N m", "surface_torque_max_n_m": "N m", "toolface_excursion_deg": "deg"}
+         "surface_torque_mean_n_m": "N m", "surface_torque_max_n_m": "N m", "toolface_excursion_deg": "deg",
+         "rotation_start_s": "s", "rotation_ramp_s": "s"}
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +64,7 @@ def test_only_the_instances_that_turn_have_values(runs):
         for i, t in enumerate(turning):
             assert np.all(np.isfinite(v[i])) == t and np.all(np.isnan(v[i])) != t, (name, i)
     assert mixed["rocking_amplitude_deg"][1] == 180.0 and mixed["rocking_period_s"][1] == 4.0
+    assert mixed["rotation_start_s"][1] == 0.0 and mixed["rotation_ramp_s"][1] == 0.0  # the defaults
     # the reductions: the window's peak |torque| bounds its mean, the excursion is what the series shows (deg)
     i = 1
     assert abs(mixed["surface_torque_mean_n_m"][i]) <= mixed["surface_torque_max_n_m"][i] > 0
@@ -180,9 +182,11 @@ def test_run_json_and_summary(tmp_path):
     _, text = _run(tmp_path, "still-json", "--json", "--no-plot")
     obj = json.loads(text)
     assert not keys & set(obj)
-    out, text = _run(tmp_path, "rock", *rock, "--units", "field")
+    out, text = _run(tmp_path, "rock", *rock, "--set", "rotation.start_s=0.25", "--set", "rotation.ramp_s=1",
+                     "--units", "field")
     lines = {ln[:12].strip(): ln[12:] for ln in text.splitlines()}
-    assert lines["rotation"] == "rocking +-180 deg every 4 s (bit free)" and "kft lbf" in lines["torque"]
+    assert lines["rotation"] == "rocking +-180 deg every 4 s, from 0.25 s, ramped over 1 s (bit free)"
+    assert "kft lbf" in lines["torque"]
     assert "deg" in lines["toolface"] and "axial friction" in lines["friction"]
     assert out.with_suffix(".png").is_file()
     _, text = _run(tmp_path, "still", "--no-plot")

@@ -13,7 +13,8 @@ from ..units import display_unit
 def rotation_text(s: Mapping[str, Any]) -> str:
     """`model.rotation.rotation_words` of a turning instance's summary (`Results.rotation_summary`)."""
     return rotation_words(s["rotation_top"], s.get("rotation_bit", "free"), s.get("rocking_amplitude_deg"),
-                          s.get("rocking_period_s"), s.get("rotary_speed_rpm"))
+                          s.get("rocking_period_s"), s.get("rotary_speed_rpm"), s.get("rotation_start_s") or 0.0,
+                          s.get("rotation_ramp_s") or 0.0)
 
 
 def rotation_lines(s: Mapping[str, Any], unit_system: str = "si") -> list[tuple[str, str]]:

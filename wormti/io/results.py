@@ -24,8 +24,9 @@ if TYPE_CHECKING:
     from ..model.case import Case
 
 FORMAT = "wormti-results"
-FORMAT_VERSION = 4
-"""2, 3, 4: add the datasets of ADDED (older files open with them NaN); 4: the rotation's (ROTATION_DATASETS)."""
+FORMAT_VERSION = 5
+"""2, 3, 4, 5: add the datasets of ADDED (older files open with them NaN); 4: the rotation's (ROTATION_DATASETS), 5:
+its start and ramp (ROTATION_TIMING)."""
 
 # dataset -> (dims, units, long name)
 SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -114,6 +115,9 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str]] = {
     "rocking_period_s": (("instance",), "s", "rocking period of the top drive (NaN: not rocking)"),
     "rotary_speed_rpm": (("instance",), "1/min", "rotary speed of the top drive under rotation.top = constant "
                          "(drilling.rpm; NaN: not turning at constant speed)"),
+    "rotation_start_s": (("instance",), "s", "time the top drive starts to turn (rotation.start_s; NaN: not turning)"),
+    "rotation_ramp_s": (("instance",), "s", "time over which the top's speed or rocking amplitude ramps up "
+                        "(rotation.ramp_s; NaN: not turning)"),
 }
 STRING_VARS = {"arrangement": "tool arrangement", "normal_force_sign": "contact-force reading",
                "case_name": "case name", "initial_state": "starting protocol (static_limit or sliding)",
@@ -133,11 +137,13 @@ ROTATION_SERIES = ("surface_torque_n_m", "top_rotation_rad", "bit_rotation_rad",
 """The series of a turning run (`RawRotation`'s fields of the same names)."""
 ROTATION_SUMMARY = ("surface_torque_mean_n_m", "surface_torque_max_n_m", "toolface_excursion_deg")
 """The window scalars of a turning instance that `Results.summary` (and `wormti run`) give."""
+ROTATION_TIMING = ("rotation_start_s", "rotation_ramp_s")
+"""When a turning instance's top starts and how long it ramps (NaN where it does not turn)."""
 ROTATION_DATASETS = (*ROTATION_SERIES, "max_omega_rad_s", "rms_omega_rad_s", *ROTATION_SUMMARY,
-                     "rocking_amplitude_deg", "rocking_period_s", "rotary_speed_rpm")
+                     "rocking_amplitude_deg", "rocking_period_s", "rotary_speed_rpm", *ROTATION_TIMING)
 """The datasets of the string's rotation (engineering.md §18): NaN where an instance does not turn. A file of a run
 in which nothing turns holds them without storage (HDF5's fill value NaN), so they cost nothing there."""
-ADDED.update({k: 4 for k in ROTATION_DATASETS})
+ADDED.update({k: 4 if k not in ROTATION_TIMING else 5 for k in ROTATION_DATASETS})
 # ADDED: datasets added after format version 1 -> the version that added them: a file without them opens with NaN
 # (the values were not recorded; written again, a NaN `buckling_state` becomes -1)
 INT8 = ("buckling_state", "yielded")
@@ -237,7 +243,7 @@ class Results:
         top = self.strings["rotation_top"][instance]
         out: dict[str, Any] = {"rotation_top": top, "rotation_bit": self.strings["rotation_bit"][instance]}
         shown = {"rocking": ("rocking_amplitude_deg", "rocking_period_s"), "constant": ("rotary_speed_rpm",)}
-        for k in (*shown.get(top, ()), *ROTATION_SUMMARY):
+        for k in (*shown.get(top, ()), *ROTATION_TIMING, *ROTATION_SUMMARY):
             v = float(self.data[k][instance])
             out[k] = None if np.isnan(v) else v
         # started from the sliding state at rest in rotation: a held top would keep its WOB exactly (tools off, the
@@ -276,7 +282,9 @@ def rotation_data(batch, raw) -> dict[str, np.ndarray]:
     top = np.array([r.top for r in rot])
     out = {"rocking_amplitude_deg": np.where(top == "rocking", np.degrees([r.amplitude_rad for r in rot]), np.nan),
            "rocking_period_s": np.where(top == "rocking", [r.period_s for r in rot], np.nan),
-           "rotary_speed_rpm": np.where(top == "constant", [c.drilling.rpm for c in batch.cases], np.nan)}
+           "rotary_speed_rpm": np.where(top == "constant", [c.drilling.rpm for c in batch.cases], np.nan),
+           "rotation_start_s": np.where(turns, [r.start_s for r in rot], np.nan),
+           "rotation_ramp_s": np.where(turns, [r.ramp_s for r in rot], np.nan)}
     if raw.rotation is None or not turns.any():
         shapes = {"instance": B, "time_s": S, "md_m": N}
         return {**{k: np.broadcast_to(np.nan, tuple(shapes[d] for d in SCHEMA[k][0]))

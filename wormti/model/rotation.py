@@ -87,9 +87,9 @@ BIT_WORDS = {"free": "bit free", "motor": "mud motor at the bit", "rotating": "t
 
 def rotation_words(top: str, bit: str = "free", amplitude_deg: float | None = None, period_s: float | None = None,
                    rpm: float | None = None, start_s: float = 0.0, ramp_s: float = 0.0) -> str:
-    """A rotation in words, the one wording of the printouts (a run's summary gives no start or ramp, so its line
-    has none): "rocking +-360 deg every 10 s, ramped over 5 s (bit free)", "turning at 60 rpm (mud motor at the
-    bit)", "top fixed (mud motor at the bit)". `rpm` None: "at drilling.rpm"; an unknown amplitude or period "?"."""
+    """A rotation in words, the one wording of the printouts: "rocking +-360 deg every 10 s, ramped over 5 s (bit
+    free)", "turning at 60 rpm (mud motor at the bit)", "top fixed (mud motor at the bit)". `rpm` None: "at
+    drilling.rpm"; an unknown amplitude or period "?"."""
     when = [f"from {start_s:g} s"] * (start_s > 0) + [f"ramped over {ramp_s:g} s"] * (ramp_s > 0)
     tail = "".join(", " + w for w in when)
     if top == "rocking":
