@@ -173,12 +173,19 @@ ROTATION_SCRIPT = textwrap.dedent("""
     b, _ = rotation_batch()
     ref = dict(run_raw(b, "reference").arrays())
     report = {{"device": backend.device_name(), "names": list(ROT_VARIANTS), "worst": {{}}, "identical": {{}}}}
-    for name, a in run_raw(b, "taichi", arch).arrays():
+    got = dict(run_raw(b, "taichi", arch).arrays())
+    for name, a in got.items():
         r = ref[name]
         report["identical"][name] = [bool(np.array_equal(a[i], r[i])) for i in range(b.n_instances)]
         if a.dtype.kind == "f":
             scale = np.max(np.abs(r[np.abs(r) < 1e299]), initial=0.0) or 1.0
             report["worst"][name] = float(np.max(np.where(np.abs(r) < 1e299, np.abs(a - r), 0.0)) / scale)
+    # blocks are independent: a permuted batch permutes the outputs, an instance alone is itself in the batch
+    perm = np.array([4, 0, 8, 2, 6, 1, 7, 3, 5])
+    permuted = dict(run_raw(b.select(perm), "taichi", arch).arrays())
+    alone = dict(run_raw(b.select([6]), "taichi", arch).arrays())
+    report["permutation_identical"] = all(np.array_equal(permuted[k], a[perm]) for k, a in got.items())
+    report["alone_identical"] = all(np.array_equal(alone[k][0], a[6]) for k, a in got.items())
     print("REPORT" + json.dumps(report))
 """)
 
@@ -189,8 +196,8 @@ class DispatchRefused(AssertionError):
 
 @pytest.mark.parametrize("arch", [pytest.param("vulkan", marks=pytest.mark.slow), "cuda"])
 def test_rotation_kernel_on_a_gpu_arch_agrees_with_the_reference(arch, tmp_path):
-    """The turning kernel on a GPU arch (one instance per group there, `engine.solo_groups`) against the reference.
-    cuda: never run yet (no GPU lent to a session so far); scripts/gpu-check.sh selects it."""
+    """The turning kernel's GPU shape (gpu_rotation.py: a thread block per instance, groups of different instances)
+    against the reference. cuda: never run yet (no GPU lent to a session so far); scripts/gpu-check.sh selects it."""
     ok, why = _available(arch, tmp_path)
     if not ok:
         pytest.skip(WHY[arch].format(why=why))
@@ -208,6 +215,7 @@ def test_rotation_kernel_on_a_gpu_arch_agrees_with_the_reference(arch, tmp_path)
     # one would jump by ~1e-3, a wrong kernel by O(1).
     bad = {name: w for name, w in report["worst"].items() if not w < 1e-9}
     assert not bad, bad
+    assert report["permutation_identical"] and report["alone_identical"]  # batch invariance, bit for bit
     # the window's counts exactly (a count one off would be 1e-3 of its scale)
     for name in ("helical_steps", "n_late", "n_on", "n_eval"):
         assert all(report["identical"][name]), name

@@ -171,10 +171,9 @@ def launched_variants(monkeypatch, batch):
 
 def test_a_turning_batch_launches_one_rotation_variant_per_phase_and_no_axial_kernel(runs, monkeypatch):
     b, cases, _, _ = runs
-    assert launched_variants(monkeypatch, b) == {("_advance_rot", (M_MIXED, False, False)),
-                                                 ("_advance_rot", (M_EVAL, False, False))}
+    assert launched_variants(monkeypatch, b) == {("_advance_rot", (M_MIXED,)), ("_advance_rot", (M_EVAL,))}
     one_window = b.select([i for i in range(b.n_instances) if b.k_eval[i] == b.k_eval[0]])
-    assert launched_variants(monkeypatch, one_window) == {("_advance_rot", (M_EVAL, False, False))}
+    assert launched_variants(monkeypatch, one_window) == {("_advance_rot", (M_EVAL,))}
     axial = launched_variants(monkeypatch, build_batch([cases[FIXED]]))  # no turning instance
     assert axial and {k for k, _ in axial} == {"_advance"}
 

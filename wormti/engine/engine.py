@@ -1,9 +1,10 @@
 """The host side of the Taichi engine: fields sized for a batch, loading, chunked runs, reading back.
 
-`Engine` holds the fields and mixes in the two kernels over them: `CpuKernel._advance` (cpu.py) and
-`GpuKernel._advance_block` (gpu.py, cuda and vulkan). One launch may hold several batches of different node
-counts (`run_batches`, `Engine.run_many`): each instance at the bottom of the launch's nodes below its own top
-node, each batch's outputs those of the batch alone. An engine is built for the runtime's arch
+`Engine` holds the fields and mixes in the kernels over them: `CpuKernel._advance` (cpu.py) and
+`GpuKernel._advance_block` (gpu.py, cuda and vulkan), and for a turning batch `RotationKernel._advance_rot`
+(rotation.py) and `GpuRotationKernel._advance_block_rot` (gpu_rotation.py). One launch may hold several batches
+of different node counts (`run_batches`, `Engine.run_many`): each instance at the bottom of the launch's nodes
+below its own top node, each batch's outputs those of the batch alone. An engine is built for the runtime's arch
 (`backend.RUNTIME`), which also keeps the compiled engines (`engine_for`). No I/O here.
 """
 
@@ -18,6 +19,7 @@ from . import backend, compiled
 from .backend import GPU_ARCHS, taichi
 from .cpu import CpuKernel
 from .gpu import GpuKernel
+from .gpu_rotation import GpuRotationKernel
 from .layout import (
     ACCUMULATORS,
     H_AMP,
@@ -84,14 +86,8 @@ from .step import StepWork
 
 ti = taichi()
 
-GPU_ROTATION_SAMPLES = 128
-"""Output samples per launch of the turning kernel on a GPU arch: on Vulkan (lavapipe, Taichi 1.7.4) a launch of 256
-one-step samples lost its last eight samples' torsional updates of the top node (a launch of 200 or fewer did not;
-cause not found), so turning launches hold half a chunk there."""
-
-
 @ti.data_oriented
-class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
+class Engine(CpuKernel, GpuKernel, RotationKernel, GpuRotationKernel, StepWork):
     """Fields for up to `cap_b` instances, `cap_n` nodes and `cap_s` shakers on `arch`; reused between batches."""
 
     def __init__(self, cap_b: int, cap_n: int, cap_s: int, arch: str = "cpu"):
@@ -161,8 +157,7 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
         counts = [b.n_instances for b in batches]
         offs = np.concatenate([[0], np.cumsum(counts)]).astype(int)
         B = int(offs[-1])
-        solo = solo_groups(batches[0], self.arch)
-        G = B if solo else (B + L - 1) // L
+        G = (B + L - 1) // L
         if G > self.cap_g or N > self.cap_n or S > self.cap_s:
             raise ValueError(f"load_many: {G} groups x {N} nodes x {S} shakers exceed the engine's "
                              f"{self.cap_g} x {self.cap_n} x {self.cap_s}")
@@ -170,10 +165,9 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
         # slots -> instances: instance order (one batch), or by node count, deepest first; the last group's
         # dummy lanes copy its first member (never read back)
         order = np.arange(B) if len(batches) == 1 else np.argsort(top_i, kind="stable")
-        pad = np.repeat(order, L) if solo else \
-            np.concatenate([order, np.full(G * L - B, order[(G - 1) * L], dtype=np.int64)])
+        pad = np.concatenate([order, np.full(G * L - B, order[(G - 1) * L], dtype=np.int64)])
         slot_of = np.empty(B, dtype=np.int64)
-        slot_of[order] = np.arange(B) * (L if solo else 1)
+        slot_of[order] = np.arange(B)
 
         def lanes(a):
             return to_lanes(a, pad, G)
@@ -273,17 +267,20 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
             raise ValueError(f"advance: {nsteps} steps hold more than {SAMPLES_PER_CHUNK} output samples; "
                              "advance in chunks")
         arch = self.arch
-        if arch in GPU_ARCHS and not self._rot:
+        if arch in GPU_ARCHS:
             T, npt = block_shape(N, self.block_threads)
             if S > T:  # threads 0..S-1 load the shakers and compute their forces
                 raise backend.BackendError(f"the GPU kernel takes at most {T} shakers per instance at {T} threads "
                                            "per block")
-            templates = (law, T, npt, arch == "vulkan")
+            # the turning kernel's GPU shape (gpu_rotation.py) for a turning batch; its friction law is stick-slip
+            kernel, templates = (("_advance_block_rot", (T, npt, arch == "vulkan")) if self._rot else
+                                 ("_advance_block", (law, T, npt, arch == "vulkan")))
+            launch = getattr(self, kernel)
             fold = int(self._fold)
             try:
-                self._compiled("_advance_block", templates, 4, lambda: self._advance_block(
+                self._compiled(kernel, templates, COMPILE_BODIES if self._rot else 4, lambda: launch(
                     k0, 0, k0 // every, B, N, S, tau, every, fold, *templates))
-                self._advance_block(k0, nsteps, k0 // every, B, N, S, tau, every, fold, *templates)
+                launch(k0, nsteps, k0 // every, B, N, S, tau, every, fold, *templates)
             except RuntimeError as exc:  # compile or launch failure (e.g. too many registers for the block)
                 raise backend.BackendError(
                     f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block "
@@ -294,8 +291,8 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
         for a, n, mode, move in self._segments(k0, nsteps):
             if move is not None:
                 self._move_sets(G, N, move)
-            if self._rot:  # the axial-torsional kernel (rotation.py): every arch, the general body
-                rt = (mode, arch == "vulkan", arch in GPU_ARCHS)
+            if self._rot:  # the axial-torsional kernel (rotation.py)
+                rt = (mode,)
                 self._compiled("_advance_rot", rt, COMPILE_BODIES, lambda a=a, rt=rt: self._advance_rot(
                     a, 0, k0 // every, G, N, S, tau, every, fold, *rt))
                 self._advance_rot(a, n, k0 // every, G, N, S, tau, every, fold, *rt)
@@ -318,10 +315,8 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, StepWork):
 
     def chunks(self, k0: int, n_steps: int):
         """(first step, steps) of the launches advancing the loaded batch from step k0 by n_steps: each holds
-        at most SAMPLES_PER_CHUNK output samples (the series fields hold no more); a turning batch on a GPU arch
-        at most GPU_ROTATION_SAMPLES."""
-        per = GPU_ROTATION_SAMPLES if self._rot and self.arch in GPU_ARCHS else SAMPLES_PER_CHUNK
-        chunk = per * self._every
+        at most SAMPLES_PER_CHUNK output samples (the series fields hold no more)."""
+        chunk = SAMPLES_PER_CHUNK * self._every
         for k in range(k0, k0 + n_steps, chunk):
             yield k, min(chunk, k0 + n_steps - k)
 
@@ -443,21 +438,9 @@ def engine_for(B: int, N: int, S: int, runtime: backend.Runtime | None = None) -
     return eng
 
 
-def solo_groups(batch: Batch, arch: str) -> bool:
-    """Whether `batch` runs one instance per group of LANES (its lanes copies of it): a turning batch on a GPU arch.
-    There the turning kernel's groups of different instances gave wrong results on Vulkan (lavapipe, Taichi 1.7.4;
-    groups of one instance and every group on the CPU are bit for bit the reference; cause not found)."""
-    return batch.rot is not None and arch in GPU_ARCHS
-
-
-def batch_slots(batch: Batch, runtime: backend.Runtime | None = None) -> int:
-    """Instance slots the engine needs for `batch` alone on the runtime's arch (LANES per instance in solo groups)."""
-    return batch.n_instances * (LANES if solo_groups(batch, (runtime or backend.RUNTIME).require().arch) else 1)
-
-
 def run_batch(batch: Batch, progress=None, runtime: backend.Runtime | None = None) -> RawOutputs:
     """Run `batch` on the Taichi engine of the (initialised) runtime."""
-    return engine_for(batch_slots(batch, runtime), batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
+    return engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers, runtime).run(batch, progress)
 
 
 def launch_key(batch: Batch) -> tuple:

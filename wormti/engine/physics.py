@@ -248,17 +248,59 @@ def set_lane(m: ti.template(), idx, c: ti.template(), ln, x):
             m[idx][c, lc] = x
 
 
+def width(x) -> int:
+    """A Taichi value's lanes when its function is compiled: a vector's length (the CPU kernels), 0 for a scalar (the
+    GPU kernels' one node per thread), so the functions below serve both."""
+    try:
+        shape = x.get_shape()
+    except Exception:  # Taichi: "Getting shape of non-tensor type" (a scalar)
+        return 0
+    return shape[0] if shape else 0
+
+
 @ti.func
 def all_lanes(mask):
-    out = mask[0]
-    for ln in ti.static(range(1, LANES)):
-        out = out & mask[ln]
-    return out
+    if ti.static(width(mask) == 0):
+        return mask
+    else:
+        out = mask[0]
+        for ln in ti.static(range(1, width(mask))):
+            out = out & mask[ln]
+        return out
 
 
 @ti.func
 def any_lanes(mask):
-    out = mask[0]
-    for ln in ti.static(range(1, LANES)):
-        out = out | mask[ln]
-    return out
+    if ti.static(width(mask) == 0):
+        return mask
+    else:
+        out = mask[0]
+        for ln in ti.static(range(1, width(mask))):
+            out = out | mask[ln]
+        return out
+
+
+@ti.func
+def no_lanes(x):
+    """An integer mask of x's shape, every lane false (0)."""
+    if ti.static(width(x) == 0):
+        return 0
+    else:
+        return ti.Vector([0] * width(x))
+
+
+@ti.func
+def lanes_sin(x, poly_sin: ti.template()):
+    """sin of each lane of x (or of the scalar x): `sin_f64` where `poly_sin` (Vulkan), else Taichi's."""
+    if ti.static(width(x) == 0 and poly_sin):
+        return sin_f64(x)
+    elif ti.static(width(x) == 0):
+        return ti.sin(x)
+    else:
+        out = ti.Vector([0.0] * width(x))
+        for ln in ti.static(range(width(x))):
+            if ti.static(poly_sin):
+                out[ln] = sin_f64(x[ln])
+            else:
+                out[ln] = ti.sin(x[ln])
+        return out

@@ -2,9 +2,9 @@
 
 Compiled only for a batch with `Batch.rot` (rotation on, the static choice): the axial kernels and their variants
 are untouched by it. Laid out as the CPU kernel (groups of LANES instances, one SIMD lane each; the time and node
-loops serial inside a group) and runs on every arch (on a GPU one thread per group, one instance per group:
-`engine.solo_groups`; correct, not yet fast). Its torsional node slots live in their own field, allocated at the
-first turning batch, so an axial engine's memory and node stride are as before. Same arithmetic, in the same
+loops serial inside a group); a GPU arch runs its GPU shape, `gpu_rotation.py`, on the same fields. Its torsional
+node slots live in their own field, allocated at the first turning batch, so an axial engine's memory and node
+stride are as before. Same arithmetic, in the same
 order, as `reference_rotation.py` (bit for bit).
 
 Every node takes the general body (contact force from the tension, helical term, tool force); a node with no
@@ -50,7 +50,17 @@ from .layout import (
     STICK_FACTOR,
     to_lanes,
 )
-from .physics import all_lanes, any_lanes, contact, friction_stick_slip_ff, helical_force, sgn, sin_f64, vmax
+from .physics import (
+    all_lanes,
+    any_lanes,
+    contact,
+    friction_stick_slip_ff,
+    helical_force,
+    lanes_sin,
+    no_lanes,
+    sgn,
+    vmax,
+)
 from .step import phase_flags, wob_sums
 
 ti = taichi()
@@ -84,7 +94,7 @@ def slide_pair(pa, pt, ma, mt, ima, imt, f, pn, pn2):
     lo = ti.max(excess * ti.min(ima, imt), ROOT_FLOOR)
     hi = ti.max(excess * ti.max(ima, imt), ROOT_FLOOR)
     lam = vclip(excess * pn2 / (pa * pa * ma + pt * pt * mt), lo, hi)
-    done = ti.Vector([0] * LANES)
+    done = no_lanes(pa)
     for _ in range(PAIR_STEPS):
         aa, at = ma * lam + f, mt * lam + f
         inv = 1.0 / (aa * at)
@@ -109,7 +119,7 @@ def slide_one(p, m, f, c, x0):
     lo = ti.max(ap / (m + f / ac), (ap - f) / m)
     hi = ap / m
     x = vclip(x0 * sgn(p), lo, hi)
-    done = ti.Vector([0] * LANES)
+    done = no_lanes(p)
     for _ in range(ONE_STEPS):
         r = ti.sqrt(x * x + c * c)
         g = m * x + f * x / r - ap
@@ -165,13 +175,7 @@ def top_theta(t, top, omtop, amp, per, start, ramp_s, poly_sin: ti.template()):
     th_c = omtop * ti.select(dramp > 0.0, 0.5 * x * x * dramp, x - 0.5 * ramp_s)
     om_c = omtop * ramp
     k = 2.0 * np.pi / per
-    sn = ti.Vector([0.0] * LANES)
-    for ln in ti.static(range(LANES)):
-        if ti.static(poly_sin):
-            sn[ln] = sin_f64(k[ln] * x[ln])
-        else:
-            sn[ln] = ti.sin(k[ln] * x[ln])
-    th_r = amp * ramp * sn
+    th_r = amp * ramp * lanes_sin(k * x, poly_sin)
     th = ti.select(top == CONSTANT, th_c, ti.select(top == ROCKING, th_r, 0.0))
     om = ti.select(top == CONSTANT, om_c, 0.0)
     started = t >= start
@@ -465,14 +469,9 @@ class RotationKernel:
 
     @ti.kernel
     def _advance_rot(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, G: ti.i32, N: ti.i32, S: ti.i32, tau: ti.f64,
-                     every: ti.i32, fold: ti.i32, mode: ti.template(), poly_sin: ti.template(), gpu: ti.template()):
-        """Steps k0 .. k0 + nsteps - 1 of every group of a turning batch (one node count, top node 0). On the CPU one
-        group per task (block_dim 1, as the axial kernel); on a GPU the backend's block size (Vulkan devices refuse
-        the 131072 single-thread workgroups that block_dim 1 asks for over a run-time bound)."""
-        if ti.static(gpu):
-            for g in range(G):
-                self.rot_group(g, k0, nsteps, s_base, N, S, tau, every, fold, mode, poly_sin)
-        else:
-            ti.loop_config(block_dim=1)
-            for g in range(G):
-                self.rot_group(g, k0, nsteps, s_base, N, S, tau, every, fold, mode, poly_sin)
+                     every: ti.i32, fold: ti.i32, mode: ti.template()):
+        """Steps k0 .. k0 + nsteps - 1 of every group of a turning batch (one node count, top node 0) on the CPU: one
+        group per task (block_dim 1, as the axial kernel). A GPU arch runs `_advance_block_rot` (gpu_rotation.py)."""
+        ti.loop_config(block_dim=1)
+        for g in range(G):
+            self.rot_group(g, k0, nsteps, s_base, N, S, tau, every, fold, mode, False)

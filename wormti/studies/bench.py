@@ -73,10 +73,10 @@ def bench_batch(instances: int = 1024, nodes: int = 601, steps: int = 2000, rota
 
 def time_engine(batch: Batch, block_threads: int | None = None) -> float:
     """Seconds the Taichi engine takes for the batch's steps after a one-sample warm-up (compile excluded)."""
-    from ..engine.engine import batch_slots, engine_for
+    from ..engine.engine import engine_for
 
     ti = backend.taichi()
-    eng = engine_for(batch_slots(batch), batch.n_nodes, batch.n_shakers)
+    eng = engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers)
     shared = eng.block_threads
     eng.block_threads = block_threads  # the engine is shared with later runs: its own setting is restored
     try:

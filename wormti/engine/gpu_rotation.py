@@ -1,0 +1,341 @@
+"""The turning kernel's GPU shape (`GpuRotationKernel._advance_block_rot`, a part of `Engine`): one thread block per
+instance, as the axial GPU kernel (`gpu.py`), each node's rotation beside its displacement (engineering.md §18).
+
+The per-node physics is the CPU turning kernel's (`rotation.py`: the kinetic roots, the 2-D friction, the top's
+rotation), its lane functions on scalars; every node takes the general body (the CPU kernel's shortcuts are
+bit-identical to it). A thread holds its nodes' state, constants and accumulators in registers through a launch;
+neighbour displacements and rotations pass through block shared memory, double-buffered by step parity (one barrier
+per step, `gpu.py`'s argument). Thread 0 (node 0) holds the top drive's torque and the window's torque sums, the
+bit's thread the toolface reference and excursion and the last WOB (a motor's torque comes from it). A turning
+batch has one node count and top node 0.
+"""
+
+from .backend import taichi
+from .layout import (
+    H_AMP,
+    H_DELAY,
+    H_FL,
+    H_FU,
+    I_FREQ,
+    I_ROP,
+    I_U0,
+    I_WMAX,
+    I_WMIN,
+    I_WSUM,
+    I_WSUM2,
+    I_WSUML,
+    J_DIR,
+    J_KEV,
+    J_KMID,
+    J_KON,
+    J_SHAPE,
+    K_JL,
+    K_JU,
+    LANES,
+    STICK_FACTOR,
+)
+from .physics import (
+    accumulate,
+    contact,
+    friction_stick_slip_ff,
+    helical_force,
+    lane,
+    set_lane,
+    sgn,
+    shaker_force,
+    vmax,
+)
+from .rotation import (
+    CONSTANT,
+    MOTOR,
+    Q_AMP,
+    Q_BIT,
+    Q_MTOP,
+    Q_OMTOP,
+    Q_PER,
+    Q_RAMP,
+    Q_START,
+    Q_TFEXC,
+    Q_TFREF,
+    Q_TMAX,
+    Q_TOBM,
+    Q_TOP,
+    Q_TSUM,
+    Q_WOBP,
+    R_CTM,
+    R_GJH,
+    R_IMT,
+    R_INVDT,
+    R_IRC,
+    R_M0,
+    R_MA,
+    R_MT,
+    R_OM,
+    R_OM2,
+    R_OMAX,
+    R_PHI,
+    R_RC,
+    R_TW0,
+    ROTATING,
+    friction_pair,
+    slide_one,
+    stick_slip_1d,
+    top_theta,
+    vclip,
+)
+from .step import phase_flags, shaker_share, tension_extremes, window_sums, wob_sums
+
+ti = taichi()
+
+ROT_LOADED = (R_PHI, R_OM, R_GJH, R_M0, R_CTM, R_RC, R_IRC, R_MA, R_MT, R_IMT, R_TW0, R_OMAX, R_OM2)
+"""The torsional node slots a thread holds in registers, in `block_load_rot`'s order (then p - 1's GJ/h)."""
+ROT_SAVED = (R_PHI, R_OM, R_OMAX, R_OM2)
+"""Those it writes back: the rotation, its speed and the window's max |omega| and sum of omega^2."""
+
+
+@ti.func
+def loads(r, tn, rec, hthr, v_old, cm, ka, kp, lats, hc):
+    """`RotationKernel.axial_loads` on a thread's node: (q, N); the full contact force (exactly |lat| in straight
+    hole)."""
+    return r + cm * v_old, contact(tn, ka, kp, lats) + helical_force(tn, hc, rec <= hthr)
+
+
+@ti.func
+def interior_rot(w0, w_up, w_dn, phi0, ph_up, ph_dn, v_old, om_old, f, eah, eahl, r0, tn0, ka, kp, lats, hc, hthr, cm,
+                 invd, mus, mud, gjh, gjhl, m0, ctm, rc, irc, ma, mt, imt):
+    """`RotationKernel.rot_interior`'s general body -> (v, omega, tension record ds, axial friction, N)."""
+    d_left, d_right = eahl * (w0 - w_up), eah * (w_dn - w0)
+    t_left, t_right = gjhl * (phi0 - ph_up), gjh * (ph_dn - phi0)
+    ds = d_left + d_right
+    q, nf = loads(r0 + d_right - d_left + f, tn0 + 0.5 * ds, ds, hthr, v_old, cm, ka, kp, lats, hc)
+    qt = m0 + t_right - t_left + ctm * om_old
+    va, vt, fa, _ = friction_pair(q, qt * irc, ma, mt, imt, mud * nf, mus * nf * STICK_FACTOR, v_old, rc * om_old,
+                                  invd)
+    return va, vt * irc, ds, fa, nf
+
+
+@ti.func
+def top_rot(k, tau, w0, w_dn, phi0, ph_dn, v_old, om_old, f, eah, r0, tn0, ka, kp, lats, hc, hthr, cm, invd, mus, mud,
+            gjh, m0, ctm, rc, irc, ma, invdt, top, omt, amp, per, start, ramp, poly_sin: ti.template()):
+    """`RotationKernel.rot_top`: the top node, its rotation prescribed -> (v, omega, T, axial friction, N, the top
+    drive's torque)."""
+    d_right, t_right = eah * (w_dn - w0), gjh * (ph_dn - phi0)
+    tn = tn0 + d_right
+    q, nf = loads(r0 + d_right + f, tn, tn, hthr, v_old, cm, ka, kp, lats, hc)
+    qt = m0 + t_right + ctm * om_old
+    fk, fs = mud * nf, mus * nf * STICK_FACTOR
+    th0, _ = top_theta(k * tau, top, omt, amp, per, start, ramp, poly_sin)
+    th1, _ = top_theta((k + 1) * tau, top, omt, amp, per, start, ramp, poly_sin)
+    _, om_mid = top_theta((k + 0.5) * tau, top, omt, amp, per, start, ramp, poly_sin)
+    om_top = ti.select(top == CONSTANT, om_mid, (th1 - th0) / tau)
+    s0 = rc * om_top
+    v1, f1 = friction_stick_slip_ff(q, fk, fs, v_old, invd)
+    x = slide_one(q, ma, fk, s0, v_old)
+    turning = s0 != 0.0
+    ft = ti.select(turning, fk * s0 / ti.sqrt(x * x + s0 * s0), 0.0)
+    va, fa = ti.select(turning, x, v1), ti.select(turning, q - ma * x, f1)
+    return va, s0 * irc, tn, fa, nf, om_top / invdt - qt + rc * ft
+
+
+@ti.func
+def bit_rot(wb, w_up, phi0, ph_up, v_old, om_old, f, eahl, r0, tn0, ka, kp, lats, hc, hthr, cm, invd, mus, mud, gjhl,
+            m0, ctm, rc, irc, ma, mt, imt, bitc, tobm, wobp, bottom, tau, dirichlet):
+    """`RotationKernel.rot_bit`: the bit against the hole bottom -> (v, omega, T, axial friction, N, WOB)."""
+    d_left, t_left = eahl * (wb - w_up), gjhl * (phi0 - ph_up)
+    tn = tn0 + d_left
+    q, nf = loads(r0 - d_left + f, tn, tn, hthr, v_old, cm, ka, kp, lats, hc)
+    tb = tobm * ti.max(wobp, 0.0)  # no bit torque from a pull (Dirichlet)
+    qt = m0 - t_left - ti.select(bitc == MOTOR, tb, 0.0) + ctm * om_old
+    ptb, fb, fsb, vt_old = qt * irc, mud * nf, mus * nf * STICK_FACTOR, rc * om_old
+    va_f, vt_f, fa_f, _ = friction_pair(q, ptb, ma, mt, imt, fb, fsb, v_old, vt_old, invd)
+    vc = (bottom - wb) / tau
+    fbit = ti.select(bitc == ROTATING, tb * irc, 0.0)
+    s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mt)
+    hold = mus * nf  # the wall's static disk, the bit's turning first (reference_rotation.bit_on_bottom)
+    ftw = ti.min(ti.max(ti.abs(ptb) - fbit, 0.0), hold)
+    cap = ti.sqrt(ti.max(hold * hold - ftw * ftw, 0.0))
+    fa_still = ti.select(s_still == 0.0, vclip(q, -cap, cap), 0.0)
+    held = ti.abs(ptb) <= fbit
+    s_mov = ti.select(held, 0.0, slide_one(ptb - fbit * sgn(ptb), mt, fb, vc, vt_old))
+    fa_mov = ti.select(s_mov == 0.0, fb * sgn(vc), fb * vc / ti.sqrt(vc * vc + s_mov * s_mov))
+    s = ti.select(vc == 0.0, s_still, s_mov)
+    fc = ti.select(vc == 0.0, fa_still, fa_mov)
+    wob_c = q - fc - vc / invd
+    contact_on = (dirichlet == 1) | (wb + tau * va_f > bottom)
+    wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
+    return (ti.select(contact_on, vc, va_f), ti.select(contact_on, s, vt_f) * irc, tn, ti.select(contact_on, fc, fa_f),
+            nf, wob)
+
+
+class GpuRotationKernel:
+    """The turning kernel's GPU shape; mixed into `Engine` (its axial fields, `GpuKernel.block_load` / `block_save`
+    and `RotationKernel`'s torsional fields)."""
+
+    @ti.func
+    def block_load_rot(self, g, ln, n, t, T: ti.template(), NPT: ti.template()):
+        """Thread t's nodes' torsional slots (ROT_LOADED, one NPT-vector each, in its order), then the upper
+        neighbours' GJ/h."""
+        zero = ti.Vector([0.0] * NPT)
+        phi, om, gjh, m0, ctm, rc, irc, ma, mt, imt, tw0, omx, om2, gjhl = (zero, zero, zero, zero, zero, zero, zero,
+                                                                           zero, zero, zero, zero, zero, zero, zero)
+        for j in ti.static(range(NPT)):
+            p = ti.min(t + j * T, n - 1)
+            q = ti.Vector([g, p])
+            for x, c in ti.static(zip((phi, om, gjh, m0, ctm, rc, irc, ma, mt, imt, tw0, omx, om2), ROT_LOADED)):
+                x[j] = lane(self.rt, q, c, ln)
+            gjhl[j] = lane(self.rt, ti.Vector([g, ti.max(p - 1, 0)]), R_GJH, ln)
+        return phi, om, gjh, m0, ctm, rc, irc, ma, mt, imt, tw0, omx, om2, gjhl
+
+    @ti.kernel
+    def _advance_block_rot(self, k0: ti.i32, nsteps: ti.i32, s_base: ti.i32, B: ti.i32, N: ti.i32, S: ti.i32,
+                           tau: ti.f64, every: ti.i32, fold: ti.i32, T: ti.template(), NPT: ti.template(),
+                           poly_sin: ti.template()):
+        """GPU shape of `_advance_rot`: instance i is thread block i, its T threads own nodes t, t + T, ... (NPT
+        each), as `_advance_block`."""
+        M = ti.static(T * NPT)
+        SC = ti.static(self.cap_s)
+        ti.loop_config(block_dim=T)
+        for i, t in ti.ndrange(B, T):
+            wsh = ti.simt.block.SharedArray((2 * M,), ti.f64)
+            psh = ti.simt.block.SharedArray((2 * M,), ti.f64)
+            fsh = ti.simt.block.SharedArray((2 * SC,), ti.f64)
+            s_fu = ti.simt.block.SharedArray((SC,), ti.f64)
+            s_fl = ti.simt.block.SharedArray((SC,), ti.f64)
+            s_ju = ti.simt.block.SharedArray((SC,), ti.i32)
+            s_jl = ti.simt.block.SharedArray((SC,), ti.i32)
+            s_on = ti.simt.block.SharedArray((SC,), ti.i32)
+            cnt = ti.simt.block.SharedArray((1,), ti.i32)
+            g = i // LANES
+            ln = i % LANES
+            n = N
+            rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
+            kon, kev = lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln)
+            dirichlet, shape = lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln)
+            wsum, wsum2 = lane(self.ins, g, I_WSUM, ln), lane(self.ins, g, I_WSUM2, ln)
+            wmin, wmax = lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln)
+            wsuml, kmid = lane(self.ins, g, I_WSUML, ln), lane(self.insi, g, J_KMID, ln)
+            top, bitc = lane(self.rins, g, Q_TOP, ln), lane(self.rins, g, Q_BIT, ln)
+            omt, amp = lane(self.rins, g, Q_OMTOP, ln), lane(self.rins, g, Q_AMP, ln)
+            per, start = lane(self.rins, g, Q_PER, ln), lane(self.rins, g, Q_START, ln)
+            ramp = lane(self.rins, g, Q_RAMP, ln)
+            tobm, invdt = lane(self.rins, g, Q_TOBM, ln), lane(self.rt, ti.Vector([g, 0]), R_INVDT, ln)
+            wobp, mtop = lane(self.rins, g, Q_WOBP, ln), lane(self.rins, g, Q_MTOP, ln)
+            tsum, tmax = lane(self.rins, g, Q_TSUM, ln), lane(self.rins, g, Q_TMAX, ln)
+            tfref, tfexc = lane(self.rins, g, Q_TFREF, ln), lane(self.rins, g, Q_TFEXC, ln)
+            amp_s, delay = 0.0, 0.0
+            if t < S:
+                gs = ti.Vector([g, t])
+                amp_s, delay = lane(self.sh, gs, H_AMP, ln), lane(self.sh, gs, H_DELAY, ln)
+                s_fu[t], s_fl[t] = lane(self.sh, gs, H_FU, ln), lane(self.sh, gs, H_FL, ln)
+                s_ju[t], s_jl[t] = lane(self.shi, gs, K_JU, ln), lane(self.shi, gs, K_JL, ln)
+                s_on[t] = ti.select(amp_s != 0.0, 1, 0)
+            if t == 0:
+                cnt[0] = 0
+            ti.simt.block.sync()
+            (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
+             hcnt, vme, v2e, ame, a2e, eahl, mus, mud) = self.block_load(g, ln, 0, n, t, T, NPT)
+            (phi, om, gjh, m0, ctm, rc, irc, ma, mt, imt, tw0, omx, om2,
+             gjhl) = self.block_load_rot(g, ln, n, t, T, NPT)
+            tool = ti.Vector([0] * NPT)
+            for j in ti.static(range(NPT)):
+                p = ti.min(t + j * T, n - 1)
+                for s in range(S):
+                    if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
+                        tool[j] = 1
+            wob, v_top = 0.0, 0.0
+            for kk in range(nsteps):
+                k = k0 + kk
+                buf = kk % 2
+                _, ev, ton = phase_flags(k, kon, kev, fold)
+                if t < S:
+                    fsh[buf * SC + t] = shaker_force(amp_s, k * tau - delay, shape, freq, poly_sin)
+                for j in ti.static(range(NPT)):
+                    wsh[buf * M + t + j * T] = w[j]
+                    psh[buf * M + t + j * T] = phi[j]
+                ti.simt.block.sync()
+                for j in ti.static(range(NPT)):
+                    p = t + j * T
+                    if p < n:
+                        f = 0.0
+                        if tool[j]:  # node p's share of the shaker forces, in the CPU kernel's order
+                            for col, upper, off in ti.static(((0, True, 0), (0, True, 1), (1, False, 0),
+                                                              (1, False, 1))):
+                                for s in range(S):
+                                    js = s_ju[s] if ti.static(col == 0) else s_jl[s]
+                                    if js + off == p:
+                                        f = f + shaker_share(fsh[buf * SC + s], s_fu[s] if ti.static(upper)
+                                                             else s_fl[s], upper, off == 1)
+                        w0, v_old, phi0, om_old = w[j], v[j], phi[j], om[j]
+                        up, dn = buf * M + ti.max(p - 1, 0), buf * M + ti.min(p + 1, n - 1)
+                        v_new, om_new, rec, ff, nf = v_old, om_old, 0.0, 0.0, 0.0
+                        if p == 0:
+                            v_new, om_new, rec, ff, nf, mtop = top_rot(
+                                k, tau, w0, wsh[dn], phi0, psh[dn], v_old, om_old, f, eah[j], r0[j], tn0[j], ka[j],
+                                kp[j], lats[j], hc[j], hthr[j], cm[j], invd[j], mus[j], mud[j], gjh[j], m0[j], ctm[j],
+                                rc[j], irc[j], ma[j], invdt, top, omt, amp, per, start, ramp, poly_sin)
+                            v_top = v_new
+                            tsum = tsum + ti.select(ev, mtop, 0.0)
+                            tmax = ti.select(ev, vmax(tmax, ti.abs(mtop)), tmax)
+                        elif p == n - 1:
+                            if k == kev:  # the toolface's reference: the bit's rotation as the window opens
+                                tfref = tw0[j] + phi0
+                            v_new, om_new, rec, ff, nf, wob = bit_rot(
+                                w0, wsh[up], phi0, psh[up], v_old, om_old, f, eahl[j], r0[j], tn0[j], ka[j], kp[j],
+                                lats[j], hc[j], hthr[j], cm[j], invd[j], mus[j], mud[j], gjhl[j], m0[j], ctm[j], rc[j],
+                                irc[j], ma[j], mt[j], imt[j], bitc, tobm, wobp, rop * ((k + 1) * tau), tau, dirichlet)
+                            wobp = wob
+                        else:
+                            v_new, om_new, rec, ff, nf = interior_rot(
+                                w0, wsh[up], wsh[dn], phi0, psh[up], psh[dn], v_old, om_old, f, eah[j], eahl[j], r0[j],
+                                tn0[j], ka[j], kp[j], lats[j], hc[j], hthr[j], cm[j], invd[j], mus[j], mud[j], gjh[j],
+                                gjhl[j], m0[j], ctm[j], rc[j], irc[j], ma[j], mt[j], imt[j])
+                        vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
+                                                                    ton, True)
+                        vme[j], v2e[j], ame[j], a2e[j] = accumulate(vme[j], v2e[j], ame[j], a2e[j], v_new, v_old,
+                                                                    ev, True)
+                        ffs[j], nfs[j], hcnt[j] = window_sums(ffs[j], nfs[j], hcnt[j], ff, nf, rec <= hthr[j], ev)
+                        tmx[j], tmn[j], temx[j], temn[j] = tension_extremes(tmx[j], tmn[j], temx[j], temn[j], rec,
+                                                                            ton, ev)
+                        omx[j] = ti.select(ev, vmax(omx[j], ti.abs(om_new)), omx[j])
+                        om2[j] = om2[j] + ti.select(ev, om_new * om_new, 0.0)
+                        v[j], w[j] = v_new, w0 + tau * v_new
+                        om[j], phi[j] = om_new, phi0 + tau * om_new
+                        if p == n - 1:
+                            tfexc = ti.select(ev, vmax(tfexc, ti.abs(tw0[j] + phi[j] - tfref)), tfexc)
+                wsum, wsum2, wmin, wmax, wsuml = wob_sums(wsum, wsum2, wmin, wmax, wsuml, wob, ev, k >= kmid, True)
+                if (k + 1) % every == 0:
+                    s = (k + 1) // every - s_base - 1
+                    stuck = 0
+                    for j in ti.static(range(NPT)):
+                        if t + j * T < n and v[j] == 0.0:
+                            stuck += 1
+                    ti.atomic_add(cnt[0], stuck)
+                    ti.simt.block.sync()
+                    if t == 0:
+                        self.stuck_fraction[i, s] = cnt[0] / n
+                        self.top_velocity_m_s[i, s] = v_top
+                        self.top_displacement_m[i, s] = u0 + w[0]
+                        self.rs_surface_torque_n_m[i, s] = mtop
+                        self.rs_top_rotation_rad[i, s] = tw0[0] + phi[0]
+                        self.rs_top_omega_rad_s[i, s] = om[0]
+                    for j in ti.static(range(NPT)):
+                        if t + j * T == n - 1:
+                            self.wob_n[i, s] = wob
+                            self.rs_bit_rotation_rad[i, s] = tw0[j] + phi[j]
+                            self.rs_bit_omega_rad_s[i, s] = om[j]
+                    ti.simt.block.sync()
+                    if t == 0:
+                        cnt[0] = 0
+            self.block_save(g, ln, 0, n, t, T, NPT, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt,
+                                                     vme, v2e, ame, a2e), (wsum, wsum2, wmin, wmax, wsuml))
+            for j in ti.static(range(NPT)):
+                p = t + j * T
+                if p < n:
+                    for c, x in ti.static(zip(ROT_SAVED, (phi, om, omx, om2))):
+                        set_lane(self.rt, ti.Vector([g, p]), c, ln, x[j])
+            if t == 0:
+                for c, x in ti.static(zip((Q_MTOP, Q_TSUM, Q_TMAX), (mtop, tsum, tmax))):
+                    set_lane(self.rins, g, c, ln, x)
+            if t == (n - 1) % T:
+                for c, x in ti.static(zip((Q_WOBP, Q_TFREF, Q_TFEXC), (wobp, tfref, tfexc))):
+                    set_lane(self.rins, g, c, ln, x)
