@@ -82,6 +82,68 @@ class GpuKernel:
                     set_lane(self.ins, g, c, ln, x)
 
     @ti.func
+    def block_shakers(self, g, ln, t0, t, S, s_fu: ti.template(), s_fl: ti.template(), s_ju: ti.template(),
+                      s_jl: ti.template(), s_on: ti.template(), cnt: ti.template()):
+        """Thread t < S takes shaker t of instance (g, ln) into shared memory (its nodes less the top node t0) ->
+        (its amplitude, delay); thread 0 clears the stuck count. The caller syncs."""
+        amp, delay = 0.0, 0.0
+        if t < S:
+            gs = ti.Vector([g, t])
+            amp, delay = lane(self.sh, gs, H_AMP, ln), lane(self.sh, gs, H_DELAY, ln)
+            s_fu[t], s_fl[t] = lane(self.sh, gs, H_FU, ln), lane(self.sh, gs, H_FL, ln)
+            s_ju[t], s_jl[t] = lane(self.shi, gs, K_JU, ln) - t0, lane(self.shi, gs, K_JL, ln) - t0
+            s_on[t] = ti.select(amp != 0.0, 1, 0)
+        if t == 0:
+            cnt[0] = 0
+        return amp, delay
+
+    @ti.func
+    def block_tools(self, n, t, S, T: ti.template(), NPT: ti.template(), s_ju: ti.template(), s_jl: ti.template(),
+                    s_on: ti.template()):
+        """Per node of thread t (an NPT-vector): 1 where a shaker that is on acts on it."""
+        tool = ti.Vector([0] * NPT)
+        for j in ti.static(range(NPT)):
+            p = ti.min(t + j * T, n - 1)
+            for s in range(S):
+                if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
+                    tool[j] = 1
+        return tool
+
+    @ti.func
+    def tool_force(self, p, S, fsh: ti.template(), at, s_fu: ti.template(), s_fl: ti.template(),
+                   s_ju: ti.template(), s_jl: ti.template()):
+        """Node p's share of the step's shaker forces (fsh[at + s]), in the CPU kernel's order."""
+        f = 0.0
+        for col, upper, off in ti.static(((0, True, 0), (0, True, 1), (1, False, 0), (1, False, 1))):
+            for s in range(S):
+                js = s_ju[s] if ti.static(col == 0) else s_jl[s]
+                if js + off == p:
+                    f = f + shaker_share(fsh[at + s], s_fu[s] if ti.static(upper) else s_fl[s], upper, off == 1)
+        return f
+
+    @ti.func
+    def block_samples(self, i, s, n, t, T: ti.template(), NPT: ti.template(), v, w0_top, u0, v_top, wob,
+                      cnt: ti.template()):
+        """Output sample s of instance i: the stuck fraction (counted over the block), the top's velocity and
+        displacement (thread 0, `w0_top` its node 0's) and the WOB (the bit's thread)."""
+        stuck = 0
+        for j in ti.static(range(NPT)):
+            if t + j * T < n and v[j] == 0.0:
+                stuck += 1
+        ti.atomic_add(cnt[0], stuck)
+        ti.simt.block.sync()
+        if t == 0:
+            self.stuck_fraction[i, s] = cnt[0] / n
+            self.top_velocity_m_s[i, s] = v_top
+            self.top_displacement_m[i, s] = u0 + w0_top
+        for j in ti.static(range(NPT)):
+            if t + j * T == n - 1:
+                self.wob_n[i, s] = wob
+        ti.simt.block.sync()
+        if t == 0:
+            cnt[0] = 0
+
+    @ti.func
     def gpu_node(self, p, n, f, tool, w0, w_up, w_down, v_old, invd, cm, r0, eah, eahl, tn0, ka, kp, lats, hthr, hc,
                  mus, mud, bottom, tau, dirichlet, law: ti.template()):
         """Node p of an instance of n nodes, its neighbours' displacements w_up (p - 1) and w_down (p + 1) ->
@@ -140,26 +202,12 @@ class GpuKernel:
             wsum, wsum2 = lane(self.ins, g, I_WSUM, ln), lane(self.ins, g, I_WSUM2, ln)
             wmin, wmax = lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln)
             wsuml, kmid = lane(self.ins, g, I_WSUML, ln), lane(self.insi, g, J_KMID, ln)
-            # load: thread t < S takes shaker t into shared memory
-            amp, delay = 0.0, 0.0
-            if t < S:
-                gs = ti.Vector([g, t])
-                amp, delay = lane(self.sh, gs, H_AMP, ln), lane(self.sh, gs, H_DELAY, ln)
-                s_fu[t], s_fl[t] = lane(self.sh, gs, H_FU, ln), lane(self.sh, gs, H_FL, ln)
-                s_ju[t], s_jl[t] = lane(self.shi, gs, K_JU, ln) - t0, lane(self.shi, gs, K_JL, ln) - t0
-                s_on[t] = ti.select(amp != 0.0, 1, 0)
-            if t == 0:
-                cnt[0] = 0
+            amp, delay = self.block_shakers(g, ln, t0, t, S, s_fu, s_fl, s_ju, s_jl, s_on, cnt)
             ti.simt.block.sync()
             # load: every thread its nodes' slots into registers (threads past the bit mirror it, never store)
             (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
              hcnt, vme, v2e, ame, a2e, eahl, mus, mud) = self.block_load(g, ln, t0, n, t, T, NPT)
-            tool = ti.Vector([0] * NPT)
-            for j in ti.static(range(NPT)):
-                p = ti.min(t + j * T, n - 1)
-                for s in range(S):
-                    if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
-                        tool[j] = 1
+            tool = self.block_tools(n, t, S, T, NPT, s_ju, s_jl, s_on)
             wob, v_top = 0.0, 0.0
             for kk in range(nsteps):
                 # step
@@ -175,14 +223,8 @@ class GpuKernel:
                     p = t + j * T
                     if p < n:
                         f = 0.0
-                        if tool[j]:  # node p's share of the shaker forces, in the CPU kernel's order
-                            for col, upper, off in ti.static(((0, True, 0), (0, True, 1), (1, False, 0),
-                                                              (1, False, 1))):
-                                for s in range(S):
-                                    js = s_ju[s] if ti.static(col == 0) else s_jl[s]
-                                    if js + off == p:
-                                        f = f + shaker_share(fsh[buf * SC + s], s_fu[s] if ti.static(upper)
-                                                             else s_fl[s], upper, off == 1)
+                        if tool[j]:
+                            f = self.tool_force(p, S, fsh, buf * SC, s_fu, s_fl, s_ju, s_jl)
                         w0, v_old = w[j], v[j]
                         v_new, rec, ff, nf, wob_p = self.gpu_node(
                             p, n, f, tool[j], w0, wsh[buf * M + ti.max(p - 1, 0)], wsh[buf * M + ti.min(p + 1, n - 1)],
@@ -204,23 +246,7 @@ class GpuKernel:
                         w[j] = w0 + tau * v_new
                 wsum, wsum2, wmin, wmax, wsuml = wob_sums(wsum, wsum2, wmin, wmax, wsuml, wob, ev, k >= kmid, True)
                 if (k + 1) % every == 0:
-                    s = (k + 1) // every - s_base - 1
-                    stuck = 0
-                    for j in ti.static(range(NPT)):
-                        if t + j * T < n and v[j] == 0.0:
-                            stuck += 1
-                    ti.atomic_add(cnt[0], stuck)
-                    ti.simt.block.sync()
-                    if t == 0:
-                        self.stuck_fraction[i, s] = cnt[0] / n
-                        self.top_velocity_m_s[i, s] = v_top
-                        self.top_displacement_m[i, s] = u0 + w[0]
-                    for j in ti.static(range(NPT)):
-                        if t + j * T == n - 1:
-                            self.wob_n[i, s] = wob
-                    ti.simt.block.sync()
-                    if t == 0:
-                        cnt[0] = 0
+                    self.block_samples(i, (k + 1) // every - s_base - 1, n, t, T, NPT, v, w[0], u0, v_top, wob, cnt)
             # write back: the state and the accumulators, the window's WOB sums by the bit's thread
             self.block_save(g, ln, t0, n, t, T, NPT, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt,
                                                       vme, v2e, ame, a2e), (wsum, wsum2, wmin, wmax, wsuml))

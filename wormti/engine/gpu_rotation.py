@@ -12,10 +12,6 @@ batch has one node count and top node 0.
 
 from .backend import taichi
 from .layout import (
-    H_AMP,
-    H_DELAY,
-    H_FL,
-    H_FU,
     I_FREQ,
     I_ROP,
     I_U0,
@@ -29,24 +25,19 @@ from .layout import (
     J_KMID,
     J_KON,
     J_SHAPE,
-    K_JL,
-    K_JU,
     LANES,
     STICK_FACTOR,
 )
 from .physics import (
     accumulate,
     contact,
-    friction_stick_slip_ff,
     helical_force,
     lane,
     set_lane,
-    sgn,
     shaker_force,
     vmax,
 )
 from .rotation import (
-    CONSTANT,
     MOTOR,
     Q_AMP,
     Q_BIT,
@@ -76,14 +67,11 @@ from .rotation import (
     R_PHI,
     R_RC,
     R_TW0,
-    ROTATING,
+    bit_turn,
     friction_pair,
-    slide_one,
-    stick_slip_1d,
-    top_theta,
-    vclip,
+    top_turn,
 )
-from .step import phase_flags, shaker_share, tension_extremes, window_sums, wob_sums
+from .step import phase_flags, tension_extremes, window_sums, wob_sums
 
 ti = taichi()
 
@@ -122,19 +110,9 @@ def top_rot(k, tau, w0, w_dn, phi0, ph_dn, v_old, om_old, f, eah, r0, tn0, ka, k
     d_right, t_right = eah * (w_dn - w0), gjh * (ph_dn - phi0)
     tn = tn0 + d_right
     q, nf = loads(r0 + d_right + f, tn, tn, hthr, v_old, cm, ka, kp, lats, hc)
-    qt = m0 + t_right + ctm * om_old
-    fk, fs = mud * nf, mus * nf * STICK_FACTOR
-    th0, _ = top_theta(k * tau, top, omt, amp, per, start, ramp, poly_sin)
-    th1, _ = top_theta((k + 1) * tau, top, omt, amp, per, start, ramp, poly_sin)
-    _, om_mid = top_theta((k + 0.5) * tau, top, omt, amp, per, start, ramp, poly_sin)
-    om_top = ti.select(top == CONSTANT, om_mid, (th1 - th0) / tau)
-    s0 = rc * om_top
-    v1, f1 = friction_stick_slip_ff(q, fk, fs, v_old, invd)
-    x = slide_one(q, ma, fk, s0, v_old)
-    turning = s0 != 0.0
-    ft = ti.select(turning, fk * s0 / ti.sqrt(x * x + s0 * s0), 0.0)
-    va, fa = ti.select(turning, x, v1), ti.select(turning, q - ma * x, f1)
-    return va, s0 * irc, tn, fa, nf, om_top / invdt - qt + rc * ft
+    va, om_new, fa, mtop = top_turn(k, tau, q, nf, m0 + t_right + ctm * om_old, v_old, mus, mud, invd, rc, irc, ma,
+                                    invdt, top, omt, amp, per, start, ramp, poly_sin)
+    return va, om_new, tn, fa, nf, mtop
 
 
 @ti.func
@@ -146,25 +124,9 @@ def bit_rot(wb, w_up, phi0, ph_up, v_old, om_old, f, eahl, r0, tn0, ka, kp, lats
     q, nf = loads(r0 - d_left + f, tn, tn, hthr, v_old, cm, ka, kp, lats, hc)
     tb = tobm * ti.max(wobp, 0.0)  # no bit torque from a pull (Dirichlet)
     qt = m0 - t_left - ti.select(bitc == MOTOR, tb, 0.0) + ctm * om_old
-    ptb, fb, fsb, vt_old = qt * irc, mud * nf, mus * nf * STICK_FACTOR, rc * om_old
-    va_f, vt_f, fa_f, _ = friction_pair(q, ptb, ma, mt, imt, fb, fsb, v_old, vt_old, invd)
-    vc = (bottom - wb) / tau
-    fbit = ti.select(bitc == ROTATING, tb * irc, 0.0)
-    s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mt)
-    hold = mus * nf  # the wall's static disk, the bit's turning first (reference_rotation.bit_on_bottom)
-    ftw = ti.min(ti.max(ti.abs(ptb) - fbit, 0.0), hold)
-    cap = ti.sqrt(ti.max(hold * hold - ftw * ftw, 0.0))
-    fa_still = ti.select(s_still == 0.0, vclip(q, -cap, cap), 0.0)
-    held = ti.abs(ptb) <= fbit
-    s_mov = ti.select(held, 0.0, slide_one(ptb - fbit * sgn(ptb), mt, fb, vc, vt_old))
-    fa_mov = ti.select(s_mov == 0.0, fb * sgn(vc), fb * vc / ti.sqrt(vc * vc + s_mov * s_mov))
-    s = ti.select(vc == 0.0, s_still, s_mov)
-    fc = ti.select(vc == 0.0, fa_still, fa_mov)
-    wob_c = q - fc - vc / invd
-    contact_on = (dirichlet == 1) | (wb + tau * va_f > bottom)
-    wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
-    return (ti.select(contact_on, vc, va_f), ti.select(contact_on, s, vt_f) * irc, tn, ti.select(contact_on, fc, fa_f),
-            nf, wob)
+    v_new, om_new, fa, wob = bit_turn(q, nf, qt * irc, rc * om_old, wb, v_old, mus, mud, invd, ma, mt, imt, irc, bitc,
+                                      tb, bottom, tau, dirichlet)
+    return v_new, om_new, tn, fa, nf, wob
 
 
 class GpuRotationKernel:
@@ -222,26 +184,13 @@ class GpuRotationKernel:
             wobp, mtop = lane(self.rins, g, Q_WOBP, ln), lane(self.rins, g, Q_MTOP, ln)
             tsum, tmax = lane(self.rins, g, Q_TSUM, ln), lane(self.rins, g, Q_TMAX, ln)
             tfref, tfexc = lane(self.rins, g, Q_TFREF, ln), lane(self.rins, g, Q_TFEXC, ln)
-            amp_s, delay = 0.0, 0.0
-            if t < S:
-                gs = ti.Vector([g, t])
-                amp_s, delay = lane(self.sh, gs, H_AMP, ln), lane(self.sh, gs, H_DELAY, ln)
-                s_fu[t], s_fl[t] = lane(self.sh, gs, H_FU, ln), lane(self.sh, gs, H_FL, ln)
-                s_ju[t], s_jl[t] = lane(self.shi, gs, K_JU, ln), lane(self.shi, gs, K_JL, ln)
-                s_on[t] = ti.select(amp_s != 0.0, 1, 0)
-            if t == 0:
-                cnt[0] = 0
+            amp_s, delay = self.block_shakers(g, ln, 0, t, S, s_fu, s_fl, s_ju, s_jl, s_on, cnt)
             ti.simt.block.sync()
             (w, v, invd, cm, r0, eah, tn0, ka, kp, lats, hthr, hc, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs,
              hcnt, vme, v2e, ame, a2e, eahl, mus, mud) = self.block_load(g, ln, 0, n, t, T, NPT)
             (phi, om, gjh, m0, ctm, rc, irc, ma, mt, imt, tw0, omx, om2,
              gjhl) = self.block_load_rot(g, ln, n, t, T, NPT)
-            tool = ti.Vector([0] * NPT)
-            for j in ti.static(range(NPT)):
-                p = ti.min(t + j * T, n - 1)
-                for s in range(S):
-                    if s_on[s] == 1 and (p == s_ju[s] or p == s_ju[s] + 1 or p == s_jl[s] or p == s_jl[s] + 1):
-                        tool[j] = 1
+            tool = self.block_tools(n, t, S, T, NPT, s_ju, s_jl, s_on)
             wob, v_top = 0.0, 0.0
             for kk in range(nsteps):
                 k = k0 + kk
@@ -257,14 +206,8 @@ class GpuRotationKernel:
                     p = t + j * T
                     if p < n:
                         f = 0.0
-                        if tool[j]:  # node p's share of the shaker forces, in the CPU kernel's order
-                            for col, upper, off in ti.static(((0, True, 0), (0, True, 1), (1, False, 0),
-                                                              (1, False, 1))):
-                                for s in range(S):
-                                    js = s_ju[s] if ti.static(col == 0) else s_jl[s]
-                                    if js + off == p:
-                                        f = f + shaker_share(fsh[buf * SC + s], s_fu[s] if ti.static(upper)
-                                                             else s_fl[s], upper, off == 1)
+                        if tool[j]:
+                            f = self.tool_force(p, S, fsh, buf * SC, s_fu, s_fl, s_ju, s_jl)
                         w0, v_old, phi0, om_old = w[j], v[j], phi[j], om[j]
                         up, dn = buf * M + ti.max(p - 1, 0), buf * M + ti.min(p + 1, n - 1)
                         v_new, om_new, rec, ff, nf = v_old, om_old, 0.0, 0.0, 0.0
@@ -305,27 +248,15 @@ class GpuRotationKernel:
                 wsum, wsum2, wmin, wmax, wsuml = wob_sums(wsum, wsum2, wmin, wmax, wsuml, wob, ev, k >= kmid, True)
                 if (k + 1) % every == 0:
                     s = (k + 1) // every - s_base - 1
-                    stuck = 0
-                    for j in ti.static(range(NPT)):
-                        if t + j * T < n and v[j] == 0.0:
-                            stuck += 1
-                    ti.atomic_add(cnt[0], stuck)
-                    ti.simt.block.sync()
+                    self.block_samples(i, s, n, t, T, NPT, v, w[0], u0, v_top, wob, cnt)
                     if t == 0:
-                        self.stuck_fraction[i, s] = cnt[0] / n
-                        self.top_velocity_m_s[i, s] = v_top
-                        self.top_displacement_m[i, s] = u0 + w[0]
                         self.rs_surface_torque_n_m[i, s] = mtop
                         self.rs_top_rotation_rad[i, s] = tw0[0] + phi[0]
                         self.rs_top_omega_rad_s[i, s] = om[0]
                     for j in ti.static(range(NPT)):
                         if t + j * T == n - 1:
-                            self.wob_n[i, s] = wob
                             self.rs_bit_rotation_rad[i, s] = tw0[j] + phi[j]
                             self.rs_bit_omega_rad_s[i, s] = om[j]
-                    ti.simt.block.sync()
-                    if t == 0:
-                        cnt[0] = 0
             self.block_save(g, ln, 0, n, t, T, NPT, (w, v, vmx, v2s, amx, a2s, tmx, tmn, temx, temn, ffs, nfs, hcnt,
                                                      vme, v2e, ame, a2e), (wsum, wsum2, wmin, wmax, wsuml))
             for j in ti.static(range(NPT)):

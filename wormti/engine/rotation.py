@@ -182,6 +182,51 @@ def top_theta(t, top, omtop, amp, per, start, ramp_s, poly_sin: ti.template()):
     return ti.select(started, th, 0.0), ti.select(started, om, 0.0)
 
 
+@ti.func
+def top_turn(k, tau, q, nf, qt, v_old, mus, mud, invd, rc, irc, ma, invdt, top, omt, amp, per, start, ramp,
+             poly_sin: ti.template()):
+    """The top node of both turning kernels, its rotation prescribed (step k), from its axial force to stop it `q`,
+    contact force `nf` and torque to stop it `qt` -> (v, omega, axial friction, the top drive's torque)."""
+    fk, fs = mud * nf, mus * nf * STICK_FACTOR
+    th0, _ = top_theta(k * tau, top, omt, amp, per, start, ramp, poly_sin)
+    th1, _ = top_theta((k + 1) * tau, top, omt, amp, per, start, ramp, poly_sin)
+    _, om_mid = top_theta((k + 0.5) * tau, top, omt, amp, per, start, ramp, poly_sin)
+    om_top = ti.select(top == CONSTANT, om_mid, (th1 - th0) / tau)
+    s0 = rc * om_top
+    v1, f1 = friction_stick_slip_ff(q, fk, fs, v_old, invd)
+    x = slide_one(q, ma, fk, s0, v_old)
+    ft0 = fk * s0 / ti.sqrt(x * x + s0 * s0)
+    turning = s0 != 0.0
+    va, fa, ft = ti.select(turning, x, v1), ti.select(turning, q - ma * x, f1), ti.select(turning, ft0, 0.0)
+    return va, s0 * irc, fa, om_top / invdt - qt + rc * ft
+
+
+@ti.func
+def bit_turn(q, nf, ptb, vt_old, wb, v_old, mus, mud, invd, ma, mt, imt, irc, bitc, tb, bottom, tau, dirichlet):
+    """The bit of both turning kernels against the hole bottom at `bottom` (`reference_rotation.bit_on_bottom`),
+    from its `q`, `nf`, tangential force to stop it `ptb` and old wall speed `vt_old`; `tb` the bit's torque
+    -> (v, omega, axial friction, WOB)."""
+    fb, fsb = mud * nf, mus * nf * STICK_FACTOR
+    va_f, vt_f, fa_f, _ = friction_pair(q, ptb, ma, mt, imt, fb, fsb, v_old, vt_old, invd)
+    vc = (bottom - wb) / tau
+    fbit = ti.select(bitc == ROTATING, tb * irc, 0.0)
+    s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mt)
+    hold = mus * nf  # the wall's static disk, the bit's turning first (reference_rotation.bit_on_bottom)
+    ftw = ti.min(ti.max(ti.abs(ptb) - fbit, 0.0), hold)
+    cap = ti.sqrt(ti.max(hold * hold - ftw * ftw, 0.0))
+    fa_still = ti.select(s_still == 0.0, vclip(q, -cap, cap), 0.0)
+    held = ti.abs(ptb) <= fbit
+    s_mov = ti.select(held, 0.0, slide_one(ptb - fbit * sgn(ptb), mt, fb, vc, vt_old))
+    fa_mov = ti.select(s_mov == 0.0, fb * sgn(vc), fb * vc / ti.sqrt(vc * vc + s_mov * s_mov))
+    s = ti.select(vc == 0.0, s_still, s_mov)
+    fc = ti.select(vc == 0.0, fa_still, fa_mov)
+    wob_c = q - fc - vc / invd
+    contact_on = (dirichlet == 1) | (wb + tau * va_f > bottom)
+    wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
+    vt = ti.select(contact_on, s, vt_f)
+    return ti.select(contact_on, vc, va_f), vt * irc, ti.select(contact_on, fc, fa_f), wob
+
+
 class RotationKernel:
     """The axial-torsional kernel and its host side; mixed into `Engine`, whose axial fields and helpers it uses."""
 
@@ -292,13 +337,6 @@ class RotationKernel:
         return qt, qt * self.lr(g, p, R_IRC), f, fs, rc * self.lr(g, p, R_OM)
 
     @ti.func
-    def pair_node(self, g, p, q, nf, v_old, rtq):
-        """Both components free at node p: -> (v, r_c omega, axial friction, pt, mu_d N, mu_s N (1 + tol))."""
-        _, pt, f, fs, vt_old = self.torsion_loads(g, p, nf, rtq)
-        va, vt, fa = self.node_friction(g, p, q, pt, f, fs, v_old, vt_old)
-        return va, vt, fa, pt, f, fs
-
-    @ti.func
     def node_friction(self, g, p, q, pt, f, fs, v_old, vt_old):
         """`friction_pair` with node p's step masses -> (v, r_c omega, axial friction)."""
         va, vt, fa, _ = friction_pair(q, pt, self.lr(g, p, R_MA), self.lr(g, p, R_MT), self.lr(g, p, R_IMT), f, fs,
@@ -326,25 +364,13 @@ class RotationKernel:
         tn = self.ld(g, 0, N_TN0) + d_right
         q, nf, v_old = self.axial_loads(g, 0, self.ld(g, 0, N_R0) + d_right + self.ld(g, 0, N_F), tn, tn,
                                         self.ld(g, 0, N_HTHR))
-        qt, _, f, fs, _ = self.torsion_loads(g, 0, nf, self.lr(g, 0, R_M0) + t_right)
-        top, omt = self.lq(g, Q_TOP), self.lq(g, Q_OMTOP)
-        amp, per, start, ramp = self.lq(g, Q_AMP), self.lq(g, Q_PER), self.lq(g, Q_START), self.lq(g, Q_RAMP)
-        th0, _ = top_theta(k * tau, top, omt, amp, per, start, ramp, poly_sin)
-        th1, _ = top_theta((k + 1) * tau, top, omt, amp, per, start, ramp, poly_sin)
-        _, om_mid = top_theta((k + 0.5) * tau, top, omt, amp, per, start, ramp, poly_sin)
-        om_top = ti.select(top == CONSTANT, om_mid, (th1 - th0) / tau)
-        rc = self.lr(g, 0, R_RC)
-        s0 = rc * om_top
-        ma = self.lr(g, 0, R_MA)
-        v1, f1 = friction_stick_slip_ff(q, f, fs, v_old, self.ld(g, 0, N_INVD))
-        x = slide_one(q, ma, f, s0, v_old)
-        ft0 = f * s0 / ti.sqrt(x * x + s0 * s0)
-        turning = s0 != 0.0
-        va = ti.select(turning, x, v1)
-        fa = ti.select(turning, q - ma * x, f1)
-        ft = ti.select(turning, ft0, 0.0)
-        self.sq(g, Q_MTOP, om_top / self.lr(g, 0, R_INVDT) - qt + rc * ft)
-        om_new = s0 * self.lr(g, 0, R_IRC)
+        qt = self.lr(g, 0, R_M0) + t_right + self.lr(g, 0, R_CTM) * self.lr(g, 0, R_OM)
+        va, om_new, fa, mtop = top_turn(
+            k, tau, q, nf, qt, v_old, self.ld(g, 0, N_MUS), self.ld(g, 0, N_MUD), self.ld(g, 0, N_INVD),
+            self.lr(g, 0, R_RC), self.lr(g, 0, R_IRC), self.lr(g, 0, R_MA), self.lr(g, 0, R_INVDT), self.lq(g, Q_TOP),
+            self.lq(g, Q_OMTOP), self.lq(g, Q_AMP), self.lq(g, Q_PER), self.lq(g, Q_START), self.lq(g, Q_RAMP),
+            poly_sin)
+        self.sq(g, Q_MTOP, mtop)
         self.move_node(g, 0, w0, va, phi0, om_new, tau)
         self.record_omega(g, 0, om_new, ev)
         self.record(g, 0, va, v_old, tn, fa, nf, ton, ev, mode, True)
@@ -389,29 +415,11 @@ class RotationKernel:
         bitc = self.lq(g, Q_BIT)
         tb = self.lq(g, Q_TOBM) * ti.max(self.lq(g, Q_WOBP), 0.0)  # no bit torque from a pull (Dirichlet)
         rtq = self.lr(g, b, R_M0) - t_left - ti.select(bitc == MOTOR, tb, 0.0)
-        va_f, vt_f, fa_f, ptb, fb, fsb = self.pair_node(g, b, q, nf, v_old, rtq)
-        rc, mtb = self.lr(g, b, R_RC), self.lr(g, b, R_MT)
-        vt_old = rc * self.lr(g, b, R_OM)
-        vc = (bottom - wb) / tau
-        fbit = ti.select(bitc == ROTATING, tb * self.lr(g, b, R_IRC), 0.0)
-        mus_b = self.ld(g, b, N_MUS)
-        s_still = stick_slip_1d(ptb, fb + fbit, fsb + fbit, vt_old, mtb)
-        hold = mus_b * nf  # the wall's static disk, the bit's turning first (reference_rotation.bit_on_bottom)
-        ftw = ti.min(ti.max(ti.abs(ptb) - fbit, 0.0), hold)
-        cap = ti.sqrt(ti.max(hold * hold - ftw * ftw, 0.0))
-        fa_still = ti.select(s_still == 0.0, vclip(q, -cap, cap), 0.0)
-        held = ti.abs(ptb) <= fbit
-        s_mov = ti.select(held, 0.0, slide_one(ptb - fbit * sgn(ptb), mtb, fb, vc, vt_old))
-        fa_mov = ti.select(s_mov == 0.0, fb * sgn(vc), fb * vc / ti.sqrt(vc * vc + s_mov * s_mov))
-        s = ti.select(vc == 0.0, s_still, s_mov)
-        fc = ti.select(vc == 0.0, fa_still, fa_mov)
-        wob_c = q - fc - vc / self.ld(g, b, N_INVD)
-        contact_on = (dirichlet == 1) | (wb + tau * va_f > bottom)
-        v_new = ti.select(contact_on, vc, va_f)
-        wob = ti.select(contact_on, ti.select(dirichlet == 1, wob_c, ti.max(wob_c, 0.0)), 0.0)
-        fa = ti.select(contact_on, fc, fa_f)
-        vt = ti.select(contact_on, s, vt_f)
-        om_new = vt * self.lr(g, b, R_IRC)
+        _, ptb, _, _, vt_old = self.torsion_loads(g, b, nf, rtq)
+        v_new, om_new, fa, wob = bit_turn(
+            q, nf, ptb, vt_old, wb, v_old, self.ld(g, b, N_MUS), self.ld(g, b, N_MUD), self.ld(g, b, N_INVD),
+            self.lr(g, b, R_MA), self.lr(g, b, R_MT), self.lr(g, b, R_IMT), self.lr(g, b, R_IRC), bitc, tb, bottom,
+            tau, dirichlet)
         self.move_node(g, b, wb, v_new, phi0, om_new, tau)
         self.sq(g, Q_WOBP, wob)
         self.record_omega(g, b, om_new, ev)
