@@ -180,6 +180,15 @@ ROTATION_SCRIPT = textwrap.dedent("""
         if a.dtype.kind == "f":
             scale = np.max(np.abs(r[np.abs(r) < 1e299]), initial=0.0) or 1.0
             report["worst"][name] = float(np.max(np.where(np.abs(r) < 1e299, np.abs(a - r), 0.0)) / scale)
+    # three nodes per thread (32 threads for 81 nodes; the bit's node on thread 16), against the reference too
+    from wormti.engine.engine import engine_for
+    eng = engine_for(b.n_instances, b.n_nodes, b.n_shakers)
+    eng.block_threads = 32
+    npt3 = dict(run_raw(b, "taichi", arch).arrays())
+    eng.block_threads = None
+    report["worst_npt3"] = max(float(np.max(np.where(np.abs(ref[k]) < 1e299, np.abs(a - ref[k]), 0.0))
+                                     / (np.max(np.abs(ref[k][np.abs(ref[k]) < 1e299]), initial=0.0) or 1.0))
+                               for k, a in npt3.items() if a.dtype.kind == "f")
     # blocks are independent: a permuted batch permutes the outputs, an instance alone is itself in the batch
     perm = np.array([4, 0, 8, 2, 6, 1, 7, 3, 5])
     permuted = dict(run_raw(b.select(perm), "taichi", arch).arrays())
@@ -216,6 +225,7 @@ def test_rotation_kernel_on_a_gpu_arch_agrees_with_the_reference(arch, tmp_path)
     bad = {name: w for name, w in report["worst"].items() if not w < 1e-9}
     assert not bad, bad
     assert report["permutation_identical"] and report["alone_identical"]  # batch invariance, bit for bit
+    assert report["worst_npt3"] < 1e-9  # three nodes per thread, the same tolerance for the same reason
     # the window's counts exactly (a count one off would be 1e-3 of its scale)
     for name in ("helical_steps", "n_late", "n_on", "n_eval"):
         assert all(report["identical"][name]), name
