@@ -45,8 +45,7 @@ def main() -> None:
         else:
             be._current = be.BackendConfig("cpu", threads)
         batch = bench.bench_batch(n_inst, 601, steps, *([rotation] if rotation != "fixed" else []))
-        slots = em.batch_slots(batch) if hasattr(em, "batch_slots") else batch.n_instances
-        eng = em.engine_for(slots, batch.n_nodes, batch.n_shakers)
+        eng = em.engine_for(batch.n_instances, batch.n_nodes, batch.n_shakers)
         every = batch.output_every
         eng.load(batch)
         if hasattr(type(eng), "chunks"):

@@ -237,6 +237,9 @@ def test_store_starts_judge_the_tension_on_the_window(tmp_path, monkeypatch):
             "max_tension_string_eval_n": np.array([0.9, 0.5, 1.2]) * t_max}  # the third exceeds it in the window
     monkeypatch.setattr(results, "open_results", lambda path: SimpleNamespace(data=data))
     np.testing.assert_array_equal(starts_from_store("store.h5", prob), positions[:2])
+    # a format-1 store has no window tension (NaN as it opens): the whole run's then
+    data["max_tension_string_eval_n"] = np.full(3, np.nan)
+    np.testing.assert_array_equal(starts_from_store("store.h5", prob), positions[1:])
 
 
 def test_nearest_feasible_stays_within_the_bounds():

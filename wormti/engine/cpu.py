@@ -197,14 +197,13 @@ class CpuKernel:
                     self.st_ins(g, c, ti.Vector([x] * LANES))
 
     @ti.func
-    def tool_forces(self, g, t, S, poly_sin: ti.template()):
+    def tool_forces(self, g, t, S):
         """Nodal tool forces at time t, scattered in the reference's order (upper j, upper j+1, lower j,
-        lower j+1, each over the shakers); a shaker not yet reached adds an exact zero. `poly_sin`: the float64
-        sine of `physics.sin_f64` (Vulkan: the rotation kernel runs there too)."""
+        lower j+1, each over the shakers); a shaker not yet reached adds an exact zero."""
         for s in range(S):
             for ln in ti.static(range(LANES)):
                 self.frc[g, s][ln] = shaker_force(self.sh[g, s][H_AMP, ln], t - self.sh[g, s][H_DELAY, ln],
-                                                  self.insi[g][J_SHAPE, ln], self.ins[g][I_FREQ, ln], poly_sin)
+                                                  self.insi[g][J_SHAPE, ln], self.ins[g][I_FREQ, ln], False)
         for col, frac, upper, off in ti.static(((K_JU, H_FU, True, 0), (K_JU, H_FU, True, 1),
                                                 (K_JL, H_FL, False, 0), (K_JL, H_FL, False, 1))):
             for s in range(S):
@@ -477,7 +476,7 @@ class CpuKernel:
             for kk in range(nsteps):
                 k = k0 + kk
                 _, ev, ton = phase_flags(k, kon, kev, fold)
-                self.tool_forces(g, k * tau, S, False)
+                self.tool_forces(g, k * tau, S)
                 v_top, d_left = self.top_node(g, t0, tau, ton, ev, mode, law)
                 if ti.static(mixed_tops):
                     v_top = self.lane_tops(g, t0, v_top, tau, ton, ev, mode, law)

@@ -253,7 +253,7 @@ def width(x) -> int:
     GPU kernels' one node per thread), so the functions below serve both."""
     try:
         shape = x.get_shape()
-    except Exception:  # Taichi: "Getting shape of non-tensor type" (a scalar)
+    except ti.TaichiCompilationError:  # "Getting shape of non-tensor type": a scalar
         return 0
     return shape[0] if shape else 0
 

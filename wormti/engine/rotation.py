@@ -4,8 +4,7 @@ Compiled only for a batch with `Batch.rot` (rotation on, the static choice): the
 are untouched by it. Laid out as the CPU kernel (groups of LANES instances, one SIMD lane each; the time and node
 loops serial inside a group); a GPU arch runs its GPU shape, `gpu_rotation.py`, on the same fields. Its torsional
 node slots live in their own field, allocated at the first turning batch, so an axial engine's memory and node
-stride are as before. Same arithmetic, in the same
-order, as `reference_rotation.py` (bit for bit).
+stride are as before. Same arithmetic, in the same order, as `reference_rotation.py` (bit for bit).
 
 Every node takes the general body (contact force from the tension, helical term, tool force); a node with no
 tangential load and no rotation takes model.md §6's axial law itself, so a non-turning instance of a turning batch
@@ -166,7 +165,7 @@ def stick_slip_1d(p, kinetic, static, v_old, m):
 @ti.func
 def top_theta(t, top, omtop, amp, per, start, ramp_s, poly_sin: ti.template()):
     """`numerics.rotation.top_rotation`'s theta at time t and, for a constant top, its omega (rocking's is 0 here: the
-    kernel takes a rocking step's speed from the thetas at its ends) (lane vectors)."""
+    kernel takes a rocking step's speed from the thetas at its ends) (lane vectors, or scalars: the GPU shape)."""
     x = ti.max(t - start, 0.0)
     pos = ramp_s > 0.0
     rs = ti.select(pos, ramp_s, 1.0)
@@ -356,7 +355,7 @@ class RotationKernel:
         self.sr(g, p, R_PHI, phi0 + tau * om_new)
 
     @ti.func
-    def rot_top(self, g, k, tau, ton, ev, mode: ti.template(), poly_sin: ti.template()):
+    def rot_top(self, g, k, tau, ton, ev, mode: ti.template()):
         """The top node: its rotation prescribed -> (v, element 0's tension and torque increments)."""
         w0, phi0 = self.ld(g, 0, N_W), self.lr(g, 0, R_PHI)
         d_right = self.ld(g, 0, N_EAH) * (self.ld(g, 1, N_W) - w0)
@@ -368,8 +367,7 @@ class RotationKernel:
         va, om_new, fa, mtop = top_turn(
             k, tau, q, nf, qt, v_old, self.ld(g, 0, N_MUS), self.ld(g, 0, N_MUD), self.ld(g, 0, N_INVD),
             self.lr(g, 0, R_RC), self.lr(g, 0, R_IRC), self.lr(g, 0, R_MA), self.lr(g, 0, R_INVDT), self.lq(g, Q_TOP),
-            self.lq(g, Q_OMTOP), self.lq(g, Q_AMP), self.lq(g, Q_PER), self.lq(g, Q_START), self.lq(g, Q_RAMP),
-            poly_sin)
+            self.lq(g, Q_OMTOP), self.lq(g, Q_AMP), self.lq(g, Q_PER), self.lq(g, Q_START), self.lq(g, Q_RAMP), False)
         self.sq(g, Q_MTOP, mtop)
         self.move_node(g, 0, w0, va, phi0, om_new, tau)
         self.record_omega(g, 0, om_new, ev)
@@ -447,7 +445,7 @@ class RotationKernel:
             self.rs_bit_omega_rad_s[i, s] = self.rt[g, b][R_OM, ln]
 
     @ti.func
-    def rot_group(self, g, k0, nsteps, s_base, N, S, tau, every, fold, mode: ti.template(), poly_sin: ti.template()):
+    def rot_group(self, g, k0, nsteps, s_base, N, S, tau, every, fold, mode: ti.template()):
         """Steps k0 .. k0 + nsteps - 1 of group g."""
         kon, kev, kmid = self.ld_insi(g, J_KON), self.ld_insi(g, J_KEV), self.ld_insi(g, J_KMID)
         dirichlet, rop = self.ld_insi(g, J_DIR), self.ld_ins(g, I_ROP)
@@ -458,8 +456,8 @@ class RotationKernel:
             _, ev, ton = phase_flags(k, kon, kev, fold)
             self.sq(g, Q_TFREF, ti.select(k == kev, self.lr(g, N - 1, R_TW0) + self.lr(g, N - 1, R_PHI),
                                           self.lq(g, Q_TFREF)))
-            self.tool_forces(g, k * tau, S, poly_sin)
-            v_top, d_left, t_left = self.rot_top(g, k, tau, ton, ev, mode, poly_sin)
+            self.tool_forces(g, k * tau, S)
+            v_top, d_left, t_left = self.rot_top(g, k, tau, ton, ev, mode)
             w_c, phi_c = self.ld(g, 1, N_W), self.lr(g, 1, R_PHI)
             for p in range(1, N - 1):
                 d_left, t_left, w_c, phi_c = self.rot_interior(g, p, d_left, t_left, w_c, phi_c, tau, ton, ev, mode)
@@ -482,4 +480,4 @@ class RotationKernel:
         group per task (block_dim 1, as the axial kernel). A GPU arch runs `_advance_block_rot` (gpu_rotation.py)."""
         ti.loop_config(block_dim=1)
         for g in range(G):
-            self.rot_group(g, k0, nsteps, s_base, N, S, tau, every, fold, mode, False)
+            self.rot_group(g, k0, nsteps, s_base, N, S, tau, every, fold, mode)

@@ -100,8 +100,10 @@ def starts_from_store(path, prob: Problem, k: int = 2) -> np.ndarray:
     r = open_results(path)
     d = r.data
     ok = (d["is_baseline"] == 0) & (d["n_shakers"] == prob.n)
-    # the evaluator's tension is the window's (a sweep's start-up transient is not the search's), as every limit
-    tension = d["max_tension_string_eval_n"] if "max_tension_string_eval_n" in d else d["max_tension_string_n"]
+    # the evaluator's tension is the window's (a sweep's start-up transient is not the search's); a format-1 store
+    # has none (NaN): its whole run's
+    tension = np.where(np.isnan(d["max_tension_string_eval_n"]), d["max_tension_string_n"],
+                       d["max_tension_string_eval_n"])
     ok &= (tension <= prob.limits.max_tension_n)
     ok &= (d["max_tension_fluctuation_n"] <= prob.limits.max_fluctuation_n)
     for _, output, limit in prob.limits.nonlinear[2:]:  # the turning limits, where the store turned
