@@ -6,9 +6,10 @@
 # (with the device tool: carry [".whl"], timeout_s 590; about 5 minutes, each step has its own timeout and
 # writes its file as it ends, so what finished comes back even if the call is cut short).
 # Writes to $OUT (default ./gpu-check-out): check.log, tests.log, bench.json, bench-rotation.json,
-# bench-block-<T>.json.
+# bench-rotation-block-1024.json, bench-block-<T>.json.
 # A dry run on a CPU through lavapipe: NO_INSTALL=1 ARCH=vulkan BENCH="--instances 8 --nodes 101 --steps 50" \
-#   BLOCK_BENCH="--instances 8 --nodes 101 --steps 50" BLOCKS=64:128 bash scripts/gpu-check.sh
+#   ROT_BENCH="--instances 8 --nodes 101 --steps 50" BLOCK_BENCH="--instances 8 --nodes 101 --steps 50" \
+#   BLOCKS=64:128 bash scripts/gpu-check.sh
 set -uo pipefail
 ARCH=${ARCH:-cuda}
 BENCH=${BENCH:-}
@@ -49,6 +50,12 @@ timeout 300 wormti bench --arch "$ARCH" $BENCH --json > "$OUT/bench.json"; echo 
 date +%T; echo "== bench --rotation rocking ${ROT_BENCH:---instances 1024 --steps 500}"
 timeout 150 wormti bench --arch "$ARCH" --rotation rocking ${ROT_BENCH:---instances 1024 --steps 500} --reference-steps 5 \
     --json > "$OUT/bench-rotation.json"; echo "rc=$?"; cat "$OUT/bench-rotation.json"; echo
+# the same at one node per thread (864 threads for N = 841: fewer registers per thread than 448 x 2, whose turning
+# kernel holds ~44 per-node values per node and spills at the default cap of 128)
+date +%T; echo "== bench --rotation rocking, block threads 1024, registers 72"
+WORMTI_GPU_MAX_REGISTERS=72 timeout 120 wormti bench --arch "$ARCH" --rotation rocking \
+    ${ROT_BENCH:---instances 1024 --steps 500} --block-threads 1024 --reference-steps 5 --json \
+    > "$OUT/bench-rotation-block-1024.json"; echo "rc=$?"; cat "$OUT/bench-rotation-block-1024.json"; echo
 # other block shapes (N = 841: the default 512 cap runs 448 threads x 2 nodes): 224 x 4 at the default
 # register cap, and 864 x 1, which needs <= 72 registers per thread (more spilling) to launch
 for spec in ${BLOCKS:-256:128 1024:72}; do
