@@ -4,10 +4,10 @@ instance, as the axial GPU kernel (`gpu.py`), each node's rotation beside its di
 The per-node physics is the CPU turning kernel's (`rotation.py`: the kinetic roots, the 2-D friction, the top's
 rotation), its lane functions on scalars; every node takes the general body (the CPU kernel's shortcuts are
 bit-identical to it). A thread holds its nodes' state, constants and accumulators in registers through a launch;
-neighbour displacements and rotations pass through block shared memory, double-buffered by step parity (one barrier
-per step, `gpu.py`'s argument). Thread 0 (node 0) holds the top drive's torque and the window's torque sums, the
-bit's thread the toolface reference and excursion and the last WOB (a motor's torque comes from it). A turning
-batch has one node count and top node 0.
+neighbour displacements and rotations pass through block shared memory (one array), double-buffered by step parity
+(one barrier per step, `gpu.py`'s argument). Thread 0 (node 0) holds the top drive's torque and the window's torque
+sums, the bit's thread the toolface reference and excursion and the last WOB (a motor's torque comes from it). A
+turning batch has one node count and top node 0.
 """
 
 from .backend import taichi
@@ -158,8 +158,10 @@ class GpuRotationKernel:
         SC = ti.static(self.cap_s)
         ti.loop_config(block_dim=T)
         for i, t in ti.ndrange(B, T):
-            wsh = ti.simt.block.SharedArray((2 * M,), ti.f64)
-            psh = ti.simt.block.SharedArray((2 * M,), ti.f64)
+            # displacements [0, 2M) and rotations [2M, 4M) in one array: Taichi's CUDA backend makes a single array
+            # over 48 KiB dynamic shared memory (up to the device's limit), while two static ones must share 48 KiB
+            # (some 1500 nodes)
+            nsh = ti.simt.block.SharedArray((4 * M,), ti.f64)
             fsh = ti.simt.block.SharedArray((2 * SC,), ti.f64)
             s_fu = ti.simt.block.SharedArray((SC,), ti.f64)
             s_fl = ti.simt.block.SharedArray((SC,), ti.f64)
@@ -199,8 +201,8 @@ class GpuRotationKernel:
                 if t < S:
                     fsh[buf * SC + t] = shaker_force(amp_s, k * tau - delay, shape, freq, poly_sin)
                 for j in ti.static(range(NPT)):
-                    wsh[buf * M + t + j * T] = w[j]
-                    psh[buf * M + t + j * T] = phi[j]
+                    nsh[buf * M + t + j * T] = w[j]
+                    nsh[2 * M + buf * M + t + j * T] = phi[j]
                 ti.simt.block.sync()
                 for j in ti.static(range(NPT)):
                     p = t + j * T
@@ -210,10 +212,11 @@ class GpuRotationKernel:
                             f = self.tool_force(p, S, fsh, buf * SC, s_fu, s_fl, s_ju, s_jl)
                         w0, v_old, phi0, om_old = w[j], v[j], phi[j], om[j]
                         up, dn = buf * M + ti.max(p - 1, 0), buf * M + ti.min(p + 1, n - 1)
+                        w_up, w_dn, ph_up, ph_dn = nsh[up], nsh[dn], nsh[2 * M + up], nsh[2 * M + dn]
                         v_new, om_new, rec, ff, nf = v_old, om_old, 0.0, 0.0, 0.0
                         if p == 0:
                             v_new, om_new, rec, ff, nf, mtop = top_rot(
-                                k, tau, w0, wsh[dn], phi0, psh[dn], v_old, om_old, f, eah[j], r0[j], tn0[j], ka[j],
+                                k, tau, w0, w_dn, phi0, ph_dn, v_old, om_old, f, eah[j], r0[j], tn0[j], ka[j],
                                 kp[j], lats[j], hc[j], hthr[j], cm[j], invd[j], mus[j], mud[j], gjh[j], m0[j], ctm[j],
                                 rc[j], irc[j], ma[j], invdt, top, omt, amp, per, start, ramp, poly_sin)
                             v_top = v_new
@@ -223,13 +226,13 @@ class GpuRotationKernel:
                             if k == kev:  # the toolface's reference: the bit's rotation as the window opens
                                 tfref = tw0[j] + phi0
                             v_new, om_new, rec, ff, nf, wob = bit_rot(
-                                w0, wsh[up], phi0, psh[up], v_old, om_old, f, eahl[j], r0[j], tn0[j], ka[j], kp[j],
+                                w0, w_up, phi0, ph_up, v_old, om_old, f, eahl[j], r0[j], tn0[j], ka[j], kp[j],
                                 lats[j], hc[j], hthr[j], cm[j], invd[j], mus[j], mud[j], gjhl[j], m0[j], ctm[j], rc[j],
                                 irc[j], ma[j], mt[j], imt[j], bitc, tobm, wobp, rop * ((k + 1) * tau), tau, dirichlet)
                             wobp = wob
                         else:
                             v_new, om_new, rec, ff, nf = interior_rot(
-                                w0, wsh[up], wsh[dn], phi0, psh[up], psh[dn], v_old, om_old, f, eah[j], eahl[j], r0[j],
+                                w0, w_up, w_dn, phi0, ph_up, ph_dn, v_old, om_old, f, eah[j], eahl[j], r0[j],
                                 tn0[j], ka[j], kp[j], lats[j], hc[j], hthr[j], cm[j], invd[j], mus[j], mud[j], gjh[j],
                                 gjhl[j], m0[j], ctm[j], rc[j], irc[j], ma[j], mt[j], imt[j])
                         vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
