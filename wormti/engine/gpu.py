@@ -41,6 +41,18 @@ from .step import bit_update, phase_flags, shaker_share, tension_extremes, top_u
 
 ti = taichi()
 
+@ti.func
+def node_records(vmx, v2s, amx, a2s, vme, v2e, ame, a2e, ffs, nfs, hcnt, tmx, tmn, temx, temn, v_new, v_old, rec, ff,
+                 nf, hthr, ton, ev):
+    """A node's accumulators after a step, in `block_load`'s order (the CPU kernel's `record`, masked): the steps
+    before the window (`ton`) into the first set, the window's (`ev`) into the second (folded on the host)."""
+    vmx, v2s, amx, a2s = accumulate(vmx, v2s, amx, a2s, v_new, v_old, ton, True)
+    vme, v2e, ame, a2e = accumulate(vme, v2e, ame, a2e, v_new, v_old, ev, True)
+    ffs, nfs, hcnt = window_sums(ffs, nfs, hcnt, ff, nf, rec <= hthr, ev)
+    tmx, tmn, temx, temn = tension_extremes(tmx, tmn, temx, temn, rec, ton, ev)
+    return vmx, v2s, amx, a2s, vme, v2e, ame, a2e, ffs, nfs, hcnt, tmx, tmn, temx, temn
+
+
 class GpuKernel:
     """The GPU kernel; mixed into `Engine`, whose fields it uses."""
 
@@ -80,6 +92,16 @@ class GpuKernel:
             if p == n - 1:
                 for c, x in ti.static(zip((I_WSUM, I_WSUM2, I_WMIN, I_WMAX, I_WSUML), wob_sums)):
                     set_lane(self.ins, g, c, ln, x)
+
+    @ti.func
+    def block_instance(self, g, ln):
+        """Instance (g, ln)'s scalars a launch holds: (ROP, pulse frequency, top offset, k_on, k_eval, k_mid,
+        Dirichlet bit, pulse shape, and the window's WOB sum, sum of squares, min, max and late sum)."""
+        return (lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln),
+                lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln), lane(self.insi, g, J_KMID, ln),
+                lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln), lane(self.ins, g, I_WSUM, ln),
+                lane(self.ins, g, I_WSUM2, ln), lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln),
+                lane(self.ins, g, I_WSUML, ln))
 
     @ti.func
     def block_shakers(self, g, ln, t0, t, S, s_fu: ti.template(), s_fl: ti.template(), s_ju: ti.template(),
@@ -196,12 +218,8 @@ class GpuKernel:
             ln = i % LANES
             t0 = self.top_l[g, ln]  # the instance's top node: nodes below it are a shorter batch's inert padding
             n = N - t0  # its node count; p below is its own node index, t0 + p the engine's
-            rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
-            kon, kev = lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln)
-            dirichlet, shape = lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln)
-            wsum, wsum2 = lane(self.ins, g, I_WSUM, ln), lane(self.ins, g, I_WSUM2, ln)
-            wmin, wmax = lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln)
-            wsuml, kmid = lane(self.ins, g, I_WSUML, ln), lane(self.insi, g, J_KMID, ln)
+            (rop, freq, u0, kon, kev, kmid, dirichlet, shape, wsum, wsum2, wmin, wmax,
+             wsuml) = self.block_instance(g, ln)
             amp, delay = self.block_shakers(g, ln, t0, t, S, s_fu, s_fl, s_ju, s_jl, s_on, cnt)
             ti.simt.block.sync()
             # load: every thread its nodes' slots into registers (threads past the bit mirror it, never store)
@@ -234,14 +252,10 @@ class GpuKernel:
                             v_top = v_new
                         elif p == n - 1:
                             wob = wob_p
-                        # before the window into the first set, the window into the second (folded on the host)
-                        vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
-                                                                    ton, True)
-                        vme[j], v2e[j], ame[j], a2e[j] = accumulate(vme[j], v2e[j], ame[j], a2e[j], v_new, v_old,
-                                                                    ev, True)
-                        ffs[j], nfs[j], hcnt[j] = window_sums(ffs[j], nfs[j], hcnt[j], ff, nf, rec <= hthr[j], ev)
-                        tmx[j], tmn[j], temx[j], temn[j] = tension_extremes(tmx[j], tmn[j], temx[j], temn[j], rec,
-                                                                            ton, ev)
+                        (vmx[j], v2s[j], amx[j], a2s[j], vme[j], v2e[j], ame[j], a2e[j], ffs[j], nfs[j], hcnt[j],
+                         tmx[j], tmn[j], temx[j], temn[j]) = node_records(
+                            vmx[j], v2s[j], amx[j], a2s[j], vme[j], v2e[j], ame[j], a2e[j], ffs[j], nfs[j], hcnt[j],
+                            tmx[j], tmn[j], temx[j], temn[j], v_new, v_old, rec, ff, nf, hthr[j], ton, ev)
                         v[j] = v_new
                         w[j] = w0 + tau * v_new
                 wsum, wsum2, wmin, wmax, wsuml = wob_sums(wsum, wsum2, wmin, wmax, wsuml, wob, ev, k >= kmid, True)

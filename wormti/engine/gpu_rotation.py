@@ -11,25 +11,12 @@ turning batch has one node count and top node 0.
 """
 
 from .backend import taichi
+from .gpu import node_records
 from .layout import (
-    I_FREQ,
-    I_ROP,
-    I_U0,
-    I_WMAX,
-    I_WMIN,
-    I_WSUM,
-    I_WSUM2,
-    I_WSUML,
-    J_DIR,
-    J_KEV,
-    J_KMID,
-    J_KON,
-    J_SHAPE,
     LANES,
     STICK_FACTOR,
 )
 from .physics import (
-    accumulate,
     contact,
     helical_force,
     lane,
@@ -71,7 +58,7 @@ from .rotation import (
     friction_pair,
     top_turn,
 )
-from .step import phase_flags, tension_extremes, window_sums, wob_sums
+from .step import phase_flags, wob_sums
 
 ti = taichi()
 
@@ -172,12 +159,8 @@ class GpuRotationKernel:
             g = i // LANES
             ln = i % LANES
             n = N
-            rop, freq, u0 = lane(self.ins, g, I_ROP, ln), lane(self.ins, g, I_FREQ, ln), lane(self.ins, g, I_U0, ln)
-            kon, kev = lane(self.insi, g, J_KON, ln), lane(self.insi, g, J_KEV, ln)
-            dirichlet, shape = lane(self.insi, g, J_DIR, ln), lane(self.insi, g, J_SHAPE, ln)
-            wsum, wsum2 = lane(self.ins, g, I_WSUM, ln), lane(self.ins, g, I_WSUM2, ln)
-            wmin, wmax = lane(self.ins, g, I_WMIN, ln), lane(self.ins, g, I_WMAX, ln)
-            wsuml, kmid = lane(self.ins, g, I_WSUML, ln), lane(self.insi, g, J_KMID, ln)
+            (rop, freq, u0, kon, kev, kmid, dirichlet, shape, wsum, wsum2, wmin, wmax,
+             wsuml) = self.block_instance(g, ln)
             top, bitc = lane(self.rins, g, Q_TOP, ln), lane(self.rins, g, Q_BIT, ln)
             omt, amp = lane(self.rins, g, Q_OMTOP, ln), lane(self.rins, g, Q_AMP, ln)
             per, start = lane(self.rins, g, Q_PER, ln), lane(self.rins, g, Q_START, ln)
@@ -235,13 +218,10 @@ class GpuRotationKernel:
                                 w0, w_up, w_dn, phi0, ph_up, ph_dn, v_old, om_old, f, eah[j], eahl[j], r0[j],
                                 tn0[j], ka[j], kp[j], lats[j], hc[j], hthr[j], cm[j], invd[j], mus[j], mud[j], gjh[j],
                                 gjhl[j], m0[j], ctm[j], rc[j], irc[j], ma[j], mt[j], imt[j])
-                        vmx[j], v2s[j], amx[j], a2s[j] = accumulate(vmx[j], v2s[j], amx[j], a2s[j], v_new, v_old,
-                                                                    ton, True)
-                        vme[j], v2e[j], ame[j], a2e[j] = accumulate(vme[j], v2e[j], ame[j], a2e[j], v_new, v_old,
-                                                                    ev, True)
-                        ffs[j], nfs[j], hcnt[j] = window_sums(ffs[j], nfs[j], hcnt[j], ff, nf, rec <= hthr[j], ev)
-                        tmx[j], tmn[j], temx[j], temn[j] = tension_extremes(tmx[j], tmn[j], temx[j], temn[j], rec,
-                                                                            ton, ev)
+                        (vmx[j], v2s[j], amx[j], a2s[j], vme[j], v2e[j], ame[j], a2e[j], ffs[j], nfs[j], hcnt[j],
+                         tmx[j], tmn[j], temx[j], temn[j]) = node_records(
+                            vmx[j], v2s[j], amx[j], a2s[j], vme[j], v2e[j], ame[j], a2e[j], ffs[j], nfs[j], hcnt[j],
+                            tmx[j], tmn[j], temx[j], temn[j], v_new, v_old, rec, ff, nf, hthr[j], ton, ev)
                         omx[j] = ti.select(ev, vmax(omx[j], ti.abs(om_new)), omx[j])
                         om2[j] = om2[j] + ti.select(ev, om_new * om_new, 0.0)
                         v[j], w[j] = v_new, w0 + tau * v_new
