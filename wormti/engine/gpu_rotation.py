@@ -17,9 +17,9 @@ from .layout import (
     STICK_FACTOR,
 )
 from .physics import (
-    contact,
     helical_force,
     lane,
+    node_loads,
     set_lane,
     shaker_force,
     vmax,
@@ -69,20 +69,14 @@ ROT_SAVED = (R_PHI, R_OM, R_OMAX, R_OM2)
 
 
 @ti.func
-def loads(r, tn, rec, hthr, v_old, cm, ka, kp, lats, hc):
-    """`RotationKernel.axial_loads` on a thread's node: (q, N); the full contact force (exactly |lat| in straight
-    hole)."""
-    return r + cm * v_old, contact(tn, ka, kp, lats) + helical_force(tn, hc, rec <= hthr)
-
-
-@ti.func
 def interior_rot(w0, w_up, w_dn, phi0, ph_up, ph_dn, v_old, om_old, f, eah, eahl, r0, tn0, ka, kp, lats, hc, hthr, cm,
                  invd, mus, mud, gjh, gjhl, m0, ctm, rc, irc, ma, mt, imt):
     """`RotationKernel.rot_interior`'s general body -> (v, omega, tension record ds, axial friction, N)."""
     d_left, d_right = eahl * (w0 - w_up), eah * (w_dn - w0)
     t_left, t_right = gjhl * (phi0 - ph_up), gjh * (ph_dn - phi0)
     ds = d_left + d_right
-    q, nf = loads(r0 + d_right - d_left + f, tn0 + 0.5 * ds, ds, hthr, v_old, cm, ka, kp, lats, hc)
+    tn = tn0 + 0.5 * ds
+    q, nf = node_loads(r0 + d_right - d_left + f, v_old, cm, tn, ka, kp, lats, helical_force(tn, hc, ds <= hthr))
     qt = m0 + t_right - t_left + ctm * om_old
     va, vt, fa, _ = friction_pair(q, qt * irc, ma, mt, imt, mud * nf, mus * nf * STICK_FACTOR, v_old, rc * om_old,
                                   invd)
@@ -96,7 +90,7 @@ def top_rot(k, tau, w0, w_dn, phi0, ph_dn, v_old, om_old, f, eah, r0, tn0, ka, k
     drive's torque)."""
     d_right, t_right = eah * (w_dn - w0), gjh * (ph_dn - phi0)
     tn = tn0 + d_right
-    q, nf = loads(r0 + d_right + f, tn, tn, hthr, v_old, cm, ka, kp, lats, hc)
+    q, nf = node_loads(r0 + d_right + f, v_old, cm, tn, ka, kp, lats, helical_force(tn, hc, tn <= hthr))
     va, om_new, fa, mtop = top_turn(k, tau, q, nf, m0 + t_right + ctm * om_old, v_old, mus, mud, invd, rc, irc, ma,
                                     invdt, top, omt, amp, per, start, ramp, poly_sin)
     return va, om_new, tn, fa, nf, mtop
@@ -108,7 +102,7 @@ def bit_rot(wb, w_up, phi0, ph_up, v_old, om_old, f, eahl, r0, tn0, ka, kp, lats
     """`RotationKernel.rot_bit`: the bit against the hole bottom -> (v, omega, T, axial friction, N, WOB)."""
     d_left, t_left = eahl * (wb - w_up), gjhl * (phi0 - ph_up)
     tn = tn0 + d_left
-    q, nf = loads(r0 - d_left + f, tn, tn, hthr, v_old, cm, ka, kp, lats, hc)
+    q, nf = node_loads(r0 - d_left + f, v_old, cm, tn, ka, kp, lats, helical_force(tn, hc, tn <= hthr))
     tb = tobm * ti.max(wobp, 0.0)  # no bit torque from a pull (Dirichlet)
     qt = m0 - t_left - ti.select(bitc == MOTOR, tb, 0.0) + ctm * om_old
     v_new, om_new, fa, wob = bit_turn(q, nf, qt * irc, rc * om_old, wb, v_old, mus, mud, invd, ma, mt, imt, irc, bitc,

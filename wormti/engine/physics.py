@@ -117,11 +117,17 @@ def pulse(shape, phase):
 
 
 @ti.func
+def node_loads(r, v_old, cm, tn, ka, kp, lats, hel):
+    """A node's axial force to stop it and its full contact force, `hel` the helical part (`helical_force`):
+    (q, N); in straight hole N is exactly |lat| (the sqrt of an exact square)."""
+    return r + cm * v_old, contact(tn, ka, kp, lats) + hel
+
+
+@ti.func
 def node_velocity(r, v_old, cm, invd, tn, ka, kp, lats, hel, mus, mud, law: ti.template()):
     """Any node with its full contact force (the end nodes on the CPU, every node on the GPU), `hel` its helical
     part (`helical_force`): (q, N, v_new)."""
-    q = r + cm * v_old
-    nf = contact(tn, ka, kp, lats) + hel
+    q, nf = node_loads(r, v_old, cm, tn, ka, kp, lats, hel)
     return q, nf, friction_update(q, nf, mus, mud, v_old, invd, law)
 
 
