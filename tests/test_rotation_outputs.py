@@ -156,6 +156,9 @@ def test_the_wob_figure_has_the_torque_and_toolface_panels(runs):
                                mixed["surface_torque_n_m"][1] / (1e3 * FT_TO_M * LBF_TO_N))
     bit = data["bit_rotation_rel_rad[1]"]
     assert np.interp(mixed["eval_start_s"][1], mixed.time_s, bit) == pytest.approx(0.0, abs=1e-12)
+    # the top drive since t = 0: the rocking angle itself, +-180 deg about 0 (this case's amplitude)
+    np.testing.assert_array_equal(top_ax.get_lines()[0].get_ydata(), np.degrees(mixed["top_rotation_rad"][1]))
+    assert np.max(np.abs(top_ax.get_lines()[0].get_ydata())) <= 180.0 * (1 + 1e-9)
     assert "surface_torque_n_m[0]" not in data and "surface_torque_n_m[1]" in data
     close(fig)
     fig, data = wob_plot(still)

@@ -17,9 +17,10 @@ def wob_plot(res: Results, instances: Sequence[int] | None = None, title: str | 
              labels: Sequence[str] | None = None, units: str = "si"):
     """(Figure, data) of WOB (kN or klbf) against time (s), one line per instance; baselines dashed, the evaluation
     window shaded. Where some of the instances turn, two panels below: the surface torque (kN m or kft lbf) and the
-    toolface, the bit's rotation (deg) since the window start, with the top's (dotted) on its own right-hand axis.
-    `data`: time_s (S,) and wob_n[i] (S,) per instance, SI; for a turning instance also surface_torque_n_m[i] and
-    bit_rotation_rel_rad[i], top_rotation_rel_rad[i] (since the window start)."""
+    toolface, the bit's rotation (deg) since the window start, with the top drive's rotation since t = 0 (dotted: the
+    angle it is rocked to, +-A) on its own right-hand axis. `data`: time_s (S,) and wob_n[i] (S,) per instance, SI;
+    for a turning instance also surface_torque_n_m[i], bit_rotation_rel_rad[i] (since the window start) and
+    top_rotation_rad[i]."""
     plt = pyplot()
     fu, ff = display_unit("N", units)
     inst = instances_of(res, instances)
@@ -67,15 +68,15 @@ def _rotation_panels(res: Results, turning: Sequence[int], colours: dict, tax, f
         tax.plot(t, d["surface_torque_n_m"][i] * qf, ls=ls, lw=0.8, color=colours[i])
         t_eval = float(d["eval_start_s"][i])
         bit = d["bit_rotation_rad"][i] - np.interp(t_eval, t, d["bit_rotation_rad"][i])
-        top = d["top_rotation_rad"][i] - np.interp(t_eval, t, d["top_rotation_rad"][i])
+        top = d["top_rotation_rad"][i]  # since t = 0: the rocking angle the driller sets, +-A about 0
         fax.plot(t, bit * RAD_TO_DEG, ls=ls, lw=0.9, color=colours[i])
         top_ax.plot(t, top * RAD_TO_DEG, ls=":", lw=0.7, color=colours[i])
         data[f"surface_torque_n_m[{i}]"] = d["surface_torque_n_m"][i]
         data[f"bit_rotation_rel_rad[{i}]"] = bit
-        data[f"top_rotation_rel_rad[{i}]"] = top
+        data[f"top_rotation_rad[{i}]"] = top
     tax.set_ylabel(f"surface torque ({qu})")
     fax.set_ylabel("bit (toolface) since\nwindow start (deg)")
-    top_ax.set_ylabel("top drive (deg)")
+    top_ax.set_ylabel("top drive since t = 0 (deg)")
     fax.plot([], [], ls="-", color="0.3", label="bit (toolface), left axis")
     fax.plot([], [], ls=":", color="0.3", label="top drive, right axis")
     fax.legend(fontsize=8, loc="best")
