@@ -22,7 +22,8 @@ from .verify import verify
 @click.group(context_settings={"help_option_names": ["-h", "--help"]}, epilog=ARRANGEMENTS_EPILOG)
 @click.version_option(__version__, prog_name="wormti")
 def cli() -> None:
-    """wormti: friction-reduction vibration drilling, simulated in batches (Taichi engine).
+    """wormti: friction reduction in sliding drilling (vibration tools, top-drive rocking), simulated in batches
+    (Taichi engine).
 
     Start with `wormti run` (the built-in default case), then `wormti run CASE.toml`.
     """

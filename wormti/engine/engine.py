@@ -282,10 +282,12 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, GpuRotationKernel, StepWork):
                     k0, 0, k0 // every, B, N, S, tau, every, fold, *templates))
                 launch(k0, nsteps, k0 // every, B, N, S, tau, every, fold, *templates)
             except RuntimeError as exc:  # compile or launch failure (e.g. too many registers for the block)
+                kib = ((4 if self._rot else 2) * T * npt + 4 * self.cap_s) * 8 / 1024  # its f64 shared arrays
                 raise backend.BackendError(
-                    f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block "
-                    f"({str(exc).strip().splitlines()[0][:160]}); `wormti bench --block-threads` tries other "
-                    "block sizes") from exc
+                    f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block, {kib:.0f} KiB of "
+                    f"shared memory ({str(exc).strip().splitlines()[0][:160]}): too many registers per thread, "
+                    "try other block sizes (`wormti bench --block-threads`); too much shared memory, take fewer "
+                    "nodes (a larger numerics.node_spacing_m) or --arch cpu") from exc
             return
         G, fold = self._groups, int(self._fold)
         for a, n, mode, move in self._segments(k0, nsteps):
