@@ -23,7 +23,7 @@ from wormti.engine.reference import Reference
 from wormti.engine.reference_rotation import slide_one, slide_pair
 from wormti.model.casefile import load_case
 from wormti.model.well import Survey
-from wormti.numerics.batch import build_batch
+from wormti.numerics.batch import STICK_SLIP, build_batch
 from wormti.numerics.buckling import hole_diameter_per_node
 from wormti.numerics.loadcases import load_cases
 from wormti.numerics.outputs import RawOutputs, RawRotation, reduce_rotation
@@ -344,6 +344,21 @@ def test_slide_pair_solves_the_implicit_kinetic_friction(monkeypatch):
     # equal masses: the root is linear in lam, exact in one step: w = P (|P| - f) / (m |P|)
     w1 = rrot.slide_pair(pa, pt, ma, ma, 1 / ma, 1 / ma, f, pn, pn2)
     np.testing.assert_allclose(w1[0], pa * (pn - f) / (ma * pn), rtol=1e-14, atol=0)
+
+
+def test_a_node_without_contact_moves_freely():
+    """No contact force (the vertical hole): no friction, the step's own velocity w = P / m exactly in both
+    components whatever the old velocity (friction_pair takes it without the root; the root would leave round-off),
+    and a friction of round-off only (m (P / m) - P, a rounding or two of |P|)."""
+    ma, mt, _, pa, pt, rng = _root_inputs(500, 3)
+    zero = np.zeros_like(pa)
+    va_old, vt_old = rng.normal(0, 1, pa.size), rng.normal(0, 1, pa.size)
+    va, vt, fa, ft = rrot.friction_pair(pa, pt, ma, mt, 1 / mt, zero, zero, va_old, vt_old, 1 / ma, zero + 0.3,
+                                        zero + 0.25, zero, STICK_SLIP)
+    np.testing.assert_array_equal(va, pa * (1 / ma))
+    np.testing.assert_array_equal(vt, pt * (1 / mt))
+    assert np.all(np.abs(fa) <= 4 * np.finfo(float).eps * np.abs(pa))
+    assert np.all(np.abs(ft) <= 4 * np.finfo(float).eps * np.abs(pt))
 
 
 def test_slide_one_solves_the_prescribed_component_root():

@@ -135,7 +135,8 @@ def slide_one(p, m, f, c, x0):
 @ti.func
 def friction_pair(pa, pt, ma, mt, imt, f, fs, va_old, vt_old, invd):
     """`reference_rotation.friction_pair` -> (v, r_c omega, axial friction, tangential friction). The axial law and
-    the root are formed only where some lane takes them (the other lanes' values are not used)."""
+    the root are formed only where some lane takes them (the other lanes' values are not used); a lane without
+    friction takes the step's own velocity `P / m`."""
     one_d = (pt == 0.0) & (vt_old == 0.0)
     v1, f1 = pa, pa
     if any_lanes(one_d):
@@ -143,9 +144,10 @@ def friction_pair(pa, pt, ma, mt, imt, f, fs, va_old, vt_old, invd):
     pn2 = pa * pa + pt * pt
     pn = ti.sqrt(pn2)
     was = (va_old != 0.0) | (vt_old != 0.0)
-    ua, ut = pa * 0.0, pa * 0.0
-    if any_lanes(((pt != 0.0) | (vt_old != 0.0)) & ((was & (pn > f)) | (pn > fs))):  # some lane not one_d
-        ua, ut = slide_pair(pa, pt, ma, mt, invd, imt, f, pn, pn2)
+    ua, ut = pa * invd, pt * imt  # the lanes without friction (f = 0: no contact) move freely, no root
+    if any_lanes((f != 0.0) & ((pt != 0.0) | (vt_old != 0.0)) & ((was & (pn > f)) | (pn > fs))):
+        wa, wt = slide_pair(pa, pt, ma, mt, invd, imt, f, pn, pn2)  # some lane turning, in contact, sliding
+        ua, ut = ti.select(f == 0.0, ua, wa), ti.select(f == 0.0, ut, wt)
     keep = was & (pn > f) & (ua * va_old + ut * vt_old > 0.0)
     moving = keep | (pn > fs)
     va, vt = ti.select(moving, ua, 0.0), ti.select(moving, ut, 0.0)
