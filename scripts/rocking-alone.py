@@ -3,7 +3,7 @@ docs/rotation.md's "1080 degrees every 5 s on finer grids" and "The toolface ove
 
     python scripts/rocking-alone.py run CASE -o OUT.h5 --point 1080,5 --point 1080,10 [--set KEY=VALUE ...]
         [--threads 1]
-    python scripts/rocking-alone.py table OUT.h5 [--figure PNG]
+    python scripts/rocking-alone.py table OUT.h5 [--long] [--figure PNG]
 
 `run` simulates CASE without its tools (`tools_off`: a sweep's baseline) and the top rocking at each
 `--point AMPLITUDE_DEG,PERIOD_S`, all in one batch and without the tools-off baselines a `wormti run` or `wormti
@@ -13,8 +13,10 @@ start's WOB (the held top's, from the sliding start), the peak surface torque (`
 toolface excursion over the window (`toolface_excursion_deg`) and over the whole run from t = 0 (from
 `bit_rotation_rad`), the bit's mean angle over the window's first and last full rocking periods and its drift (the
 slope of a line fitted to the per-period means of the bit angle over the window, degrees per minute), how deep
-rocking reaches (10 % / 1 % of the top's window max |omega|), `steady` and `wob_drift_n`. --figure draws the bit's
-rotation over time (and its per-period mean) into PNG.
+rocking reaches (10 % / 1 % of the top's window max |omega|), `steady` and `wob_drift_n`. `--long`, for an hour's
+slide: per instance (any file, `wormti run`'s too: its agitators on or off) the largest period mean and when, the
+period means at 1800 s and at the end, the drift over 100-1200 / 1200-2400 / 2400-3600 s, and the largest swing of
+the bit within one period after 600 s. --figure draws the bit's rotation over time (and its per-period mean) into PNG.
 """
 
 from __future__ import annotations
@@ -86,6 +88,41 @@ def table(ds: xr.Dataset) -> None:
               f"| {'yes' if int(ds.steady[i]) == 1 else 'no'} ({float(ds.wob_drift_n[i]) / 1e3:.2f}) |")
 
 
+SEGMENTS_S = ((100.0, 1200.0), (1200.0, 2400.0), (2400.0, 3600.0))
+"""The long table's drift segments (s)."""
+SWING_AFTER_S = 600.0
+
+
+def long_table(ds: xr.Dataset) -> None:
+    """docs/rotation.md's "toolface over a long slide" columns, from each instance's `bit_rotation_rad`."""
+    print("| amplitude (deg) | period (s) | agitators | WOB / gain (kN) | peak torque (kN m) | excursion, window / run "
+          "(deg) | largest mean (deg, at) | mean at 1800 / end (deg) | drift " + " / ".join(
+              f"{a:.0f}-{b:.0f}" for a, b in SEGMENTS_S) + " s (deg/min) | swing within a period after "
+          f"{SWING_AFTER_S:.0f} s (deg) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    t = ds.time_s.values
+    for i in range(ds.sizes["instance"]):
+        wob, held = float(ds.wob_mean_n[i]), float(ds.wob_n.values[i][0])
+        b = np.degrees(ds.bit_rotation_rad.values[i])
+        per = float(ds.rocking_period_s[i])
+        mids, means = period_means(ds, i)
+        k = int(np.argmax(np.abs(means)))
+        at_1800 = means[np.flatnonzero(mids - per / 2 < 1800.0).max()]  # the period that holds 1800 s (or ends there)
+        drifts = []
+        for lo, hi in SEGMENTS_S:
+            m = (mids >= lo) & (mids < hi)
+            drifts.append(np.polyfit(mids[m] / 60.0, means[m], 1)[0] if m.sum() > 1 else float("nan"))
+        swing = max(np.ptp(b[(t >= m - per / 2) & (t < m + per / 2)]) for m in mids if m - per / 2 >= SWING_AFTER_S)
+        tools = "off" if int(ds.n_shakers[i]) == 0 or str(ds.arrangement.values[i]) == "none" else "on"
+        if int(ds.is_baseline[i]):
+            tools = "off (a baseline)"
+        print(f"| {float(ds.rocking_amplitude_deg[i]):g} | {per:g} | {tools} "
+              f"| {wob / 1e3:.1f} / {(wob - held) / 1e3:+.1f} | {float(ds.surface_torque_max_n_m[i]) / 1e3:.2f} "
+              f"| {float(ds.toolface_excursion_deg[i]):.3g} / {np.abs(b - b[0]).max():.3g} "
+              f"| {means[k]:+.3g} ({mids[k]:.0f} s) | {at_1800:+.2f} / {means[-1]:+.2f} "
+              f"| {' / '.join(f'{d:+.3f}' for d in drifts)} | under {swing:.3g} |")
+
+
 def figure(ds: xr.Dataset, path: str) -> None:
     import matplotlib
 
@@ -119,6 +156,7 @@ def main() -> None:
     r.add_argument("--threads", type=int, default=None)
     t = sub.add_parser("table")
     t.add_argument("store")
+    t.add_argument("--long", action="store_true", help="the long slide's columns (docs/rotation.md)")
     for p in (r, t):
         p.add_argument("--figure", default=None, help="draw the bit's rotation over time into this PNG")
     args = ap.parse_args()
@@ -127,7 +165,7 @@ def main() -> None:
         path = args.output
     else:
         path = args.store
-        table(xr.open_dataset(path, engine="h5netcdf"))
+        (long_table if args.long else table)(xr.open_dataset(path, engine="h5netcdf"))
     if args.figure:
         figure(xr.open_dataset(path, engine="h5netcdf"), args.figure)
 

@@ -292,7 +292,7 @@ def no_lanes(x):
     if ti.static(width(x) == 0):
         return 0
     else:
-        return ti.Vector([0] * width(x))
+        return ti.Vector([0] * ti.static(width(x)))
 
 
 @ti.func
@@ -303,7 +303,7 @@ def lanes_sin(x, poly_sin: ti.template()):
     elif ti.static(width(x) == 0):
         return ti.sin(x)
     else:
-        out = ti.Vector([0.0] * width(x))
+        out = ti.Vector([0.0] * ti.static(width(x)))
         for ln in ti.static(range(width(x))):
             if ti.static(poly_sin):
                 out[ln] = sin_f64(x[ln])
