@@ -112,9 +112,10 @@ ASSUMED_CPU_RATE = 2.0e8
 machine: docs/performance.md)."""
 
 
-ASSUMED_TURNING_COST = 13.0
-"""The cost of a turning node-update (engineering.md §18) in axial ones, for `dry_run_estimate`: 13-15x measured on
-the rocking sweeps (sweeps/rocking_*.toml, 5 m, 2-core AMD EPYC; `wormti bench --rotation rocking` gives 5-7x on its
+ASSUMED_TURNING_COST = 11.0
+"""The cost of a turning node-update (engineering.md §18) in axial ones, for `dry_run_estimate`: 9-12x measured on
+the rocking sweeps (sweeps/rocking_*.toml, 16 instances at 5 m, 2-core AMD EPYC, 2026-12-24: well_4200 133-137 s and
+the horizontal 125 s, against this estimate's 163 and 116 s; `wormti bench --rotation rocking` gives ~5x on its
 shorter, stuck-start batch: docs/performance.md)."""
 
 
