@@ -96,7 +96,7 @@ SWING_AFTER_S = 600.0
 def long_table(ds: xr.Dataset) -> None:
     """docs/rotation.md's "toolface over a long slide" columns, from each instance's `bit_rotation_rad`."""
     print("| amplitude (deg) | period (s) | agitators | WOB / gain (kN) | peak torque (kN m) | excursion, window / run "
-          "(deg) | largest mean (deg, at) | mean at 1800 / end (deg) | drift " + " / ".join(
+          "(deg) | largest mean (deg, at) | mean at 1800 s / in the last full period (deg) | drift " + " / ".join(
               f"{a:.0f}-{b:.0f}" for a, b in SEGMENTS_S) + " s (deg/min) | swing within a period after "
           f"{SWING_AFTER_S:.0f} s (deg) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -107,15 +107,17 @@ def long_table(ds: xr.Dataset) -> None:
         per = float(ds.rocking_period_s[i])
         mids, means = period_means(ds, i)
         k = int(np.argmax(np.abs(means)))
-        at_1800 = means[np.flatnonzero(mids - per / 2 < 1800.0).max()]  # the period that holds 1800 s (or ends there)
+        upto = np.flatnonzero(mids - per / 2 < 1800.0)  # the period that holds 1800 s (or ends there)
+        at_1800 = means[upto.max()] if t[-1] >= 1800.0 and upto.size else float("nan")
         drifts = []
         for lo, hi in SEGMENTS_S:
             m = (mids >= lo) & (mids < hi)
             drifts.append(np.polyfit(mids[m] / 60.0, means[m], 1)[0] if m.sum() > 1 else float("nan"))
-        swing = max(np.ptp(b[(t >= m - per / 2) & (t < m + per / 2)]) for m in mids if m - per / 2 >= SWING_AFTER_S)
+        swing = max((np.ptp(b[(t >= m - per / 2) & (t < m + per / 2)]) for m in mids if m - per / 2 >= SWING_AFTER_S),
+                    default=float("nan"))
         tools = "off" if int(ds.n_shakers[i]) == 0 or str(ds.arrangement.values[i]) == "none" else "on"
         if int(ds.is_baseline[i]):
-            tools = "off (a baseline)"
+            tools = "off (its baseline)"
         print(f"| {float(ds.rocking_amplitude_deg[i]):g} | {per:g} | {tools} "
               f"| {wob / 1e3:.1f} / {(wob - held) / 1e3:+.1f} | {float(ds.surface_torque_max_n_m[i]) / 1e3:.2f} "
               f"| {float(ds.toolface_excursion_deg[i]):.3g} / {np.abs(b - b[0]).max():.3g} "

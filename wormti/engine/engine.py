@@ -282,12 +282,14 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, GpuRotationKernel, StepWork):
                     k0, 0, k0 // every, B, N, S, tau, every, fold, *templates))
                 launch(k0, nsteps, k0 // every, B, N, S, tau, every, fold, *templates)
             except RuntimeError as exc:  # compile or launch failure (e.g. too many registers for the block)
-                kib = ((4 if self._rot else 2) * T * npt + 4 * self.cap_s) * 8 / 1024  # its f64 shared arrays
+                # the block's shared arrays: f64 node and shaker buffers, i32 shaker indices and the count
+                kib = (((4 if self._rot else 2) * T * npt + 4 * self.cap_s) * 8 + (3 * self.cap_s + 1) * 4) / 1024
                 raise backend.BackendError(
-                    f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block, {kib:.0f} KiB of "
-                    f"shared memory ({str(exc).strip().splitlines()[0][:160]}): too many registers per thread, "
-                    "try other block sizes (`wormti bench --block-threads`); too much shared memory, take fewer "
-                    "nodes (a larger numerics.node_spacing_m) or --arch cpu") from exc
+                    f"the GPU kernel failed on {arch} with {T} threads x {npt} nodes per block and {kib:.0f} KiB of "
+                    f"shared memory ({str(exc).strip().splitlines()[0][:160]}); if registers ran out, try other "
+                    "block sizes (`wormti bench --block-threads`); if shared memory did (CUDA: 48 KiB static per "
+                    "block, more only where the device allows), take fewer nodes (a larger numerics.node_spacing_m) "
+                    "or --arch cpu") from exc
             return
         G, fold = self._groups, int(self._fold)
         for a, n, mode, move in self._segments(k0, nsteps):

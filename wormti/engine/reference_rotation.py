@@ -82,7 +82,7 @@ def friction_pair(pa, pt, ma, mt, imt, f, fs, va_old, vt_old, invd, mus, mud, nf
     pn2 = pa * pa + pt * pt
     pn = np.sqrt(pn2)
     ua, ut = slide_pair(pa, pt, ma, mt, invd, imt, f, pn, pn2)
-    free = f == 0.0  # no friction (no contact): the step's own velocity P / m, no root (the kernels skip it)
+    free = f == 0.0  # no friction (no contact, or mu_d = 0): the step's own velocity P / m (the kernels skip the root)
     ua, ut = np.where(free, pa * invd, ua), np.where(free, pt * imt, ut)
     keep = ((va_old != 0.0) | (vt_old != 0.0)) & (pn > f) & (ua * va_old + ut * vt_old > 0.0)
     moving = keep | (pn > fs)

@@ -144,7 +144,7 @@ def friction_pair(pa, pt, ma, mt, imt, f, fs, va_old, vt_old, invd):
     pn2 = pa * pa + pt * pt
     pn = ti.sqrt(pn2)
     was = (va_old != 0.0) | (vt_old != 0.0)
-    ua, ut = pa * invd, pt * imt  # the lanes without friction (f = 0: no contact) move freely, no root
+    ua, ut = pa * invd, pt * imt  # the lanes without friction (f = 0: no contact, or mu_d = 0) move freely
     if any_lanes((f != 0.0) & ((pt != 0.0) | (vt_old != 0.0)) & ((was & (pn > f)) | (pn > fs))):
         wa, wt = slide_pair(pa, pt, ma, mt, invd, imt, f, pn, pn2)  # some lane turning, in contact, sliding
         ua, ut = ti.select(f == 0.0, ua, wa), ti.select(f == 0.0, ut, wt)
