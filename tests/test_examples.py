@@ -19,6 +19,7 @@ from wormti_cli.main import cli
 ROOT = Path(__file__).resolve().parent.parent
 SWEEPS = sorted((ROOT / "sweeps").glob("*.toml"))
 CASES = sorted((ROOT / "sweeps" / "cases").glob("*.toml"))
+OPTIMIZATIONS = sorted((ROOT / "sweeps" / "optimize").glob("*.toml"))
 
 PLANS = {
     # 32 friction draws: each changes the tools-off case too, so each has its own baseline
@@ -84,6 +85,22 @@ def test_sweep_commands_plan_what_the_file_says(path, tmp_path, monkeypatch):
         assert len(plan["batch_sizes"]) == plan["batches"]
         assert sum(plan["batch_sizes"]) == plan["instances"] + plan["baselines"]
         assert not list(tmp_path.iterdir()), "a dry run wrote files"
+
+
+@pytest.mark.parametrize("path", OPTIMIZATIONS, ids=lambda p: p.stem)
+def test_optimisation_examples_load_and_say_how_to_run_them(path):
+    """Each sweeps/optimize file names its `wormti optimize` command and cost and loads into a problem whose start
+    layout lies on its string, one position per shaker (then the rocking amplitude, where it is a variable)."""
+    from wormti.placement.problem import load_problem
+
+    cmds = header_commands(path)
+    assert any(c[:2] == ["optimize", f"sweeps/optimize/{path.name}"] for c in cmds), f"{path.name}: no command"
+    assert "Cost:" in path.read_text(), f"{path.name}: the header says nothing of the run time"
+    prob = load_problem(path)
+    td = prob.case.well.td_m
+    n = len(prob.case.tools.shaker_positions_m)
+    assert n >= 1 and len(prob.x_start) == n + (prob.amplitude is not None)
+    assert all(0.0 < x < td for x in prob.x_start[:n]), (prob.x_start, td)
 
 
 def test_reach_command_plans_the_monte_carlo_search(tmp_path, monkeypatch):
