@@ -9,7 +9,7 @@ import pytest
 from helpers import short_case
 
 from wormti.numerics.batch import build_batch
-from wormti.numerics.outputs import RawOutputs, UnsteadyWarning, reduce_outputs, steady_mask
+from wormti.numerics.outputs import ROCKED_BUILDUP, RawOutputs, UnsteadyWarning, reduce_outputs, steady_mask
 from wormti.simulate import run_raw, simulate, simulate_many
 
 
@@ -54,6 +54,7 @@ def test_unsteady_runs_warn_with_count_and_duration():
     assert res["steady"][0] == 0 and abs(res["wob_drift_n"][0]) > 500.0
     assert len(msgs) == 1 and msgs[0].startswith("1 of 1 instance(s) not steady") and "duration_s = 4" in msgs[0]
     assert "max(2 %, 500 N)" in msgs[0]  # the band steady_mask applies (test_drift_of_a_ramp_and_the_band)
+    assert ROCKED_BUILDUP not in msgs[0]  # nothing rocks
     # several case lists in one launch: one warning counting the tools-on instances of all of them
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -65,6 +66,18 @@ def test_unsteady_runs_warn_with_count_and_duration():
     res = simulate(s)
     base = int(res["baseline_index"][0])
     assert res["steady"][base] == 1 and abs(res["wob_drift_n"][base]) < 1e-6
+
+
+def test_a_drifting_rocked_run_says_where_to_open_the_window():
+    """A rocked string's WOB builds up for 60-100 s (docs/rotation.md): its unsteady warning says to open the window
+    there, not only to double the duration (the NumPy reference: 2 s of the default case, rocked)."""
+    c = short_case('rotation.top="rocking"')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = simulate(c, engine="reference")
+    msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
+    assert res["steady"][0] == 0
+    assert len(msgs) == 1 and msgs[0].endswith(ROCKED_BUILDUP) and "duration_s = 4 or more" in msgs[0]
 
 
 def test_a_version_1_file_opens_with_the_new_datasets_nan(tmp_path):

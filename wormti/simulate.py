@@ -134,7 +134,9 @@ def warn_unsteady(*res: Results) -> None:
     """One UnsteadyWarning for the non-baseline instances of `res` (runs of one duration) whose WOB still drifts
     (engineering.md §11)."""
     steady = np.concatenate([r.data["steady"][r.data["is_baseline"] == 0] != 0 for r in res])
-    msg = unsteady_message(steady, float(res[0].time_s[-1]))
+    tops = np.concatenate([np.asarray(r.strings.get("rotation_top", ["fixed"] * r.n_instances))[
+        r.data["is_baseline"] == 0] for r in res])
+    msg = unsteady_message(steady, float(res[0].time_s[-1]), rocked=bool(np.any((tops == "rocking") & ~steady)))
     if msg:
         warnings.warn(msg, UnsteadyWarning, stacklevel=3)
 

@@ -23,14 +23,21 @@ def steady_mask(drift_n: np.ndarray, mean_n: np.ndarray) -> np.ndarray:
     return np.abs(drift_n) <= np.maximum(STEADY_REL * np.abs(mean_n), STEADY_ABS_N)
 
 
-def unsteady_message(steady: np.ndarray, duration_s: float, what: str = "instance(s)") -> str | None:
-    """One line for the instances that are not steady (None when all are): their count and a duration to try."""
+ROCKED_BUILDUP = ("; a rocked string's WOB builds up for 60-100 s after the rocking starts: open the window there "
+                  "(numerics.settle_s = 99.5, numerics.duration_s = 220; docs/rotation.md)")
+"""The unsteady warning's advice where a rocked instance drifts (engineering.md §18; docs/rotation.md's studies)."""
+
+
+def unsteady_message(steady: np.ndarray, duration_s: float, what: str = "instance(s)",
+                     rocked: bool = False) -> str | None:
+    """One line for the instances that are not steady (None when all are): their count and a duration to try
+    (`rocked`: some of them rocked, and the window a rocked string needs)."""
     bad = int(np.count_nonzero(~np.asarray(steady, dtype=bool)))
     if not bad:
         return None
     return (f"{bad} of {np.size(steady)} {what} not steady: the mean WOB of the evaluation window's second half "
             f"differs from its first half's by more than {STEADY_BAND} (wob_drift_n); the means still drift, "
-            f"try numerics.duration_s = {2 * duration_s:g} or more")
+            f"try numerics.duration_s = {2 * duration_s:g} or more" + (ROCKED_BUILDUP if rocked else ""))
 
 
 @dataclass

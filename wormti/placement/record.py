@@ -281,7 +281,8 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
         runs = simulate([prob.case_at(prob.x_start), prob.case_at(outcome.best.x)], arch=arch, threads=threads)
         summary = outcome_summary(outcome, time.perf_counter() - t0)
         msg = unsteady_message(np.array([r["steady"] != 0 for r in outcome.evaluator.records]),
-                               prob.case.numerics.duration_s, "evaluated layouts")
+                               prob.case.numerics.duration_s, "evaluated layouts",
+                               rocked=prob.case.rotation.top == "rocking")
         if msg:
             warnings.warn(msg, UnsteadyWarning, stacklevel=2)
         runs.attrs.update(provenance)
