@@ -36,12 +36,10 @@ def slide_pair(pa, pt, ma, mt, ima, imt, f, pn, pn2):
     with np.errstate(divide="ignore", invalid="ignore"):
         for _ in range(PAIR_STEPS):
             aa, at = ma * lam + f, mt * lam + f
-            inv = 1.0 / (aa * at)
-            ia, it = at * inv, aa * inv
-            ra, rt = pa * ia, pt * it
-            s2 = ra * ra + rt * rt
-            ds = -2.0 * (ra * ra * (ma * ia) + rt * rt * (mt * it))
-            step = 2.0 * (1.0 - np.sqrt(s2)) * (s2 / ds)  # (S^-1/2 - 1) / (S^-1/2)' = -2 (1 - sqrt S) S / S'
+            xa, xt = pa * at, pt * aa
+            xa2, xt2 = xa * xa, xt * xt
+            x = xa2 + xt2  # S = X / (a_a a_t)^2, so (S^-1/2 - 1) / (S^-1/2)' = (sqrt X - a_a a_t) X / D with
+            step = (np.sqrt(x) - aa * at) * (x / (xa2 * (ma * at) + xt2 * (mt * aa)))  # D = sum P_i^2 m_i a_j^3
             new = np.clip(lam + step, lo, hi)
             lam = np.where(done, lam, new)
             done = done | (np.abs(step) <= ROOT_TOLERANCE * lam)

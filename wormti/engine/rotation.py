@@ -96,12 +96,10 @@ def slide_pair(pa, pt, ma, mt, ima, imt, f, pn, pn2):
     done = no_lanes(pa)
     for _ in range(PAIR_STEPS):
         aa, at = ma * lam + f, mt * lam + f
-        inv = 1.0 / (aa * at)
-        ia, it = at * inv, aa * inv
-        ra, rt = pa * ia, pt * it
-        s2 = ra * ra + rt * rt
-        ds = -2.0 * (ra * ra * (ma * ia) + rt * rt * (mt * it))
-        step = 2.0 * (1.0 - ti.sqrt(s2)) * (s2 / ds)
+        xa, xt = pa * at, pt * aa
+        xa2, xt2 = xa * xa, xt * xt
+        x = xa2 + xt2
+        step = (ti.sqrt(x) - aa * at) * (x / (xa2 * (ma * at) + xt2 * (mt * aa)))
         lam = ti.select(done, lam, vclip(lam + step, lo, hi))
         done = done | (ti.abs(step) <= ROOT_TOLERANCE * lam)
         if all_lanes(done):
