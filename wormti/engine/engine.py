@@ -75,16 +75,35 @@ from .layout import (
     SERIES,
     SLOT_UNROLL,
     STICK_FACTOR,
+    Packing,
     block_shape,
     engine_capacity,
     helical_threshold,
     tension_extreme,
-    to_lanes,
 )
 from .rotation import COMPILE_BODIES, ROT_SERIES, RotationKernel
 from .step import StepWork
 
 ti = taichi()
+
+NODE_LOADS = (
+    (N_INVD, lambda b: b.inv_d), (N_CM, lambda b: b.c_minus), (N_R0, lambda b: b.r0_n), (N_EAH, lambda b: b.ea_h),
+    (N_TN0, lambda b: b.tn0_n), (N_KA, lambda b: b.ka), (N_KP, lambda b: b.kp),
+    (N_LATS, lambda b: b.sign[:, None] * b.lat), (N_NF0, lambda b: np.abs(b.lat)),
+    (N_MUDN, lambda b: b.mu_d * np.abs(b.lat)), (N_STKN, lambda b: b.mu_s * np.abs(b.lat) * STICK_FACTOR),
+    (N_MUS, lambda b: b.mu_s), (N_MUD, lambda b: b.mu_d),
+    (N_HTHR, lambda b: helical_threshold(b.tn0_n, b.helical_critical_n)),
+    (N_C2M, lambda b: (b.mu_s * STICK_FACTOR) * (b.mu_s * STICK_FACTOR) * HELD_MARGIN),
+    (N_HC, lambda b: b.helical_per_n2),
+    (N_V, lambda b: np.repeat(np.asarray(b.v0_m_s, dtype=float)[:, None], b.n_nodes, axis=1)))
+"""The node slots a batch loads, each from its (instances, nodes) array; the others start at zero."""
+INSTANCE_LOADS = (  # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
+    (I_MUS, lambda b: b.mu_s[:, 0]), (I_MUD, lambda b: b.mu_d[:, 0]), (I_ROP, lambda b: b.rop_m_s),
+    (I_FREQ, lambda b: b.freq_hz), (I_U0, lambda b: b.u0_top_m))
+INSTANCE_INT_LOADS = ((J_KON, lambda b: b.k_on), (J_KEV, lambda b: b.k_eval), (J_KMID, lambda b: b.k_mid),
+                      (J_DIR, lambda b: b.dirichlet), (J_SHAPE, lambda b: b.shape))
+SHAKER_LOADS = ((H_FU, lambda b: b.sh_fu), (H_FL, lambda b: b.sh_fl), (H_AMP, lambda b: b.sh_amp_n),
+                (H_DELAY, lambda b: b.sh_delay_s))
 
 @ti.data_oriented
 class Engine(CpuKernel, GpuKernel, RotationKernel, GpuRotationKernel, StepWork):
@@ -140,7 +159,7 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, GpuRotationKernel, StepWork):
         `top` the group's smallest); its shaker nodes shift by top. Several batches: the instances are packed by
         node count, deepest first, so a group's lanes differ little in N (the pad nodes of a shorter lane run
         through the interior loop as inert nodes); dummy lanes copy a member of their group. One batch: the
-        layout of a batch alone (instances in order, top 0)."""
+        layout of a batch alone (instances in order, top 0): `layout.Packing`."""
         batches = list(batches)
         if not batches:
             raise ValueError("load_many: no batch")
@@ -151,113 +170,78 @@ class Engine(CpuKernel, GpuKernel, RotationKernel, GpuRotationKernel, StepWork):
         self._rot = any(b.rot is not None for b in batches)
         if self._rot and len(batches) > 1:
             raise ValueError("a turning batch (rotation) is launched alone")
-        L = LANES
-        N = max(b.n_nodes for b in batches)
-        S = max(b.n_shakers for b in batches)
-        counts = [b.n_instances for b in batches]
-        offs = np.concatenate([[0], np.cumsum(counts)]).astype(int)
-        B = int(offs[-1])
-        G = (B + L - 1) // L
-        if G > self.cap_g or N > self.cap_n or S > self.cap_s:
-            raise ValueError(f"load_many: {G} groups x {N} nodes x {S} shakers exceed the engine's "
+        pk = Packing.of(batches)
+        if pk.G > self.cap_g or pk.N > self.cap_n or pk.S > self.cap_s:
+            raise ValueError(f"load_many: {pk.G} groups x {pk.N} nodes x {pk.S} shakers exceed the engine's "
                              f"{self.cap_g} x {self.cap_n} x {self.cap_s}")
-        top_i = np.concatenate([np.full(b.n_instances, N - b.n_nodes, dtype=np.int64) for b in batches])
-        # slots -> instances: instance order (one batch), or by node count, deepest first; the last group's
-        # dummy lanes copy its first member (never read back)
-        order = np.arange(B) if len(batches) == 1 else np.argsort(top_i, kind="stable")
-        pad = np.concatenate([order, np.full(G * L - B, order[(G - 1) * L], dtype=np.int64)])
-        slot_of = np.empty(B, dtype=np.int64)
-        slot_of[order] = np.arange(B)
-
-        def lanes(a):
-            return to_lanes(a, pad, G)
-
-        def nodes(name):  # (B, N): every instance's node array at the bottom, zeros above its top
-            if len(batches) == 1:
-                return np.asarray(name(batches[0]))
-            out = np.zeros((B, N))
-            for b, o in zip(batches, offs):
-                out[o:o + b.n_instances, N - b.n_nodes:] = name(b)
-            return out
-
-        def flat(name):  # (B, ...) per instance
-            return np.concatenate([np.asarray(name(b)) for b in batches])
-
-        def shakers(name, fill=0.0):  # (B, S): every instance's shaker slots, unused ones `fill`
-            out = np.full((B, S), fill, dtype=np.asarray(name(batches[0])).dtype)
-            for b, o in zip(batches, offs):
-                out[o:o + b.n_instances, :b.n_shakers] = name(b)
-            return out
-
-        nd = np.zeros((G, N, N_SLOTS, L))  # only the used part: an engine may be far larger than the batch
-        for slot, fn in ((N_INVD, lambda b: b.inv_d), (N_CM, lambda b: b.c_minus), (N_R0, lambda b: b.r0_n),
-                         (N_EAH, lambda b: b.ea_h), (N_TN0, lambda b: b.tn0_n), (N_KA, lambda b: b.ka),
-                         (N_KP, lambda b: b.kp), (N_LATS, lambda b: b.sign[:, None] * b.lat),
-                         (N_NF0, lambda b: np.abs(b.lat)), (N_MUDN, lambda b: b.mu_d * np.abs(b.lat)),
-                         (N_STKN, lambda b: b.mu_s * np.abs(b.lat) * STICK_FACTOR),
-                         (N_MUS, lambda b: b.mu_s), (N_MUD, lambda b: b.mu_d),
-                         (N_HTHR, lambda b: helical_threshold(b.tn0_n, b.helical_critical_n)),
-                         (N_C2M, lambda b: (b.mu_s * STICK_FACTOR) * (b.mu_s * STICK_FACTOR) * HELD_MARGIN),
-                         (N_HC, lambda b: b.helical_per_n2),
-                         (N_V, lambda b: np.repeat(np.asarray(b.v0_m_s, dtype=float)[:, None], b.n_nodes, axis=1))):
-            nd[:, :, slot] = lanes(nodes(fn))
-        nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
-        self._put_nodes(nd)
-
-        ins = np.zeros(self.ins.shape + (I_SLOTS, L))
-        # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
-        for slot, fn in ((I_MUS, lambda b: b.mu_s[:, 0]), (I_MUD, lambda b: b.mu_d[:, 0]),
-                         (I_ROP, lambda b: b.rop_m_s), (I_FREQ, lambda b: b.freq_hz), (I_U0, lambda b: b.u0_top_m)):
-            ins[:G, slot] = lanes(flat(fn))
-        ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG
-        self.ins.from_numpy(ins)
-        insi = np.zeros(self.insi.shape + (J_SLOTS, L), dtype=np.int32)
-        for slot, fn in ((J_KON, lambda b: b.k_on), (J_KEV, lambda b: b.k_eval), (J_KMID, lambda b: b.k_mid),
-                         (J_DIR, lambda b: b.dirichlet), (J_SHAPE, lambda b: b.shape)):
-            insi[:G, slot] = lanes(flat(fn))
-        self.insi.from_numpy(insi)
-
-        sh = np.zeros(self.sh.shape + (4, L))
-        shi = np.zeros(self.shi.shape + (2, L), dtype=np.int32)
-        for slot, fn in ((H_FU, lambda b: b.sh_fu), (H_FL, lambda b: b.sh_fl), (H_AMP, lambda b: b.sh_amp_n),
-                         (H_DELAY, lambda b: b.sh_delay_s)):
-            sh[:G, :S, slot] = lanes(shakers(fn))
-        # shaker nodes below the instance's top; unused slots (amplitude 0: an exact zero force) on its top node
-        ju = shakers(lambda b: b.sh_ju, 0) + top_i[:, None]
-        jl = shakers(lambda b: b.sh_jl, 0) + top_i[:, None]
-        shi[:G, :S, K_JU] = lanes(ju)
-        shi[:G, :S, K_JL] = lanes(jl)
-        self.sh.from_numpy(sh)
-        self.shi.from_numpy(shi)
-        tl = np.zeros(self.top_l.shape, dtype=np.int32)
-        tl[:G] = lanes(top_i)
-        self.top_l.from_numpy(tl)
-        tg = np.zeros(self.top.shape, dtype=np.int32)
-        tg[:G] = tl[:G].min(axis=1)
-        self.top.from_numpy(tg)
-
+        self._load_nodes(pk)
+        self._load_instances(pk)
+        ju, jl = self._load_shakers(pk)
+        tl, tg = self._load_tops(pk)
         if self.arch not in GPU_ARCHS:  # the GPU kernel has no node runs
-            helical = nodes(lambda b: b.helical_per_n2)
-            self._load_runs(SimpleNamespace(ka=nodes(lambda b: b.ka), kp=nodes(lambda b: b.kp),
-                                            lat=nodes(lambda b: b.lat), helical_per_n2=helical,
-                                            sh_amp_n=shakers(lambda b: b.sh_amp_n), sh_ju=ju, sh_jl=jl), pad, G, N,
-                                tg[:G])
-
-        self._rows = [slot_of[o:o + b.n_instances] for b, o in zip(batches, offs)]
-        self._tops = [N - b.n_nodes for b in batches]
-        self._groups = G
+            self._load_runs(SimpleNamespace(ka=pk.nodes(lambda b: b.ka), kp=pk.nodes(lambda b: b.kp),
+                                            lat=pk.nodes(lambda b: b.lat),
+                                            helical_per_n2=pk.nodes(lambda b: b.helical_per_n2),
+                                            sh_amp_n=pk.shakers(lambda b: b.sh_amp_n), sh_ju=ju, sh_jl=jl),
+                            pk.pad, pk.G, pk.N, tg[:pk.G])
+        self._rows = [pk.slot_of[o:o + b.n_instances] for b, o in zip(batches, pk.offs)]
+        self._tops = [pk.N - b.n_nodes for b in batches]
+        self._groups = G = pk.G
         # instances (GPU blocks) to advance: every slot up to the last instance
-        self._dims = (B if len(batches) == 1 else G * L, N, S)
-        batch = batches[0]
-        self._law = LAWS[batch.law]
-        self._tau, self._every = float(batch.time_step_s), int(batch.output_every)
-        kon, kev = flat(lambda b: b.k_on), flat(lambda b: b.k_eval)
+        self._dims = (pk.B if len(batches) == 1 else G * LANES, pk.N, pk.S)
+        self._law = LAWS[batches[0].law]
+        self._tau, self._every = float(batches[0].time_step_s), int(batches[0].output_every)
+        kon, kev = pk.flat(lambda b: b.k_on), pk.flat(lambda b: b.k_eval)
         # the max/min tension of [t_on, t_end] is folded from both pairs when every eval step is an on step
         self._fold = next(iter(keys))[-1]  # launch_key's fold: every batch of the launch has the same
         self._phase = (int(kon.min()), int(kon.max()), int(kev.min()), int(kev.max()))
         self._mixed_tops = bool((tl[:G] != tg[:G, None]).any())  # some lane shorter than its group's top node
         if self._rot:
-            self._load_rotation(batches[0], pad, G)
+            self._load_rotation(batches[0], pk.pad, G)
+
+    def _load_nodes(self, pk: Packing) -> None:
+        nd = np.zeros((pk.G, pk.N, N_SLOTS, LANES))  # only the used part: an engine may be far larger than the batch
+        for slot, get in NODE_LOADS:
+            nd[:, :, slot] = pk.lanes(pk.nodes(get))
+        nd[..., [N_TMAX, N_TMIN, N_TEMAX, N_TEMIN], :] = np.array([-BIG, BIG, -BIG, BIG])[:, None]
+        self._put_nodes(nd)
+
+    def _load_instances(self, pk: Packing) -> None:
+        ins = np.zeros(self.ins.shape + (I_SLOTS, LANES))
+        for slot, get in INSTANCE_LOADS:
+            ins[:pk.G, slot] = pk.lanes(pk.flat(get))
+        ins[:, I_WMIN], ins[:, I_WMAX] = BIG, -BIG
+        self.ins.from_numpy(ins)
+        insi = np.zeros(self.insi.shape + (J_SLOTS, LANES), dtype=np.int32)
+        for slot, get in INSTANCE_INT_LOADS:
+            insi[:pk.G, slot] = pk.lanes(pk.flat(get))
+        self.insi.from_numpy(insi)
+
+    def _load_shakers(self, pk: Packing) -> tuple[np.ndarray, np.ndarray]:
+        """-> the shakers' upper and lower nodes (B, S), below each instance's top."""
+        G, S = pk.G, pk.S
+        sh = np.zeros(self.sh.shape + (4, LANES))
+        shi = np.zeros(self.shi.shape + (2, LANES), dtype=np.int32)
+        for slot, get in SHAKER_LOADS:
+            sh[:G, :S, slot] = pk.lanes(pk.shakers(get))
+        # unused slots (amplitude 0: an exact zero force) on the instance's top node
+        ju = pk.shakers(lambda b: b.sh_ju, 0) + pk.top_i[:, None]
+        jl = pk.shakers(lambda b: b.sh_jl, 0) + pk.top_i[:, None]
+        shi[:G, :S, K_JU] = pk.lanes(ju)
+        shi[:G, :S, K_JL] = pk.lanes(jl)
+        self.sh.from_numpy(sh)
+        self.shi.from_numpy(shi)
+        return ju, jl
+
+    def _load_tops(self, pk: Packing) -> tuple[np.ndarray, np.ndarray]:
+        """-> each lane's top node (cap_g, LANES) and each group's smallest (cap_g,)."""
+        tl = np.zeros(self.top_l.shape, dtype=np.int32)
+        tl[:pk.G] = pk.lanes(pk.top_i)
+        self.top_l.from_numpy(tl)
+        tg = np.zeros(self.top.shape, dtype=np.int32)
+        tg[:pk.G] = tl[:pk.G].min(axis=1)
+        self.top.from_numpy(tg)
+        return tl, tg
 
     def advance(self, k0: int, nsteps: int) -> None:
         """Advance the loaded batch by steps k0 .. k0+nsteps-1; series samples go to rows from k0 // every

@@ -8,6 +8,7 @@ float64 and 2 int32. The memory estimate of a batch is derived from these number
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -165,6 +166,65 @@ def to_lanes(a, pad: np.ndarray, G: int) -> np.ndarray:
     """(B, ...) -> (G, ..., LANES): instances padded to whole groups (`pad` indexes them), lanes innermost."""
     a = np.asarray(a)[pad]
     return np.moveaxis(a.reshape(G, LANES, *a.shape[1:]), 1, -1)
+
+
+@dataclass(frozen=True)
+class Packing:
+    """Where a launch's batches sit in the engine: instance i (in batch order) in slot `slot_of[i]` = group, lane;
+    its nodes at the bottom of the launch's N, below its top node `top_i[i]` = N - N_b; `pad` the instance in
+    each of the G * LANES slots (the last group's dummy lanes copy its first member, never read back)."""
+
+    batches: tuple
+    N: int
+    S: int
+    G: int
+    offs: np.ndarray    # (len(batches) + 1,) the first instance of each batch
+    top_i: np.ndarray   # (B,) int64
+    pad: np.ndarray     # (G * LANES,) int64
+    slot_of: np.ndarray  # (B,) int64
+
+    @classmethod
+    def of(cls, batches) -> Packing:
+        """One batch: its instances in order, top 0. Several: packed by node count, deepest first, so a group's
+        lanes differ little in N."""
+        N = max(b.n_nodes for b in batches)
+        offs = np.concatenate([[0], np.cumsum([b.n_instances for b in batches])]).astype(int)
+        B = int(offs[-1])
+        G = (B + LANES - 1) // LANES
+        top_i = np.concatenate([np.full(b.n_instances, N - b.n_nodes, dtype=np.int64) for b in batches])
+        order = np.arange(B) if len(batches) == 1 else np.argsort(top_i, kind="stable")
+        pad = np.concatenate([order, np.full(G * LANES - B, order[(G - 1) * LANES], dtype=np.int64)])
+        slot_of = np.empty(B, dtype=np.int64)
+        slot_of[order] = np.arange(B)
+        return cls(tuple(batches), N, max(b.n_shakers for b in batches), G, offs, top_i, pad, slot_of)
+
+    @property
+    def B(self) -> int:
+        return int(self.offs[-1])
+
+    def lanes(self, a) -> np.ndarray:
+        """(B, ...) -> (G, ..., LANES)."""
+        return to_lanes(a, self.pad, self.G)
+
+    def nodes(self, get) -> np.ndarray:
+        """(B, N): every instance's node array `get(batch)` at the bottom, zeros above its top."""
+        if len(self.batches) == 1:
+            return np.asarray(get(self.batches[0]))
+        out = np.zeros((self.B, self.N))
+        for b, o in zip(self.batches, self.offs):
+            out[o:o + b.n_instances, self.N - b.n_nodes:] = get(b)
+        return out
+
+    def flat(self, get) -> np.ndarray:
+        """(B, ...): the per-instance arrays `get(batch)` of every batch, concatenated."""
+        return np.concatenate([np.asarray(get(b)) for b in self.batches])
+
+    def shakers(self, get, fill=0.0) -> np.ndarray:
+        """(B, S): every instance's shaker slots `get(batch)`, unused ones `fill`."""
+        out = np.full((self.B, self.S), fill, dtype=np.asarray(get(self.batches[0])).dtype)
+        for b, o in zip(self.batches, self.offs):
+            out[o:o + b.n_instances, :b.n_shakers] = get(b)
+        return out
 
 
 def tension_extreme(x: np.ndarray, tn0: np.ndarray, init: float) -> np.ndarray:
