@@ -177,54 +177,70 @@ def helical_per_node(case: Case, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
     return lim.helical_critical_n, per
 
 
+class _Pieces:
+    """The discretised pieces of a batch's cases, each computed once per distinct key: a grid depends on the
+    geometry and numerics only, its static state also on friction and initial WOB, its helical limits on the grid
+    and the buckling contact; with rotation the torsional grid also on the mud and the bit, the steady rotating
+    slide on both. Each warning is given once per batch: rounding per numerics, resolution per grid and
+    frequency, plausibility per well, friction and tools."""
+
+    def __init__(self, turning: bool):
+        self.turning = turning
+        self.grids, self.statics, self.frictions, self.helicals, self.tables = [], [], [], [], []
+        self.tgrids, self.rstates = [], []
+        self._grid: dict[tuple, Grid] = {}
+        self._static: dict[tuple, StaticState] = {}
+        self._helical: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._tgrid: dict[tuple, TorsionGrid] = {}
+        self._rstate: dict[tuple, RotatingState] = {}
+        self._warned: set[tuple] = set()
+
+    def add(self, c: Case) -> None:
+        key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
+        steady = steady_rotation(c)
+        skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2)
+        g = _cached(self._grid, key, lambda: discretise(c))
+        if self.turning:
+            tkey = (key, c.fluid, c.rotation.bit, c.rotation.bit_torque_factor, c.rotation.bit_diameter_m)
+            tg = _cached(self._tgrid, tkey, lambda: torsion_grid(c, g))
+            self.tgrids.append(tg)
+            self.rstates.append(_cached(self._rstate, (skey, tkey), lambda: rotating_state(c, g, tg)) if steady
+                                else None)
+        static = self.rstates[-1].axial if steady else _cached(self._static, skey, lambda: solve_initial_state(g, c))
+        self._warn(c, key)
+        self.helicals.append(_cached(self._helical, (key, c.friction.buckling_contact), lambda: helical_per_node(c, g)))
+        self.grids.append(g)
+        self.statics.append(static)
+        self.frictions.append(node_friction(c, g))  # per hole section (engineering.md §13), as the initial state
+        self.tables.append(shaker_table(c, g))
+
+    def _warn(self, c: Case, key: tuple) -> None:
+        for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
+                                ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c),
+                                (("plausible", c.well, c.friction, c.tools.active, c.tools.frequency_hz,
+                                  c.numerics.time_step_s), warn_plausibility, c)):
+            if what not in self._warned:
+                warn(arg)
+                self._warned.add(what)
+
+
+def _cached(cache: dict, key, make):
+    if key not in cache:
+        cache[key] = make()
+    return cache[key]
+
+
 def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     """Discretise `cases` (all sharing node count, time step, duration, output interval and law)."""
     if not cases:
         raise InputError("a batch needs at least one case")
     baseline = baseline or [False] * len(cases)
-    grids, tables, stats, frictions, helicals, tgrids, rstates = [], [], [], [], [], [], []
-    # a grid depends on the geometry and numerics only; its static state also on friction and initial WOB
-    grid_cache: dict[tuple, Grid] = {}
-    stat_cache: dict[tuple, StaticState] = {}
-    hel_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-    # with rotation: the torsional grid also on the mud and the bit, the steady rotating slide on both
-    tg_cache: dict[tuple, TorsionGrid] = {}
-    rs_cache: dict[tuple, RotatingState] = {}
-    turning = any(c.rotation.active for c in cases)
-    checked: set[tuple] = set()
+    pieces = _Pieces(turning=any(c.rotation.active for c in cases))
     for c in cases:
-        key = (c.well, c.string, c.fluid.density_kg_m3, c.numerics.node_spacing_m, c.numerics.time_step_s)
-        steady = steady_rotation(c)
-        skey = (key, c.friction, c.drilling, c.fluid.drag_n_s_m2)
-        if key not in grid_cache:
-            grid_cache[key] = discretise(c)
-        g = grid_cache[key]
-        if turning:
-            tkey = (key, c.fluid, c.rotation.bit, c.rotation.bit_torque_factor, c.rotation.bit_diameter_m)
-            if tkey not in tg_cache:
-                tg_cache[tkey] = torsion_grid(c, g)
-            tgrids.append(tg_cache[tkey])
-            if steady and (skey, tkey) not in rs_cache:
-                rs_cache[skey, tkey] = rotating_state(c, g, tg_cache[tkey])
-            rstates.append(rs_cache[skey, tkey] if steady else None)
-        if not steady and skey not in stat_cache:
-            stat_cache[skey] = solve_initial_state(g, c)
-        # each warning once per batch: rounding per numerics, resolution per grid and frequency
-        for what, warn, arg in (((c.numerics,), warn_rounding, c.numerics),
-                                ((key, c.tools.active, c.tools.frequency_hz), warn_resolution, c),
-                                (("plausible", c.well, c.friction, c.tools.active, c.tools.frequency_hz,
-                                  c.numerics.time_step_s), warn_plausibility, c)):
-            if what not in checked:
-                warn(arg)
-                checked.add(what)
-        hkey = (key, c.friction.buckling_contact)  # the limits depend on the grid key only (well, string, mud)
-        if hkey not in hel_cache:
-            hel_cache[hkey] = helical_per_node(c, g)
-        helicals.append(hel_cache[hkey])
-        grids.append(g)
-        stats.append(rstates[-1].axial if steady else stat_cache[skey])
-        frictions.append(node_friction(c, g))  # per hole section (engineering.md §13), as the initial state
-        tables.append(shaker_table(c, g))
+        pieces.add(c)
+    grids, stats, frictions, helicals, tables = (pieces.grids, pieces.statics, pieces.frictions, pieces.helicals,
+                                                 pieces.tables)
+    tgrids, rstates = pieces.tgrids, pieces.rstates
     if len({batch_key(c) for c in cases}) != 1:
         raise InputError("instances of one batch must share node count, time step, duration, output interval "
                          "and friction law; split them into separate batches")
