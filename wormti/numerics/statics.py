@@ -122,6 +122,36 @@ class StackedGrid:
                      ("gravity_n", "ka_cell", "kp_cell", "lateral_weight_n")))
 
 
+def fixed_point(f, x0: np.ndarray, iterations: int = 200, freeze_infinite: bool = False):
+    """Iterate x <- f(x) per element (B,) to round-off -> (x, converged (B,)); each element frozen at its own
+    convergence, so batching changes no value. `freeze_infinite`: a non-finite iterate is frozen too (helical
+    lockup; it cannot converge)."""
+    x = np.array(x0, dtype=float)
+    out = done = None  # instances frozen at their own convergence, once some (not all) have converged
+    for _ in range(iterations):
+        x_new = f(x)
+        conv = (x_new == x) | (np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0))
+        if freeze_infinite:
+            conv = conv | ~np.isfinite(x_new)
+        if done is None:
+            if conv.all():
+                return x_new, conv
+            if conv.any():
+                out, done = x_new.copy(), conv
+            x = x_new
+            continue
+        new = conv & ~done
+        out[new] = x_new[new]
+        done = done | new
+        if done.all():
+            return out, done
+        x = np.where(done, x, x_new)
+    if done is None:
+        return x_new, np.zeros(x_new.shape, dtype=bool)
+    out[~done] = x_new[~done]
+    return out, done
+
+
 def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: float | np.ndarray = 1.0,
           drag_force_n: np.ndarray | None = None,
           helical: HelicalContact | None = None, top_node: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -161,33 +191,6 @@ def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: flo
         fh, hc = nodes_first(helical.critical_n), nodes_first(helical.per_n2)
     locked = np.zeros(b, dtype=bool)
 
-    def fixed_point(f, x0, iterations=200):
-        """(x, converged (B,)). A non-finite iterate is frozen (helical lockup; it cannot converge)."""
-        x = np.array(x0, dtype=float)
-        out = done = None  # instances frozen at their own convergence, once some (not all) have converged
-        for _ in range(iterations):
-            x_new = f(x)
-            conv = (x_new == x) | (np.abs(x_new - x) <= 1e-15 * np.maximum(np.abs(x_new), 1.0))
-            if hc is not None:
-                conv = conv | ~np.isfinite(x_new)
-            if done is None:
-                if conv.all():
-                    return x_new, conv
-                if conv.any():
-                    out, done = x_new.copy(), conv
-                x = x_new
-                continue
-            new = conv & ~done
-            out[new] = x_new[new]
-            done = done | new
-            if done.all():
-                return out, done
-            x = np.where(done, x, x_new)
-        if done is None:
-            return x_new, np.zeros(x_new.shape, dtype=bool)
-        out[~done] = x_new[~done]
-        return out, done
-
     def n_at(p, t):
         nf = contact_force(t, ka[p], kp[p], lat[p], sign)
         if hc is not None and np.any(hc[p] != 0.0):
@@ -208,7 +211,7 @@ def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: flo
             return fixed_point(f, x0)[0]
         # a locked-up instance is carried as 0 through the arithmetic (instances do not mix) and set to -inf
         with np.errstate(over="ignore", invalid="ignore"):
-            x, conv = fixed_point(f, np.where(locked, 0.0, x0), HELICAL_ITERATIONS)
+            x, conv = fixed_point(f, np.where(locked, 0.0, x0), HELICAL_ITERATIONS, freeze_infinite=True)
         locked[:] = locked | ~np.isfinite(x) | ~conv
         return np.where(locked, -np.inf, x)
 
