@@ -346,6 +346,22 @@ def test_slide_pair_solves_the_implicit_kinetic_friction(monkeypatch):
     np.testing.assert_allclose(w1[0], pa * (pn - f) / (ma * pn), rtol=1e-14, atol=0)
 
 
+@pytest.mark.parametrize("k", [-160, -80, -20, 20, 80, 120])
+def test_slide_pair_is_exact_over_any_force_scale(k):
+    """Forces P, mu_d N scaled by 2^k (masses kept): every operation of the root is homogeneous (its Newton step
+    forms |P|^4 and m |P|^5), so w scales by 2^k bit for bit while nothing under- or overflows: |P| here from 1e-48
+    to 1e43 N, far beyond any string's (<= 1e8 N)."""
+    ma, mt, f, pa, pt, _ = _root_inputs(2000, 3)
+    pn2 = pa * pa + pt * pt
+    s = 2.0**k
+    w = slide_pair(pa, pt, ma, mt, 1 / ma, 1 / mt, f, np.sqrt(pn2), pn2)
+    ps, fs = pa * s, f * s
+    pn2s = ps * ps + (pt * s) ** 2
+    ws = slide_pair(ps, pt * s, ma, mt, 1 / ma, 1 / mt, fs, np.sqrt(pn2s), pn2s)
+    np.testing.assert_array_equal(ws[0], w[0] * s)
+    np.testing.assert_array_equal(ws[1], w[1] * s)
+
+
 def test_a_node_without_contact_moves_freely():
     """No contact force (the vertical hole): no friction, the step's own velocity w = P / m exactly in both
     components whatever the old velocity (friction_pair takes it without the root; the root would leave round-off),

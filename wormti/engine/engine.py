@@ -100,10 +100,14 @@ NODE_LOADS = (
 INSTANCE_LOADS = (  # the per-instance slots keep the top node's coefficients (the kernels read the per-node ones)
     (I_MUS, lambda b: b.mu_s[:, 0]), (I_MUD, lambda b: b.mu_d[:, 0]), (I_ROP, lambda b: b.rop_m_s),
     (I_FREQ, lambda b: b.freq_hz), (I_U0, lambda b: b.u0_top_m))
+"""The per-instance float64 slots a batch loads, each from its (instances,) array."""
 INSTANCE_INT_LOADS = ((J_KON, lambda b: b.k_on), (J_KEV, lambda b: b.k_eval), (J_KMID, lambda b: b.k_mid),
                       (J_DIR, lambda b: b.dirichlet), (J_SHAPE, lambda b: b.shape))
+"""The per-instance int32 slots (step indices, bit condition, pulse shape)."""
 SHAKER_LOADS = ((H_FU, lambda b: b.sh_fu), (H_FL, lambda b: b.sh_fl), (H_AMP, lambda b: b.sh_amp_n),
                 (H_DELAY, lambda b: b.sh_delay_s))
+"""The shaker slots' float64 values, each from its (instances, shakers) array; their nodes are loaded apart."""
+
 
 @ti.data_oriented
 class Engine(CpuKernel, GpuKernel, RotationKernel, GpuRotationKernel, StepWork):

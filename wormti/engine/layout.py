@@ -168,7 +168,7 @@ def to_lanes(a, pad: np.ndarray, G: int) -> np.ndarray:
     return np.moveaxis(a.reshape(G, LANES, *a.shape[1:]), 1, -1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: no field-wise == or hash
 class Packing:
     """Where a launch's batches sit in the engine: instance i (in batch order) in slot `slot_of[i]` = group, lane;
     its nodes at the bottom of the launch's N, below its top node `top_i[i]` = N - N_b; `pad` the instance in

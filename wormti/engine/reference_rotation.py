@@ -26,7 +26,8 @@ def slide_pair(pa, pt, ma, mt, ima, imt, f, pn, pn2):
     when m_a = m_t) from the root to first order in the masses' spread, (|P| - f) / m with m = (P_a^2 m_a + P_t^2
     m_t) / |P|^2 (exact when they are equal or one component vanishes), clipped to the root's bracket [(|P| - f) /
     max m, (|P| - f) / min m]; an element stops once its step is below ROOT_TOLERANCE (its own sequence only:
-    batching changes no value) -> (w_a, w_t)."""
+    batching changes no value) -> (w_a, w_t). Every operation is homogeneous in the forces (the step forms |P|^4 and
+    m |P|^5): exact for |P| from ~1e-48 to ~1e43 N (tests/test_rotation.py), a string's below 1e8 N."""
     excess = np.maximum(pn - f, 0.0)
     lo = np.maximum(excess * np.minimum(ima, imt), ROOT_FLOOR)
     hi = np.maximum(excess * np.maximum(ima, imt), ROOT_FLOOR)
@@ -38,7 +39,7 @@ def slide_pair(pa, pt, ma, mt, ima, imt, f, pn, pn2):
             aa, at = ma * lam + f, mt * lam + f
             xa, xt = pa * at, pt * aa
             xa2, xt2 = xa * xa, xt * xt
-            x = xa2 + xt2  # S = X / (a_a a_t)^2, so (S^-1/2 - 1) / (S^-1/2)' = (sqrt X - a_a a_t) X / D with
+            x = xa2 + xt2  # S = X / (a_a a_t)^2, so the step -(S^-1/2 - 1) / (S^-1/2)' = (sqrt X - a_a a_t) X / D,
             step = (np.sqrt(x) - aa * at) * (x / (xa2 * (ma * at) + xt2 * (mt * aa)))  # D = sum P_i^2 m_i a_j^3
             new = np.clip(lam + step, lo, hi)
             lam = np.where(done, lam, new)

@@ -225,6 +225,7 @@ class _Pieces:
 
 
 def _cached(cache: dict, key, make):
+    """cache[key], made by `make()` the first time."""
     if key not in cache:
         cache[key] = make()
     return cache[key]

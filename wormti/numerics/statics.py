@@ -14,6 +14,7 @@ march then returns a top force of -inf (`locked_up`), and `solve_statics` raises
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,7 +123,8 @@ class StackedGrid:
                      ("gravity_n", "ka_cell", "kp_cell", "lateral_weight_n")))
 
 
-def fixed_point(f, x0: np.ndarray, iterations: int = 200, freeze_infinite: bool = False):
+def fixed_point(f: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, iterations: int = 200,
+                freeze_infinite: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Iterate x <- f(x) per element (B,) to round-off -> (x, converged (B,)); each element frozen at its own
     convergence, so batching changes no value. `freeze_infinite`: a non-finite iterate is frozen too (helical
     lockup; it cannot converge)."""
