@@ -176,75 +176,84 @@ def march(grid: Grid | StackedGrid, mu: np.ndarray, wob_n: np.ndarray, sign: flo
     N - 1) below top_node[i] unused columns (zeros): instance i's top force is taken at its node top_node[i], its
     element tensions are te[i, top_node[i]:], each as its own march's, bit for bit (the columns above are not
     meaningful)."""
-    n = grid.n_nodes
-    wob = np.asarray(wob_n, dtype=float)
-    b = wob.size
-
-    def nodes_first(a):  # (N,) or (B, N) -> (N, B): row p holds node p of every instance (the same floats)
-        return np.broadcast_to(np.asarray(a, dtype=float), (b, n)).T
-
-    mu = nodes_first(mu)
-    d = nodes_first(0.0 if drag_force_n is None else drag_force_n)
-    g, ka, kp, lat = (nodes_first(a) for a in (grid.gravity_n, grid.ka_cell, grid.kp_cell, grid.lateral_weight_n))
-    sign = np.broadcast_to(np.asarray(sign, dtype=float), (b,))
-    te = np.zeros((b, n - 1))
-    fh = hc = None
-    if helical is not None:
-        fh, hc = nodes_first(helical.critical_n), nodes_first(helical.per_n2)
-    locked = np.zeros(b, dtype=bool)
-
-    def n_at(p, t):
-        nf = contact_force(t, ka[p], kp[p], lat[p], sign)
-        if hc is not None and np.any(hc[p] != 0.0):
-            nf = nf + helical_term(t, fh[p], hc[p])
-        return nf
-
-    # a straight cell's N does not depend on T (T * 0 drops out exactly): the fixed point is f(x0) itself, the
-    # value the iteration returns on its second step, so it is taken at once (not with helical contact: T^2)
-    flat = (ka == 0) & (kp == 0)
-    if hc is not None:
-        flat = flat & (hc == 0.0)
-    straight = np.all(flat, axis=1)  # (N,): straight in every instance
-
-    def solve(p, f, x0):
-        if straight[p]:
-            return f(x0)
-        if hc is None:
-            return fixed_point(f, x0)[0]
-        # a locked-up instance is carried as 0 through the arithmetic (instances do not mix) and set to -inf
-        with np.errstate(over="ignore", invalid="ignore"):
-            x, conv = fixed_point(f, np.where(locked, 0.0, x0), HELICAL_ITERATIONS, freeze_infinite=True)
-        locked[:] = locked | ~np.isfinite(x) | ~conv
-        return np.where(locked, -np.inf, x)
-
-    def ahead(tp):  # the tension below, a locked-up instance's as 0 (its result is -inf whatever it is)
-        return tp if hc is None else np.where(locked, 0.0, tp)
-
+    m = _March(grid, mu, np.asarray(wob_n, dtype=float), sign, drag_force_n, helical)
+    te = np.zeros((m.b, m.n - 1))
     # bit node: -T_last + g - WOB0 - mu N(T_last) - D = 0
-    te[:, -1] = solve(n - 1, lambda t: g[-1] - wob - mu[-1] * n_at(n - 1, t) - d[-1], -wob)
+    n, g, mu, d = m.n, m.g, m.mu, m.d
+    te[:, -1] = m.solve(n - 1, lambda t: g[-1] - m.wob - mu[-1] * m.n_at(n - 1, t) - d[-1], -m.wob)
     tops = None if top_node is None else np.asarray(top_node)
-    early = np.zeros(b) if tops is not None else None  # the top force of an instance whose top node is p > 0
-    early_locked = np.zeros(b, dtype=bool)
-
-    def top_force(p):
-        with np.errstate(over="ignore", invalid="ignore"):
-            t0 = ahead(te[:, p])
-            return t0 + g[p] - mu[p] * n_at(p, t0) - d[p]
-
+    early = np.zeros(m.b)  # the top force of an instance whose top node is p > 0
+    early_locked = np.zeros(m.b, dtype=bool)
     for p in range(n - 2, 0, -1):
         if tops is not None and np.any(tops == p):
             here = tops == p
-            early[here] = top_force(p)[here]
-            early_locked[here] = locked[here]
-        tp = ahead(te[:, p])
-        te[:, p - 1] = solve(p, lambda t, tp=tp, p=p: tp + g[p] - mu[p] * n_at(p, 0.5 * (tp + t)) - d[p], tp)
-    top = top_force(0)
+            early[here] = m.top_force(te[:, p], p)[here]
+            early_locked[here] = m.locked[here]
+        tp = m.ahead(te[:, p])
+        te[:, p - 1] = m.solve(p, lambda t, tp=tp, p=p: tp + g[p] - mu[p] * m.n_at(p, 0.5 * (tp + t)) - d[p], tp)
+    top = m.top_force(te[:, 0], 0)
     if tops is not None and np.any(tops > 0):
         top = np.where(tops > 0, early, top)
-        locked[:] = np.where(tops > 0, early_locked, locked)
-    if hc is not None:
-        top = np.where(locked | ~np.isfinite(top), -np.inf, top)
+        m.locked[:] = np.where(tops > 0, early_locked, m.locked)
+    if m.hc is not None:
+        top = np.where(m.locked | ~np.isfinite(top), -np.inf, top)
     return te, top
+
+
+class _March:
+    """What `march` reads per node, each (N, B) (row p holds node p of every instance), and the instances that have
+    locked up so far (B,) bool."""
+
+    def __init__(self, grid, mu, wob, sign, drag_force_n, helical):
+        self.n, self.b, self.wob = grid.n_nodes, wob.size, wob
+        rows = self._nodes_first
+        self.mu = rows(mu)
+        self.d = rows(0.0 if drag_force_n is None else drag_force_n)
+        self.g, self.ka, self.kp, self.lat = (rows(a) for a in (grid.gravity_n, grid.ka_cell, grid.kp_cell,
+                                                                grid.lateral_weight_n))
+        self.sign = np.broadcast_to(np.asarray(sign, dtype=float), (self.b,))
+        self.fh = self.hc = None
+        if helical is not None:
+            self.fh, self.hc = rows(helical.critical_n), rows(helical.per_n2)
+        self.locked = np.zeros(self.b, dtype=bool)
+        # a straight cell's N does not depend on T (T * 0 drops out exactly): the fixed point is f(x0) itself, the
+        # value the iteration returns on its second step, so it is taken at once (not with helical contact: T^2)
+        flat = (self.ka == 0) & (self.kp == 0)
+        if self.hc is not None:
+            flat = flat & (self.hc == 0.0)
+        self.straight = np.all(flat, axis=1)  # (N,): straight in every instance
+
+    def _nodes_first(self, a):  # (N,) or (B, N) -> (N, B): the same floats
+        return np.broadcast_to(np.asarray(a, dtype=float), (self.b, self.n)).T
+
+    def n_at(self, p, t):
+        """N_p (B,) at node tensions t (B,)."""
+        nf = contact_force(t, self.ka[p], self.kp[p], self.lat[p], self.sign)
+        if self.hc is not None and np.any(self.hc[p] != 0.0):
+            nf = nf + helical_term(t, self.fh[p], self.hc[p])
+        return nf
+
+    def solve(self, p, f, x0):
+        """Node p's fixed point of f from x0 (B,); with helical contact an instance that locks up gets -inf."""
+        if self.straight[p]:
+            return f(x0)
+        if self.hc is None:
+            return fixed_point(f, x0)[0]
+        # a locked-up instance is carried as 0 through the arithmetic (instances do not mix) and set to -inf
+        with np.errstate(over="ignore", invalid="ignore"):
+            x, conv = fixed_point(f, np.where(self.locked, 0.0, x0), HELICAL_ITERATIONS, freeze_infinite=True)
+        self.locked[:] = self.locked | ~np.isfinite(x) | ~conv
+        return np.where(self.locked, -np.inf, x)
+
+    def ahead(self, tp):
+        """The tension below, a locked-up instance's as 0 (its result is -inf whatever it is)."""
+        return tp if self.hc is None else np.where(self.locked, 0.0, tp)
+
+    def top_force(self, t_below, p):
+        """The top force (B,) were node p the top, from the element tension below it."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            t0 = self.ahead(t_below)
+            return t0 + self.g[p] - self.mu[p] * self.n_at(p, t0) - self.d[p]
 
 
 def solve_statics(grid: Grid, mu_static: float | np.ndarray, initial_wob_n: float = 0.0, sign: float = 1.0,
