@@ -184,17 +184,8 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
     (length of alpha d); tol_grad: stop when |P grad| <= tol_grad and every multiplier >= 0; tol_step: stop
     when the accepted move is shorter than this.
     """
-    x = np.asarray(x0, dtype=float).copy()
+    x, A, b, steps = _checked_start(x0, A, b, fd_step)
     n = x.size
-    A = np.asarray(A, dtype=float).reshape(-1, n)
-    b = np.asarray(b, dtype=float).reshape(-1)
-    steps = np.broadcast_to(np.asarray(fd_step, dtype=float), (n,)).copy()
-    if np.any(steps <= 0):
-        raise ValueError("the finite-difference step must be > 0")
-    lin = A @ x + b
-    if np.any(lin < -1e-9):
-        i = int(np.argmin(lin))
-        raise InfeasibleStart(f"linear constraint {i} violated by {-lin[i]:.6g} at the starting point")
     calls = evals = 0
     history: list[Iterate] = []
     reason = "iteration limit"
@@ -204,25 +195,17 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
     cached: tuple | None = None
     for it in range(max_iter + 1):
         if cached is None or not np.array_equal(cached[0], x):
-            pts, D = fd_points(x, steps, A, b)
-            F, G = evaluate(pts)
+            cached = _finite_differences(evaluate, x, steps, A, b)
             calls += 1
-            evals += len(pts)
-            F = np.asarray(F, dtype=float)
-            G = np.asarray(G, dtype=float).reshape(len(pts), -1)
-            cached = (x.copy(), F, G, D)
-        else:  # a rejected line search leaves x unchanged: its gradient is still valid
-            _, F, G, D = cached
+            evals += len(cached[1])
+        _, F, G, D = cached  # a rejected line search leaves x unchanged: its gradient is still valid
         f_x, g_x = float(F[0]), G[0]
         if it == 0 and np.any(g_x < 0):
             i = int(np.argmin(g_x))
             raise InfeasibleStart(f"nonlinear constraint {i} violated by {-g_x[i]:.6g} at the starting point",
                                   nonlinear=i, slacks=np.asarray(g_x, dtype=float).copy())
         grad = gradient_from(F, D)
-        J = gradient_from(G, D) if G.shape[1] else np.zeros((0, n))
-        # the linearised system A_all x + b_all >= 0 at x (Eqs 31-32)
-        A_all = np.vstack([A, J]) if J.size else A
-        b_all = np.concatenate([b, g_x - J @ x]) if J.size else b
+        A_all, b_all = _linearised(A, b, gradient_from(G, D) if G.shape[1] else np.zeros((0, n)), g_x, x)
         slack = A_all @ x + b_all
         d, active, lam0, released = projected_direction(grad, A_all, slack, active_tol, tol_grad)
         history.append(Iterate(x.copy(), f_x, g_x.copy(), list(active), lam0, released, last_move, d.copy(),
@@ -260,3 +243,34 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
     return Result(x=x, f=f_x, iterations=moves, evaluations=evals, calls=calls, reason=reason,
                   history=history, rejected=rejected)
 
+
+def _checked_start(x0, A, b, fd_step):
+    """x0 (n,), A (m, n), b (m,) and the finite-difference steps (n,) as floats; InfeasibleStart where x0 breaks
+    a linear constraint (beyond 1e-9: round-off of a start on a bound)."""
+    x = np.asarray(x0, dtype=float).copy()
+    n = x.size
+    A = np.asarray(A, dtype=float).reshape(-1, n)
+    b = np.asarray(b, dtype=float).reshape(-1)
+    steps = np.broadcast_to(np.asarray(fd_step, dtype=float), (n,)).copy()
+    if np.any(steps <= 0):
+        raise ValueError("the finite-difference step must be > 0")
+    lin = A @ x + b
+    if np.any(lin < -1e-9):
+        i = int(np.argmin(lin))
+        raise InfeasibleStart(f"linear constraint {i} violated by {-lin[i]:.6g} at the starting point")
+    return x, A, b, steps
+
+
+def _finite_differences(evaluate: Evaluate, x, steps, A, b) -> tuple:
+    """One call of `evaluate` at x and its finite-difference points -> (x, F (k,), G (k, m), D)."""
+    pts, D = fd_points(x, steps, A, b)
+    F, G = evaluate(pts)
+    return x.copy(), np.asarray(F, dtype=float), np.asarray(G, dtype=float).reshape(len(pts), -1), D
+
+
+def _linearised(A, b, J, g_x, x):
+    """The linear and the linearised nonlinear constraints as one system A_all x + b_all >= 0 at x (Eqs 31-32);
+    J (m, n) the nonlinear constraints' Jacobian, g_x (m,) their values."""
+    if not J.size:
+        return A, b
+    return np.vstack([A, J]), np.concatenate([b, g_x - J @ x])
