@@ -332,41 +332,7 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
     on: dict[str, list] = {k: [] for k in ("friction", "bit_depth_m", "wob_n", "hook_load_n",
                                            "max_compression_ratio")}
     for k, depth in enumerate(depths):
-        c = trip(case, depth)
-        grid = discretise(c)
-        lim = buckling_limits(c, grid)
-        combos = [(m, f) for f in frictions for m in modes]
-        case_mu = dict(zip(modes, case_friction(c, grid, modes)))
-        mu = np.stack([case_mu[m] if f is None else np.full(grid.n_nodes, float(f)) for m, f in combos])
-        lc = load_cases(c, grid, [m for m, _ in combos], mu)
-        states = buckling_state(lc.tension_n, lim)
-        summ = summarise(lc.tension_n, lim, states=states)
-        tors = summarise_torsion(lc.tension_n, lc.torque_n_m, torsion_limits(c, grid))
-        for key in SUMMARY_KEYS:
-            bk[key].extend(np.asarray(getattr(summ, key)).tolist())
-        for key in TORSION_KEYS:
-            bk[key].extend(np.asarray(getattr(tors, key)).tolist())
-        if onset:
-            for f in frictions:
-                own = node_friction(c, grid).mu_d if f is None else np.full(grid.n_nodes, float(f))
-                wob, hook, r = helical_onset(c, grid, own, lim)
-                for key, v in zip(on, (np.nan if f is None else float(f), depth, wob, hook, r)):
-                    on[key].append(v)
-        for i, (m, f) in enumerate(combos):
-            out["fs"].append(lim.sinusoidal_critical_n)
-            out["fh"].append(lim.helical_critical_n)
-            out["fy"].append(lim.yield_force_n)
-            out["state"].append(states[i])
-            out["mode"].append(m)
-            out["friction"].append(np.nan if f is None else float(f))
-            out["depth"].append(depth)
-            out["hook"].append(lc.hook_load_n[i])
-            out["top"].append(lc.top_tension_n[i])
-            out["md"].append(grid.s_m)
-            out["t"].append(lc.tension_n[i])
-            out["q"].append(lc.torque_n_m[i])
-            out["q_top"].append(lc.surface_torque_n_m[i])
-            out["fn"].append(lc.normal_force_n[i] / grid.cell_m)
+        _append_depth(trip(case, depth), depth, modes, frictions, out, bk, on if onset else None)
         if progress is not None:
             progress(k + 1, len(depths))
     width = max(a.size for a in out["md"])
@@ -384,6 +350,39 @@ def hook_load_table(case: Case, modes: Sequence[str] = DEFAULT_MODES, frictions:
                          onset={k: np.array(v, dtype=float) for k, v in on.items()} if onset else {},
                          surface_torque_n_m=np.array(out["q_top"]), torque_n_m=pad(out["q"]),
                          torque_limit_n_m=case.drilling.top_drive_torque_limit_n_m)
+
+
+def _append_depth(c: Case, depth: float, modes, frictions, out: dict, bk: dict, on: dict | None) -> None:
+    """Append the rows of one bit depth (the case `c` tripped to it) to `hook_load_table`'s columns: `out` the
+    per-row profiles and loads, `bk` the buckling and torsion summaries, `on` (None: not asked) the helical onset
+    per friction."""
+    grid = discretise(c)
+    lim = buckling_limits(c, grid)
+    combos = [(m, f) for f in frictions for m in modes]
+    case_mu = dict(zip(modes, case_friction(c, grid, modes)))
+    mu = np.stack([case_mu[m] if f is None else np.full(grid.n_nodes, float(f)) for m, f in combos])
+    lc = load_cases(c, grid, [m for m, _ in combos], mu)
+    states = buckling_state(lc.tension_n, lim)
+    summ = summarise(lc.tension_n, lim, states=states)
+    tors = summarise_torsion(lc.tension_n, lc.torque_n_m, torsion_limits(c, grid))
+    for key in SUMMARY_KEYS:
+        bk[key].extend(np.asarray(getattr(summ, key)).tolist())
+    for key in TORSION_KEYS:
+        bk[key].extend(np.asarray(getattr(tors, key)).tolist())
+    if on is not None:
+        for f in frictions:
+            own = node_friction(c, grid).mu_d if f is None else np.full(grid.n_nodes, float(f))
+            wob, hook, r = helical_onset(c, grid, own, lim)
+            for key, v in zip(on, (np.nan if f is None else float(f), depth, wob, hook, r)):
+                on[key].append(v)
+    for i, (m, f) in enumerate(combos):
+        for key, v in (("fs", lim.sinusoidal_critical_n), ("fh", lim.helical_critical_n),
+                       ("fy", lim.yield_force_n), ("state", states[i]), ("mode", m),
+                       ("friction", np.nan if f is None else float(f)), ("depth", depth),
+                       ("hook", lc.hook_load_n[i]), ("top", lc.top_tension_n[i]), ("md", grid.s_m),
+                       ("t", lc.tension_n[i]), ("q", lc.torque_n_m[i]), ("q_top", lc.surface_torque_n_m[i]),
+                       ("fn", lc.normal_force_n[i] / grid.cell_m)):
+            out[key].append(v)
 
 
 def parse_depths(text: str) -> list[float]:
