@@ -122,6 +122,19 @@ def _engine_runs(base, sizes, nodes: int, steps: int, block_threads: int | None,
     return sorted(runs, key=lambda r: r["instances"])
 
 
+def _against_axial(runs: list[dict], base, sizes, nodes: int, steps: int, block_threads) -> None:
+    """Time the axial engine on the bench batch with its top fixed and the turning `base` again (alternated:
+    turning, axial, turning; the better turning run kept), and add the axial rate and the time ratio to `runs`."""
+    axial = _engine_runs(bench_batch(min(max(sizes), DISTINCT), nodes, steps), sizes, nodes, steps,
+                         block_threads, lambda k: None)
+    again = _engine_runs(base, sizes, nodes, steps, block_threads, lambda k: None)
+    for r, a, r2 in zip(runs, axial, again):
+        r["engine_seconds"] = min(r["engine_seconds"], r2["engine_seconds"])
+        r["node_updates_per_s"] = r["instances"] * nodes * steps / r["engine_seconds"]
+        r["axial_node_updates_per_s"] = a["node_updates_per_s"]
+        r["rotation_time_ratio"] = a["node_updates_per_s"] / r["node_updates_per_s"]
+
+
 def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None = None, steps: int = 2000,
               arch: str = "cpu", threads: int | None = None, reference_steps: int | None = None,
               block_threads: int | None = None, progress: Callable[[int, int], None] | None = None,
@@ -158,14 +171,7 @@ def run_bench(instances: int | tuple[int, ...] | None = None, nodes: int | None 
     done(1)
     runs = _engine_runs(base, sizes, nodes, steps, block_threads, lambda k: done(1 + k))
     if rotation != "fixed":
-        axial = _engine_runs(bench_batch(min(max(sizes), DISTINCT), nodes, steps), sizes, nodes, steps,
-                             block_threads, lambda k: None)
-        again = _engine_runs(base, sizes, nodes, steps, block_threads, lambda k: None)  # alternated: t, a, t
-        for r, a, r2 in zip(runs, axial, again):
-            r["engine_seconds"] = min(r["engine_seconds"], r2["engine_seconds"])
-            r["node_updates_per_s"] = r["instances"] * nodes * steps / r["engine_seconds"]
-            r["axial_node_updates_per_s"] = a["node_updates_per_s"]
-            r["rotation_time_ratio"] = a["node_updates_per_s"] / r["node_updates_per_s"]
+        _against_axial(runs, base, sizes, nodes, steps, block_threads)
     k_ref = reference_steps or max(5, min(steps, 200))
     t_ref, b_ref = time_reference(base, k_ref)
     done(total)

@@ -112,19 +112,36 @@ def run_sweep(sweep: Sweep, pl: Plan, store: str | Path, engine: str = "taichi",
         return _run_sweep(sweep, pl, store, engine, arch, threads, force, progress, provenance, scheduler)
 
 
+def _complete(store: Path, sweep: Sweep) -> bool:
+    """True where `store` already holds this sweep, complete (a store that cannot be read is not)."""
+    if not store.exists():
+        return False
+    try:
+        old = read_attrs(store)
+    except ResultsError:
+        return False
+    return old.get("sweep_hash") == sweep.sweep_hash and old.get("complete") == 1
+
+
+def _write_store(store: Path, sdir: Path, sweep: Sweep, pl: Plan, done: list[int], provenance) -> Results:
+    """Assemble the shards in `sdir` into the sweep's store (marked complete), then remove them."""
+    results = assemble(sdir, sweep, pl)
+    attrs = {**(provenance or {}), "sweep_toml": sweep.text, "sweep_hash": sweep.sweep_hash, "sweep_name": sweep.name,
+             "complete": 1, "n_batches": len(pl.batches), "batches_done": json.dumps(done),
+             "n_points": pl.n_points, "swept_keys": json.dumps(list(sweep.swept_keys))}
+    write_results(store, results, attrs, param_columns(sweep, pl))
+    shutil.rmtree(sdir, ignore_errors=True)
+    return results
+
+
 def _run_sweep(sweep, pl, store, engine, arch, threads, force, progress, provenance, scheduler) -> dict:
     t0 = time.perf_counter()
     summary = {"output": str(store), "instances": pl.n_points, "baselines": len(pl.cases) - pl.n_points,
                "batches": len(pl.batches)}
-    if store.exists() and not force:
-        try:
-            old = read_attrs(store)
-            if old.get("sweep_hash") == sweep.sweep_hash and old.get("complete") == 1:
-                # an interrupt between writing the store and removing the shards leaves the folder
-                shutil.rmtree(shard_dir(store), ignore_errors=True)
-                return {**summary, "batches_run": 0, "elapsed_s": 0.0, "resumed": True}
-        except ResultsError:
-            pass
+    if not force and _complete(store, sweep):
+        # an interrupt between writing the store and removing the shards leaves the folder
+        shutil.rmtree(shard_dir(store), ignore_errors=True)
+        return {**summary, "batches_run": 0, "elapsed_s": 0.0, "resumed": True}
     client = None
     if scheduler:
         from .dask import connect
@@ -157,7 +174,6 @@ def _run_sweep(sweep, pl, store, engine, arch, threads, force, progress, provena
 
         ran = run_batches(client, pl, sdir, sweep.sweep_hash, todo, arch, threads or 1, finished)
     else:
-        ran = 0
         for b in todo:
             idx = pl.batches[b]
             n_steps = pl.cases[idx[0]].numerics.n_steps
@@ -168,14 +184,9 @@ def _run_sweep(sweep, pl, store, engine, arch, threads, force, progress, provena
 
             res = run_batch_results(pl, b, engine, arch, threads, cb)
             write_shard(shard_path(sdir, b), res, sweep.sweep_hash, b, idx)
-            ran += 1
             finished(b)
-    results = assemble(sdir, sweep, pl)
-    attrs = {**(provenance or {}), "sweep_toml": sweep.text, "sweep_hash": sweep.sweep_hash, "sweep_name": sweep.name,
-             "complete": 1, "n_batches": len(pl.batches), "batches_done": json.dumps(sorted(done)),
-             "n_points": pl.n_points, "swept_keys": json.dumps(list(sweep.swept_keys))}
-    write_results(store, results, attrs, param_columns(sweep, pl))
-    shutil.rmtree(sdir, ignore_errors=True)
+        ran = len(todo)
+    results = _write_store(store, sdir, sweep, pl, sorted(done), provenance)
     warn_unsteady(results)
     cases = results.data["is_baseline"] == 0
     return {**summary, "unsteady_instances": int(np.count_nonzero(results.data["steady"][cases] == 0)),
