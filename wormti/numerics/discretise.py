@@ -153,12 +153,25 @@ def discretise(case: Case) -> Grid:
     s = np.arange(n_el + 1) * h
     s[-1] = length
     bounds = case.string.boundaries_m(length)
-    rho_mud = case.fluid.density_kg_m3
-    well = case.well
-
     lo_cell = np.clip(s - h / 2, 0.0, length)
     hi_cell = np.clip(s + h / 2, 0.0, length)
     cell = hi_cell - lo_cell
+    mass, grav, gs_mean = _cell_weights(case, bounds, s, lo_cell, hi_cell)
+    ea_per_h, bore, idm = _element_sections(bounds, s, h)
+    ka_cell, kp_cell, inc = _cell_curvature(case.well, s, lo_cell, hi_cell)
+    lateral = gs_mean * np.sin(inc) * cell
+    c = max(sec.bar_wave_speed_m_s for sec in case.string.sections)
+    return Grid(
+        s_m=s, h_m=h, cell_m=cell, mass_kg=mass, gravity_n=grav, ea_per_h_n_m=ea_per_h,
+        ka_cell=ka_cell, kp_cell=kp_cell, lateral_weight_n=lateral, inc_rad=inc,
+        bore_area_m2=bore, inner_diameter_m=idm, wave_speed_m_s=c,
+    )
+
+
+def _cell_weights(case: Case, bounds, s, lo_cell, hi_cell):
+    """Per control volume (N,): the mass (kg), the buoyed weight's component along the hole g^p (N: the buoyed
+    weight per length times the cell's TVD rise) and the mean buoyed weight per length (N/m)."""
+    rho_mud = case.fluid.density_kg_m3
     mass = np.zeros_like(s)
     grav = np.zeros_like(s)
     gs_int = np.zeros_like(s)
@@ -169,21 +182,28 @@ def discretise(case: Case) -> Grid:
         sel = ln > 0
         if np.any(sel):
             dtvd = np.zeros_like(s)
-            dtvd[sel] = well.tvd(hi[sel]) - well.tvd(lo[sel])
+            dtvd[sel] = case.well.tvd(hi[sel]) - case.well.tvd(lo[sel])
             grav += g_s * dtvd
-    gs_mean = gs_int / cell
+    return mass, grav, gs_int / (hi_cell - lo_cell)
 
-    a_el, b_el = s[:-1], s[1:]
+
+def _element_sections(bounds, s, h: float):
+    """Per element (N-1,): EA / h (N/m, the sections in series), the bore area (m^2) and the inner diameter (m),
+    each the length-weighted mean of the sections the element spans."""
+    n_el = s.size - 1
     compliance = np.zeros(n_el)
     bore = np.zeros(n_el)
     idm = np.zeros(n_el)
-    for sec, _lo, _hi, ln in _overlaps(bounds, a_el, b_el):
+    for sec, _lo, _hi, ln in _overlaps(bounds, s[:-1], s[1:]):
         compliance += ln / (sec.youngs_modulus_pa * sec.area_m2)
         bore += sec.bore_area_m2 * ln / h
         idm += sec.id_m * ln / h
-    ea_per_h = 1.0 / compliance
+    return 1.0 / compliance, bore, idm
 
-    # control-volume mean curvature vector, projected on the inclination and azimuth directions
+
+def _cell_curvature(well, s, lo_cell, hi_cell):
+    """The control volumes' curvature (the tangent's change across the cell), projected on the inclination and
+    azimuth directions: ka_cell, kp_cell (N,), and the inclination (N,) rad."""
     t_node = well.tangent(s)
     dt = well.tangent(hi_cell) - well.tangent(lo_cell)
     inc = np.arccos(np.clip(t_node[:, 2], -1.0, 1.0))
@@ -201,13 +221,8 @@ def discretise(case: Case) -> Grid:
     straight = np.linalg.norm(dt, axis=1) < 1e-14
     ka_cell[straight] = 0.0
     kp_cell[straight] = 0.0
-    lateral = gs_mean * sin_inc * cell
-    c = max(sec.bar_wave_speed_m_s for sec in case.string.sections)
-    return Grid(
-        s_m=s, h_m=h, cell_m=cell, mass_kg=mass, gravity_n=grav, ea_per_h_n_m=ea_per_h,
-        ka_cell=ka_cell, kp_cell=kp_cell, lateral_weight_n=lateral, inc_rad=inc,
-        bore_area_m2=bore, inner_diameter_m=idm, wave_speed_m_s=c,
-    )
+    return ka_cell, kp_cell, inc
+
 
 
 @dataclass(frozen=True)
