@@ -7,6 +7,7 @@ import tomllib
 from dataclasses import fields
 
 import numpy as np
+import pytest
 
 from wormti.model.casefile import build_case, resolve
 from wormti.numerics.outputs import BIG, RawOutputs
@@ -14,6 +15,17 @@ from wormti.numerics.outputs import BIG, RawOutputs
 PAPER_START = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=0")
 """The paper's start (engineering.md §11), which the tests of the paper's set-up were written for; the built-in
 default case drills ahead in steady sliding with 20 kN WOB."""
+
+
+SHORT_RUN = pytest.mark.filterwarnings("ignore::wormti.numerics.outputs.UnsteadyWarning")
+"""For a test whose runs end before the WOB is steady, on purpose (seconds of CI, not minutes): what it checks (an
+identity, a resume, a bound, a figure measured on that same window) is a property of the window it runs, so the
+"not steady" warning says nothing there."""
+
+COARSE = pytest.mark.filterwarnings("ignore::wormti.numerics.discretise.ResolutionWarning",
+                                    "ignore::wormti.numerics.discretise.PlausibilityWarning")
+"""For a test on a deliberately coarse grid or time step (a convergence series' coarse end, a short lateral at
+20 m): it checks the scheme, not the resolution the warnings ask of a study."""
 
 
 NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")

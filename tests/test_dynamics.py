@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import NO_TOOLS
+from helpers import COARSE, NO_TOOLS
 from helpers import paper_case as case
 
 from wormti.engine.reference import Reference
@@ -117,6 +117,7 @@ def test_step_front_exact_at_cfl_one():
     assert np.all(np.abs(dev[1:n - 1:2] + 1) < 1e-9) or np.all(np.abs(dev[2:n - 1:2] + 1) < 1e-9)
 
 
+@COARSE
 def test_second_order_convergence_dalembert():
     """A smooth right-going Gaussian, w(s, t) = f(s - ct), at fixed CFL 0.5 while h halves: error ratio 4."""
     sig, s0, amp = 40.0, 300.0, 1e-3
@@ -144,6 +145,7 @@ def test_second_order_convergence_dalembert():
 
 
 @pytest.mark.parametrize("well", [(), ("well.profile='build'", "well.kickoff_m=100")], ids=["horizontal", "build"])
+@COARSE
 def test_discrete_energy_conserved(well):
     """Leapfrog on M dv/dt = -K w + f conserves E^k = 1/2 v^{k-1/2} M v^{k+1/2} + 1/2 w K w - f w exactly.
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from engine_cases import FEATURES, MIXED_BASE, cases_at, mixed_batches
-from helpers import assert_identical, assert_matches_reference
+from helpers import SHORT_RUN, assert_identical, assert_matches_reference
 
 from wormti.model.casefile import load_case
 from wormti.numerics.batch import build_batch
@@ -55,6 +55,7 @@ def test_mixed_launch_in_another_order(mixed):
         assert_identical(b, outs[2], "five instances")
 
 
+@SHORT_RUN
 def test_simulate_many_equals_simulate():
     """Results of several case lists in one launch (baselines included) are those of simulating each."""
     groups = [cases_at(1000, ("earthworm",)), cases_at(600, ("build", "earthworm"))]

@@ -8,7 +8,7 @@ import textwrap
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from helpers import SHORT_CASE
+from helpers import SHORT_CASE, SHORT_RUN
 
 from wormti.placement.solver import InfeasibleStart, fd_points, gradient_from, multipliers, projector, solve
 from wormti_cli.main import cli
@@ -288,6 +288,7 @@ def test_global_start_population_is_one_batch_and_recorded(tmp_path):
     np.testing.assert_array_equal(t["candidate_feasible"][1], out.population_feasible)
 
 
+@SHORT_RUN
 def test_interrupted_optimisation_resumes_from_its_journal(tmp_path):
     """Ctrl-C after the third engine call keeps the finished calls in the journal; the rerun replays them
     (no engine run), goes on live, and writes the record an uninterrupted run writes."""

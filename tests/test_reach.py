@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import COARSE, SHORT_RUN
 from helpers import REACH_LATERAL as LATERAL
 from helpers import REACH_WOB as WOB
 
@@ -77,6 +78,7 @@ def test_case_at_depth_keeps_the_tools_above_the_bit():
         case_at_depth(survey, last + 100)
 
 
+@COARSE
 def test_dynamic_reach_with_silent_tools_is_the_quasi_static_reach():
     """Steady sliding is the sliding march: with the tools at zero amplitude the dynamic search finds the
     reach without tools within the tolerance."""
@@ -89,6 +91,8 @@ def test_dynamic_reach_with_silent_tools_is_the_quasi_static_reach():
     assert len(steps) <= req.max_steps
 
 
+@SHORT_RUN
+@COARSE
 def test_dynamic_reach_grows_with_the_tool_amplitude():
     req = ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000)
     out = []
@@ -100,6 +104,8 @@ def test_dynamic_reach_grows_with_the_tool_amplitude():
     assert out[2] > out[0] + tol
 
 
+@SHORT_RUN
+@COARSE
 def test_one_batch_per_search_step():
     res = reach(lateral(), ReachRequest(wob_target_n=WOB, start_m=800, stop_m=6000), engine="reference")
     assert all(len(s["batches"]) == 1 for s in res.steps)
@@ -217,6 +223,8 @@ def test_quasi_static_reach_ends_at_helical_lockup():
     assert lim0 == ("search_range",) and r0[0] > r[0]
 
 
+@SHORT_RUN
+@COARSE
 def test_monte_carlo_candidates_of_a_step_share_one_batch():
     """Draws of similar reach: step 1 runs draws x K candidates as one engine launch."""
     cases = [with_friction(lateral(), mu) for mu in (0.25, 0.26)]

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
-from helpers import short_case
+from helpers import SHORT_RUN, short_case
 
 from wormti import open_results, simulate, write_results
 from wormti.io.files import umask as _umask
@@ -20,6 +20,7 @@ def results():
     return simulate(case)
 
 
+@SHORT_RUN
 def test_roundtrip_and_xarray(results, tmp_path):
     path = write_results(tmp_path / "r.h5", results, {"case_hash": "abc", "case_toml": "x = 1"})
     back = open_results(path)

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import COARSE, SHORT_RUN
 from helpers import REACH_LATERAL as LATERAL
 from helpers import REACH_WOB as WOB
 
@@ -165,6 +166,8 @@ def test_cli_rotating_without_rpm_is_one_line(dry):
     assert "drilling.rpm" in res.output and len(res.output.strip().splitlines()) == 1
 
 
+@SHORT_RUN
+@COARSE
 def test_rotating_beside_the_reach_with_tools():
     """--rotating leaves the sliding searches as they are (without and with the tools) and adds the rotating
     reach, which here lies deeper than both (rotation takes the axial friction off)."""

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import SHORT_RUN
 
 from wormti.engine.reference_law import friction_force
 from wormti.model.casefile import load_case
@@ -63,6 +64,7 @@ def test_sliding_state_is_a_steady_translation(law):
     np.testing.assert_allclose(red["effective_friction_string"], 0.25, rtol=1e-12)
 
 
+@SHORT_RUN
 def test_sliding_gain_is_continuous_in_the_top_force():
     """3 earthworm shakers, 4 MPa, 24 Hz, horizontal 3000 m, WOB_0 = 20 kN (the default case), top force moved
     by +-300 N: the gain stays at the +17.7 kN an independent implementation measured (§11). The static limit's

@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
-from helpers import short_case
+from helpers import SHORT_RUN, short_case
 
 from wormti.numerics.batch import build_batch
 from wormti.numerics.outputs import ROCKED_BUILDUP, RawOutputs, UnsteadyWarning, reduce_outputs, steady_mask
@@ -44,6 +44,7 @@ def test_window_halves_follow_the_steps_and_the_engine_equals_the_reference():
     assert r1.wob_sum_late[0] == pytest.approx(late.sum(), rel=1e-12)  # one sum, two orders: round-off
 
 
+@SHORT_RUN
 def test_unsteady_runs_warn_with_count_and_duration():
     # the paper's start, 2 s: the tools are still freeing the string, the WOB climbs through the window
     c = short_case()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import xarray as xr
 from click.testing import CliRunner
+from helpers import SHORT_RUN
 
 from wormti import open_results
 from wormti.studies.plan import plan
@@ -168,6 +169,7 @@ def test_store_opens_in_xarray_and_unstacks(mc_store):
     ds.close()
 
 
+@SHORT_RUN
 def test_resume_after_interruption_is_identical(mc_store, tmp_path):
     from wormti.studies import runner as study
 

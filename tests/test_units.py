@@ -10,6 +10,7 @@ import textwrap
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import SHORT_RUN
 
 from wormti import units
 from wormti.errors import InputError
@@ -146,6 +147,7 @@ SI = """
 """
 
 
+@SHORT_RUN
 def test_a_field_unit_case_and_its_si_twin_are_the_same_case_and_give_the_same_results(tmp_path):
     from wormti.simulate import simulate
 
