@@ -20,12 +20,16 @@ default case drills ahead in steady sliding with 20 kN WOB."""
 SHORT_RUN = pytest.mark.filterwarnings("ignore::wormti.numerics.outputs.UnsteadyWarning")
 """For a test whose runs end before the WOB is steady, on purpose (seconds of CI, not minutes): what it checks (an
 identity, a resume, a bound, a figure measured on that same window) is a property of the window it runs, so the
-"not steady" warning says nothing there."""
+"not steady" warning of a run it does not check says nothing there (a test that checks the warning records it all
+the same: `catch_warnings` with `simplefilter("always")`)."""
 
-COARSE = pytest.mark.filterwarnings("ignore::wormti.numerics.discretise.ResolutionWarning",
-                                    "ignore::wormti.numerics.discretise.PlausibilityWarning")
-"""For a test on a deliberately coarse grid or time step (a convergence series' coarse end, a short lateral at
-20 m): it checks the scheme, not the resolution the warnings ask of a study."""
+COARSE = pytest.mark.filterwarnings(
+    "ignore:.*not a whole number of time steps:wormti.numerics.discretise.ResolutionWarning",
+    "ignore:.*nodes per wavelength:wormti.numerics.discretise.ResolutionWarning",
+    "ignore:.*time steps per period:wormti.numerics.discretise.PlausibilityWarning")
+"""For a test on a deliberately coarse grid or time step (a convergence series' time steps, a short lateral at
+20 m and 2 ms under 30 Hz tools): it checks the scheme, not the resolution those warnings ask of a study; every
+other resolution and plausibility warning (yield, friction, survey) still shows."""
 
 
 NO_TOOLS = ("tools.arrangement='none'", "tools.shaker_positions_m=[]")

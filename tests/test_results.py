@@ -2,25 +2,29 @@
 
 from __future__ import annotations
 
+import warnings
+
 import h5py
 import numpy as np
 import pytest
 import xarray as xr
-from helpers import SHORT_RUN, short_case
+from helpers import short_case
 
 from wormti import open_results, simulate, write_results
 from wormti.io.files import umask as _umask
 from wormti.io.results import SCHEMA, ResultsError
+from wormti.numerics.outputs import UnsteadyWarning
 
 
 @pytest.fixture(scope="module")
 def results():
     case = short_case("well.td_m=600", "tools.shaker_positions_m=[150, 300, 450]", "numerics.duration_s=1.0",
                       "numerics.settle_s=0.2")
-    return simulate(case)
+    with warnings.catch_warnings():  # a 1 s run, not steady on purpose: it feeds the file tests (whichever runs first)
+        warnings.simplefilter("ignore", UnsteadyWarning)
+        return simulate(case)
 
 
-@SHORT_RUN
 def test_roundtrip_and_xarray(results, tmp_path):
     path = write_results(tmp_path / "r.h5", results, {"case_hash": "abc", "case_toml": "x = 1"})
     back = open_results(path)

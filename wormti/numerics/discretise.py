@@ -224,7 +224,6 @@ def _cell_curvature(well, s, lo_cell, hi_cell):
     return ka_cell, kp_cell, inc
 
 
-
 @dataclass(frozen=True)
 class NodeFriction:
     """Per-node friction of a case's hole sections (engineering.md §13), shapes (N,): each the mean over the

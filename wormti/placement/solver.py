@@ -195,9 +195,9 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
     cached: tuple | None = None
     for it in range(max_iter + 1):
         if cached is None or not np.array_equal(cached[0], x):
-            cached = _finite_differences(evaluate, x, steps, A, b)
+            cached, k = _finite_differences(evaluate, x, steps, A, b)
             calls += 1
-            evals += len(cached[1])
+            evals += k
         _, F, G, D = cached  # a rejected line search leaves x unchanged: its gradient is still valid
         f_x, g_x = float(F[0]), G[0]
         if it == 0 and np.any(g_x < 0):
@@ -245,8 +245,8 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
 
 
 def _checked_start(x0, A, b, fd_step):
-    """x0 (n,), A (m, n), b (m,) and the finite-difference steps (n,) as floats; InfeasibleStart where x0 breaks
-    a linear constraint (beyond 1e-9: round-off of a start on a bound)."""
+    """x0 (n,), A (m, n), b (m,) and the finite-difference steps (n,) as floats; ValueError for a step <= 0,
+    InfeasibleStart where x0 breaks a linear constraint (beyond 1e-9: round-off of a start on a bound)."""
     x = np.asarray(x0, dtype=float).copy()
     n = x.size
     A = np.asarray(A, dtype=float).reshape(-1, n)
@@ -261,11 +261,12 @@ def _checked_start(x0, A, b, fd_step):
     return x, A, b, steps
 
 
-def _finite_differences(evaluate: Evaluate, x, steps, A, b) -> tuple:
-    """One call of `evaluate` at x and its finite-difference points -> (x, F (k,), G (k, m), D)."""
+def _finite_differences(evaluate: Evaluate, x, steps, A, b) -> tuple[tuple, int]:
+    """One call of `evaluate` at x and its n finite-difference points -> ((x, F (n+1,), G (n+1, m), D (n, n)),
+    the number of points evaluated)."""
     pts, D = fd_points(x, steps, A, b)
     F, G = evaluate(pts)
-    return x.copy(), np.asarray(F, dtype=float), np.asarray(G, dtype=float).reshape(len(pts), -1), D
+    return (x.copy(), np.asarray(F, dtype=float), np.asarray(G, dtype=float).reshape(len(pts), -1), D), len(pts)
 
 
 def _linearised(A, b, J, g_x, x):
