@@ -123,42 +123,9 @@ class Reference:
             v_new, v_old, tn, wob, ff, nf = self.step()
             if rr is not None:
                 record_rotation(self, rr, k >= b.k_eval)
-            acc = v_new - v_old  # dv: scaled to the acceleration at the end, as the kernels' accumulators are
-            on = (k >= b.k_on)[:, None]
-            ev = (k >= b.k_eval)[:, None]
-            # the [t_on, t_end] statistics hold the steps before the window (`ton`), folded with the window's at
-            # the end, as the kernels do (model.md §8, engineering.md §15)
-            ton = on & ~ev if fold else on
-            av, aa = np.abs(v_new), np.abs(acc)
-            out.max_velocity_m_s = np.where(ton, np.maximum(out.max_velocity_m_s, av), out.max_velocity_m_s)
-            out.sum_v2 += np.where(ton, v_new * v_new, 0.0)
-            out.max_acceleration_m_s2 = np.where(ton, np.maximum(out.max_acceleration_m_s2, aa),
-                                                 out.max_acceleration_m_s2)
-            out.sum_a2 += np.where(ton, acc * acc, 0.0)
-            out.max_velocity_eval_m_s = np.where(ev, np.maximum(out.max_velocity_eval_m_s, av),
-                                                 out.max_velocity_eval_m_s)
-            out.sum_v2_eval += np.where(ev, v_new * v_new, 0.0)
-            out.max_acceleration_eval_m_s2 = np.where(ev, np.maximum(out.max_acceleration_eval_m_s2, aa),
-                                                      out.max_acceleration_eval_m_s2)
-            out.sum_a2_eval += np.where(ev, acc * acc, 0.0)
-            out.sum_friction_n += np.where(ev, ff, 0.0)
-            out.sum_normal_n += np.where(ev, nf, 0.0)
-            out.helical_steps += np.where(ev & self.helical, 1.0, 0.0)
-            out.max_tension_n = np.where(ton, np.maximum(out.max_tension_n, tn), out.max_tension_n)
-            out.min_tension_n = np.where(ton, np.minimum(out.min_tension_n, tn), out.min_tension_n)
-            out.max_tension_eval_n = np.where(ev, np.maximum(out.max_tension_eval_n, tn), out.max_tension_eval_n)
-            out.min_tension_eval_n = np.where(ev, np.minimum(out.min_tension_eval_n, tn), out.min_tension_eval_n)
-            e1 = ev[:, 0]
-            out.wob_sum += np.where(e1, wob, 0.0)
-            out.wob_sum2 += np.where(e1, wob * wob, 0.0)
-            out.wob_min = np.where(e1, np.minimum(out.wob_min, wob), out.wob_min)
-            out.wob_max = np.where(e1, np.maximum(out.wob_max, wob), out.wob_max)
-            out.wob_sum_late += np.where(k >= b.k_mid, wob, 0.0)
+            self._accumulate(out, k, fold, v_new, v_old, tn, wob, ff, nf)
             if (k + 1) % b.output_every == 0:
-                out.wob_n[:, s] = wob
-                out.top_velocity_m_s[:, s] = v_new[:, 0]
-                out.top_displacement_m[:, s] = b.u0_top_m + self.w[:, 0]
-                out.stuck_fraction[:, s] = np.count_nonzero(v_new == 0, axis=1) / N
+                self._sample(out, s, v_new, wob)
                 if rr is not None:
                     sample_rotation(self, rr, s)
                 s += 1
@@ -174,3 +141,46 @@ class Reference:
         out.final_w = self.w.copy()
         out.final_v = self.v.copy()
         return out
+
+    def _accumulate(self, out: RawOutputs, k: int, fold: bool, v_new, v_old, tn, wob, ff, nf) -> None:
+        """Step k's node statistics (B, N) and WOB statistics (B,) into `out`, as the kernels accumulate them."""
+        b = self.b
+        acc = v_new - v_old  # dv: scaled to the acceleration at the end, as the kernels' accumulators are
+        on = (k >= b.k_on)[:, None]
+        ev = (k >= b.k_eval)[:, None]
+        # the [t_on, t_end] statistics hold the steps before the window (`ton`), folded with the window's at
+        # the end, as the kernels do (model.md §8, engineering.md §15)
+        ton = on & ~ev if fold else on
+        av, aa = np.abs(v_new), np.abs(acc)
+        out.max_velocity_m_s = np.where(ton, np.maximum(out.max_velocity_m_s, av), out.max_velocity_m_s)
+        out.sum_v2 += np.where(ton, v_new * v_new, 0.0)
+        out.max_acceleration_m_s2 = np.where(ton, np.maximum(out.max_acceleration_m_s2, aa),
+                                             out.max_acceleration_m_s2)
+        out.sum_a2 += np.where(ton, acc * acc, 0.0)
+        out.max_velocity_eval_m_s = np.where(ev, np.maximum(out.max_velocity_eval_m_s, av),
+                                             out.max_velocity_eval_m_s)
+        out.sum_v2_eval += np.where(ev, v_new * v_new, 0.0)
+        out.max_acceleration_eval_m_s2 = np.where(ev, np.maximum(out.max_acceleration_eval_m_s2, aa),
+                                                  out.max_acceleration_eval_m_s2)
+        out.sum_a2_eval += np.where(ev, acc * acc, 0.0)
+        out.sum_friction_n += np.where(ev, ff, 0.0)
+        out.sum_normal_n += np.where(ev, nf, 0.0)
+        out.helical_steps += np.where(ev & self.helical, 1.0, 0.0)
+        out.max_tension_n = np.where(ton, np.maximum(out.max_tension_n, tn), out.max_tension_n)
+        out.min_tension_n = np.where(ton, np.minimum(out.min_tension_n, tn), out.min_tension_n)
+        out.max_tension_eval_n = np.where(ev, np.maximum(out.max_tension_eval_n, tn), out.max_tension_eval_n)
+        out.min_tension_eval_n = np.where(ev, np.minimum(out.min_tension_eval_n, tn), out.min_tension_eval_n)
+        e1 = ev[:, 0]
+        out.wob_sum += np.where(e1, wob, 0.0)
+        out.wob_sum2 += np.where(e1, wob * wob, 0.0)
+        out.wob_min = np.where(e1, np.minimum(out.wob_min, wob), out.wob_min)
+        out.wob_max = np.where(e1, np.maximum(out.wob_max, wob), out.wob_max)
+        out.wob_sum_late += np.where(k >= b.k_mid, wob, 0.0)
+
+    def _sample(self, out: RawOutputs, s: int, v_new, wob) -> None:
+        """Sample s of the series (B,): WOB, the top's velocity and displacement, the stuck fraction."""
+        b = self.b
+        out.wob_n[:, s] = wob
+        out.top_velocity_m_s[:, s] = v_new[:, 0]
+        out.top_displacement_m[:, s] = b.u0_top_m + self.w[:, 0]
+        out.stuck_fraction[:, s] = np.count_nonzero(v_new == 0, axis=1) / v_new.shape[1]
