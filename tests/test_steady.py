@@ -9,7 +9,14 @@ import pytest
 from helpers import SHORT_RUN, short_case
 
 from wormti.numerics.batch import build_batch
-from wormti.numerics.outputs import ROCKED_BUILDUP, RawOutputs, UnsteadyWarning, reduce_outputs, steady_mask
+from wormti.numerics.outputs import (
+    RawOutputs,
+    UnsteadyWarning,
+    reduce_outputs,
+    rocked_window,
+    steady_mask,
+    unsteady_message,
+)
 from wormti.simulate import run_raw, simulate, simulate_many
 
 
@@ -55,7 +62,7 @@ def test_unsteady_runs_warn_with_count_and_duration():
     assert res["steady"][0] == 0 and abs(res["wob_drift_n"][0]) > 500.0
     assert len(msgs) == 1 and msgs[0].startswith("1 of 1 instance(s) not steady") and "duration_s = 4" in msgs[0]
     assert "max(2 %, 500 N)" in msgs[0]  # the band steady_mask applies (test_drift_of_a_ramp_and_the_band)
-    assert ROCKED_BUILDUP not in msgs[0]  # nothing rocks
+    assert "rocked" not in msgs[0]  # nothing rocks
     # several case lists in one launch: one warning counting the tools-on instances of all of them
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -78,7 +85,23 @@ def test_a_drifting_rocked_run_says_where_to_open_the_window():
         res = simulate(c, engine="reference")
     msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
     assert res["steady"][0] == 0
-    assert len(msgs) == 1 and msgs[0].endswith(ROCKED_BUILDUP) and "duration_s = 4 or more" in msgs[0]
+    assert len(msgs) == 1 and "a rocked string's WOB builds up" in msgs[0], msgs
+    # the rocking starts at 0 and the tools at 0.5 s: the window opens 100 s after the start and lasts 120 s; the
+    # doubled duration (which cannot help a window that opens inside the build-up) is not offered beside it
+    assert msgs[0].endswith("(numerics.settle_s = 99.5, numerics.duration_s = 220; docs/rotation.md)")
+    assert "duration_s = 4" not in msgs[0]
+
+
+def test_the_rocked_window_follows_the_rocking_start_and_only_where_the_window_opens_inside_the_build_up():
+    """`rocked_window` from each drifting rocked instance's timing (s): the latest start wins; an instance whose
+    window already opens past the build-up asks for nothing (only a longer run can help it)."""
+    assert rocked_window([0.5], [2.0], [0.0]) == (99.5, 220.0)
+    assert rocked_window([0.5], [2.0], [30.0]) == (129.5, 250.0)  # rotation.start_s = 30
+    assert rocked_window([0.5, 0.5], [2.0, 2.0], [0.0, 30.0]) == (129.5, 250.0)
+    assert rocked_window([0.5], [150.0], [0.0]) is None
+    assert rocked_window([0.5, 0.5], [150.0, 2.0], [0.0, 10.0]) == (109.5, 230.0)  # only the early one counts
+    late = unsteady_message(np.array([False]), 250.0, rocked=rocked_window([0.5], [150.0], [0.0]))
+    assert late.endswith("try numerics.duration_s = 500 or more") and "rocked" not in late
 
 
 def test_a_version_1_file_opens_with_the_new_datasets_nan(tmp_path):

@@ -16,7 +16,7 @@ from .io.results import Results
 from .model.case import Case
 from .numerics.batch import Batch, build_batch, with_baselines
 from .numerics.discretise import PlausibilityWarning, yield_force_per_node_n
-from .numerics.outputs import RawOutputs, UnsteadyWarning, unsteady_message
+from .numerics.outputs import RawOutputs, UnsteadyWarning, rocked_window, unsteady_message
 
 ProgressFn = Callable[[int, int], None]
 """progress(steps_done, steps_total)."""
@@ -133,10 +133,17 @@ def warn_yield(res: Results, batch: Batch) -> None:
 def warn_unsteady(*res: Results) -> None:
     """One UnsteadyWarning for the non-baseline instances of `res` (runs of one duration) whose WOB still drifts
     (engineering.md §11)."""
-    steady = np.concatenate([r.data["steady"][r.data["is_baseline"] == 0] != 0 for r in res])
-    tops = np.concatenate([np.asarray(r.strings.get("rotation_top", ["fixed"] * r.n_instances))[
-        r.data["is_baseline"] == 0] for r in res])
-    msg = unsteady_message(steady, float(res[0].time_s[-1]), rocked=bool(np.any((tops == "rocking") & ~steady)))
+    own = [r.data["is_baseline"] == 0 for r in res]
+
+    def column(key):  # (instances of all res,) without the baselines
+        return np.concatenate([np.asarray(r.data[key])[o] for r, o in zip(res, own)])
+
+    steady = column("steady") != 0
+    tops = np.concatenate([np.asarray(r.strings["rotation_top"])[o] for r, o in zip(res, own)])
+    late = (tops == "rocking") & ~steady
+    window = rocked_window(column("start_s")[late], column("eval_start_s")[late],
+                           column("rotation_start_s")[late]) if late.any() else None
+    msg = unsteady_message(steady, float(res[0].time_s[-1]), rocked=window)
     if msg:
         warnings.warn(msg, UnsteadyWarning, stacklevel=3)
 

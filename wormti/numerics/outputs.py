@@ -23,21 +23,39 @@ def steady_mask(drift_n: np.ndarray, mean_n: np.ndarray) -> np.ndarray:
     return np.abs(drift_n) <= np.maximum(STEADY_REL * np.abs(mean_n), STEADY_ABS_N)
 
 
-ROCKED_BUILDUP = ("; a rocked string's WOB builds up for 60-100 s after the rocking starts: open the window there "
-                  "(numerics.settle_s = 99.5, numerics.duration_s = 220; docs/rotation.md)")
-"""The unsteady warning's advice where a rocked instance drifts (engineering.md §18; docs/rotation.md's studies)."""
+ROCKED_BUILDUP_S = 100.0
+"""How long after the rocking starts a rocked string's WOB keeps building up (60-100 s in docs/rotation.md's
+studies; engineering.md §18): a window that opens earlier drifts however long it is."""
+ROCKED_WINDOW_S = 120.0
+"""The window (s) the rocking studies average over once the build-up is past (docs/rotation.md)."""
+
+
+def rocked_window(tools_start_s, eval_start_s, rotation_start_s) -> tuple[float, float] | None:
+    """The (numerics.settle_s, numerics.duration_s) that open the window ROCKED_BUILDUP_S after the rocking starts
+    and keep it ROCKED_WINDOW_S, for the drifting rocked instances given (arrays, s; the latest of them), or None
+    where each window already opens after the build-up (then only a longer run helps)."""
+    ton, ev, rot = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (tools_start_s, eval_start_s, rotation_start_s))
+    early = ev < rot + ROCKED_BUILDUP_S
+    if not np.any(early):
+        return None
+    settle = float(np.max(rot[early] + ROCKED_BUILDUP_S - ton[early]))
+    return settle, float(np.max(ton[early])) + settle + ROCKED_WINDOW_S
 
 
 def unsteady_message(steady: np.ndarray, duration_s: float, what: str = "instance(s)",
-                     rocked: bool = False) -> str | None:
-    """One line for the instances that are not steady (None when all are): their count and a duration to try
-    (`rocked`: some of them rocked, and the window a rocked string needs)."""
+                     rocked: tuple[float, float] | None = None) -> str | None:
+    """One line for the instances that are not steady (None when all are): their count and what to try, a longer
+    run (`duration_s` doubled) or, `rocked` = `rocked_window(...)`, the window a rocked string needs."""
     bad = int(np.count_nonzero(~np.asarray(steady, dtype=bool)))
     if not bad:
         return None
-    return (f"{bad} of {np.size(steady)} {what} not steady: the mean WOB of the evaluation window's second half "
-            f"differs from its first half's by more than {STEADY_BAND} (wob_drift_n); the means still drift, "
-            f"try numerics.duration_s = {2 * duration_s:g} or more" + (ROCKED_BUILDUP if rocked else ""))
+    head = (f"{bad} of {np.size(steady)} {what} not steady: the mean WOB of the evaluation window's second half "
+            f"differs from its first half's by more than {STEADY_BAND} (wob_drift_n); the means still drift")
+    if rocked is None:
+        return f"{head}, try numerics.duration_s = {2 * duration_s:g} or more"
+    return (f"{head}: a rocked string's WOB builds up for 60-{ROCKED_BUILDUP_S:g} s after the rocking starts, so open "
+            f"the window after it (numerics.settle_s = {rocked[0]:g}, numerics.duration_s = {rocked[1]:g}; "
+            "docs/rotation.md)")
 
 
 @dataclass

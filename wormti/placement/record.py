@@ -12,7 +12,7 @@ from .. import units
 from ..errors import WormtiError
 from ..io.files import exclusive
 from ..limits.turning import rotation_json, rotation_text
-from ..numerics.outputs import UnsteadyWarning, unsteady_message
+from ..numerics.outputs import UnsteadyWarning, rocked_window, unsteady_message
 from .evaluate import Evaluator
 from .journal import Journal, journal_path
 from .problem import PlacementError, Problem, check_start
@@ -280,9 +280,11 @@ def optimise_and_record(prob: Problem, path, provenance: dict, arch: str = "cpu"
             raise
         runs = simulate([prob.case_at(prob.x_start), prob.case_at(outcome.best.x)], arch=arch, threads=threads)
         summary = outcome_summary(outcome, time.perf_counter() - t0)
-        msg = unsteady_message(np.array([r["steady"] != 0 for r in outcome.evaluator.records]),
-                               prob.case.numerics.duration_s, "evaluated layouts",
-                               rocked=prob.case.rotation.top == "rocking")
+        c = prob.case  # every layout shares its timing and its rotation
+        steady = np.array([r["steady"] != 0 for r in outcome.evaluator.records])
+        window = (rocked_window(c.tools.start_s, c.eval_start_s, c.rotation.start_s)
+                  if c.rotation.top == "rocking" and not steady.all() else None)
+        msg = unsteady_message(steady, c.numerics.duration_s, "evaluated layouts", rocked=window)
         if msg:
             warnings.warn(msg, UnsteadyWarning, stacklevel=2)
         runs.attrs.update(provenance)
