@@ -235,6 +235,9 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     """Discretise `cases` (all sharing node count, time step, duration, output interval and law)."""
     if not cases:
         raise InputError("a batch needs at least one case")
+    if len({batch_key(c) for c in cases}) != 1:  # refused before any case is discretised
+        raise InputError("instances of one batch must share node count, time step, duration, output interval "
+                         "and friction law; split them into separate batches")
     baseline = baseline or [False] * len(cases)
     pieces = _Pieces(turning=any(c.rotation.active for c in cases))
     for c in cases:
@@ -242,9 +245,6 @@ def build_batch(cases: list[Case], baseline: list[bool] | None = None) -> Batch:
     grids, stats, frictions, helicals, tables = (pieces.grids, pieces.statics, pieces.frictions, pieces.helicals,
                                                  pieces.tables)
     tgrids, rstates = pieces.tgrids, pieces.rstates
-    if len({batch_key(c) for c in cases}) != 1:
-        raise InputError("instances of one batch must share node count, time step, duration, output interval "
-                         "and friction law; split them into separate batches")
     N = grids[0].n_nodes
     B = len(cases)
     S = max([len(t.force_amplitude_n) for t in tables] + [1])

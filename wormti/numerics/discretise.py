@@ -49,6 +49,11 @@ class Grid:
         return (self.ka_cell != 0) | (self.kp_cell != 0)
 
 
+WARN_DEPTH = 4
+"""The input warnings' stack level: they are given by `batch.build_batch` through `_Pieces.add` and `_Pieces._warn`,
+and point at `build_batch` (the plausibility warnings at its caller)."""
+
+
 def warn_rounding(num: Numerics) -> None:
     """Warn when the output interval or the duration is not a whole number of time steps (it is rounded)."""
     for key, value, steps in (("output_interval_s", num.output_interval_s, num.output_every),
@@ -57,7 +62,7 @@ def warn_rounding(num: Numerics) -> None:
         if abs(used - value) > 1e-9 * value:
             warnings.warn(f"numerics.{key} = {value:g} s is not a whole number of time steps ({num.time_step_s:g} s): "
                           f"{used:.6g} s is used ({steps} steps); make it a multiple of time_step_s",
-                          ResolutionWarning, stacklevel=2)
+                          ResolutionWarning, stacklevel=WARN_DEPTH)
 
 
 class PlausibilityWarning(UserWarning):
@@ -76,18 +81,19 @@ def warn_plausibility(case: Case) -> None:
     if max(f.static, f.dynamic) > 1:
         warnings.warn(f"friction coefficients above 1 (static {f.static:g}, dynamic {f.dynamic:g}): steel in a "
                       "wellbore shows ~0.1-0.5; check friction.static / friction.dynamic", PlausibilityWarning,
-                      stacklevel=3)
+                      stacklevel=WARN_DEPTH + 1)
     sv = case.well.survey
     if sv is not None and sv.md_m[-1] > (1 + SURVEY_OVERRUN) * case.well.td_m:
         warnings.warn(f"the survey runs to {sv.md_m[-1]:g} m, more than {SURVEY_OVERRUN:.0%} past well.td_m = "
-                      f"{case.well.td_m:g} m; check td_m and the survey file", PlausibilityWarning, stacklevel=3)
+                      f"{case.well.td_m:g} m; check td_m and the survey file", PlausibilityWarning,
+                      stacklevel=WARN_DEPTH + 1)
     if case.tools.active:
         per_period = 1.0 / (case.tools.frequency_hz * case.numerics.time_step_s)
         if per_period < STEPS_PER_PERIOD:
             warnings.warn(f"{case.tools.frequency_hz:g} Hz is sampled by only {per_period:.1f} time steps per period "
                           f"(want >= {STEPS_PER_PERIOD}); reduce numerics.time_step_s below "
                           f"{1.0 / (case.tools.frequency_hz * STEPS_PER_PERIOD):.3g} s", PlausibilityWarning,
-                          stacklevel=3)
+                          stacklevel=WARN_DEPTH + 1)
 
 
 def yield_force_per_node_n(case: Case, grid: Grid) -> np.ndarray:
@@ -131,7 +137,7 @@ def warn_resolution(case: Case) -> None:
                 f"{case.tools.frequency_hz:g} Hz is resolved by only {per_wave:.1f} nodes per wavelength "
                 f"(want >= 10); reduce numerics.node_spacing_m below {c / case.tools.frequency_hz / 10:.3g} m",
                 ResolutionWarning,
-                stacklevel=2,
+                stacklevel=WARN_DEPTH,
             )
 
 

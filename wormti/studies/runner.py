@@ -42,12 +42,18 @@ def run_batch_results(pl: Plan, batch_id: int, engine: str = "taichi", arch: str
                      progress)
 
 
+def _own_attrs(store: Path, sweep: Sweep) -> dict | None:
+    """The attributes of `store` where it is a readable store written by this sweep (complete or not), else None."""
+    try:
+        attrs = read_attrs(store) if store.exists() else None
+    except ResultsError:
+        return None
+    return attrs if attrs is not None and attrs.get("sweep_hash") == sweep.sweep_hash else None
+
+
 def store_of(store: Path, sweep: Sweep) -> bool:
     """Whether `store` is a readable store written by this sweep (complete or not)."""
-    try:
-        return store.exists() and read_attrs(store).get("sweep_hash") == sweep.sweep_hash
-    except ResultsError:
-        return False
+    return _own_attrs(store, sweep) is not None
 
 
 def started_batch_size(store: str | Path, sweep: Sweep) -> int | None:
@@ -114,13 +120,7 @@ def run_sweep(sweep: Sweep, pl: Plan, store: str | Path, engine: str = "taichi",
 
 def _complete(store: Path, sweep: Sweep) -> bool:
     """True where `store` already holds this sweep, complete (a store that cannot be read is not)."""
-    if not store.exists():
-        return False
-    try:
-        old = read_attrs(store)
-    except ResultsError:
-        return False
-    return old.get("sweep_hash") == sweep.sweep_hash and old.get("complete") == 1
+    return (_own_attrs(store, sweep) or {}).get("complete") == 1
 
 
 def _write_store(store: Path, sdir: Path, sweep: Sweep, pl: Plan, done: list[int], provenance) -> Results:
