@@ -4,6 +4,8 @@ the paper's start, and the engine-against-reference tolerance check."""
 from __future__ import annotations
 
 import tomllib
+import warnings
+from contextlib import contextmanager
 from dataclasses import fields
 
 import numpy as np
@@ -17,11 +19,22 @@ PAPER_START = ('drilling.initial_state="static_limit"', "drilling.initial_wob_n=
 default case drills ahead in steady sliding with 20 kN WOB."""
 
 
+@contextmanager
+def recorded_warnings():
+    """`warnings.catch_warnings(record=True)` with every warning recorded ("always") -> the list of them; a plain
+    Python call in a Taichi kernel stays an error inside it (pyproject.toml's filter, which "always" would override
+    for a kernel first compiled here)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        warnings.filterwarnings("error", message=".*Calling non-taichi function", category=SyntaxWarning)
+        yield caught
+
+
 SHORT_RUN = pytest.mark.filterwarnings("ignore::wormti.numerics.outputs.UnsteadyWarning")
 """For a test whose runs end before the WOB is steady, on purpose (seconds of CI, not minutes): what it checks (an
 identity, a resume, a bound, a figure measured on that same window) is a property of the window it runs, so the
 "not steady" warning of a run it does not check says nothing there (a test that checks the warning records it all
-the same: `catch_warnings` with `simplefilter("always")`)."""
+the same: `recorded_warnings`)."""
 
 COARSE = pytest.mark.filterwarnings(
     "ignore:.*not a whole number of time steps:wormti.numerics.discretise.ResolutionWarning",

@@ -7,6 +7,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from helpers import recorded_warnings
 
 from wormti.model.casefile import CaseError, case_hash, load_case, resolved_toml
 
@@ -222,15 +223,13 @@ def test_the_docs_case_and_sweep_examples_load(tmp_path):
 def test_numerics_warnings_come_once_with_the_run():
     """An under-resolved excitation and an output interval that is not a whole number of steps are each
     warned about once per run (by the batch; loading the case only refuses what cannot run)."""
-    import warnings
 
     from wormti.numerics.discretise import ResolutionWarning
     from wormti.simulate import simulate
 
     sets = ["well.td_m=300", "tools.shaker_positions_m=[100.0, 200.0]", "tools.frequency_hz=200",
             "numerics.time_step_s=3e-4", "numerics.duration_s=0.06", "numerics.settle_s=0", "tools.start_s=0.01"]
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with recorded_warnings() as caught:
         case, _ = load_case(None, sets)
         assert not caught  # loading warns about nothing
         simulate(case)

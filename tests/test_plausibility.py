@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import warnings
-
 import pytest
-from helpers import short_case
+from helpers import recorded_warnings, short_case
 
 from wormti.model.casefile import CaseError, load_case
 from wormti.numerics.batch import build_batch
@@ -15,8 +13,7 @@ from wormti.units import PSI_TO_PA
 
 
 def _plausibility(fn):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with recorded_warnings() as caught:
         out = fn()
     return out, [str(w.message) for w in caught if issubclass(w.category, PlausibilityWarning)]
 

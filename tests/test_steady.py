@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
-from helpers import SHORT_RUN, short_case
+from helpers import SHORT_RUN, recorded_warnings, short_case
 
 from wormti.numerics.batch import build_batch
 from wormti.numerics.outputs import (
@@ -55,8 +53,7 @@ def test_window_halves_follow_the_steps_and_the_engine_equals_the_reference():
 def test_unsteady_runs_warn_with_count_and_duration():
     # the paper's start, 2 s: the tools are still freeing the string, the WOB climbs through the window
     c = short_case()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with recorded_warnings() as caught:
         res = simulate(c)
     msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
     assert res["steady"][0] == 0 and abs(res["wob_drift_n"][0]) > 500.0
@@ -64,8 +61,7 @@ def test_unsteady_runs_warn_with_count_and_duration():
     assert "max(2 %, 500 N)" in msgs[0]  # the band steady_mask applies (test_drift_of_a_ramp_and_the_band)
     assert "rocked" not in msgs[0]  # nothing rocks
     # several case lists in one launch: one warning counting the tools-on instances of all of them
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with recorded_warnings() as caught:
         simulate_many([[c], [c]])
     msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
     assert len(msgs) == 1 and msgs[0].startswith("2 of 2 instance(s) not steady"), msgs
@@ -80,8 +76,7 @@ def test_a_drifting_rocked_run_says_where_to_open_the_window():
     """A rocked string's WOB builds up for 60-100 s (docs/rotation.md): its unsteady warning says to open the window
     there, not only to double the duration (the NumPy reference: 2 s of the default case, rocked)."""
     c = short_case('rotation.top="rocking"')
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with recorded_warnings() as caught:
         res = simulate(c, engine="reference")
     msgs = [str(w.message) for w in caught if issubclass(w.category, UnsteadyWarning)]
     assert res["steady"][0] == 0
