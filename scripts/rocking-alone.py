@@ -14,7 +14,7 @@ toolface excursion over the window (`toolface_excursion_deg`) and over the whole
 `bit_rotation_rad`), the bit's mean angle over the window's first and last full rocking periods and its drift (the
 slope of a line fitted to the per-period means of the bit angle over the window, degrees per minute), how deep
 rocking reaches (10 % / 1 % of the top's window max |omega|), `steady` and `wob_drift_n`. `--long`, for an hour's
-slide: per instance (any file, `wormti run`'s too: its agitators on or off) the largest period mean and when, the
+slide: per rocked instance (any file, `wormti run`'s too: its agitators on or off) the largest period mean and when, the
 period means at 1800 s and at the end, the drift over 100-1200 / 1200-2400 / 2400-3600 s, and the largest swing of
 the bit within one period after 600 s. --figure draws the bit's rotation over time (and its per-period mean) into PNG.
 """
@@ -68,22 +68,38 @@ def period_means(ds: xr.Dataset, i: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(mids), np.array(means)
 
 
+def rocked(ds: xr.Dataset) -> list[int]:
+    """The rocked instances of `ds` (a rocking period); the others are said on stderr and left out of the tables."""
+    per = ds.rocking_period_s.values
+    keep = [i for i in range(ds.sizes["instance"]) if np.isfinite(per[i])]
+    if len(keep) < len(per):
+        print(f"({len(per) - len(keep)} instance(s) not rocked: left out)", file=sys.stderr)
+    return keep
+
+
+def _shared_cells(ds: xr.Dataset, i: int) -> tuple[np.ndarray, str]:
+    """Instance i's bit rotation (degrees, per sample) and the cells both tables print: the window-mean WOB and its
+    gain over the start's (the held top's, from the sliding start), the peak surface torque and the toolface
+    excursion over the window and over the whole run."""
+    wob, held = float(ds.wob_mean_n[i]), float(ds.wob_n.values[i][0])
+    b = np.degrees(ds.bit_rotation_rad.values[i])
+    return b, (f"{wob / 1e3:.1f} / {(wob - held) / 1e3:+.1f} | {float(ds.surface_torque_max_n_m[i]) / 1e3:.2f} "
+               f"| {float(ds.toolface_excursion_deg[i]):.3g} / {np.abs(b - b[0]).max():.3g}")
+
+
 def table(ds: xr.Dataset) -> None:
     print("| amplitude (deg) | period (s) | WOB / gain (kN) | peak torque (kN m) | toolface window / run (deg) "
           "| bit mean angle, first / last period (deg) | drift (deg/min) | reached 10 % / 1 % (m MD) "
           "| steady (drift, kN) |")
     print("|---|---|---|---|---|---|---|---|---|")
     md = ds.md_m.values
-    for i in range(ds.sizes["instance"]):
-        wob, held = float(ds.wob_mean_n[i]), float(ds.wob_n.values[i][0])  # the sliding start's WOB: the held top's
-        b = np.degrees(ds.bit_rotation_rad.values[i])
+    for i in rocked(ds):
+        b, shared = _shared_cells(ds, i)
         om = ds.max_omega_rad_s.values[i]
         reach = [md[np.flatnonzero(om >= f * om[0]).max()] for f in FRACTIONS]
         mids, means = period_means(ds, i)
         drift = np.polyfit(mids / 60.0, means, 1)[0] if len(mids) > 1 else float("nan")
-        print(f"| {float(ds.rocking_amplitude_deg[i]):g} | {float(ds.rocking_period_s[i]):g} "
-              f"| {wob / 1e3:.1f} / {(wob - held) / 1e3:+.1f} | {float(ds.surface_torque_max_n_m[i]) / 1e3:.2f} "
-              f"| {float(ds.toolface_excursion_deg[i]):.3g} / {np.abs(b - b[0]).max():.3g} "
+        print(f"| {float(ds.rocking_amplitude_deg[i]):g} | {float(ds.rocking_period_s[i]):g} | {shared} "
               f"| {means[0]:.3g} / {means[-1]:.3g} | {drift:+.3g} | {reach[0]:.0f} / {reach[1]:.0f} "
               f"| {'yes' if int(ds.steady[i]) == 1 else 'no'} ({float(ds.wob_drift_n[i]) / 1e3:.2f}) |")
 
@@ -101,9 +117,8 @@ def long_table(ds: xr.Dataset) -> None:
           f"{SWING_AFTER_S:.0f} s (deg) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     t = ds.time_s.values
-    for i in range(ds.sizes["instance"]):
-        wob, held = float(ds.wob_mean_n[i]), float(ds.wob_n.values[i][0])
-        b = np.degrees(ds.bit_rotation_rad.values[i])
+    for i in rocked(ds):
+        b, shared = _shared_cells(ds, i)
         per = float(ds.rocking_period_s[i])
         mids, means = period_means(ds, i)
         k = int(np.argmax(np.abs(means)))
@@ -115,12 +130,8 @@ def long_table(ds: xr.Dataset) -> None:
             drifts.append(np.polyfit(mids[m] / 60.0, means[m], 1)[0] if m.sum() > 1 else float("nan"))
         swing = max((np.ptp(b[(t >= m - per / 2) & (t < m + per / 2)]) for m in mids if m - per / 2 >= SWING_AFTER_S),
                     default=float("nan"))
-        tools = "off" if int(ds.n_shakers[i]) == 0 or str(ds.arrangement.values[i]) == "none" else "on"
-        if int(ds.is_baseline[i]):
-            tools = "off (its baseline)"
-        print(f"| {float(ds.rocking_amplitude_deg[i]):g} | {per:g} | {tools} "
-              f"| {wob / 1e3:.1f} / {(wob - held) / 1e3:+.1f} | {float(ds.surface_torque_max_n_m[i]) / 1e3:.2f} "
-              f"| {float(ds.toolface_excursion_deg[i]):.3g} / {np.abs(b - b[0]).max():.3g} "
+        tools = "off (its baseline)" if int(ds.is_baseline[i]) else "on" if int(ds.n_shakers[i]) else "off"
+        print(f"| {float(ds.rocking_amplitude_deg[i]):g} | {per:g} | {tools} | {shared} "
               f"| {means[k]:+.3g} ({mids[k]:.0f} s) | {at_1800:+.2f} / {means[-1]:+.2f} "
               f"| {' / '.join(f'{d:+.3f}' for d in drifts)} | under {swing:.3g} |")
 
