@@ -162,10 +162,10 @@ def discretise(case: Case) -> Grid:
     lo_cell = np.clip(s - h / 2, 0.0, length)
     hi_cell = np.clip(s + h / 2, 0.0, length)
     cell = hi_cell - lo_cell
-    mass, grav, gs_mean = _cell_weights(case, bounds, s, lo_cell, hi_cell)
+    mass, grav, gs_int = _cell_weights(case, bounds, s, lo_cell, hi_cell)
     ea_per_h, bore, idm = _element_sections(bounds, s, h)
-    ka_cell, kp_cell, inc = _cell_curvature(case.well, s, lo_cell, hi_cell)
-    lateral = gs_mean * np.sin(inc) * cell
+    ka_cell, kp_cell, inc, sin_inc = _cell_curvature(case.well, s, lo_cell, hi_cell)
+    lateral = (gs_int / cell) * sin_inc * cell  # the cell's mean buoyed weight per length, times its length
     c = max(sec.bar_wave_speed_m_s for sec in case.string.sections)
     return Grid(
         s_m=s, h_m=h, cell_m=cell, mass_kg=mass, gravity_n=grav, ea_per_h_n_m=ea_per_h,
@@ -176,7 +176,7 @@ def discretise(case: Case) -> Grid:
 
 def _cell_weights(case: Case, bounds, s, lo_cell, hi_cell):
     """Per control volume (N,): the mass (kg), the buoyed weight's component along the hole g^p (N: the buoyed
-    weight per length times the cell's TVD rise) and the mean buoyed weight per length (N/m)."""
+    weight per length times the cell's TVD rise) and the buoyed weight per length integrated over the cell (N)."""
     rho_mud = case.fluid.density_kg_m3
     mass = np.zeros_like(s)
     grav = np.zeros_like(s)
@@ -190,7 +190,7 @@ def _cell_weights(case: Case, bounds, s, lo_cell, hi_cell):
             dtvd = np.zeros_like(s)
             dtvd[sel] = case.well.tvd(hi[sel]) - case.well.tvd(lo[sel])
             grav += g_s * dtvd
-    return mass, grav, gs_int / (hi_cell - lo_cell)
+    return mass, grav, gs_int
 
 
 def _element_sections(bounds, s, h: float):
@@ -209,7 +209,7 @@ def _element_sections(bounds, s, h: float):
 
 def _cell_curvature(well, s, lo_cell, hi_cell):
     """The control volumes' curvature (the tangent's change across the cell), projected on the inclination and
-    azimuth directions: ka_cell, kp_cell (N,), and the inclination (N,) rad."""
+    azimuth directions: ka_cell, kp_cell (N,), and the inclination (N,) rad and its sine."""
     t_node = well.tangent(s)
     dt = well.tangent(hi_cell) - well.tangent(lo_cell)
     inc = np.arccos(np.clip(t_node[:, 2], -1.0, 1.0))
@@ -227,7 +227,7 @@ def _cell_curvature(well, s, lo_cell, hi_cell):
     straight = np.linalg.norm(dt, axis=1) < 1e-14
     ka_cell[straight] = 0.0
     kp_cell[straight] = 0.0
-    return ka_cell, kp_cell, inc
+    return ka_cell, kp_cell, inc, sin_inc
 
 
 @dataclass(frozen=True)

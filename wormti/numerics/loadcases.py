@@ -370,8 +370,9 @@ def _append_depth(c: Case, depth: float, modes, frictions, out: dict, bk: dict, 
     for key in TORSION_KEYS:
         bk[key].extend(np.asarray(getattr(tors, key)).tolist())
     if on is not None:
+        dyn = node_friction(c, grid).mu_d
         for f in frictions:
-            own = node_friction(c, grid).mu_d if f is None else np.full(grid.n_nodes, float(f))
+            own = dyn if f is None else np.full(grid.n_nodes, float(f))
             wob, hook, r = helical_onset(c, grid, own, lim)
             for key, v in zip(on, (np.nan if f is None else float(f), depth, wob, hook, r)):
                 on[key].append(v)

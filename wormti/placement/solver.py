@@ -185,7 +185,6 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
     when the accepted move is shorter than this.
     """
     x, A, b, steps = _checked_start(x0, A, b, fd_step)
-    n = x.size
     calls = evals = 0
     history: list[Iterate] = []
     reason = "iteration limit"
@@ -205,7 +204,7 @@ def solve(evaluate: Evaluate, x0, A: np.ndarray, b: np.ndarray, *, fd_step, max_
             raise InfeasibleStart(f"nonlinear constraint {i} violated by {-g_x[i]:.6g} at the starting point",
                                   nonlinear=i, slacks=np.asarray(g_x, dtype=float).copy())
         grad = gradient_from(F, D)
-        A_all, b_all = _linearised(A, b, gradient_from(G, D) if G.shape[1] else np.zeros((0, n)), g_x, x)
+        A_all, b_all = _linearised(A, b, G, D, g_x, x)
         slack = A_all @ x + b_all
         d, active, lam0, released = projected_direction(grad, A_all, slack, active_tol, tol_grad)
         history.append(Iterate(x.copy(), f_x, g_x.copy(), list(active), lam0, released, last_move, d.copy(),
@@ -269,9 +268,10 @@ def _finite_differences(evaluate: Evaluate, x, steps, A, b) -> tuple[tuple, int]
     return (x.copy(), np.asarray(F, dtype=float), np.asarray(G, dtype=float).reshape(len(pts), -1), D), len(pts)
 
 
-def _linearised(A, b, J, g_x, x):
+def _linearised(A, b, G, D, g_x, x):
     """The linear and the linearised nonlinear constraints as one system A_all x + b_all >= 0 at x (Eqs 31-32);
-    J (m, n) the nonlinear constraints' Jacobian, g_x (m,) their values."""
-    if not J.size:
+    G (n+1, m) the nonlinear constraints at the finite-difference points D, g_x (m,) their values at x."""
+    if not G.shape[1]:
         return A, b
+    J = gradient_from(G, D)  # (m, n) their Jacobian
     return np.vstack([A, J]), np.concatenate([b, g_x - J @ x])

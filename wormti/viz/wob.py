@@ -17,10 +17,10 @@ def wob_plot(res: Results, instances: Sequence[int] | None = None, title: str | 
              labels: Sequence[str] | None = None, units: str = "si"):
     """(Figure, data) of WOB (kN or klbf) against time (s), one line per instance; baselines dashed, the evaluation
     window shaded. Where some of the instances turn, two panels below: the surface torque (kN m or kft lbf) and the
-    toolface, the bit's rotation (deg) since the window start, with the top drive's rotation since t = 0 (dotted: the
-    angle it is rocked to, +-A) on its own right-hand axis. `data`: time_s (S,) and wob_n[i] (S,) per instance, SI;
-    for a turning instance also surface_torque_n_m[i], bit_rotation_rel_rad[i] (since the window start) and
-    top_rotation_rad[i]."""
+    toolface, the bit's rotation (deg) since the window start, with the top drive's rotation since t = 0 (dotted:
+    rocked, the angle it is rocked to, +-A; turning, its turns) on its own right-hand axis. `data`: time_s (S,) and
+    wob_n[i] (S,) per instance, SI; for a turning instance also surface_torque_n_m[i], bit_rotation_rel_rad[i] (since
+    the window start) and top_rotation_rad[i]."""
     plt = pyplot()
     fu, ff = display_unit("N", units)
     inst = instances_of(res, instances)
@@ -68,7 +68,7 @@ def _rotation_panels(res: Results, turning: Sequence[int], colours: dict, tax, f
         tax.plot(t, d["surface_torque_n_m"][i] * qf, ls=ls, lw=0.8, color=colours[i])
         t_eval = float(d["eval_start_s"][i])
         bit = d["bit_rotation_rad"][i] - np.interp(t_eval, t, d["bit_rotation_rad"][i])
-        top = d["top_rotation_rad"][i]  # since t = 0: the rocking angle the driller sets, +-A about 0
+        top = d["top_rotation_rad"][i]  # since t = 0: rocked, the angle the driller sets (+-A about 0)
         fax.plot(t, bit * RAD_TO_DEG, ls=ls, lw=0.9, color=colours[i])
         top_ax.plot(t, top * RAD_TO_DEG, ls=":", lw=0.7, color=colours[i])
         data[f"surface_torque_n_m[{i}]"] = d["surface_torque_n_m"][i]
