@@ -126,7 +126,7 @@ def _print_run(case, res: dict, s: dict, unit_system: str) -> None:
     click.echo(f"WOB min/max {s['wob_min_n'] * kn:10.1f} / {s['wob_max_n'] * kn:.1f} {f_unit}   "
                f"std {s['wob_std_n'] * kn:.1f} {f_unit}")
     click.echo(f"WOB drift   {s['wob_drift_n'] * kn:10.1f} {f_unit}   (window's 2nd half - 1st half: "
-               f"{'steady' if s['steady'] else 'NOT steady, lengthen numerics.duration_s'})")
+               f"{'steady' if s['steady'] else 'NOT steady: the warning below says what to try'})")
     click.echo(f"baseline    {s['baseline_wob_mean_n'] * kn:10.1f} {f_unit}   (tools off, same initial state)")
     axial = "axial " if "rotation_top" in s else ""  # a turning string: the friction's axial component
     click.echo(f"friction    {s['effective_friction']:10.3f}      effective over the window "
